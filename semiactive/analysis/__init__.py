@@ -1,0 +1,1 @@
+"""semiactive.analysis"""

@@ -1,0 +1,92 @@
+"""The ``semiactive`` command: one entry point, one subcommand module per layer.
+
+Each layer registers its own subcommands (``register(subparsers)``) so that this file stays a
+table of contents. Command modules import their heavy dependencies inside the handlers, so
+``semiactive --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Callable, Sequence
+
+from semiactive import __version__
+from semiactive.errors import UserError
+
+# (module, purpose) in the order they appear in --help.
+COMMAND_MODULES: tuple[str, ...] = (
+    "semiactive.daemon.cli",  # run
+    "semiactive.hil_sim.cli",  # sim
+    "semiactive.hil.cli",  # hil
+    "semiactive.calibration.cli",  # calibrate
+    "semiactive.analysis.cli",  # analyze
+    "semiactive.firmware_interface.cli",  # dbc
+)
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+def _cmd_version(args: argparse.Namespace) -> int:
+    print(f"semiactive {__version__}")
+    return 0
+
+
+def _cmd_config_check(args: argparse.Namespace) -> int:
+    from semiactive.config import load_config
+
+    cfg = load_config(args.file)
+    print(
+        f"{args.file}: OK ({cfg.vehicle.name}, controller {cfg.controller.kind} "
+        f"at {cfg.controller.rate_hz:g} Hz, bus {cfg.bus.interface}:{cfg.bus.channel})"
+    )
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="semiactive",
+        description="Adaptive semi-active suspension: the controller daemon, the simulated "
+        "vehicle, HIL runs, damper calibration and frequency-domain analysis.",
+    )
+    parser.add_argument("--version", action="version", version=f"semiactive {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("version", help="print the version")
+    p.set_defaults(handler=_cmd_version)
+
+    cfg = sub.add_parser("config", help="vehicle/controller configuration files")
+    cfg_sub = cfg.add_subparsers(dest="config_command", metavar="ACTION", required=True)
+    chk = cfg_sub.add_parser(
+        "check", help="validate a config file and say what is wrong or that it is good"
+    )
+    chk.add_argument("file", help="YAML config file, e.g. config/sts.yaml")
+    chk.set_defaults(handler=_cmd_config_check)
+
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler: Handler | None = getattr(args, "handler", None)
+    if handler is None:
+        parser.print_help()
+        return 2
+    try:
+        return handler(args)
+    except UserError as exc:
+        print(f"semiactive: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("semiactive: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

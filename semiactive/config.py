@@ -1,0 +1,314 @@
+"""Vehicle, controller and service configuration: YAML in, typed and validated objects out.
+
+Every layer reads its settings from these objects; none of them parses YAML itself. Errors are
+raised as :class:`ConfigError` with one line per problem naming the file and the key path
+(``config/sts.yaml: vehicle.corners.fl.sprung_mass: must be > 0 (got -3)``), so the CLI can print
+them without a traceback.
+
+Coordinates (ISO 8855, origin at the sprung-mass centre of gravity): x forward, y left, z up.
+Roll rate p is about +x, pitch rate q about +y. A corner at (x, y) then moves vertically by
+``z_cg + y*phi - x*theta`` (small angles), which is thesis Eq 5.1 written in this frame.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from semiactive.errors import UserError
+
+CornerName = Literal["fl", "fr", "rl", "rr"]
+CORNERS: tuple[CornerName, ...] = ("fl", "fr", "rl", "rr")
+"""Corner order used everywhere (arrays, CAN signals, logs): front-left, front-right, rear-left,
+rear-right."""
+
+GRAVITY = 9.81
+"""Standard gravity [m/s^2] used for static wheel loads (Fstat = (ms + mu) g)."""
+
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class ConfigError(UserError):
+    """A configuration file is missing, unreadable or invalid; ``str()`` is the user message."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+
+
+class CornerConfig(_Strict):
+    """One suspension corner: quarter-car parameters (thesis Table 4.1) and its position."""
+
+    sprung_mass: Positive = Field(description="quarter sprung mass ms [kg]")
+    unsprung_mass: Positive = Field(description="unsprung mass mu [kg]")
+    spring_stiffness: Positive = Field(description="suspension spring kp [N/m]")
+    tire_stiffness: Positive = Field(description="tire stiffness kt [N/m]")
+    x: float = Field(description="longitudinal position of the corner from the CoG [m], + forward")
+    y: float = Field(description="lateral position of the corner from the CoG [m], + left")
+
+    @property
+    def static_tire_force(self) -> float:
+        """Static wheel load Fstat = (ms + mu) g [N] (thesis Eq 4.13)."""
+        return (self.sprung_mass + self.unsprung_mass) * GRAVITY
+
+
+class BodyConfig(_Strict):
+    """Rigid-body properties of the sprung mass for the full-car model (thesis Fig 6.1)."""
+
+    roll_inertia: Positive = Field(description="Ixx about the CoG [kg m^2]")
+    pitch_inertia: Positive = Field(description="Iyy about the CoG [kg m^2]")
+    cog_height: NonNegative = Field(0.55, description="CoG height above ground [m]")
+
+
+class VehicleConfig(_Strict):
+    name: str = "vehicle"
+    corners: dict[CornerName, CornerConfig]
+    body: BodyConfig
+    damper_map: str = Field(
+        "builtin:default",
+        description="calibration file (path relative to this config file) or builtin:default",
+    )
+
+    @model_validator(mode="after")
+    def _all_corners(self) -> VehicleConfig:
+        missing = [c for c in CORNERS if c not in self.corners]
+        if missing:
+            raise ValueError(f"corners {', '.join(missing)} missing (need fl, fr, rl, rr)")
+        return self
+
+    def corner(self, name: str) -> CornerConfig:
+        return self.corners[name]  # type: ignore[index]  # str from callers, checked by validator
+
+    def corner_list(self) -> list[CornerConfig]:
+        """Corners in the order of :data:`CORNERS`."""
+        return [self.corner(c) for c in CORNERS]
+
+    @property
+    def wheelbase(self) -> float:
+        """Front-to-rear axle distance [m] (mean of the left and right sides)."""
+        c = self.corners
+        return 0.5 * ((c["fl"].x - c["rl"].x) + (c["fr"].x - c["rr"].x))
+
+
+class EstimatorConfig(_Strict):
+    """Filter corners of the thesis Fig 4.5 estimator."""
+
+    highpass_hz: Positive = Field(0.5, description="high-pass before integrating acceleration")
+    lowpass_hz: Positive = Field(30.0, description="low-pass before differentiating travel")
+
+
+class AdaptiveConfig(_Strict):
+    """Alpha adaptation of thesis section 4.4.1 (Fig 4.7/4.8)."""
+
+    fast_threshold: Positive = Field(0.8, description="|Ftire|/Fstat where h(u) starts rising")
+    fast_full: Positive = Field(1.0, description="|Ftire|/Fstat where h(u) reaches 1")
+    tau_f: Positive = Field(0.05, description="low-pass time constant of alpha_f [s]")
+    rms_window: Positive = Field(1.0, description="window T of the running RMS [s]")
+    slow_target: Positive = Field(1.0 / 6.0, description="RMS(Ftire)/Fstat threshold (6 sigma)")
+    slow_gain: Positive = Field(5.0, description="integrator gain of e_s [1/s]")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> AdaptiveConfig:
+        if self.fast_full <= self.fast_threshold:
+            raise ValueError("fast_full must be greater than fast_threshold")
+        return self
+
+
+class ScheduleStep(_Strict):
+    current: NonNegative = Field(description="coil current [A]")
+    duration: Positive = Field(description="how long to hold it [s]")
+
+
+class ControllerConfig(_Strict):
+    kind: Literal[
+        "passive",
+        "constant_current",
+        "current_schedule",
+        "skyhook",
+        "skyhook_onoff",
+        "groundhook",
+        "rakheja_sankar",
+        "rakheja_sankar_onoff",
+        "adaptive",
+    ] = "adaptive"
+    rate_hz: Positive = Field(1000.0, description="control cycle rate [Hz]")
+    trigger: Literal["timer", "imu", "sync"] = "timer"
+    passive_current: NonNegative = Field(2.0, description="current of 'passive' [A]")
+    constant_current: NonNegative = Field(2.0, description="current of 'constant_current' [A]")
+    schedule: list[ScheduleStep] = Field(default_factory=list)
+    sky_damping: Positive = Field(2500.0, description="d_sky of Eq 2.29 [N s/m]")
+    ground_damping: Positive = Field(2500.0, description="d_gnd of Eq 2.31 [N s/m]")
+    onoff_min_damping: NonNegative = Field(300.0, description="d_min of Eq 2.30/2.33 [N s/m]")
+    onoff_max_damping: Positive = Field(4000.0, description="d_max of Eq 2.30/2.33 [N s/m]")
+    adaptive: AdaptiveConfig = Field(default_factory=AdaptiveConfig)
+    estimator: EstimatorConfig = Field(default_factory=EstimatorConfig)
+
+    @model_validator(mode="after")
+    def _schedule_present(self) -> ControllerConfig:
+        if self.kind == "current_schedule" and not self.schedule:
+            raise ValueError("kind current_schedule needs a non-empty schedule")
+        return self
+
+
+class CornerAmplifier(_Strict):
+    """Duty <-> current of one amplifier channel: current = gain * duty + offset."""
+
+    gain: Positive = Field(4.2, description="A per unit duty (duty 0..1)")
+    offset: float = Field(0.0, description="current at zero duty [A]")
+
+
+class AmplifierConfig(_Strict):
+    max_current: Positive = Field(4.2, description="coil current limit [A]")
+    command_timeout: Positive = Field(
+        0.02, description="fallback after this long without commands [s]"
+    )
+    fallback_duty: Annotated[float, Field(ge=0, le=1)] = Field(
+        2.0 / 4.2, description="duty the amplifier applies after the timeout (2 A default)"
+    )
+    coil_time_constant: Positive = Field(0.010, description="coil current lag [s]")
+    corners: dict[CornerName, CornerAmplifier] = Field(
+        default_factory=lambda: {c: CornerAmplifier() for c in CORNERS}
+    )
+
+
+class SafetyConfig(_Strict):
+    failsafe_current: NonNegative = Field(2.0, description="current in FAILSAFE/DEGRADED [A]")
+    stale_cycles: Annotated[int, Field(ge=1)] = Field(
+        3, description="a message is stale after this many of its cycle times without a valid frame"
+    )
+    valid_after: Annotated[int, Field(ge=1)] = Field(
+        3, description="consecutive good frames before a message is valid"
+    )
+    invalid_after: Annotated[int, Field(ge=1)] = Field(
+        3, description="consecutive bad frames before a message is invalid"
+    )
+    counter_max_step: Annotated[int, Field(ge=1)] = Field(
+        3, description="largest accepted rolling-counter jump (1 = no frame may be lost)"
+    )
+
+
+class BusConfig(_Strict):
+    interface: str = "socketcan"
+    channel: str = "can0"
+    bitrate: Annotated[int, Field(gt=0)] = 1_000_000
+    fd: bool = False
+    options: dict[str, Any] = Field(default_factory=dict, description="extra python-can kwargs")
+    reopen_backoff_max: Positive = Field(5.0, description="longest wait between reopen tries [s]")
+
+
+class LoggingConfig(_Strict):
+    directory: str = Field("/var/log/semiactive", description="MCAP output directory")
+    rotate_bytes: Annotated[int, Field(gt=0)] = 256 * 1024 * 1024
+    rotate_seconds: Positive = 3600.0
+    queue_size: Annotated[int, Field(gt=0)] = 100_000
+    enabled: bool = True
+
+
+class RealtimeConfig(_Strict):
+    sched_fifo_priority: Annotated[int, Field(ge=0, le=99)] = Field(
+        0, description="SCHED_FIFO priority, 0 = leave the scheduler alone"
+    )
+    cpu_affinity: list[int] = Field(default_factory=list)
+    gc_freeze: bool = True
+    lock_memory: bool = False
+
+
+class Config(_Strict):
+    vehicle: VehicleConfig
+    controller: ControllerConfig = Field(default_factory=ControllerConfig)
+    amplifier: AmplifierConfig = Field(default_factory=AmplifierConfig)
+    safety: SafetyConfig = Field(default_factory=SafetyConfig)
+    bus: BusConfig = Field(default_factory=BusConfig)
+    logging: LoggingConfig = Field(default_factory=LoggingConfig)
+    realtime: RealtimeConfig = Field(default_factory=RealtimeConfig)
+    dbc: str = Field(
+        "builtin:semiactive", description="DBC path (relative to this file) or builtin"
+    )
+
+    source: str = Field("<memory>", exclude=True, description="where this config came from")
+
+    def resolve_path(self, value: str) -> Path:
+        """A path given in this config, relative to the config file's directory."""
+        p = Path(value)
+        if p.is_absolute() or self.source.startswith("<"):
+            return p
+        return Path(self.source).parent / p
+
+
+def _format_errors(source: str, err: ValidationError) -> str:
+    lines = []
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
+        msg = e["msg"]
+        if e["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif e["type"] == "missing":
+            msg = "required key missing"
+        elif "input" in e and e["type"] not in ("value_error",):
+            inp = e["input"]
+            if not isinstance(inp, Mapping | list):
+                msg = f"{msg} (got {inp!r})"
+        msg = msg.removeprefix("Value error, ")
+        lines.append(f"{source}: {loc}: {msg}")
+    return "\n".join(lines)
+
+
+def parse_config(data: Any, source: str = "<memory>") -> Config:
+    """Validate an already-parsed YAML document."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{source}: (top level): expected a mapping, got {type(data).__name__}")
+    try:
+        cfg = Config.model_validate({**data, "source": source})
+    except ValidationError as err:
+        raise ConfigError(_format_errors(source, err)) from None
+    _check_finite(cfg, source)
+    return cfg
+
+
+def _check_finite(cfg: BaseModel, source: str, prefix: str = "") -> None:
+    for name, value in cfg:
+        path = f"{prefix}{name}"
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{source}: {path}: must be a finite number (got {value})")
+        if isinstance(value, BaseModel):
+            _check_finite(value, source, path + ".")
+        elif isinstance(value, dict):
+            for k, v in value.items():
+                if isinstance(v, BaseModel):
+                    _check_finite(v, source, f"{path}.{k}.")
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Read a YAML file, turning every failure into a :class:`ConfigError` naming the file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{p}: is a directory, expected a YAML file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{p}: cannot read: {exc}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(f"{p}: invalid YAML{where}: {problem}") from None
+
+
+def load_config(path: str | Path) -> Config:
+    """Load and validate a vehicle/controller config file."""
+    return parse_config(load_yaml(path), source=str(path))
+
+
+def builtin_config_path() -> Path:
+    """The shipped thesis configuration (Cadillac STS corner of Table 4.1 at all four corners)."""
+    return Path(__file__).parent / "data" / "sts.yaml"

@@ -1,0 +1,1 @@
+"""semiactive.hil_sim"""
