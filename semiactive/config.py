@@ -18,7 +18,14 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from semiactive.errors import UserError
 
@@ -75,12 +82,15 @@ class VehicleConfig(_Strict):
         description="calibration file (path relative to this config file) or builtin:default",
     )
 
-    @model_validator(mode="after")
-    def _all_corners(self) -> VehicleConfig:
-        missing = [c for c in CORNERS if c not in self.corners]
+    @field_validator("corners")
+    @classmethod
+    def _all_corners(
+        cls, corners: dict[CornerName, CornerConfig]
+    ) -> dict[CornerName, CornerConfig]:
+        missing = [c for c in CORNERS if c not in corners]
         if missing:
-            raise ValueError(f"corners {', '.join(missing)} missing (need fl, fr, rl, rr)")
-        return self
+            raise ValueError(f"corner {', '.join(missing)} missing (need fl, fr, rl, rr)")
+        return corners
 
     def corner(self, name: str) -> CornerConfig:
         return self.corners[name]  # type: ignore[index]  # str from callers, checked by validator

@@ -115,3 +115,32 @@ class Biquad1:
         self.s1 = self.b1 * x - self.a1 * y + self.s2
         self.s2 = self.b2 * x - self.a2 * y
         return y
+
+
+class LowpassDerivatives:
+    """``LP(s)``, ``s LP(s)`` and ``s^2 LP(s)`` of one input, direct form II with shared states.
+
+    By construction (:func:`tustin` of the three numerators) the digital numerators are
+    ``g0 (1 + 2 z^-1 + z^-2)``, ``g1 (1 - z^-2)`` and ``g2 (1 - 2 z^-1 + z^-2)``. Callers inline
+    the update (``w = x - a1 w1 - a2 w2``, outputs from ``w, w1, w2``) in their hot paths.
+    """
+
+    __slots__ = ("a1", "a2", "g0", "g1", "g2", "primed", "w1", "w2")
+
+    def __init__(self, cutoff_hz: float, dt: float) -> None:
+        lp, d1, d2 = lowpass_derivative_biquads(cutoff_hz, dt)
+        self.a1, self.a2 = lp[3], lp[4]
+        self.g0 = lp[0]
+        self.g1 = d1[0]
+        self.g2 = d2[0]
+        self.reset()
+
+    def reset(self) -> None:
+        self.w1 = 0.0
+        self.w2 = 0.0
+        self.primed = False
+
+    def prime(self, x: float) -> None:
+        """Set the states as if ``x`` had been the input forever (zero derivatives)."""
+        self.w1 = self.w2 = x / (1.0 + self.a1 + self.a2)
+        self.primed = True

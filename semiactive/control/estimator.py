@@ -1,0 +1,180 @@
+"""State estimator of thesis section 4.3 (Fig 4.5) and the corner kinematics of Eq 5.1.
+
+Inputs per corner and control cycle: the sprung-mass vertical acceleration at the corner
+``zs''`` (gravity removed, [m/s^2]) and the suspension travel ``zs - zu`` measured from the static
+equilibrium ([m], + = extension). Outputs (:class:`CornerState`) are the quantities the
+controllers of section 2.7 / 4.4 need.
+
+Branches (filters in :mod:`semiactive.control.filters`, second-order Butterworth, Tustin):
+
+* sprung velocity ``zs'``: high-pass at ``highpass_hz`` then integrate, one section ``HP(s)/s``;
+* rattle velocity and acceleration: low-pass at ``lowpass_hz`` then differentiate once/twice,
+  sections ``s LP(s)`` and ``s^2 LP(s)`` sharing their states;
+* the sprung acceleration entering the unsprung acceleration and the tire force goes through the
+  same ``LP(s)`` as the travel, so that ``zu'' = LP(zs'') - s^2 LP(travel)`` and
+  ``Ftire = ms LP(zs'') + mu zu''`` (Eq 4.4) are the exact low-passed tire force instead of a
+  sum of two signals with different lags (which at wheel hop, ~11 Hz, would leave a large error);
+* ``zu' = zs' - rattle_velocity`` (section 4.3).
+
+``CornerState.sprung_accel`` itself is the unfiltered input.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from semiactive.config import CornerConfig, EstimatorConfig
+from semiactive.control.filters import (
+    Biquad1,
+    LowpassDerivatives,
+    highpass_integrator_biquad,
+)
+
+
+@dataclass(slots=True)
+class CornerState:
+    """Estimator outputs for one corner, SI units, thesis signs (docs/architecture.md)."""
+
+    sprung_accel: float
+    """zs'' at the corner as measured [m/s^2]."""
+    travel: float
+    """zs - zu [m], + = extension."""
+    sprung_velocity: float
+    """zs' [m/s]: high-pass (~0.5 Hz) then integrate (Fig 4.5)."""
+    rattle_velocity: float
+    """d/dt(zs - zu) [m/s]: low-pass (~30 Hz) then differentiate."""
+    rattle_accel: float
+    """d2/dt2(zs - zu) [m/s^2]."""
+    unsprung_velocity: float
+    """zu' = zs' - rattle_velocity [m/s]."""
+    unsprung_accel: float
+    """zu'' = zs'' - rattle_accel [m/s^2] (zs'' low-passed like the travel)."""
+    tire_force: float
+    """Dynamic tire force ms zs'' + mu zu'' [N] (Eq 4.3/4.4), + = extra compression."""
+
+
+class CornerEstimator:
+    """Fig 4.5 estimator for one corner: ``update(zs'', zs - zu) -> CornerState``.
+
+    The first sample after construction or :meth:`reset` primes every filter as if that input
+    had been constant forever, so a non-zero start value causes no derivative spike.
+    """
+
+    __slots__ = (
+        "_hp",
+        "_lp_accel",
+        "_lp_travel",
+        "dt",
+        "estimator",
+        "ms",
+        "mu",
+    )
+
+    def __init__(self, corner: CornerConfig, estimator: EstimatorConfig, dt: float) -> None:
+        if not dt > 0.0:
+            raise ValueError(f"dt must be > 0 (got {dt})")
+        self.dt = float(dt)
+        self.estimator = estimator
+        self.ms = float(corner.sprung_mass)
+        self.mu = float(corner.unsprung_mass)
+        self._lp_travel = LowpassDerivatives(estimator.lowpass_hz, dt)
+        self._lp_accel = LowpassDerivatives(estimator.lowpass_hz, dt)
+        self._hp = Biquad1(highpass_integrator_biquad(estimator.highpass_hz, dt))
+
+    def reset(self) -> None:
+        """Forget all filter states (next sample primes them again)."""
+        self._lp_travel.reset()
+        self._lp_accel.reset()
+        self._hp.reset()
+
+    def update(self, sprung_accel: float, travel: float) -> CornerState:
+        """One cycle: sprung acceleration [m/s^2] and travel [m] in, estimated state out."""
+        # Everything is inlined on local floats: this runs 4x per control cycle.
+        f = self._lp_travel
+        if not f.primed:
+            f.prime(travel)
+        w = travel - f.a1 * f.w1 - f.a2 * f.w2
+        w1 = f.w1
+        w2 = f.w2
+        rattle_velocity = f.g1 * (w - w2)
+        rattle_accel = f.g2 * (w - 2.0 * w1 + w2)
+        f.w2 = w1
+        f.w1 = w
+
+        g = self._lp_accel
+        if not g.primed:
+            g.prime(sprung_accel)
+        w = sprung_accel - g.a1 * g.w1 - g.a2 * g.w2
+        accel_lp = g.g0 * (w + 2.0 * g.w1 + g.w2)
+        g.w2 = g.w1
+        g.w1 = w
+
+        h = self._hp
+        if not h.primed:
+            h.prime(sprung_accel)
+        sprung_velocity = h.b0 * sprung_accel + h.s1
+        h.s1 = h.b1 * sprung_accel - h.a1 * sprung_velocity + h.s2
+        h.s2 = h.b2 * sprung_accel - h.a2 * sprung_velocity
+
+        unsprung_accel = accel_lp - rattle_accel
+        return CornerState(
+            sprung_accel,
+            travel,
+            sprung_velocity,
+            rattle_velocity,
+            rattle_accel,
+            sprung_velocity - rattle_velocity,
+            unsprung_accel,
+            self.ms * accel_lp + self.mu * unsprung_accel,
+        )
+
+
+def corner_accelerations(
+    heave_accel: float,
+    roll_accel: float,
+    pitch_accel: float,
+    corners: Sequence[CornerConfig],
+) -> list[float]:
+    """Vertical sprung acceleration at each corner from the CoG motion (Eq 5.1).
+
+    ISO 8855 frame of docs/architecture.md (x forward, y left, z up, roll phi about +x, pitch
+    theta about +y), small angles: ``z_i'' = z'' + y_i phi'' - x_i theta''``. The thesis writes the
+    same relation in its SAE-like frame as ``zs_LF'' = zs_CoG'' - X_F beta'' - Y_L alpha''``.
+    Units: m/s^2 and rad/s^2 in, m/s^2 out, in the order of ``corners``.
+    """
+    return [heave_accel + c.y * roll_accel - c.x * pitch_accel for c in corners]
+
+
+class BodyRateDifferentiator:
+    """Roll and pitch angular acceleration [rad/s^2] from IMU rates [rad/s].
+
+    A filtered derivative ``s LP(s)`` with the estimator's low-pass (default 30 Hz, 2nd-order
+    Butterworth, Tustin), the same section that turns travel into rattle velocity, so the
+    corner accelerations of Eq 5.1 carry the same lag in their rotational part as the rattle
+    signals. The first sample primes the filter (no start-up spike).
+    """
+
+    __slots__ = ("_pitch", "_roll")
+
+    def __init__(self, cutoff_hz: float, dt: float) -> None:
+        self._roll = LowpassDerivatives(cutoff_hz, dt)
+        self._pitch = LowpassDerivatives(cutoff_hz, dt)
+
+    def reset(self) -> None:
+        self._roll.reset()
+        self._pitch.reset()
+
+    def update(self, roll_rate: float, pitch_rate: float) -> tuple[float, float]:
+        """Rates in, (roll_accel, pitch_accel) out."""
+        return _derivative(self._roll, roll_rate), _derivative(self._pitch, pitch_rate)
+
+
+def _derivative(f: LowpassDerivatives, x: float) -> float:
+    if not f.primed:
+        f.prime(x)
+    w = x - f.a1 * f.w1 - f.a2 * f.w2
+    y = f.g1 * (w - f.w2)
+    f.w2 = f.w1
+    f.w1 = w
+    return y

@@ -1,0 +1,188 @@
+"""The daemon's recording, off the control path: a bounded queue drained by one writer thread.
+
+The cycle path only calls ``put_nowait``; when the queue is full the record is dropped and
+counted (:attr:`RunLog.dropped`), so logging can never delay a cycle. The writer thread owns the
+:class:`~semiactive.recording.McapRecorder` and rotates it by size and age
+(:class:`~semiactive.config.LoggingConfig`): one run gives ``<run>-0001.mcap``,
+``<run>-0002.mcap``, ... in the log directory. Any write error (ENOSPC, EIO, a vanished
+directory) stops logging with one clear message; control goes on.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections.abc import Mapping
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from semiactive.config import LoggingConfig
+
+log = logging.getLogger("semiactive.daemon")
+
+_STOP = object()
+
+
+class RunLog:
+    """Queue + writer thread + rotation around :class:`~semiactive.recording.McapRecorder`.
+
+    ``frame``/``cycle``/``event`` are safe from any thread and never block. ``close()`` drains
+    the queue, finishes the current file and joins the thread.
+    """
+
+    def __init__(
+        self,
+        cfg: LoggingConfig,
+        metadata: Mapping[str, str],
+        directory: Path | None = None,
+        run_name: str | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.directory = Path(directory if directory is not None else cfg.directory)
+        self.run_name = run_name or datetime.now(UTC).strftime("semiactive-%Y%m%dT%H%M%SZ")
+        self.metadata = dict(metadata)
+        self.files: list[Path] = []
+        self._dropped_queue = 0  # counted by producers
+        self._dropped_writer = 0  # counted by the writer thread (after a failure)
+        self.written = 0
+        self.failed: str | None = None
+        self.frames_logged = 0
+        self._queue: queue.Queue[Any] = queue.Queue(maxsize=cfg.queue_size)
+        self._recorder: Any = None
+        self._opened_at = 0.0
+        self._thread: threading.Thread | None = None
+        self._closed = False
+
+    # ---- producer side (any thread, never blocks) ----------------------------------------
+
+    def _put(self, item: tuple[Any, ...]) -> None:
+        if self.failed is not None or self._closed:
+            self._dropped_queue += 1
+            return
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            self._dropped_queue += 1
+
+    def frame(self, direction: str, msg: Any, log_time_ns: int | None = None) -> None:
+        """Queue a received (``"rx"``) or sent (``"tx"``) ``can.Message``."""
+        self._put(("frame", direction, msg, log_time_ns))
+
+    def cycle(self, record: dict[str, Any], log_time_ns: int) -> None:
+        """Queue one control-cycle record (JSON-serialisable)."""
+        self._put(("cycle", record, log_time_ns))
+
+    def event(self, kind: str, message: str, log_time_ns: int | None = None, **fields: Any) -> None:
+        """Queue an event (mode transition, fault, reload, ...)."""
+        t = time.time_ns() if log_time_ns is None else log_time_ns
+        self._put(("event", kind, message, t, fields))
+
+    # ---- writer thread --------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Create the directory and first file (raising a clear error), then start the thread."""
+        from semiactive.errors import UserError
+
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            self._open_next()
+        except OSError as exc:
+            raise UserError(f"cannot write logs to {self.directory}: {exc.strerror or exc}") from None
+        self._thread = threading.Thread(target=self._run, name="semiactive-log", daemon=True)
+        self._thread.start()
+
+    def _open_next(self) -> None:
+        from semiactive.recording import McapRecorder
+
+        path = self.directory / f"{self.run_name}-{len(self.files) + 1:04d}.mcap"
+        meta = {**self.metadata, "run": self.run_name, "part": str(len(self.files) + 1)}
+        self._recorder = McapRecorder(path, meta)
+        self._opened_at = time.monotonic()
+        self.files.append(path)
+
+    def _rotate_if_due(self) -> None:
+        rec = self._recorder
+        if (
+            rec.bytes_written >= self.cfg.rotate_bytes
+            or time.monotonic() - self._opened_at >= self.cfg.rotate_seconds
+        ):
+            rec.close()
+            log.info("log file %s closed (%d bytes), rotating", rec.path, rec.path.stat().st_size)
+            self._open_next()
+
+    def _write(self, item: tuple[Any, ...]) -> None:
+        rec = self._recorder
+        kind = item[0]
+        if kind == "frame":
+            rec.message(item[1], item[2], item[3])
+            self.frames_logged += 1
+        elif kind == "cycle":
+            rec.cycle(item[1], item[2])
+        else:
+            rec.event(item[1], item[2], item[3], **item[4])
+        self.written += 1
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is _STOP:
+                break
+            if self.failed is not None:
+                self._dropped_writer += 1
+                continue
+            try:
+                self._write(item)
+                self._rotate_if_due()
+            except Exception as exc:  # ENOSPC, EIO, ...: stop logging, never stop control
+                self._fail(exc)
+        self._finish()
+
+    def _fail(self, exc: BaseException) -> None:
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        where = self._recorder.path if self._recorder is not None else self.directory
+        self.failed = f"{where}: {why}"
+        log.error("logging stopped: cannot write %s; control continues without a log", self.failed)
+        try:
+            if self._recorder is not None:
+                self._recorder.close()
+        except Exception:  # the file is already broken; closing is best effort
+            pass
+
+    def _finish(self) -> None:
+        if self.failed is None and self._recorder is not None:
+            try:
+                self._recorder.close()
+            except Exception as exc:
+                self._fail(exc)
+
+    def close(self, timeout: float = 10.0) -> None:
+        """Write everything queued, finish the file(s), join the writer thread (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._thread is None:
+            if self._recorder is not None:
+                self._recorder.close()
+            return
+        # The sentinel must get in even when the queue is full: block briefly for it.
+        try:
+            self._queue.put(_STOP, timeout=timeout)
+        except queue.Full:
+            log.error("log writer stuck: %d records not written", self._queue.qsize())
+        self._thread.join(timeout)
+
+    @property
+    def dropped(self) -> int:
+        """Records not written: queue full, after a write failure, or after close()."""
+        return self._dropped_queue + self._dropped_writer
+
+    def stats(self) -> dict[str, Any]:
+        return {
+            "files": [str(p) for p in self.files],
+            "written": self.written,
+            "dropped": self.dropped,
+            "failed": self.failed,
+        }
