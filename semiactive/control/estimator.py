@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple, Protocol
 
 from semiactive.config import CornerConfig, EstimatorConfig
 from semiactive.control.filters import (
@@ -130,11 +131,20 @@ class CornerEstimator:
         )
 
 
+class CornerPosition(Protocol):
+    """Anything with the corner position of :class:`CornerConfig` (x forward, y left) [m]."""
+
+    @property
+    def x(self) -> float: ...
+    @property
+    def y(self) -> float: ...
+
+
 def corner_accelerations(
     heave_accel: float,
     roll_accel: float,
     pitch_accel: float,
-    corners: Sequence[CornerConfig],
+    corners: Sequence[CornerPosition],
 ) -> list[float]:
     """Vertical sprung acceleration at each corner from the CoG motion (Eq 5.1).
 
@@ -144,6 +154,13 @@ def corner_accelerations(
     Units: m/s^2 and rad/s^2 in, m/s^2 out, in the order of ``corners``.
     """
     return [heave_accel + c.y * roll_accel - c.x * pitch_accel for c in corners]
+
+
+class Position(NamedTuple):
+    """A plain (x, y) corner position [m]: cheaper to read per cycle than the config model."""
+
+    x: float
+    y: float
 
 
 class BodyRateDifferentiator:

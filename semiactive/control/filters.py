@@ -27,7 +27,8 @@ import math
 SQRT2 = math.sqrt(2.0)
 
 Biquad = tuple[float, float, float, float, float]
-"""Normalised digital biquad (b0, b1, b2, a1, a2): y = (b0 + b1 z^-1 + b2 z^-2)/(1 + a1 z^-1 + a2 z^-2)."""
+"""Normalised digital biquad (b0, b1, b2, a1, a2):
+``H(z) = (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2)``."""
 
 
 def prewarped(cutoff_hz: float, dt: float) -> float:

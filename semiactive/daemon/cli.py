@@ -1,11 +1,119 @@
-"""CLI of semiactive.daemon (filled in by its issue)."""
+"""``semiactive run``: the controller daemon (see docs/daemon.md)."""
 
 from __future__ import annotations
 
 import argparse
+import logging
+import sys
 from typing import Any
+
+DEFAULT_CONFIG = "/etc/semiactive/vehicle.yaml"
+
+_DESCRIPTION = """\
+Run the semi-active suspension controller: receive IMU, travel and amplifier frames on the CAN
+bus, run one control cycle per tick for all four corners (estimator -> controller -> inverse
+damper map -> duty) and send one damper command frame per cycle. Every frame, every cycle's
+state and every event go to an MCAP log in the configured directory.
+
+Signals: SIGTERM/SIGINT send the failsafe command, close the log and exit 0; SIGHUP reloads
+the calibration (a bad file is refused and the old map stays). Under systemd (Type=notify) it
+reports READY=1, STATUS= and, while cycles run, WATCHDOG=1.
+"""
+
+_EPILOG = """\
+examples:
+  semiactive run --check --config /etc/semiactive/vehicle.yaml
+  semiactive run --config config/sts.yaml --bus virtual:test --log-dir /tmp/logs --duration 5
+"""
 
 
 def register(sub: Any) -> None:
-    """Add this layer's subcommands to the top-level parser (none yet)."""
-    _ = (sub, argparse)
+    """Add ``run`` to the top-level parser."""
+    p = sub.add_parser(
+        "run",
+        help="run the controller daemon (or --check its config, calibration and DBC)",
+        description=_DESCRIPTION,
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--config",
+        default=DEFAULT_CONFIG,
+        metavar="FILE",
+        help=f"vehicle/controller YAML config (default {DEFAULT_CONFIG})",
+    )
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="validate config, calibration and DBC, print what was loaded and exit "
+        "(0 = good, 2 = a clear message says what is wrong)",
+    )
+    p.add_argument(
+        "--duration",
+        type=_positive_float,
+        metavar="SECONDS",
+        help="stop cleanly after this many seconds (default: run until SIGTERM/SIGINT)",
+    )
+    p.add_argument(
+        "--log-dir", metavar="DIR", help="MCAP log directory (overrides logging.directory)"
+    )
+    p.add_argument(
+        "--no-log", action="store_true", help="do not write an MCAP log (logging.enabled: false)"
+    )
+    p.add_argument(
+        "--bus",
+        metavar="INTERFACE:CHANNEL",
+        help="CAN bus override, e.g. socketcan:vcan0 or virtual:test (python-can interface)",
+    )
+    p.add_argument(
+        "--trigger",
+        choices=("timer", "imu", "sync"),
+        help="cycle trigger override: timer (fixed rate), imu (each IMU frame), sync (each "
+        "SYNC frame of the HIL node)",
+    )
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    p.set_defaults(handler=_cmd_run)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0 (got {text})")
+    return value
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from semiactive.config import load_config
+    from semiactive.daemon.bus import parse_bus_override
+    from semiactive.daemon.daemon import load_all, run_cli
+
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format="%(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    if not args.verbose:
+        logging.getLogger("can").setLevel(logging.WARNING)  # python-can is chatty at INFO
+    cfg = load_config(args.config)
+    updates: dict[str, Any] = {}
+    if args.bus:
+        updates["bus"] = parse_bus_override(args.bus, cfg.bus)
+    if args.trigger:
+        updates["controller"] = cfg.controller.model_copy(update={"trigger": args.trigger})
+    if args.no_log:
+        updates["logging"] = cfg.logging.model_copy(update={"enabled": False})
+    if updates:
+        cfg = cfg.model_copy(update=updates)
+    if args.check:
+        loaded = load_all(cfg)
+        print(
+            f"{args.config}: OK: vehicle {cfg.vehicle.name}, controller {cfg.controller.kind} "
+            f"at {cfg.controller.rate_hz:g} Hz (trigger {cfg.controller.trigger}), "
+            f"calibration {loaded.map_source}, DBC {loaded.dbc_source}, "
+            f"bus {cfg.bus.interface}:{cfg.bus.channel}"
+        )
+        return 0
+    return run_cli(cfg, duration=args.duration, log_dir=args.log_dir)

@@ -90,7 +90,9 @@ class RunLog:
             self.directory.mkdir(parents=True, exist_ok=True)
             self._open_next()
         except OSError as exc:
-            raise UserError(f"cannot write logs to {self.directory}: {exc.strerror or exc}") from None
+            raise UserError(
+                f"cannot write logs to {self.directory}: {exc.strerror or exc}"
+            ) from None
         self._thread = threading.Thread(target=self._run, name="semiactive-log", daemon=True)
         self._thread.start()
 

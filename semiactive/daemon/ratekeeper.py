@@ -140,7 +140,7 @@ class LatenessHistogram:
         """Upper edge of the bin holding quantile ``q`` (0..100) [us]; overflow reports the max."""
         if self.count == 0:
             return 0.0
-        rank = max(1, int(round(q / 100.0 * self.count + 0.5 - 1e-9)))
+        rank = max(1, round(q / 100.0 * self.count + 0.5 - 1e-9))
         seen = 0
         for us, n in enumerate(self._bins):
             seen += n
@@ -182,7 +182,7 @@ class Ratekeeper:
         if not rate_hz > 0:
             raise ValueError(f"rate must be > 0 Hz (got {rate_hz})")
         self.rate_hz = rate_hz
-        self.period_ns = int(round(1e9 / rate_hz))
+        self.period_ns = round(1e9 / rate_hz)
         self.start_ns = time.monotonic_ns() if start_ns is None else start_ns
         self.index = 0
         self.missed = 0
@@ -215,7 +215,11 @@ class Ratekeeper:
 
     def report(self) -> dict[str, float]:
         """Lateness summary plus tick and missed counts."""
-        return {**self.histogram.summary(), "ticks": float(self.ticks), "missed": float(self.missed)}
+        return {
+            **self.histogram.summary(),
+            "ticks": float(self.ticks),
+            "missed": float(self.missed),
+        }
 
 
 TickCallback = Callable[[Tick], None]

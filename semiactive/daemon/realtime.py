@@ -14,12 +14,12 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import gc
-import logging
 import os
+import sys
 
 from semiactive.config import RealtimeConfig
 
-log = logging.getLogger("semiactive.daemon")
+SWITCH_INTERVAL_S = 0.0002
 
 MCL_CURRENT = 1
 MCL_FUTURE = 2
@@ -32,8 +32,14 @@ def _why(exc: OSError) -> str:
 
 
 def configure_realtime(cfg: RealtimeConfig) -> dict[str, str]:
-    """Apply ``cfg`` to the calling thread/process; returns ``{step: outcome}`` (also logged)."""
+    """Apply ``cfg`` to the calling thread/process; returns ``{step: outcome}`` for the log.
+
+    Also shortens the interpreter's GIL switch interval (5 ms by default): a log-writer thread
+    holding the GIL would otherwise delay the cycle's wake-up by up to that long.
+    """
     out: dict[str, str] = {}
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    out["gil"] = f"switch interval {SWITCH_INTERVAL_S * 1e6:.0f} us"
     if cfg.cpu_affinity:
         try:
             os.sched_setaffinity(0, set(cfg.cpu_affinity))
@@ -64,6 +70,4 @@ def configure_realtime(cfg: RealtimeConfig) -> dict[str, str]:
             out["mlockall"] = "memory locked (MCL_CURRENT|MCL_FUTURE)"
         except OSError as exc:
             out["mlockall"] = f"not applied ({_why(exc)})"
-    for step, outcome in out.items():
-        log.info("realtime %s: %s", step, outcome)
     return out

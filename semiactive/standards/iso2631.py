@@ -160,13 +160,17 @@ def _digital_sos(
     rows = []
     for sec, fp in zip(sections, prewarp_hz, strict=True):
         w0 = 2.0 * math.pi * fp
-        # s = k (z-1)/(z+1) with k chosen so that w0 maps exactly onto itself.
+        # s = k (1 - 1/z)/(1 + 1/z) with k chosen so that w0 maps exactly onto itself.
         k = w0 / math.tan(w0 / (2.0 * fs))
-        bz, az = signal.bilinear(sec.b, sec.a, fs=k / 2.0)
-        bz = np.pad(bz, (3 - len(bz), 0))
-        az = np.pad(az, (3 - len(az), 0))
+        bz, az = _bilinear_biquad(sec.b, k), _bilinear_biquad(sec.a, k)
         rows.append(np.concatenate([bz / az[0], az / az[0]]))
     return np.asarray(rows, dtype=np.float64)
+
+
+def _bilinear_biquad(c: tuple[float, float, float], k: float) -> FloatArray:
+    """``c0 s^2 + c1 s + c2`` with ``s = k (1 - 1/z)/(1 + 1/z)``, times ``(1 + 1/z)^2``."""
+    c0, c1, c2 = c[0] * k * k, c[1] * k, c[2]
+    return np.array([c0 + c1 + c2, 2.0 * (c2 - c0), c0 - c1 + c2])
 
 
 @lru_cache(maxsize=32)
@@ -174,7 +178,7 @@ def _design(fs: float, params: WeightingParameters, band_limit: bool) -> FloatAr
     sections = _sections(params, band_limit)
     corners = [sec.prewarp_hz for sec in sections]
     lo, hi = DESIGN_BAND_HZ[0], min(DESIGN_BAND_HZ[1], 0.25 * fs)
-    f = np.geomspace(lo, hi, 300)
+    f = np.geomspace(lo, hi, 160)
     target = np.abs(_analog(sections, f))
     # Bilinear warping only matters for the sections whose gain still slopes near the top of the
     # band (the 1/f transition and the band-limiting low-pass); their prewarp frequencies are
@@ -190,7 +194,9 @@ def _design(fs: float, params: WeightingParameters, band_limit: bool) -> FloatAr
         return float(np.max(np.abs(np.abs(h) / target - 1.0)))
 
     x0 = np.log([min(corners[i], 0.9 * ceiling) for i in tuned])
-    best = optimize.minimize(worst_error, x0, method="Nelder-Mead", options={"xatol": 1e-3})
+    best = optimize.minimize(
+        worst_error, x0, method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-6}
+    )
     fp = list(corners)
     x = best.x if best.fun < worst_error(x0) else x0
     for i, v in zip(tuned, x, strict=True):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,7 +12,7 @@ from scipy import signal
 from semiactive.standards.iso2631 import (
     WK,
     WK_TABLE,
-    WeightingParameters,
+    TabulatedWeight,
     wk_filter,
     wk_gain,
     wk_response,
@@ -23,9 +24,8 @@ FS = 1000.0
 
 
 @pytest.mark.parametrize("row", WK_TABLE, ids=lambda r: f"{r.nominal_hz:g}Hz")
-def test_analog_gain_matches_table_3(row: object) -> None:
-    gain = float(wk_gain(row.nominal_hz))  # type: ignore[attr-defined]
-    assert gain == pytest.approx(row.weight, rel=0.01)  # type: ignore[attr-defined]
+def test_analog_gain_matches_table_3(row: TabulatedWeight) -> None:
+    assert float(wk_gain(row.nominal_hz)) == pytest.approx(row.weight, rel=0.01)
 
 
 def test_table_covers_0p1_to_400_hz_in_third_octaves() -> None:
@@ -38,7 +38,7 @@ def test_table_covers_0p1_to_400_hz_in_third_octaves() -> None:
 
 def test_upward_step_needs_distinct_f5_f6() -> None:
     # f5 = f6 (a tempting typo) removes the step: the gain at 1 Hz would no longer be ~0.48.
-    flat = WeightingParameters(**{**WK.__dict__, "f6_hz": WK.f5_hz})
+    flat = dataclasses.replace(WK, f6_hz=WK.f5_hz)
     assert float(wk_gain(1.0)) == pytest.approx(0.482, rel=0.01)
     assert float(wk_gain(1.0, flat)) > 0.9
 

@@ -1,0 +1,209 @@
+"""Cost of the CAN codec per control cycle: the generated fast path against cantools.
+
+Prints the median cost [us] of
+  cycle      decode IMU + TRAVEL through FrameReceiver (CRC, counter, range, validity) and
+             encode DAMPER_COMMAND through FrameEncoder into a can.Message (target <= 20 us);
+  lockstep   the same plus decoding the SYNC frame;
+  full set   encode and decode one frame of every message of the matrix;
+and the same work done with cantools' own encode/decode (CRC-8 added in Python) for
+comparison. Each figure is the median over --repeats runs of --cycles cycles; the fastest
+run ("best") and the 1-minute load average are printed too, because on a shared machine
+other processes inflate the median.
+
+    .venv/bin/python bench/codec.py [--json] [--cycles N] [--repeats N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import can
+
+from semiactive.config import SafetyConfig
+from semiactive.firmware_interface.codec import FrameEncoder, FrameReceiver, load_database
+from semiactive.firmware_interface.crc import e2e_crc
+from semiactive.firmware_interface.frames import (
+    AmplifierFault,
+    AmplifierStatus,
+    ControllerMode,
+    ControllerStatus,
+    DamperCommand,
+    ImuSample,
+    SpeedSample,
+    SyncFrame,
+    TravelSample,
+    WheelLoadSample,
+)
+
+TARGET_US = 20.0
+CYCLE_SAMPLES = 16  # one full turn of the 4-bit rolling counter
+
+FULL_SET: list[Any] = [
+    SyncFrame(7),
+    DamperCommand((0.41, 0.52, 0.33, 0.64), True, ControllerMode.ACTIVE, 7),
+    ImuSample(0.8, 0.05, -0.03),
+    TravelSample((0.012, -0.004, 0.021, -0.017)),
+    AmplifierStatus((1.7, 2.2, 1.4, 2.7), AmplifierFault.NONE),
+    WheelLoadSample((5400.0, 5500.0, 5300.0, 5450.0)),
+    SpeedSample(22.2),
+    ControllerStatus(ControllerMode.ACTIVE, (0.2, 0.3, 0.4, 0.5), 0, 17),
+]
+
+
+def _runs_us(fn: Callable[[int], None], cycles: int, repeats: int) -> list[float]:
+    fn(cycles)  # warm up
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn(cycles)
+        runs.append((time.perf_counter() - t0) / cycles * 1e6)
+    return runs
+
+
+def measure(cycles: int, repeats: int) -> dict[str, Any]:
+    db = load_database()
+    sensors = FrameEncoder(db)  # the IMU/TRAVEL/HIL side
+    imu = [sensors.encode(ImuSample(0.8 + 0.01 * k, 0.05, -0.03)) for k in range(CYCLE_SAMPLES)]
+    trv = [sensors.encode(TravelSample((0.01, -0.004, 0.02, -0.017))) for _ in range(CYCLE_SAMPLES)]
+    sync = [sensors.encode(SyncFrame(k)) for k in range(CYCLE_SAMPLES)]
+    command = FULL_SET[1]
+    dt = 0.001
+
+    def fast_cycle(n: int, with_sync: bool = False) -> None:
+        rx = FrameReceiver(db, SafetyConfig())
+        tx = FrameEncoder(db)
+        for i in range(n):
+            k = i % CYCLE_SAMPLES
+            now = i * dt
+            if with_sync:
+                rx.receive(sync[k], now)
+            rx.receive(imu[k], now)
+            rx.receive(trv[k], now)
+            tx.encode(command, now)
+        assert not rx.rejections, rx.rejections
+
+    def fast_full(n: int) -> None:
+        rx = FrameReceiver(db, SafetyConfig(counter_max_step=15))
+        tx = FrameEncoder(db)
+        for i in range(n):
+            now = i * dt
+            for sample in FULL_SET:
+                rx.receive(tx.encode(sample, now), now)
+        assert not rx.rejections, rx.rejections
+
+    # cantools doing the same work: decode + CRC/counter/range check, encode + CRC
+    msgs = {s.name: db.dbc.get_message_by_name(s.name) for s in db.specs}
+    e2e = {s.name: s.compiled.e2e for s in db.specs}
+
+    def ct_decode(name: str, m: can.Message) -> dict[str, Any]:
+        d = bytes(m.data)
+        info = e2e[name]
+        if info is not None and e2e_crc(info.data_id, d[1:]) != d[0]:
+            raise AssertionError("crc")
+        return msgs[name].decode(d, decode_choices=False, scaling=True)  # type: ignore[no-any-return]
+
+    def ct_encode(name: str, signals: dict[str, Any], counter: int) -> can.Message:
+        info = e2e[name]
+        m = msgs[name]
+        if info is not None:
+            signals[info.counter_signal] = counter
+            signals[info.crc_signal] = 0
+            body = m.encode(signals, strict=True)
+            signals[info.crc_signal] = e2e_crc(info.data_id, body[1:])
+        data = m.encode(signals, strict=True)
+        return can.Message(arbitration_id=m.frame_id, data=data, is_extended_id=False)
+
+    cmd_spec = db.spec_for(DamperCommand)
+    cmd_signals = dict(
+        zip(cmd_spec.compiled.signals, cmd_spec.binding.to_values(command), strict=True)
+    )
+    cmd_signals = {k: int(v) if isinstance(v, bool) else v for k, v in cmd_signals.items()}
+    cmd_signals["CMD_Mode"] = int(cmd_signals["CMD_Mode"])
+
+    def ct_cycle(n: int) -> None:
+        for i in range(n):
+            k = i % CYCLE_SAMPLES
+            ct_decode("IMU", imu[k])
+            ct_decode("TRAVEL", trv[k])
+            ct_encode("DAMPER_COMMAND", dict(cmd_signals), k)
+
+    full_signals = []
+    for sample in FULL_SET:
+        spec = db.spec_for(type(sample))
+        values = spec.binding.to_values(sample)
+        sig = {
+            n: int(v) if isinstance(v, bool | int) else v
+            for n, v in zip(spec.compiled.signals, values, strict=True)
+        }
+        full_signals.append((spec.name, sig))
+
+    def ct_full(n: int) -> None:
+        for i in range(n):
+            for name, sig in full_signals:
+                ct_decode(name, ct_encode(name, dict(sig), i % 16))
+
+    load_before = os.getloadavg()[0]
+    runs = {
+        "cycle_us": _runs_us(fast_cycle, cycles, repeats),
+        "lockstep_cycle_us": _runs_us(lambda n: fast_cycle(n, True), cycles, repeats),
+        "full_set_us": _runs_us(fast_full, cycles, repeats),
+        "cantools_cycle_us": _runs_us(ct_cycle, max(cycles // 4, 1), repeats),
+        "cantools_full_set_us": _runs_us(ct_full, max(cycles // 4, 1), repeats),
+    }
+    results = {k: statistics.median(v) for k, v in runs.items()}
+    best = {k: min(v) for k, v in runs.items()}
+    return {
+        "target_us": TARGET_US,
+        "cycles": cycles,
+        "repeats": repeats,
+        "python": sys.version.split()[0],
+        "cpus": os.cpu_count(),
+        "loadavg_1min": [load_before, os.getloadavg()[0]],
+        "results": results,
+        "best": best,
+        "cycle_within_target": results["cycle_us"] <= TARGET_US,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.add_argument("--cycles", type=int, default=2000, help="cycles per run (default 2000)")
+    p.add_argument("--repeats", type=int, default=15, help="runs; the median is reported")
+    args = p.parse_args(argv)
+    if args.cycles <= 0 or args.repeats <= 0:
+        p.error("--cycles and --repeats must be > 0")
+    out = measure(args.cycles, args.repeats)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    r, b = out["results"], out["best"]
+    la = out["loadavg_1min"]
+    print(
+        f"CAN codec cost per control cycle, median (best) of {args.repeats} x {args.cycles} "
+        f"cycles; load average {la[0]:.2f} -> {la[1]:.2f} on {out['cpus']} CPUs"
+    )
+    print(f"{'work':<50} {'fast path':>18} {'cantools':>18}")
+    for key, label in (
+        ("cycle", "cycle: decode IMU + TRAVEL, encode DAMPER_COMMAND"),
+        ("lockstep_cycle", "lockstep cycle: + decode SYNC"),
+        ("full_set", "full set: encode + decode every message once"),
+    ):
+        fast = f"{r[key + '_us']:.1f} ({b[key + '_us']:.1f}) us"
+        ct_key = "cantools_" + key + "_us"
+        ct = f"{r[ct_key]:.1f} ({b[ct_key]:.1f}) us" if ct_key in r else "-"
+        print(f"{label:<50} {fast:>18} {ct:>18}")
+    verdict = "within" if out["cycle_within_target"] else "OVER"
+    print(f"target {TARGET_US:g} us per cycle (median): {verdict}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

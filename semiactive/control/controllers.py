@@ -1,0 +1,314 @@
+"""Semi-active control laws of thesis sections 2.7 and 4.4 on one corner's estimated state.
+
+Every law returns a :class:`Demand`: either a damper force [N] (thesis sign, force on the sprung
+mass) that the inverse damper map turns into a current, or a coil current [A] directly.
+Force laws pass through :func:`passive_clip` (``Fd * rattle_velocity <= 0``, else 0), also the
+ones that are passive by construction, so no law can ask for an active force.
+
+=====================  =========================================================  ==========
+kind                   law                                                         thesis
+=====================  =========================================================  ==========
+passive                constant ``passive_current``                                 sec 5.4
+constant_current       constant ``constant_current``                                 -
+current_schedule       steps of ``schedule``, repeating (see :class:`CurrentSchedule`)  -
+skyhook                ``-d_sky zs'`` if ``zs' (zs'-zu') >= 0`` else 0             Eq 2.29
+skyhook_onoff          ``-d (zs'-zu')``, d = d_max if ``zs' (zs'-zu') >= 0`` else d_min   Eq 2.30
+groundhook             ``d_gnd zu'`` if ``zu' (zs'-zu') <= 0`` else 0              Eq 2.31
+rakheja_sankar         ``kp (zs-zu)`` if ``(zs-zu)(zs'-zu') <= 0`` else 0          Eq 2.32
+rakheja_sankar_onoff   ``-d (zs'-zu')``, d = d_max if ``(zs-zu)(zs'-zu') <= 0`` else d_min Eq 2.33
+adaptive               ``kp (zs-zu) - alpha mu zu''``, passivity-clipped           Eq 4.10/4.11
+=====================  =========================================================  ==========
+
+The adaptive law is the handling law Eq 4.8 (``-mu zu'' + kp (zs-zu)``) at alpha = 1 and R-S
+(Eq 2.32/4.9) at alpha = 0; alpha comes from :class:`~semiactive.control.adaptation.AlphaAdaptation`
+fed with the estimated tire force (section 4.4.1).
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+from semiactive.config import ControllerConfig, CornerConfig, ScheduleStep
+from semiactive.control.adaptation import AlphaAdaptation
+from semiactive.control.estimator import CornerState
+
+NAN = math.nan
+
+
+@dataclass(frozen=True, slots=True)
+class Demand:
+    """One controller output: ``force`` [N] (nan if a current is commanded) or ``current`` [A]
+    (nan if a force is demanded)."""
+
+    force: float
+    current: float
+
+    @property
+    def is_force(self) -> bool:
+        return self.force == self.force
+
+
+@runtime_checkable
+class Controller(Protocol):
+    name: str
+
+    def command(self, state: CornerState, t: float) -> Demand: ...
+
+
+def passive_clip(force: float, rattle_velocity: float) -> float:
+    """Passivity constraint: the force if ``force * rattle_velocity <= 0``, else 0 [N]."""
+    return 0.0 if force * rattle_velocity > 0.0 else force
+
+
+def skyhook_force(state: CornerState, d_sky: float) -> float:
+    """Eq 2.29: ``-d_sky zs'`` when ``zs' (zs' - zu') >= 0``, else 0."""
+    # with d_sky > 0 the condition is exactly the passivity constraint of the force
+    return passive_clip(-d_sky * state.sprung_velocity, state.rattle_velocity)
+
+
+def skyhook_onoff_force(state: CornerState, d_min: float, d_max: float) -> float:
+    """Eq 2.30: damping ``d_max`` when ``zs' (zs' - zu') >= 0``, else ``d_min``."""
+    rv = state.rattle_velocity
+    return -(d_max if state.sprung_velocity * rv >= 0.0 else d_min) * rv
+
+
+def groundhook_force(state: CornerState, d_gnd: float) -> float:
+    """Eq 2.31: ``d_gnd zu'`` when ``zu' (zs' - zu') <= 0``, else 0."""
+    return passive_clip(d_gnd * state.unsprung_velocity, state.rattle_velocity)
+
+
+def rakheja_sankar_force(state: CornerState, kp: float) -> float:
+    """Eq 2.32: ``kp (zs - zu)`` when ``(zs - zu)(zs' - zu') <= 0``, else 0."""
+    return passive_clip(kp * state.travel, state.rattle_velocity)
+
+
+def rakheja_sankar_onoff_force(state: CornerState, d_min: float, d_max: float) -> float:
+    """Eq 2.33: damping ``d_max`` when ``(zs - zu)(zs' - zu') <= 0``, else ``d_min``."""
+    rv = state.rattle_velocity
+    return -(d_max if state.travel * rv <= 0.0 else d_min) * rv
+
+
+def handling_force(state: CornerState, kp: float, mu: float) -> float:
+    """Eq 4.8: ``-mu zu'' + kp (zs - zu)`` (tire force -> 0), passivity-clipped."""
+    return passive_clip(kp * state.travel - mu * state.unsprung_accel, state.rattle_velocity)
+
+
+def adaptive_force(state: CornerState, kp: float, mu: float, alpha: float) -> float:
+    """Eq 4.10/4.11: ``kp (zs - zu) - alpha mu zu''``, passivity-clipped."""
+    return passive_clip(
+        kp * state.travel - alpha * mu * state.unsprung_accel, state.rattle_velocity
+    )
+
+
+class ForceController:
+    """Base of the force laws: :meth:`force` gives the passivity-clipped demand [N]."""
+
+    __slots__ = ("name",)
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def force(self, state: CornerState, t: float) -> float:
+        raise NotImplementedError
+
+    def command(self, state: CornerState, t: float) -> Demand:
+        return Demand(self.force(state, t), NAN)
+
+    def reset(self) -> None:
+        """Forget internal state (only the adaptive law has any)."""
+
+
+class CurrentController:
+    """Base of the laws that command a coil current directly (the state is ignored)."""
+
+    __slots__ = ("name",)
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def current(self, t: float) -> float:
+        raise NotImplementedError
+
+    def command(self, state: CornerState, t: float) -> Demand:
+        return Demand(NAN, self.current(t))
+
+    def reset(self) -> None:
+        """Forget internal state (the schedule restarts)."""
+
+
+class ConstantCurrent(CurrentController):
+    """A fixed current [A]: ``passive`` (thesis section 5.4: 2 A) and ``constant_current``."""
+
+    __slots__ = ("_demand", "value")
+
+    def __init__(self, name: str, current: float) -> None:
+        super().__init__(name)
+        if not current >= 0.0:
+            raise ValueError(f"current must be >= 0 A (got {current})")
+        self.value = float(current)
+        self._demand = Demand(NAN, self.value)
+
+    def current(self, t: float) -> float:
+        return self.value
+
+    def command(self, state: CornerState, t: float) -> Demand:
+        return self._demand
+
+
+class CurrentSchedule(CurrentController):
+    """Piecewise-constant current from ``ControllerConfig.schedule``.
+
+    Time counts from the first :meth:`command` after construction or :meth:`reset` (so the
+    caller's clock origin does not matter). With ``repeat=True`` (what ``make_controller``
+    uses) the schedule starts over after its last step, so a sweep runs for as long as the
+    controller runs; with ``repeat=False`` the last step's current is held.
+    """
+
+    __slots__ = ("_currents", "_ends", "_t0", "period", "repeat")
+
+    def __init__(self, name: str, steps: Sequence[ScheduleStep], *, repeat: bool = True) -> None:
+        super().__init__(name)
+        if not steps:
+            raise ValueError("a current schedule needs at least one step")
+        self._currents = [float(s.current) for s in steps]
+        ends: list[float] = []
+        total = 0.0
+        for s in steps:
+            total += float(s.duration)
+            ends.append(total)
+        self._ends = ends
+        self.period = total
+        self.repeat = repeat
+        self._t0: float | None = None
+
+    def reset(self) -> None:
+        self._t0 = None
+
+    def current(self, t: float) -> float:
+        if self._t0 is None:
+            self._t0 = t
+        tau = t - self._t0
+        if tau < 0.0:
+            tau = 0.0
+        if tau >= self.period:
+            if not self.repeat:
+                return self._currents[-1]
+            tau = math.fmod(tau, self.period)
+        k = bisect_right(self._ends, tau)
+        return self._currents[min(k, len(self._currents) - 1)]
+
+
+class Skyhook(ForceController):
+    __slots__ = ("d_sky",)
+
+    def __init__(self, d_sky: float) -> None:
+        super().__init__("skyhook")
+        self.d_sky = float(d_sky)
+
+    def force(self, state: CornerState, t: float) -> float:
+        return skyhook_force(state, self.d_sky)
+
+
+class SkyhookOnOff(ForceController):
+    __slots__ = ("d_max", "d_min")
+
+    def __init__(self, d_min: float, d_max: float) -> None:
+        super().__init__("skyhook_onoff")
+        self.d_min = float(d_min)
+        self.d_max = float(d_max)
+
+    def force(self, state: CornerState, t: float) -> float:
+        f = skyhook_onoff_force(state, self.d_min, self.d_max)
+        return passive_clip(f, state.rattle_velocity)
+
+
+class Groundhook(ForceController):
+    __slots__ = ("d_gnd",)
+
+    def __init__(self, d_gnd: float) -> None:
+        super().__init__("groundhook")
+        self.d_gnd = float(d_gnd)
+
+    def force(self, state: CornerState, t: float) -> float:
+        return groundhook_force(state, self.d_gnd)
+
+
+class RakhejaSankar(ForceController):
+    __slots__ = ("kp",)
+
+    def __init__(self, kp: float) -> None:
+        super().__init__("rakheja_sankar")
+        self.kp = float(kp)
+
+    def force(self, state: CornerState, t: float) -> float:
+        return rakheja_sankar_force(state, self.kp)
+
+
+class RakhejaSankarOnOff(ForceController):
+    __slots__ = ("d_max", "d_min")
+
+    def __init__(self, d_min: float, d_max: float) -> None:
+        super().__init__("rakheja_sankar_onoff")
+        self.d_min = float(d_min)
+        self.d_max = float(d_max)
+
+    def force(self, state: CornerState, t: float) -> float:
+        f = rakheja_sankar_onoff_force(state, self.d_min, self.d_max)
+        return passive_clip(f, state.rattle_velocity)
+
+
+class Adaptive(ForceController):
+    """Eq 4.10/4.11 with alpha from section 4.4.1; ``alpha_f``, ``alpha_s``, ``alpha`` hold the
+    values used in the last step (for logging)."""
+
+    __slots__ = ("adaptation", "alpha", "alpha_f", "alpha_s", "kp", "mu")
+
+    def __init__(self, adaptation: AlphaAdaptation, kp: float, mu: float) -> None:
+        super().__init__("adaptive")
+        self.adaptation = adaptation
+        self.kp = float(kp)
+        self.mu = float(mu)
+        self.alpha_f = 0.0
+        self.alpha_s = 0.0
+        self.alpha = 0.0
+
+    def reset(self) -> None:
+        self.adaptation.reset()
+        self.alpha_f = self.alpha_s = self.alpha = 0.0
+
+    def force(self, state: CornerState, t: float) -> float:
+        self.alpha_f, self.alpha_s, alpha = self.adaptation.update(state.tire_force)
+        self.alpha = alpha
+        return adaptive_force(state, self.kp, self.mu, alpha)
+
+
+AnyController = ForceController | CurrentController
+
+
+def make_controller(cfg: ControllerConfig, corner: CornerConfig, dt: float) -> AnyController:
+    """The controller ``cfg.kind`` for one corner, sampled every ``dt`` seconds."""
+    kind = cfg.kind
+    if kind == "passive":
+        return ConstantCurrent("passive", cfg.passive_current)
+    if kind == "constant_current":
+        return ConstantCurrent("constant_current", cfg.constant_current)
+    if kind == "current_schedule":
+        return CurrentSchedule("current_schedule", cfg.schedule, repeat=True)
+    if kind == "skyhook":
+        return Skyhook(cfg.sky_damping)
+    if kind == "skyhook_onoff":
+        return SkyhookOnOff(cfg.onoff_min_damping, cfg.onoff_max_damping)
+    if kind == "groundhook":
+        return Groundhook(cfg.ground_damping)
+    if kind == "rakheja_sankar":
+        return RakhejaSankar(corner.spring_stiffness)
+    if kind == "rakheja_sankar_onoff":
+        return RakhejaSankarOnOff(cfg.onoff_min_damping, cfg.onoff_max_damping)
+    if kind == "adaptive":
+        adaptation = AlphaAdaptation(cfg.adaptive, corner.static_tire_force, dt)
+        return Adaptive(adaptation, corner.spring_stiffness, corner.unsprung_mass)
+    raise ValueError(f"unknown controller kind {kind!r}")

@@ -1,0 +1,518 @@
+"""MR damper map ``Fd(v, i)`` and its inverse ``i(v, Fd)`` (thesis section 5.3, Fig 5.5-5.7).
+
+The map is a table of damper force [N] on a velocity grid [m/s] x current grid [A], thesis sign
+(``Fd <= 0`` for rattle velocity ``v > 0``, see docs/architecture.md). Between grid points it is
+bilinear; outside the velocity grid the edge value holds (no extrapolation), currents are clamped
+to ``[0, i_max]``.
+
+Inverse rules (Fig 5.7, :meth:`DamperMap.current_for`):
+
+* a demand with the sign of the velocity (it would need an active device) -> 0 A;
+* a demand weaker than the zero-current force at that velocity -> 0 A;
+* a demand stronger than the force at ``i_max`` -> ``i_max``;
+* in between: the current whose (bilinear) force equals the demand, so
+  ``force(v, current_for(v, F)) == F``; monotone non-decreasing in ``|F|``.
+* at ``v == 0`` every current gives 0 N, so any non-zero demand counts as "stronger than
+  reachable" -> ``i_max`` (the limit of the opposing side); a NaN input gives 0 A.
+
+File format (YAML, ``format: semiactive-damper-map``, ``version: 1``) is described in
+docs/control.md and checked field by field by :func:`load_damper_map`; every problem is a
+:class:`DamperMapError` naming the file and the field.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from bisect import bisect_right
+from collections.abc import Mapping, Sequence
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from semiactive.errors import UserError
+
+FORMAT_NAME = "semiactive-damper-map"
+FORMAT_VERSION = 1
+UNITS = {"velocity": "m/s", "current": "A", "force": "N"}
+SIGN_CONVENTION = (
+    "force is the damper force Fd on the sprung mass; velocity is the rattle velocity "
+    "d/dt(zs - zu), + = extension; so Fd <= 0 for velocity > 0 (docs/architecture.md)"
+)
+BUILTIN_PREFIX = "builtin:"
+BUILTIN_DEFAULT_PATH = Path(__file__).resolve().parent.parent / "data" / "default_damper.yaml"
+_BUILTINS = {"default": BUILTIN_DEFAULT_PATH}
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class DamperMapError(UserError):
+    """A damper map (file or arrays) is malformed; ``str()`` names the file and the field."""
+
+
+class DamperMap:
+    """Forward and inverse MR damper characteristic on a rectangular grid (section 5.3).
+
+    Attributes ``velocity_grid`` (m/s, strictly increasing, negative to positive, contains 0),
+    ``current_grid`` (A, strictly increasing from 0 to ``i_max``), ``force_table`` (N, shape
+    ``(n_current, n_velocity)``) are read-only numpy arrays; the hot-path methods work on
+    private python lists.
+    """
+
+    __slots__ = (
+        "_abs_cols",
+        "_cols",
+        "_cur",
+        "_inv_dv",
+        "_nv",
+        "_vel",
+        "current_grid",
+        "fit_quality",
+        "force_table",
+        "i_max",
+        "provenance",
+        "source",
+        "velocity_grid",
+        "warnings",
+    )
+
+    def __init__(
+        self,
+        velocity_grid: npt.ArrayLike,
+        current_grid: npt.ArrayLike,
+        force_table: npt.ArrayLike,
+        *,
+        source: str = "<memory>",
+        provenance: Mapping[str, Any] | None = None,
+        fit_quality: Mapping[str, Any] | None = None,
+        warnings: Sequence[str] = (),
+    ) -> None:
+        v = _float_array(velocity_grid, source, "velocity_grid", ndim=1)
+        i = _float_array(current_grid, source, "current_grid", ndim=1)
+        f = _float_array(force_table, source, "force", ndim=2)
+        _validate(v, i, f, source)
+        for a in (v, i, f):
+            a.flags.writeable = False
+        self.velocity_grid = v
+        self.current_grid = i
+        self.force_table = f
+        self.i_max = float(i[-1])
+        self.source = source
+        self.provenance = dict(provenance or {})
+        self.fit_quality = dict(fit_quality or {})
+        self.warnings = list(warnings)
+        self._vel: list[float] = v.tolist()
+        self._cur: list[float] = i.tolist()
+        self._nv = len(self._vel)
+        self._inv_dv = [1.0 / (b - a) for a, b in zip(self._vel, self._vel[1:], strict=False)]
+        # per velocity column: forces and |forces| over the current grid (python floats)
+        self._cols: list[list[float]] = f.T.tolist()
+        self._abs_cols: list[list[float]] = np.abs(f.T).tolist()
+
+    def __repr__(self) -> str:
+        return (
+            f"DamperMap(source={self.source!r}, {len(self._vel)} velocities "
+            f"{self._vel[0]:g}..{self._vel[-1]:g} m/s, "
+            f"{len(self._cur)} currents 0..{self.i_max:g} A)"
+        )
+
+    def _cell(self, v: float) -> tuple[int, float]:
+        """Velocity cell index j and weight w in [0, 1] (edge-clamped)."""
+        vel = self._vel
+        if v <= vel[0]:
+            return 0, 0.0
+        if v >= vel[-1]:
+            return self._nv - 2, 1.0
+        j = bisect_right(vel, v) - 1
+        return j, (v - vel[j]) * self._inv_dv[j]
+
+    def force(self, rattle_velocity: float, current: float) -> float:
+        """Damper force [N] at ``rattle_velocity`` [m/s] and ``current`` [A] (bilinear)."""
+        j, w = self._cell(rattle_velocity)
+        a = self._cols[j]
+        b = self._cols[j + 1]
+        cur = self._cur
+        if current <= 0.0:
+            k, u = 0, 0.0
+        elif current >= self.i_max:
+            k, u = len(cur) - 2, 1.0
+        else:
+            k = bisect_right(cur, current) - 1
+            u = (current - cur[k]) / (cur[k + 1] - cur[k])
+        lo = a[k] + w * (b[k] - a[k])
+        hi = a[k + 1] + w * (b[k + 1] - a[k + 1])
+        return lo + u * (hi - lo)
+
+    def forces(self, rattle_velocity: npt.ArrayLike, current: npt.ArrayLike) -> FloatArray:
+        """Vectorised :meth:`force` over broadcast numpy arrays (same rules)."""
+        v, c = np.broadcast_arrays(
+            np.asarray(rattle_velocity, dtype=float), np.asarray(current, dtype=float)
+        )
+        vg, cg, tab = self.velocity_grid, self.current_grid, self.force_table
+        vc = np.clip(v, vg[0], vg[-1])
+        cc = np.clip(c, 0.0, self.i_max)
+        j = np.clip(np.searchsorted(vg, vc, side="right") - 1, 0, len(vg) - 2)
+        k = np.clip(np.searchsorted(cg, cc, side="right") - 1, 0, len(cg) - 2)
+        w = (vc - vg[j]) / (vg[j + 1] - vg[j])
+        u = (cc - cg[k]) / (cg[k + 1] - cg[k])
+        lo = tab[k, j] + w * (tab[k, j + 1] - tab[k, j])
+        hi = tab[k + 1, j] + w * (tab[k + 1, j + 1] - tab[k + 1, j])
+        return np.asarray(lo + u * (hi - lo), dtype=float)
+
+    def current_for(self, rattle_velocity: float, force_demand: float) -> float:
+        """Coil current [A] in ``[0, i_max]`` realising ``force_demand`` [N] (rules above)."""
+        v = rattle_velocity
+        f = force_demand
+        if v != v or f != f:
+            return 0.0
+        if f * v > 0.0 or f == 0.0:
+            return 0.0  # active demand (or none): the softest setting is the closest
+        demand = -f if f < 0.0 else f
+        vel = self._vel  # _cell inlined: this runs 4x per control cycle
+        if v <= vel[0]:
+            j, w = 0, 0.0
+        elif v >= vel[-1]:
+            j, w = self._nv - 2, 1.0
+        else:
+            j = bisect_right(vel, v) - 1
+            w = (v - vel[j]) * self._inv_dv[j]
+        a = self._abs_cols[j]
+        b = self._abs_cols[j + 1]
+        f_lo = a[0] + w * (b[0] - a[0])
+        if demand <= f_lo:
+            return 0.0
+        hi = len(a) - 1
+        f_hi = a[hi] + w * (b[hi] - a[hi])
+        if demand >= f_hi:
+            return self.i_max
+        lo = 0
+        # bisection over the current grid: |F| is non-decreasing in current in every column
+        # (checked at load) and the column pair has one sign (0 is on the velocity grid)
+        while hi - lo > 1:
+            mid = (lo + hi) >> 1
+            fm = a[mid] + w * (b[mid] - a[mid])
+            if fm <= demand:
+                lo = mid
+                f_lo = fm
+            else:
+                hi = mid
+                f_hi = fm
+        cur = self._cur
+        if f_hi <= f_lo:
+            return cur[hi]
+        return cur[lo] + (demand - f_lo) / (f_hi - f_lo) * (cur[hi] - cur[lo])
+
+
+def _float_array(value: Any, source: str, field: str, *, ndim: int) -> FloatArray:
+    if isinstance(value, np.ndarray):
+        if value.dtype == bool or not np.issubdtype(value.dtype, np.number):
+            raise DamperMapError(f"{source}: {field}: must contain numbers")
+        arr = np.array(value, dtype=float)
+    else:
+        arr = np.array(_numbers(value, source, field, ndim), dtype=float)
+    if arr.ndim != ndim:
+        shape = (
+            "a list of numbers" if ndim == 1 else "a list of rows (one list of numbers per current)"
+        )
+        raise DamperMapError(f"{source}: {field}: must be {shape}")
+    bad = np.argwhere(~np.isfinite(arr))
+    if bad.size:
+        idx = "".join(f"[{int(x)}]" for x in bad[0])
+        raise DamperMapError(
+            f"{source}: {field}{idx}: must be a finite number (got {arr[tuple(bad[0])]})"
+        )
+    return arr
+
+
+def _numbers(value: Any, source: str, field: str, ndim: int) -> Any:
+    """Nested lists of real numbers (not bools, not strings) -> the same nesting as floats."""
+    if ndim == 0:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise DamperMapError(f"{source}: {field}: must be a number (got {value!r})")
+        return float(value)
+    if not isinstance(value, list | tuple):
+        what = (
+            "a list of numbers" if ndim == 1 else "a list of rows (one list of numbers per current)"
+        )
+        raise DamperMapError(f"{source}: {field}: must be {what} (got {type(value).__name__})")
+    if len(value) == 0:
+        raise DamperMapError(f"{source}: {field}: must not be empty")
+    rows = [_numbers(x, source, f"{field}[{k}]", ndim - 1) for k, x in enumerate(value)]
+    if ndim == 2:
+        n = len(rows[0])
+        for k, r in enumerate(rows):
+            if len(r) != n:
+                raise DamperMapError(
+                    f"{source}: {field}[{k}]: has {len(r)} values, row 0 has {n} (rows must match)"
+                )
+    return rows
+
+
+def _validate(v: FloatArray, i: FloatArray, f: FloatArray, source: str) -> None:
+    def fail(field: str, msg: str) -> None:
+        raise DamperMapError(f"{source}: {field}: {msg}")
+
+    if len(v) < 3:
+        fail("velocity_grid", f"needs at least 3 points (negative, 0, positive), got {len(v)}")
+    steps = np.diff(v)
+    if np.any(steps <= 0):
+        k = int(np.argmax(steps <= 0))
+        fail(
+            f"velocity_grid[{k + 1}]",
+            f"must be strictly increasing ({v[k]:g} then {v[k + 1]:g})",
+        )
+    if not (v[0] < 0.0 < v[-1]):
+        fail(
+            "velocity_grid",
+            f"must cover negative and positive velocities (got {v[0]:g}..{v[-1]:g})",
+        )
+    if not np.any(v == 0.0):
+        fail("velocity_grid", "must contain 0.0 exactly (the force is zero there)")
+    if np.any(i < 0):
+        k = int(np.argmax(i < 0))
+        fail(f"current_grid[{k}]", f"negative current {i[k]:g} A (currents are >= 0)")
+    if len(i) < 2:
+        fail("current_grid", f"needs at least 2 currents, got {len(i)}")
+    if i[0] != 0.0:
+        fail("current_grid[0]", f"must start at 0 A (got {i[0]:g})")
+    csteps = np.diff(i)
+    if np.any(csteps <= 0):
+        k = int(np.argmax(csteps <= 0))
+        fail(
+            f"current_grid[{k + 1}]",
+            f"must be strictly increasing ({i[k]:g} then {i[k + 1]:g})",
+        )
+    if f.shape != (len(i), len(v)):
+        fail(
+            "force",
+            f"shape {f.shape[0]}x{f.shape[1]} does not match current_grid x velocity_grid "
+            f"({len(i)}x{len(v)}): one row per current, one value per velocity",
+        )
+    wrong = f * v[None, :] > 0.0
+    if np.any(wrong):
+        k, j = (int(x) for x in np.argwhere(wrong)[0])
+        fail(
+            f"force[{k}][{j}]",
+            f"{f[k, j]:g} N has the sign of the velocity {v[j]:g} m/s (the damper force must "
+            "oppose the rattle velocity: Fd <= 0 for v > 0)",
+        )
+    zero_col = f[:, v == 0.0]
+    if np.any(zero_col != 0.0):
+        k = int(np.argwhere(zero_col != 0.0)[0][0])
+        j = int(np.argmax(v == 0.0))
+        fail(f"force[{k}][{j}]", f"must be 0 at velocity 0 (got {f[k, j]:g} N)")
+    mag = np.abs(f)
+    dec = np.diff(mag, axis=0) < 0.0
+    if np.any(dec):
+        k, j = (int(x) for x in np.argwhere(dec)[0])
+        fail(
+            f"force[{k + 1}][{j}]",
+            f"|force| must not decrease with current: at {v[j]:g} m/s it goes from "
+            f"{mag[k, j]:g} N at {i[k]:g} A to {mag[k + 1, j]:g} N at {i[k + 1]:g} A",
+        )
+
+
+def _fmt(x: float, decimals: int | None = None) -> str:
+    if decimals is not None:
+        s = f"{x:.{decimals}f}"
+        return "0.0" if float(s) == 0.0 else s
+    return repr(float(x))
+
+
+def damper_map_to_yaml(
+    dmap: DamperMap,
+    *,
+    provenance: Mapping[str, Any],
+    fit_quality: Mapping[str, Any],
+    warnings: Sequence[str] = (),
+    force_decimals: int = 3,
+) -> str:
+    """The calibration file text for ``dmap`` (deterministic: same input, same bytes)."""
+    import yaml
+
+    if not isinstance(provenance, Mapping):
+        raise DamperMapError("provenance: must be a mapping")
+    if not isinstance(fit_quality, Mapping):
+        raise DamperMapError("fit_quality: must be a mapping")
+    if isinstance(warnings, str) or not all(isinstance(w, str) for w in warnings):
+        raise DamperMapError("warnings: must be a list of strings")
+
+    def block(key: str, value: Any) -> str:
+        return yaml.safe_dump({key: value}, sort_keys=False, default_flow_style=None, width=100)
+
+    rows = [
+        "  - [" + ", ".join(_fmt(x, force_decimals) for x in row) + "]"
+        for row in dmap.force_table.tolist()
+    ]
+    parts = [
+        "# MR damper map Fd(velocity, current); see docs/control.md for the format.\n",
+        f"format: {FORMAT_NAME}\n",
+        f"version: {FORMAT_VERSION}\n",
+        block("units", dict(UNITS)),
+        f"sign_convention: {json.dumps(SIGN_CONVENTION)}\n",
+        "velocity_grid: [" + ", ".join(_fmt(x) for x in dmap.velocity_grid.tolist()) + "]\n",
+        "current_grid: [" + ", ".join(_fmt(x) for x in dmap.current_grid.tolist()) + "]\n",
+        "force:  # one row per current_grid entry, one value per velocity_grid entry [N]\n",
+        "\n".join(rows) + "\n",
+        block("provenance", dict(provenance)),
+        block("fit_quality", dict(fit_quality)),
+        block("warnings", list(warnings)),
+    ]
+    return "".join(parts)
+
+
+def save_damper_map(
+    dmap: DamperMap,
+    path: str | Path,
+    *,
+    provenance: Mapping[str, Any],
+    fit_quality: Mapping[str, Any],
+    warnings: Sequence[str] = (),
+) -> None:
+    """Write ``dmap`` as a version-1 calibration file, atomically (temp file + rename).
+
+    ``provenance``: created (ISO time), tool, inputs (files with sha256), time ranges, sample
+    counts; ``fit_quality``: residual RMS per current, velocity range covered. The text is
+    checked by loading it back before it replaces ``path``, so a bad map never lands on disk.
+    """
+    p = Path(path)
+    text = damper_map_to_yaml(
+        dmap, provenance=provenance, fit_quality=fit_quality, warnings=warnings
+    )
+    parse_damper_map(_safe_load(text, str(p)), str(p))
+    directory = p.parent if str(p.parent) else Path(".")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=directory)
+    except OSError as exc:
+        raise DamperMapError(f"{p}: cannot write: {exc}") from None
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, p)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise DamperMapError(f"{p}: cannot write: {exc}") from None
+
+
+def _safe_load(text: str, source: str) -> Any:
+    import yaml
+
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # C parser when available: ~10x faster
+    try:
+        return yaml.load(text, Loader=loader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise DamperMapError(f"{source}: invalid YAML{where}: {problem}") from None
+
+
+_REQUIRED = (
+    "format",
+    "version",
+    "units",
+    "sign_convention",
+    "velocity_grid",
+    "current_grid",
+    "force",
+    "provenance",
+    "fit_quality",
+)
+
+
+def parse_damper_map(data: Any, source: str = "<memory>") -> DamperMap:
+    """Validate an already-parsed calibration document (see :func:`load_damper_map`)."""
+    if not isinstance(data, Mapping):
+        raise DamperMapError(
+            f"{source}: (top level): expected a mapping with format: {FORMAT_NAME}, "
+            f"got {type(data).__name__}"
+        )
+    if data.get("format") != FORMAT_NAME:
+        got = data.get("format", "nothing")
+        raise DamperMapError(f"{source}: format: must be {FORMAT_NAME!r} (got {got!r})")
+    if "version" not in data:
+        raise DamperMapError(f"{source}: version: required key missing")
+    version = data["version"]
+    if isinstance(version, bool) or version != FORMAT_VERSION:
+        raise DamperMapError(
+            f"{source}: version: unsupported version {version!r} (this program reads "
+            f"version {FORMAT_VERSION})"
+        )
+    for key in _REQUIRED:
+        if key not in data:
+            raise DamperMapError(f"{source}: {key}: required key missing")
+    unknown = sorted(set(data) - {*_REQUIRED, "warnings"})
+    if unknown:
+        raise DamperMapError(f"{source}: {unknown[0]}: unknown key")
+    units = data["units"]
+    if not isinstance(units, Mapping) or dict(units) != UNITS:
+        raise DamperMapError(
+            f"{source}: units: must be {{velocity: m/s, current: A, force: N}} (got {units!r})"
+        )
+    if not isinstance(data["sign_convention"], str):
+        raise DamperMapError(f"{source}: sign_convention: must be text")
+    for key in ("provenance", "fit_quality"):
+        if not isinstance(data[key], Mapping):
+            raise DamperMapError(f"{source}: {key}: must be a mapping")
+    warnings = data.get("warnings", [])
+    if warnings is None:
+        warnings = []
+    if not isinstance(warnings, list) or not all(isinstance(w, str) for w in warnings):
+        raise DamperMapError(f"{source}: warnings: must be a list of strings")
+    return DamperMap(
+        data["velocity_grid"],
+        data["current_grid"],
+        data["force"],
+        source=source,
+        provenance=data["provenance"],
+        fit_quality=data["fit_quality"],
+        warnings=warnings,
+    )
+
+
+def load_damper_map(path: str | Path) -> DamperMap:
+    """Load a calibration file, or ``builtin:default`` (the shipped analytic-model map).
+
+    Rejects wrong format/version, missing or unknown fields, non-finite values, grids that are
+    not strictly increasing, shape mismatches, forces with the sign of the velocity or not
+    monotone in current, negative currents; the :class:`DamperMapError` names file and field.
+    """
+    name = str(path)
+    if name.startswith(BUILTIN_PREFIX):
+        key = name[len(BUILTIN_PREFIX) :]
+        if key not in _BUILTINS:
+            raise DamperMapError(
+                f"{name}: unknown built-in damper map (available: "
+                + ", ".join(BUILTIN_PREFIX + k for k in _BUILTINS)
+                + ")"
+            )
+        return _load_builtin(key)
+    return _load_file(Path(path))
+
+
+def _load_file(p: Path) -> DamperMap:
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise DamperMapError(f"{p}: file not found") from None
+    except IsADirectoryError:
+        raise DamperMapError(f"{p}: is a directory, expected a damper map YAML file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DamperMapError(f"{p}: cannot read: {exc}") from None
+    return parse_damper_map(_safe_load(text, str(p)), str(p))
+
+
+@cache
+def _load_builtin(key: str) -> DamperMap:
+    dmap = _load_file(_BUILTINS[key])
+    dmap.source = BUILTIN_PREFIX + key
+    return dmap
+
+
+def default_damper_map() -> DamperMap:
+    """The shipped map ``builtin:default`` (tabulated :mod:`semiactive.control.damper_model`)."""
+    return load_damper_map(BUILTIN_PREFIX + "default")

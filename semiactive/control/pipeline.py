@@ -1,0 +1,159 @@
+"""One control cycle: estimator -> controller -> inverse damper map, per corner and per vehicle.
+
+:class:`CornerPipeline` is the quarter car (the offline quarter-car simulator uses it directly);
+:class:`VehicleController` runs four of them from the CoG IMU (Eq 5.1) in the order of
+:data:`semiactive.config.CORNERS`. Both are pure: numbers in, numbers out, time only as the
+argument ``t`` [s] (used by schedule controllers).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from semiactive.config import Config, ControllerConfig, CornerConfig
+from semiactive.control.controllers import (
+    Adaptive,
+    AnyController,
+    ForceController,
+    make_controller,
+)
+from semiactive.control.damper_map import DamperMap
+from semiactive.control.estimator import (
+    BodyRateDifferentiator,
+    CornerEstimator,
+    CornerState,
+    Position,
+    corner_accelerations,
+)
+
+NAN = math.nan
+
+
+@dataclass(slots=True)
+class CornerResult:
+    """Everything one corner produced in one cycle (the daemon logs it)."""
+
+    state: CornerState
+    alpha_f: float
+    """Fast adaptation parameter (0 unless the controller is adaptive)."""
+    alpha_s: float
+    """Slow adaptation parameter (0 unless adaptive)."""
+    alpha: float
+    """Weighting parameter of Eq 4.10 (0 unless adaptive)."""
+    force_demand: float
+    """Passivity-clipped damper force demand [N]; nan for current controllers."""
+    current: float
+    """Coil current command [A], always in ``[0, damper_map.i_max]``, never nan."""
+
+
+class CornerPipeline:
+    """Estimator -> controller -> inverse map for one corner (sampled every ``dt`` s)."""
+
+    __slots__ = ("_adaptive", "_force_law", "controller", "corner", "dmap", "dt", "estimator")
+
+    def __init__(
+        self,
+        corner: CornerConfig,
+        controller_cfg: ControllerConfig,
+        damper_map: DamperMap,
+        dt: float,
+    ) -> None:
+        self.corner = corner
+        self.dt = float(dt)
+        self.estimator = CornerEstimator(corner, controller_cfg.estimator, dt)
+        self.controller: AnyController = make_controller(controller_cfg, corner, dt)
+        self.dmap = damper_map
+        ctl = self.controller
+        self._force_law = ctl.force if isinstance(ctl, ForceController) else None
+        self._adaptive = ctl if isinstance(ctl, Adaptive) else None
+
+    def set_damper_map(self, dmap: DamperMap) -> None:
+        """Use ``dmap`` from the next step on."""
+        self.dmap = dmap
+
+    def reset(self) -> None:
+        """Forget filter and adaptation states (as after construction)."""
+        self.estimator.reset()
+        self.controller.reset()
+
+    def step(self, sprung_accel: float, travel: float, t: float) -> CornerResult:
+        """One cycle: corner sprung acceleration [m/s^2] and travel [m] at time ``t`` [s]."""
+        return self.step_with_map(sprung_accel, travel, t, self.dmap)
+
+    def step_with_map(
+        self, sprung_accel: float, travel: float, t: float, dmap: DamperMap
+    ) -> CornerResult:
+        """:meth:`step` with an explicit map (lets a vehicle use one map for all corners)."""
+        state = self.estimator.update(sprung_accel, travel)
+        law = self._force_law
+        if law is not None:
+            force = law(state, t)
+            current = dmap.current_for(state.rattle_velocity, force)
+        else:
+            force = NAN
+            current = self.controller.command(state, t).current
+            if not current > 0.0:  # also catches nan
+                current = 0.0
+            elif current > dmap.i_max:
+                current = dmap.i_max
+        a = self._adaptive
+        if a is not None:
+            return CornerResult(state, a.alpha_f, a.alpha_s, a.alpha, force, current)
+        return CornerResult(state, 0.0, 0.0, 0.0, force, current)
+
+
+class VehicleController:
+    """Four :class:`CornerPipeline` fed from the CoG IMU through Eq 5.1.
+
+    ``step`` takes the CoG vertical acceleration (gravity removed) [m/s^2], roll and pitch rates
+    [rad/s] (ISO 8855: about +x and +y) and the four travels [m] in the order fl, fr, rl, rr;
+    roll/pitch accelerations come from :class:`BodyRateDifferentiator`.
+    """
+
+    __slots__ = ("_dmap", "_positions", "_rates", "cfg", "corners", "dt", "pipelines")
+
+    def __init__(self, cfg: Config, damper_map: DamperMap, dt: float | None = None) -> None:
+        self.cfg = cfg
+        self.dt = float(dt) if dt is not None else 1.0 / cfg.controller.rate_hz
+        self.corners = cfg.vehicle.corner_list()
+        self.pipelines = [
+            CornerPipeline(c, cfg.controller, damper_map, self.dt) for c in self.corners
+        ]
+        self._positions = [Position(float(c.x), float(c.y)) for c in self.corners]
+        self._rates = BodyRateDifferentiator(cfg.controller.estimator.lowpass_hz, self.dt)
+        self._dmap = damper_map
+
+    @property
+    def damper_map(self) -> DamperMap:
+        return self._dmap
+
+    def set_damper_map(self, dmap: DamperMap) -> None:
+        """Swap the map for all corners at once: one reference assignment, read once per
+        :meth:`step`, so a cycle never mixes two maps (safe from a signal handler)."""
+        self._dmap = dmap
+        for p in self.pipelines:
+            p.set_damper_map(dmap)
+
+    def reset(self) -> None:
+        self._rates.reset()
+        for p in self.pipelines:
+            p.reset()
+
+    def step(
+        self,
+        heave_accel: float,
+        roll_rate: float,
+        pitch_rate: float,
+        travel: Sequence[float],
+        t: float,
+    ) -> list[CornerResult]:
+        """One control cycle for the whole vehicle; results in the order fl, fr, rl, rr."""
+        roll_accel, pitch_accel = self._rates.update(roll_rate, pitch_rate)
+        accels = corner_accelerations(heave_accel, roll_accel, pitch_accel, self._positions)
+        dmap = self._dmap
+        return [
+            p.step_with_map(a, tr, t, dmap)
+            for p, a, tr in zip(self.pipelines, accels, travel, strict=True)
+        ]

@@ -1,0 +1,653 @@
+"""The controller daemon: one control cycle at a fixed rate over CAN, like ros2_control's loop.
+
+Each cycle, all four corners at once (docs/daemon.md, docs/architecture.md "Data path"):
+
+* **read**: latest valid samples from the frame receiver (IMU, four travels, amplifier status),
+  health update (:class:`~semiactive.daemon.health.HealthMonitor`);
+* **update**: estimator -> controller -> inverse damper map
+  (:meth:`semiactive.control.VehicleController.step`), failsafe currents where a signal is bad;
+* **write**: current -> duty (:func:`~semiactive.firmware_interface.amplifier.duty_for_current`)
+  -> one damper command frame (counter and CRC filled in by the encoder), a controller status
+  frame at its DBC period, one cycle record to the log queue.
+
+Cycles are triggered by a timerfd tick (``trigger: timer``), by each valid IMU frame
+(``imu``) or by each SYNC frame of the HIL node (``sync``: the command echoes its cycle and the
+daemon's clock is ``cycle * dt``, so a lockstep run is deterministic).
+
+Received frames arrive through ``can.Notifier`` on the asyncio loop. Nothing on the cycle path
+blocks: logging goes through :class:`~semiactive.daemon.logwriter.RunLog`'s bounded queue, a bus
+failure tears the bus down and reopens it with back-off while cycles go on.
+
+In-process use (HIL, tests)::
+
+    daemon = Daemon(cfg, bus_factory=lambda bus_cfg: can.Bus("hil", interface="virtual"))
+    summary = await daemon.run(stop_event)
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from semiactive import __version__
+from semiactive.config import CORNERS, Config
+from semiactive.daemon import frames_io
+from semiactive.daemon.bus import Backoff, BusFactory, is_fatal, open_bus
+from semiactive.daemon.health import HealthMonitor, Transition
+from semiactive.daemon.logwriter import RunLog
+from semiactive.daemon.ratekeeper import LatenessHistogram, Ratekeeper, Tick, Ticker, start_ticker
+from semiactive.daemon.sdnotify import SdNotifier
+from semiactive.errors import UserError
+from semiactive.firmware_interface.frames import SYNC_CYCLE_MODULUS, ControllerMode
+
+log = logging.getLogger("semiactive.daemon")
+
+# Consecutive failed sends (queue full, no ACK) before the bus is treated as broken: 100 ms.
+_SEND_FAILURES_PER_SECOND_FOR_REOPEN = 0.1
+
+
+@dataclass
+class RunSummary:
+    """What a run did; printed by ``semiactive run`` at exit and returned by :meth:`Daemon.run`."""
+
+    cycles: int = 0
+    missed_deadlines: int = 0
+    frames_sent: int = 0
+    frames_received: int = 0
+    frames_rejected: int = 0
+    send_failures: int = 0
+    bus_failures: int = 0
+    bus_reopens: int = 0
+    error_frames: int = 0
+    backup_cycles: int = 0
+    """imu trigger: cycles the backup timer ran because no IMU frame came."""
+    reloads: int = 0
+    reloads_refused: int = 0
+    mode: str = "INIT"
+    transitions: int = 0
+    tick_source: str = ""
+    lateness: dict[str, float] = field(default_factory=dict)
+    cycle_time: dict[str, float] = field(default_factory=dict)
+    log_files: list[str] = field(default_factory=list)
+    log_records: int = 0
+    log_dropped: int = 0
+    log_failed: str | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def describe(self) -> str:
+        lat = self.lateness
+        lat_text = (
+            f", lateness p50 {lat['p50_us']:.0f} us p99 {lat['p99_us']:.0f} us "
+            f"max {lat['max_us']:.0f} us"
+            if lat.get("samples")
+            else ""
+        )
+        logs = ", ".join(self.log_files) or "none"
+        return (
+            f"{self.cycles} cycles ({self.missed_deadlines} missed deadlines{lat_text}), "
+            f"frames sent={self.frames_sent} received={self.frames_received} "
+            f"rejected={self.frames_rejected}, send failures {self.send_failures}, "
+            f"bus reopens {self.bus_reopens}, final mode {self.mode}; "
+            f"log: {logs} ({self.log_records} records, {self.log_dropped} dropped"
+            + (f", FAILED: {self.log_failed}" if self.log_failed else "")
+            + ")"
+        )
+
+
+@dataclass(frozen=True)
+class Loaded:
+    """Everything ``--check`` validates: the config plus its calibration and DBC."""
+
+    cfg: Config
+    damper_map: Any
+    database: Any
+    map_source: str
+    dbc_source: str
+
+
+def load_all(cfg: Config) -> Loaded:
+    """Load the calibration and DBC named by ``cfg``; raises a UserError naming what is wrong."""
+    from semiactive.control.damper_map import load_damper_map
+    from semiactive.firmware_interface.codec import load_database
+
+    map_spec = _resolve_spec(cfg, cfg.vehicle.damper_map)
+    dmap = load_damper_map(map_spec)
+    dbc_spec = _resolve_spec(cfg, cfg.dbc)
+    db = load_database(dbc_spec, _config_dir(cfg))
+    return Loaded(cfg, dmap, db, str(map_spec), str(dbc_spec))
+
+
+def _config_dir(cfg: Config) -> Path | None:
+    return None if cfg.source.startswith("<") else Path(cfg.source).parent
+
+
+def _resolve_spec(cfg: Config, spec: str) -> str:
+    """A ``builtin:...`` name as is, a path relative to the config file's directory."""
+    return spec if spec.startswith("builtin:") else str(cfg.resolve_path(spec))
+
+
+class _Listener:
+    """``can.Listener``-shaped adapter: frames and reader errors go to the daemon."""
+
+    def __init__(self, daemon: Daemon) -> None:
+        self._daemon = daemon
+
+    def __call__(self, msg: Any) -> None:
+        self._daemon._on_frame(msg)
+
+    def on_message_received(self, msg: Any) -> None:
+        self._daemon._on_frame(msg)
+
+    def on_error(self, exc: Exception) -> None:
+        self._daemon._on_bus_error(exc, "receive")
+
+    def stop(self) -> None:
+        pass
+
+
+class Daemon:
+    """The control daemon; construct it (loads and checks everything), then ``await run()``.
+
+    ``bus_factory`` makes the bus from ``cfg.bus`` (default :func:`.bus.open_bus`);
+    ``log_dir`` overrides ``cfg.logging.directory``; ``record=False`` disables the MCAP log;
+    ``realtime=True`` applies ``cfg.realtime`` (SCHED_FIFO etc.; the CLI does, tests do not).
+    """
+
+    def __init__(
+        self,
+        cfg: Config,
+        *,
+        bus_factory: BusFactory | None = None,
+        log_dir: str | Path | None = None,
+        record: bool | None = None,
+        realtime: bool = False,
+        notifier: SdNotifier | None = None,
+    ) -> None:
+        from semiactive.control.pipeline import VehicleController
+
+        self.cfg = cfg
+        self.loaded = load_all(cfg)
+        self.rate_hz = float(cfg.controller.rate_hz)
+        self.dt = 1.0 / self.rate_hz
+        self.trigger = cfg.controller.trigger
+        self.controller = VehicleController(cfg, self.loaded.damper_map, dt=self.dt)
+        self.io = frames_io.FrameIO(self.loaded.database, cfg)
+        self.health = HealthMonitor(cfg.safety, wait_grace_cycles=max(1, int(self.rate_hz)))
+        self._bus_factory: BusFactory = bus_factory or open_bus
+        self._log_dir = Path(log_dir) if log_dir is not None else None
+        self._record = cfg.logging.enabled if record is None else record
+        self._realtime = realtime
+        self.notifier = notifier or SdNotifier()
+        self.summary = RunSummary()
+        self.runlog: RunLog | None = None
+        self.bus: Any = None
+        self._can_notifier: Any = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._ticker: Ticker | None = None
+        self._ratekeeper: Ratekeeper | None = None
+        self._prev_handler: Any = None
+        self._backoff = Backoff(cfg.bus.reopen_backoff_max)
+        self._reopen_task: asyncio.Task[None] | None = None
+        self._reset_backoff_on_send = False
+        self._stop: asyncio.Event | None = None
+        self._t0_ns = time.monotonic_ns()
+        self._sync_cycle: int | None = None
+        self._sync_time_cycles = 0
+        self._stepped_last = False
+        self._consecutive_send_failures = 0
+        self._send_failure_limit = max(3, int(self.rate_hz * _SEND_FAILURES_PER_SECOND_FOR_REOPEN))
+        self._cycle_hist = LatenessHistogram()
+        self._last_cycle_ns = 0
+        self._receive_errors_logged = 0
+        self._tasks: list[asyncio.Task[Any]] = []
+        self.status_period_cycles = max(1, round(self.io.status_period_s * self.rate_hz))
+
+    # ---- clock ----------------------------------------------------------------------------
+
+    def now(self) -> float:
+        """The daemon's clock [s]: monotonic since start, or ``sync cycle * dt`` in sync mode."""
+        if self.trigger == "sync":
+            return self._sync_time_cycles * self.dt
+        return (time.monotonic_ns() - self._t0_ns) * 1e-9
+
+    # ---- events ---------------------------------------------------------------------------
+
+    def _event(self, kind: str, message: str, level: int = logging.INFO, **fields: Any) -> None:
+        log.log(level, "%s", message)
+        if self.runlog is not None:
+            self.runlog.event(kind, message, time.time_ns(), **fields)
+
+    def _publish_transitions(self, transitions: Sequence[Transition]) -> None:
+        for t in transitions:
+            level = logging.WARNING if t.new.name in ("FAILSAFE", "DEGRADED") else logging.INFO
+            self._event(
+                "corner" if t.corner else "mode",
+                t.describe(),
+                level,
+                old=t.old.name,
+                new=t.new.name,
+                reason=t.reason,
+                corner=t.corner,
+            )
+            if t.corner is None:
+                self.notifier.notify(f"STATUS={t.new.name}: {t.reason}")
+        self.summary.transitions = self.health.transitions
+        self.summary.mode = self.health.mode.name
+
+    # ---- bus ------------------------------------------------------------------------------
+
+    def _open_bus(self) -> None:
+        import can
+
+        assert self._loop is not None
+        bus = self._bus_factory(self.cfg.bus)
+        try:
+            notifier = can.Notifier(bus, [_Listener(self)], timeout=0.05, loop=self._loop)
+        except Exception:
+            bus.shutdown()
+            raise
+        self.bus, self._can_notifier = bus, notifier
+        self._consecutive_send_failures = 0
+
+    def _close_bus(self) -> None:
+        notifier, bus = self._can_notifier, self.bus
+        self._can_notifier = self.bus = None
+        if notifier is not None:
+            try:
+                notifier.stop(timeout=1.0)
+            except Exception as exc:  # a dead interface may fail to stop cleanly
+                log.debug("notifier stop: %s", exc)
+        if bus is not None:
+            try:
+                bus.shutdown()
+            except Exception as exc:
+                log.debug("bus shutdown: %s", exc)
+
+    def _on_bus_error(self, exc: BaseException, where: str) -> None:
+        """A receive or send failure that means the bus is broken: tear down, reopen later."""
+        if self.bus is None or (self._stop is not None and self._stop.is_set()):
+            return
+        self.summary.bus_failures += 1
+        self._event(
+            "bus",
+            f"CAN bus {self.cfg.bus.interface}:{self.cfg.bus.channel} failed on {where}: {exc}; "
+            "cycles continue, nothing can be sent until it is reopened",
+            logging.ERROR,
+        )
+        self._close_bus()
+        if self._loop is not None and (self._reopen_task is None or self._reopen_task.done()):
+            self._reopen_task = self._loop.create_task(self._reopen())
+
+    async def _reopen(self) -> None:
+        assert self._stop is not None
+        while not self._stop.is_set():
+            delay = self._backoff.fail()
+            try:
+                await asyncio.wait_for(self._stop.wait(), timeout=delay)
+                return
+            except TimeoutError:
+                pass
+            try:
+                self._open_bus()
+            except Exception as exc:
+                log.warning(
+                    "reopening the CAN bus failed (%s); next try in %.1f s", exc, self._backoff.next
+                )
+                continue
+            # The back-off is reset by the first successful send, not here: a socket on an
+            # interface that is down opens fine and fails on its first send.
+            self._reset_backoff_on_send = True
+            self.summary.bus_reopens += 1
+            self._event("bus", f"CAN bus {self.cfg.bus.interface}:{self.cfg.bus.channel} reopened")
+            return
+
+    def _loop_exception(self, loop: asyncio.AbstractEventLoop, context: dict[str, Any]) -> None:
+        """Readers of fd-based buses raise inside the loop: route bus errors to the reopen."""
+        import can
+
+        exc = context.get("exception")
+        if isinstance(exc, can.CanError | OSError) and self.bus is not None:
+            self._on_bus_error(exc, "receive")
+            return
+        if self._prev_handler is not None:
+            self._prev_handler(loop, context)
+        else:
+            loop.default_exception_handler(context)
+
+    def _send(self, msg: Any) -> bool:
+        bus = self.bus
+        if bus is None:
+            return False
+        try:
+            bus.send(msg, timeout=0)
+        except Exception as exc:  # can.CanError and the OSErrors of a vanished interface
+            self.summary.send_failures += 1
+            self._consecutive_send_failures += 1
+            if is_fatal(exc) or self._consecutive_send_failures >= self._send_failure_limit:
+                self._on_bus_error(exc, "send")
+            elif self._consecutive_send_failures == 1:
+                log.warning("CAN send failed: %s", exc)
+            return False
+        self._consecutive_send_failures = 0
+        if self._reset_backoff_on_send:
+            self._reset_backoff_on_send = False
+            self._backoff.reset()
+        self.summary.frames_sent += 1
+        if self.runlog is not None:
+            self.runlog.frame("tx", msg, time.time_ns())
+        return True
+
+    # ---- receive --------------------------------------------------------------------------
+
+    def _on_frame(self, msg: Any) -> None:
+        if getattr(msg, "is_error_frame", False):
+            self.summary.error_frames += 1
+            self.io.note_error_frame(msg, self._event)
+            return
+        self.summary.frames_received += 1
+        if self.runlog is not None:
+            self.runlog.frame("rx", msg, time.time_ns())
+        try:
+            sample = self.io.receive(msg, self.now())
+        except Exception as exc:  # a receiver bug must not kill the daemon
+            self.summary.frames_rejected += 1
+            if self._receive_errors_logged < 10:
+                self._receive_errors_logged += 1
+                log.error("frame 0x%x could not be decoded: %s", msg.arbitration_id, exc)
+            return
+        if sample is None:
+            return
+        if self.trigger == "sync" and self.io.is_sync(sample):
+            self._advance_sync(self.io.sync_cycle(sample))
+            self._cycle(None, 0, self._sync_cycle)
+        elif self.trigger == "imu" and self.io.is_imu(sample):
+            self._cycle(None, 0, None)
+
+    def _advance_sync(self, cycle: int) -> None:
+        """The SYNC cycle travels modulo 256: unwrap it into the daemon's lockstep clock."""
+        if self._sync_cycle is not None:
+            step = (cycle - self._sync_cycle) % SYNC_CYCLE_MODULUS
+            self._sync_time_cycles += step or 1  # a repeated SYNC still moves time forward
+        else:
+            self._sync_time_cycles = cycle
+        self._sync_cycle = cycle
+
+    # ---- the cycle ------------------------------------------------------------------------
+
+    def _on_tick(self, tick: Tick) -> None:
+        self._cycle(tick.lateness_ns, tick.missed, None)
+
+    def _cycle(self, lateness_ns: int | None, missed: int, sync_cycle: int | None) -> None:
+        start = time.perf_counter_ns()
+        t = self.now()
+        n = self.summary.cycles
+
+        # read
+        inputs = self.io.read_inputs(t)
+        transitions = self.health.update(inputs.health)
+        if transitions:
+            self._publish_transitions(transitions)
+
+        # update
+        results = None
+        if self.health.controlling and inputs.imu is not None:
+            if not self._stepped_last:
+                # Control resumes after a gap: start the estimator filters and adaptation
+                # afresh instead of from states that are stale by the length of the gap.
+                self.controller.reset()
+            imu = inputs.imu
+            results = self.controller.step(
+                imu.heave_accel, imu.roll_rate, imu.pitch_rate, inputs.travel, t
+            )
+            demanded = [r.current for r in results]
+        else:
+            demanded = [self.cfg.safety.failsafe_current] * len(CORNERS)
+        self._stepped_last = results is not None
+        currents = self.health.currents(demanded)
+
+        # write
+        duties = self.io.duties(currents)
+        cmd = self.io.command(duties, self.health.mode, sync_cycle)
+        sent = self._send(cmd)
+        if n % self.status_period_cycles == 0:
+            alphas = [r.alpha for r in results] if results else [0.0] * len(CORNERS)
+            self._send(
+                self.io.status(
+                    self.health.mode,
+                    alphas,
+                    self.summary.missed_deadlines,
+                    self.health.corner_failsafe,
+                )
+            )
+
+        self.summary.cycles = n + 1
+        self.summary.missed_deadlines += missed
+        self._last_cycle_ns = time.monotonic_ns()
+        exec_ns = time.perf_counter_ns() - start
+        self._cycle_hist.add(exec_ns)
+        if self.runlog is not None:
+            self.runlog.cycle(
+                frames_io.cycle_record(
+                    n,
+                    t,
+                    self.health,
+                    inputs,
+                    results,
+                    currents,
+                    duties,
+                    sent,
+                    lateness_ns,
+                    missed,
+                    sync_cycle,
+                    exec_ns,
+                ),
+                time.time_ns(),
+            )
+
+    # ---- calibration reload ---------------------------------------------------------------
+
+    async def reload_calibration(self) -> bool:
+        """Reload the damper map named in the config; a bad file is refused, the old map stays."""
+        from semiactive.control.damper_map import load_damper_map
+
+        spec = _resolve_spec(self.cfg, self.cfg.vehicle.damper_map)
+        loop = asyncio.get_running_loop()
+        try:
+            # Parsing and validating happen off the loop; the swap is one assignment between
+            # two cycles, so a cycle never sees half a map.
+            dmap = await loop.run_in_executor(None, load_damper_map, spec)
+        except UserError as exc:
+            self.summary.reloads_refused += 1
+            self._event(
+                "reload",
+                f"calibration reload refused, keeping {self.loaded.map_source}: {exc}",
+                logging.ERROR,
+                ok=False,
+            )
+            return False
+        self.controller.set_damper_map(dmap)
+        self.summary.reloads += 1
+        self._event("reload", f"calibration reloaded from {spec}", ok=True)
+        return True
+
+    # ---- run ------------------------------------------------------------------------------
+
+    def request_stop(self) -> None:
+        """Ask a running :meth:`run` to stop (safe from signal handlers and other tasks)."""
+        if self._stop is not None:
+            self._stop.set()
+
+    async def run(
+        self,
+        stop_event: asyncio.Event | None = None,
+        *,
+        duration: float | None = None,
+        handle_signals: bool = False,
+        ready: Callable[[], None] | None = None,
+    ) -> RunSummary:
+        """Run until ``stop_event`` is set, ``duration`` [s] elapsed or SIGTERM/SIGINT.
+
+        On the way out the failsafe command is sent, the log is flushed and closed.
+        ``handle_signals`` installs SIGTERM/SIGINT (stop) and SIGHUP (reload) handlers.
+        ``ready`` is called once the bus is open and cycles are about to start.
+        """
+        loop = asyncio.get_running_loop()
+        self._loop = loop
+        self._stop = stop_event or asyncio.Event()
+        self._prev_handler = loop.get_exception_handler()
+        loop.set_exception_handler(self._loop_exception)
+        installed: list[int] = []
+        try:
+            self._start_log()
+            if self._realtime:
+                from semiactive.daemon.realtime import configure_realtime
+
+                for step, outcome in configure_realtime(self.cfg.realtime).items():
+                    self._event("realtime", f"realtime {step}: {outcome}")
+            self._open_bus()
+            self._publish_transitions(self.health.start())
+            if handle_signals:
+                installed = self._install_signals(loop)
+            if duration is not None:
+                loop.call_later(duration, self._stop.set)
+            self._t0_ns = self._last_cycle_ns = time.monotonic_ns()
+            self._start_trigger(loop)
+            self.notifier.notify("READY=1", f"STATUS={self.health.mode.name}")
+            if self.notifier.watchdog_interval:
+                self._tasks.append(loop.create_task(self._watchdog()))
+            if ready is not None:
+                ready()
+            await self._stop.wait()
+        finally:
+            self.notifier.notify("STOPPING=1")
+            for sig in installed:
+                loop.remove_signal_handler(sig)
+            self._shutdown()
+            loop.set_exception_handler(self._prev_handler)
+        return self.summary
+
+    def _start_log(self) -> None:
+        if not self._record:
+            return
+        meta = {
+            "program": f"semiactive {__version__}",
+            "config": self.cfg.source,
+            "vehicle": self.cfg.vehicle.name,
+            "controller": self.cfg.controller.kind,
+            "rate_hz": f"{self.rate_hz:g}",
+            "trigger": self.trigger,
+            "damper_map": self.loaded.map_source,
+            "dbc": self.loaded.dbc_source,
+            "bus": f"{self.cfg.bus.interface}:{self.cfg.bus.channel}",
+            "corners": ",".join(CORNERS),
+        }
+        self.runlog = RunLog(self.cfg.logging, meta, directory=self._log_dir)
+        self.runlog.start()
+        log.info("logging to %s", self.runlog.files[0])
+
+    def _install_signals(self, loop: asyncio.AbstractEventLoop) -> list[int]:
+        assert self._stop is not None
+        stop = self._stop
+
+        def on_stop(signame: str) -> None:
+            log.info("%s received: stopping", signame)
+            stop.set()
+
+        def on_hup() -> None:
+            log.info("SIGHUP received: reloading the calibration")
+            self._tasks.append(loop.create_task(self.reload_calibration()))
+
+        loop.add_signal_handler(signal.SIGTERM, on_stop, "SIGTERM")
+        loop.add_signal_handler(signal.SIGINT, on_stop, "SIGINT")
+        loop.add_signal_handler(signal.SIGHUP, on_hup)
+        return [signal.SIGTERM, signal.SIGINT, signal.SIGHUP]
+
+    def _start_trigger(self, loop: asyncio.AbstractEventLoop) -> None:
+        if self.trigger == "timer":
+            self._ticker, text = start_ticker(loop, self.rate_hz, self._on_tick)
+            self._ratekeeper = self._ticker.ratekeeper
+            self.summary.tick_source = self._ticker.kind
+            self._event(
+                "tick", text, logging.INFO if self._ticker.kind == "timerfd" else logging.WARNING
+            )
+            return
+        self.summary.tick_source = self.trigger
+        self._event("tick", f"cycles triggered by each valid {self.trigger.upper()} frame")
+        if self.trigger == "imu":
+            # Without IMU frames there are no cycles: a slow backup timer still runs one when
+            # the IMU has been silent for longer than the amplifier's command timeout / 2, so
+            # FAILSAFE is entered, published and commanded.
+            self._tasks.append(loop.create_task(self._imu_backup()))
+
+    async def _imu_backup(self) -> None:
+        assert self._stop is not None
+        interval = self.cfg.amplifier.command_timeout / 2.0
+        while not self._stop.is_set():
+            await asyncio.sleep(interval)
+            if time.monotonic_ns() - self._last_cycle_ns > interval * 1e9:
+                self.summary.backup_cycles += 1
+                self._cycle(None, 0, None)
+
+    async def _watchdog(self) -> None:
+        """WATCHDOG=1 only while cycles advance: a stuck cycle path gets the unit restarted."""
+        assert self._stop is not None and self.notifier.watchdog_interval
+        interval = self.notifier.watchdog_interval
+        last = -1
+        while not self._stop.is_set():
+            if self.summary.cycles != last:
+                last = self.summary.cycles
+                self.notifier.notify("WATCHDOG=1")
+            await asyncio.sleep(interval)
+
+    def _shutdown(self) -> None:
+        if self._ticker is not None:
+            self._ticker.stop()
+            self._ticker = None
+        for task in self._tasks:
+            task.cancel()
+        if self._reopen_task is not None:
+            self._reopen_task.cancel()
+        if self.bus is not None:
+            fs = [self.cfg.safety.failsafe_current] * len(CORNERS)
+            if self._send(self.io.command(self.io.duties(fs), ControllerMode.FAILSAFE, None)):
+                self._event("stop", "failsafe command sent")
+        self._event("stop", f"stopping after {self.summary.cycles} cycles")
+        self._close_bus()
+        self._fill_summary()
+        if self.runlog is not None:
+            self.runlog.close()
+            self._fill_summary()
+
+    def _fill_summary(self) -> None:
+        s = self.summary
+        s.frames_rejected = self.io.rejected()
+        if self._ratekeeper is not None:
+            s.lateness = self._ratekeeper.report()
+        s.cycle_time = self._cycle_hist.summary()
+        if self.runlog is not None:
+            s.log_files = [str(p) for p in self.runlog.files]
+            s.log_records = self.runlog.written
+            s.log_dropped = self.runlog.dropped
+            s.log_failed = self.runlog.failed
+
+
+def run_cli(
+    cfg: Config,
+    *,
+    duration: float | None,
+    log_dir: str | None,
+) -> int:
+    """``semiactive run``: the daemon in this process with signals and the real-time set-up."""
+    daemon = Daemon(cfg, log_dir=log_dir, realtime=True)
+    summary = asyncio.run(daemon.run(duration=duration, handle_signals=True))
+    print(f"semiactive run: {summary.describe()}", file=sys.stderr)
+    return 0

@@ -1,0 +1,447 @@
+"""Typed encode/decode of the CAN matrix, E2E checks, and per-message validity.
+
+``load_database`` reads and checks a DBC and compiles its fast path (:mod:`fastcodec`).
+``FrameEncoder`` turns samples (:mod:`frames`) into ``can.Message`` objects, filling in the
+rolling counters and CRCs. ``FrameReceiver`` is the receive path: it rejects bad frames with a
+:class:`RejectReason`, counts every rejection by message and reason, and keeps a validity state
+per message modelled on opendbc's CANParser.
+
+Validity (defaults from :class:`semiactive.config.SafetyConfig`): a message becomes valid after
+``valid_after`` (3) consecutive good frames and invalid after ``invalid_after`` (3) consecutive
+bad ones; it is also invalid while no good frame came for ``stale_cycles`` (3) times its
+GenMsgCycleTime, and after such a gap it again needs ``valid_after`` good frames. The counter
+check accepts a step of 1..``counter_max_step`` (3) modulo the counter range; a repeat or a
+larger jump is rejected (the jump re-synchronises the expected counter, so a restarted sender
+costs one frame). The first frame, and the first after a stale gap, set the counter reference.
+
+Time: every method takes ``now`` in seconds from the caller (monotonic or simulated time); this
+module never reads a clock.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+from enum import StrEnum
+from pathlib import Path
+from typing import Any, TypeVar
+
+import can
+import cantools
+
+from semiactive.config import SafetyConfig
+from semiactive.errors import UserError
+from semiactive.firmware_interface.fastcodec import CompiledMessage, MatrixError, compile_message
+from semiactive.firmware_interface.frames import Sample
+from semiactive.firmware_interface.matrix import BINDINGS, Binding
+
+BUILTIN_PREFIX = "builtin:"
+BUILTIN_DBCS = ("semiactive",)
+UNKNOWN = "<unknown>"
+"""Message key of rejections for frames whose ID is not in the matrix."""
+
+S = TypeVar("S")
+
+
+class RejectReason(StrEnum):
+    """Why the receive path dropped a frame (the value is the counter key in logs/metrics)."""
+
+    UNKNOWN_ID = "unknown_id"
+    EXTENDED_ID = "extended_id"
+    FD_FRAME = "fd_frame"
+    REMOTE_FRAME = "remote_frame"
+    ERROR_FRAME = "error_frame"
+    DLC = "dlc"
+    CRC = "crc"
+    COUNTER_REPEAT = "counter_repeat"
+    COUNTER_JUMP = "counter_jump"
+    OUT_OF_RANGE = "out_of_range"
+
+
+@dataclass(frozen=True, slots=True)
+class MessageSpec:
+    """A message of the loaded matrix: its binding and generated codec."""
+
+    binding: Binding
+    compiled: CompiledMessage
+
+    @property
+    def name(self) -> str:
+        return self.compiled.name
+
+    @property
+    def frame_id(self) -> int:
+        return self.compiled.frame_id
+
+    @property
+    def dlc(self) -> int:
+        return self.compiled.dlc
+
+    @property
+    def cycle_time(self) -> float | None:
+        """GenMsgCycleTime [s] (None when the DBC gives none)."""
+        return self.compiled.cycle_time
+
+
+class Database:
+    """A loaded and checked CAN matrix: the cantools database plus the compiled fast path."""
+
+    def __init__(self, dbc: Any, path: Path, specs: list[MessageSpec]) -> None:
+        self.dbc = dbc
+        """The cantools database (for tools and tests; the hot path does not use it)."""
+        self.path = path
+        self.specs: tuple[MessageSpec, ...] = tuple(specs)
+        self._by_type = {s.binding.sample_type: s for s in specs}
+        self._by_name = {s.name: s for s in specs}
+        self._by_id = {s.frame_id: s for s in specs}
+
+    def spec_for(self, sample_type: type[Any]) -> MessageSpec:
+        try:
+            return self._by_type[sample_type]
+        except KeyError:
+            raise TypeError(f"not a frame sample type: {sample_type!r}") from None
+
+    def spec_by_name(self, name: str) -> MessageSpec:
+        return self._by_name[name]
+
+    def spec_by_id(self, frame_id: int) -> MessageSpec | None:
+        return self._by_id.get(frame_id)
+
+
+def builtin_dbc_path(name: str = "semiactive") -> Path:
+    """Path of a DBC shipped with the package (``builtin:semiactive``)."""
+    return Path(__file__).resolve().parent.parent / "data" / f"{name}.dbc"
+
+
+def resolve_dbc(spec: str, base: Path | None = None) -> Path:
+    """The file meant by a config ``dbc:`` value: ``builtin:NAME`` or a path (relative to
+    ``base``, the config file's directory, when given)."""
+    if spec.startswith(BUILTIN_PREFIX):
+        name = spec.removeprefix(BUILTIN_PREFIX)
+        if name not in BUILTIN_DBCS:
+            raise UserError(
+                f"dbc {spec!r}: unknown builtin (available: "
+                + ", ".join(BUILTIN_PREFIX + n for n in BUILTIN_DBCS)
+                + ")"
+            )
+        return builtin_dbc_path(name)
+    p = Path(spec)
+    if base is not None and not p.is_absolute():
+        p = base / p
+    return p
+
+
+def load_database(spec: str = "builtin:semiactive", base: Path | None = None) -> Database:
+    """Load a DBC, check it against the codec's messages and compile the fast path.
+
+    Raises UserError naming the file and the problem: missing/unreadable file, DBC syntax,
+    overlapping or out-of-DLC signals, ranges that do not fit their bits, missing messages or
+    signals, unsupported layouts, extended/FD frames, duplicate E2E data ids.
+    """
+    path = resolve_dbc(spec, base)
+    if not path.is_file():
+        raise UserError(f"{path}: DBC file not found")
+    try:
+        dbc = cantools.database.load_file(str(path), database_format="dbc", strict=True)
+    except Exception as exc:  # cantools raises many types (ParseError, Error, UnicodeError)
+        raise UserError(f"{path}: not a usable DBC: {exc}") from None
+    try:
+        specs = _compile_all(dbc)
+    except MatrixError as exc:
+        raise UserError(f"{path}: {exc}") from None
+    return Database(dbc, path, specs)
+
+
+def _data_id(msg: Any) -> int | None:
+    attrs = msg.dbc.attributes if msg.dbc is not None else {}
+    attr = attrs.get("E2EDataId")
+    if attr is None or not attr.value:
+        return None
+    return int(attr.value)
+
+
+def _compile_all(dbc: Any) -> list[MessageSpec]:
+    specs = []
+    data_ids: dict[int, str] = {}
+    frame_ids: set[int] = set()
+    for b in BINDINGS:
+        try:
+            msg = dbc.get_message_by_name(b.message)
+        except KeyError:
+            raise MatrixError(f"message {b.message} missing") from None
+        if msg.is_extended_frame or msg.is_fd:
+            raise MatrixError(f"message {msg.name}: must be a classic frame with an 11-bit ID")
+        data_id = _data_id(msg)
+        if b.protected and data_id is None:
+            raise MatrixError(f"message {msg.name}: needs an E2EDataId (counter + CRC)")
+        if data_id is not None:
+            if data_id in data_ids:
+                raise MatrixError(
+                    f"messages {data_ids[data_id]} and {msg.name} share E2EDataId {data_id:#06x}"
+                )
+            data_ids[data_id] = msg.name
+        frame_ids.add(msg.frame_id)
+        specs.append(MessageSpec(b, compile_message(msg, b.signals, data_id)))
+    return specs
+
+
+@dataclass(slots=True)
+class _Outgoing:
+    name: str
+    frame_id: int
+    to_values: Any
+    pack: Any
+    counter_modulus: int  # 0: message without counter
+    counter: int
+
+
+class FrameEncoder:
+    """Turns samples into frames for one sending node, owning that node's rolling counters."""
+
+    def __init__(self, db: Database, *, first_counter: int = 0) -> None:
+        self.db = db
+        self._out: dict[type[Any], _Outgoing] = {}
+        for s in db.specs:
+            c = s.compiled
+            modulus = c.e2e.counter_modulus if c.e2e is not None else 0
+            start = first_counter % modulus if modulus else 0
+            self._out[s.binding.sample_type] = _Outgoing(
+                c.name, c.frame_id, s.binding.to_values, c.pack, modulus, start
+            )
+
+    def encode_payload(self, sample: Sample) -> tuple[int, bytes]:
+        """(arbitration id, payload) of ``sample``; advances that message's counter.
+
+        Values beyond the DBC range saturate at the limits; NaN raises ValueError.
+        """
+        out = self._out.get(type(sample))
+        if out is None:
+            raise TypeError(f"not a frame sample: {type(sample).__name__}")
+        counter = out.counter
+        try:
+            data: bytes = out.pack(out.to_values(sample), counter)
+        except ValueError as exc:
+            raise ValueError(f"{out.name}: cannot encode {sample!r}: {exc}") from None
+        if out.counter_modulus:
+            out.counter = (counter + 1) % out.counter_modulus
+        return out.frame_id, data
+
+    def encode(self, sample: Sample, timestamp: float = 0.0) -> can.Message:
+        """A classic standard-ID ``can.Message`` carrying ``sample``."""
+        frame_id, data = self.encode_payload(sample)
+        return can.Message(
+            timestamp=timestamp,
+            arbitration_id=frame_id,
+            is_extended_id=False,
+            data=data,
+            check=False,
+        )
+
+    def counter(self, sample_type: type[Any]) -> int:
+        """The rolling counter the next frame of this type will carry."""
+        return self._out[sample_type].counter
+
+
+@dataclass(slots=True)
+class _Track:
+    """Receive state of one tracked message; codec callables copied flat for the hot path."""
+
+    spec: MessageSpec
+    stale_after: float | None
+    name: str
+    dlc: int
+    check: Any
+    unpack: Any
+    from_values: Any
+    counter_modulus: int
+    good_run: int = 0
+    bad_run: int = 0
+    valid: bool = False
+    last_good: float | None = None
+    last_counter: int | None = None
+    latest: Any = None
+    accepted: int = 0
+
+    @classmethod
+    def of(cls, spec: MessageSpec, stale_cycles: int) -> _Track:
+        c = spec.compiled
+        return cls(
+            spec=spec,
+            stale_after=c.cycle_time * stale_cycles if c.cycle_time else None,
+            name=c.name,
+            dlc=c.dlc,
+            check=c.check,
+            unpack=c.unpack,
+            from_values=spec.binding.from_values,
+            counter_modulus=c.e2e.counter_modulus if c.e2e is not None else 0,
+        )
+
+
+def _format_reason(msg: can.Message) -> RejectReason:
+    """Why a frame that is not a classic standard-ID data frame is rejected (first match)."""
+    if msg.is_error_frame:
+        return RejectReason.ERROR_FRAME
+    if msg.is_extended_id:
+        return RejectReason.EXTENDED_ID
+    if msg.is_fd:
+        return RejectReason.FD_FRAME
+    return RejectReason.REMOTE_FRAME
+
+
+@dataclass(frozen=True, slots=True)
+class Rejection:
+    message: str
+    reason: RejectReason
+
+
+@dataclass(slots=True)
+class ReceiverStats:
+    """Totals of one receiver: every frame passed to ``receive`` lands in exactly one."""
+
+    accepted: int = 0
+    rejected: int = 0
+    ignored: int = 0
+    """Known messages the receiver does not track (not a rejection)."""
+
+
+class FrameReceiver:
+    """Receive path: checks, counts and decodes frames; keeps validity per tracked message.
+
+    ``accept`` is the set of sample types to track (default: all). Frames of other matrix
+    messages are ignored (counted in ``stats.ignored``, not rejected).
+    """
+
+    def __init__(
+        self,
+        db: Database,
+        safety: SafetyConfig | None = None,
+        *,
+        accept: set[type[Any]] | frozenset[type[Any]] | None = None,
+    ) -> None:
+        self.db = db
+        self.safety = safety if safety is not None else SafetyConfig()
+        wanted = set(accept) if accept is not None else {s.binding.sample_type for s in db.specs}
+        self._tracks: dict[int, _Track] = {}
+        self._by_type: dict[type[Any], _Track] = {}
+        for s in db.specs:
+            if s.binding.sample_type not in wanted:
+                continue
+            t = _Track.of(s, self.safety.stale_cycles)
+            self._tracks[s.frame_id] = t
+            self._by_type[s.binding.sample_type] = t
+        unknown = wanted - set(self._by_type)
+        if unknown:
+            raise TypeError(f"not frame sample types: {sorted(map(repr, unknown))}")
+        self.rejections: Counter[tuple[str, RejectReason]] = Counter()
+        """Rejected frames by (message name or ``<unknown>``, reason)."""
+        self.stats = ReceiverStats()
+        self.last_rejection: Rejection | None = None
+        """The rejection of the latest ``receive`` call (None if it accepted or ignored)."""
+        self._max_step = self.safety.counter_max_step
+        self._valid_after = self.safety.valid_after
+        self._invalid_after = self.safety.invalid_after
+
+    # -- receive path -----------------------------------------------------------------------
+
+    def receive(self, msg: can.Message, now: float) -> Sample | None:
+        """Check and decode one frame; the sample if accepted, else None (rejected/ignored)."""
+        self.last_rejection = None
+        frame_id = msg.arbitration_id
+        track = self._tracks.get(frame_id)
+        if msg.is_extended_id or msg.is_fd or msg.is_error_frame or msg.is_remote_frame:
+            return self._reject(track, _format_reason(msg))
+        if track is None:
+            if self.db.spec_by_id(frame_id) is not None:
+                self.stats.ignored += 1
+                return None
+            return self._reject(None, RejectReason.UNKNOWN_ID)
+        data = msg.data
+        if msg.dlc != track.dlc or len(data) != track.dlc:
+            return self._reject(track, RejectReason.DLC)
+        last_good = track.last_good
+        if (
+            last_good is not None
+            and track.stale_after is not None
+            and now - last_good > track.stale_after
+        ):
+            track.good_run = 0
+            track.valid = False
+            track.last_counter = None
+        if track.counter_modulus:
+            counter = track.check(data)
+            if counter < 0:
+                return self._reject(track, RejectReason.CRC)
+            last = track.last_counter
+            if last is not None:
+                step = (counter - last) % track.counter_modulus
+                if step == 0:
+                    return self._reject(track, RejectReason.COUNTER_REPEAT)
+                if step > self._max_step:
+                    track.last_counter = counter
+                    return self._reject(track, RejectReason.COUNTER_JUMP)
+            track.last_counter = counter
+        values = track.unpack(data)
+        if values is None:
+            return self._reject(track, RejectReason.OUT_OF_RANGE)
+        try:
+            sample = track.from_values(values)
+        except ValueError:  # e.g. an enum value a custom DBC's range lets through
+            return self._reject(track, RejectReason.OUT_OF_RANGE)
+        track.latest = sample
+        track.last_good = now
+        track.bad_run = 0
+        track.good_run += 1
+        if track.good_run >= self._valid_after:
+            track.valid = True
+        track.accepted += 1
+        self.stats.accepted += 1
+        return sample
+
+    def _reject(self, track: _Track | None, reason: RejectReason) -> Sample | None:
+        """Count one rejection (and a bad frame for a tracked message); always None."""
+        if track is not None:
+            name = track.name
+            track.good_run = 0
+            track.bad_run += 1
+            if track.bad_run >= self._invalid_after:
+                track.valid = False
+        else:
+            name = UNKNOWN
+        self.rejections[(name, reason)] += 1
+        self.stats.rejected += 1
+        self.last_rejection = Rejection(name, reason)
+        return None
+
+    # -- queries ----------------------------------------------------------------------------
+
+    def _track(self, sample_type: type[Any]) -> _Track:
+        try:
+            return self._by_type[sample_type]
+        except KeyError:
+            raise KeyError(f"{sample_type.__name__} is not tracked by this receiver") from None
+
+    def is_valid(self, sample_type: type[Any], now: float) -> bool:
+        """Valid: ``valid_after`` good frames in a row, fewer than ``invalid_after`` bad ones
+        since, and the last good frame at most ``stale_cycles`` cycle times before ``now``."""
+        t = self._track(sample_type)
+        if not t.valid or t.last_good is None:
+            return False
+        return t.stale_after is None or now - t.last_good <= t.stale_after
+
+    def latest(self, sample_type: type[S]) -> S | None:
+        """The last accepted sample of this type (valid or not), None before the first."""
+        return self._track(sample_type).latest
+
+    def last_good_time(self, sample_type: type[Any]) -> float | None:
+        """``now`` of the last accepted frame of this type (None before the first)."""
+        return self._track(sample_type).last_good
+
+    def accepted(self, sample_type: type[Any]) -> int:
+        """Number of accepted frames of this type."""
+        return self._track(sample_type).accepted
+
+    def rejections_by_reason(self) -> dict[RejectReason, int]:
+        out: Counter[RejectReason] = Counter()
+        for (_, reason), n in self.rejections.items():
+            out[reason] += n
+        return dict(out)

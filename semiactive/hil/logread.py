@@ -1,0 +1,218 @@
+"""Reading a HIL run back from the daemon's MCAP log: metrics, mode transitions, rejections.
+
+The metrics use only what the daemon's log holds, i.e. what went over the bus:
+
+* comfort: the sprung acceleration the daemon used each cycle -- the IMU's heave acceleration
+  on a quarter car (its IMU sits on the corner's sprung mass), the estimator's corner
+  acceleration (Eq 5.1) on a full car;
+* handling: the WHEEL_LOAD validation sensor (thesis section 5.2), total load minus the static
+  load ``Fstat`` of the corner, held between its frames;
+* travel: the TRAVEL frame the cycle used; current and alphas: the cycle record.
+
+They are put into a :class:`~semiactive.hil_sim.simulate.SimResult` on the cycle grid
+``t = k dt``, so the offline comparison's table, JSON and plots
+(:mod:`semiactive.hil_sim.compare`) print HIL runs unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from semiactive.config import CORNERS, Config
+from semiactive.firmware_interface.codec import Database, FrameReceiver
+from semiactive.firmware_interface.frames import WheelLoadSample
+from semiactive.hil_sim.scenario import Scenario
+from semiactive.hil_sim.simulate import BODY_CHANNELS, CORNER_CHANNELS, SimResult, road_heights
+from semiactive.recording import TOPIC_CAN_RX, TOPIC_CYCLE, TOPIC_EVENTS, iter_mcap_json
+
+LIFT_OFF_LOAD = 25.0
+"""A measured total wheel load below this [N] counts as the tire off the ground (the sensor's
+noise is 10 N rms and it cannot read below 0)."""
+
+
+@dataclass
+class RunLogData:
+    """The parts of a daemon log a HIL run needs, in log order."""
+
+    cycles: list[dict[str, Any]] = field(default_factory=list)
+    wheel_load: list[tuple[float, float, float, float] | None] = field(default_factory=list)
+    """The latest WHEEL_LOAD reading at each cycle (None before the first)."""
+    events: list[dict[str, Any]] = field(default_factory=list)
+    rx_frames: list[tuple[float, int, bytes, bool]] = field(default_factory=list)
+    """(timestamp, id, data, extended) of every received frame (for the rejection replay)."""
+
+
+def read_run(files: Sequence[Path], db: Database, *, keep_frames: bool = False) -> RunLogData:
+    """Cycles, events and the wheel loads of the log ``files`` (in the order given)."""
+    wl = db.spec_for(WheelLoadSample).compiled
+    out = RunLogData()
+    latest: tuple[float, float, float, float] | None = None
+    for path in files:
+        topics = [TOPIC_CAN_RX, TOPIC_CYCLE, TOPIC_EVENTS]
+        for topic, log_time, payload in iter_mcap_json(path, topics, allow_truncated=True):
+            if topic == TOPIC_CAN_RX:
+                frame_id = int(payload["id"])
+                data = bytes.fromhex(str(payload["data"]))
+                if keep_frames:
+                    out.rx_frames.append(
+                        (float(payload["timestamp"]), frame_id, data, bool(payload["extended"]))
+                    )
+                if frame_id == wl.frame_id and len(data) == wl.dlc:
+                    values = wl.unpack(data)
+                    if values is not None:
+                        latest = (
+                            float(values[0]),
+                            float(values[1]),
+                            float(values[2]),
+                            float(values[3]),
+                        )
+            elif topic == TOPIC_CYCLE:
+                payload.setdefault("log_time_ns", log_time)
+                out.cycles.append(payload)
+                out.wheel_load.append(latest)
+            else:
+                payload.setdefault("log_time_ns", log_time)
+                out.events.append(payload)
+    return out
+
+
+def transitions(data: RunLogData) -> list[dict[str, Any]]:
+    """Mode transitions and corner events, each with the cycle time ``t`` it happened at."""
+    out = []
+    for e in data.events:
+        if e.get("kind") in ("mode", "corner"):
+            out.append(
+                {
+                    "old": e.get("old"),
+                    "new": e.get("new"),
+                    "corner": e.get("corner"),
+                    "reason": e.get("reason"),
+                    "message": e.get("message"),
+                    "log_time_ns": e.get("log_time_ns"),
+                }
+            )
+    return out
+
+
+def modes_per_cycle(data: RunLogData) -> list[str]:
+    return [str(c.get("mode")) for c in data.cycles]
+
+
+def replay_rejections(data: RunLogData, db: Database, cfg: Config) -> dict[str, int]:
+    """Rejections by ``MESSAGE:reason`` of the logged received frames, re-checked by a fresh
+    receive path with the run's safety settings (used where the daemon's own counters are not
+    reachable, i.e. another process)."""
+    import can
+
+    rx = FrameReceiver(db, cfg.safety)
+    for ts, frame_id, payload, ext in data.rx_frames:
+        msg = can.Message(
+            timestamp=ts, arbitration_id=frame_id, data=payload, is_extended_id=ext, check=False
+        )
+        rx.receive(msg, ts)
+    counts: Counter[str] = Counter()
+    for (name, reason), n in rx.rejections.items():
+        counts[f"{name}:{reason.value}"] += n
+    return dict(counts)
+
+
+def rejections_from_events(files: Iterable[Path]) -> dict[str, int]:
+    """The daemon's own rejection counters if its log has a ``rejections`` event, else {}."""
+    out: dict[str, int] = {}
+    for path in files:
+        for _, _, payload in iter_mcap_json(path, [TOPIC_EVENTS], allow_truncated=True):
+            counts = payload.get("rejections")
+            if isinstance(counts, dict):
+                for k, v in counts.items():
+                    out[str(k)] = out.get(str(k), 0) + int(v)
+    return out
+
+
+def _num(x: Any) -> float:
+    return float(x) if x is not None else math.nan
+
+
+def controlled_cycles(data: RunLogData) -> list[int]:
+    """Indices of cycles after the first one that had an IMU reading (the run's t = 0)."""
+    for i, c in enumerate(data.cycles):
+        if c.get("heave_accel") is not None:
+            return list(range(i, len(data.cycles)))
+    return []
+
+
+def sim_result(
+    data: RunLogData,
+    cfg: Config,
+    scenario: Scenario,
+    controller: str,
+    *,
+    corner: str = "fl",
+    align_to_first_imu: bool = False,
+) -> SimResult:
+    """The run as a :class:`SimResult` on the cycle grid (see the module docstring).
+
+    Lockstep logs have one cycle per node period from ``t = 0``; real-time logs start before
+    the node, so ``align_to_first_imu`` drops the cycles before the first IMU reading.
+    """
+    dt = 1.0 / cfg.controller.rate_hz
+    idx = controlled_cycles(data) if align_to_first_imu else list(range(len(data.cycles)))
+    n = min(len(idx), max(1, round(scenario.total_duration / dt)))
+    if n == 0:
+        raise ValueError("the daemon log has no control cycles")
+    idx = idx[:n]
+    kind = scenario.vehicle
+    corners: tuple[str, ...] = (corner,) if kind == "quarter" else CORNERS
+    nc = len(corners)
+    cols = [CORNERS.index(c) for c in corners]
+    fstat = np.array([cfg.vehicle.corner(c).static_tire_force for c in corners])
+    ch = {name: np.full((n, nc), math.nan) for name in CORNER_CHANNELS}
+    body = {name: np.full(n, math.nan) for name in BODY_CHANNELS}
+    for row, i in enumerate(idx):
+        rec = data.cycles[i]
+        heave = _num(rec.get("heave_accel"))
+        body["heave_accel"][row] = heave
+        body["roll_rate"][row] = _num(rec.get("roll_rate"))
+        body["pitch_rate"][row] = _num(rec.get("pitch_rate"))
+        est = rec.get("sprung_accel")
+        travel = rec.get("travel_in") or [math.nan] * 4
+        current = rec.get("current") or [math.nan] * 4
+        load = data.wheel_load[i]
+        for j, col in enumerate(cols):
+            acc = heave if kind == "quarter" or not est else _num(est[col])
+            ch["sprung_accel"][row, j] = acc
+            ch["travel"][row, j] = _num(travel[col])
+            ch["current_command"][row, j] = _num(current[col])
+            if load is not None:
+                ch["tire_force"][row, j] = load[col] - fstat[j]
+                ch["in_contact"][row, j] = 1.0 if load[col] > LIFT_OFF_LOAD else 0.0
+            for name in ("alpha", "alpha_f", "alpha_s", "force_demand"):
+                values = rec.get(name)
+                ch[name][row, j] = _num(values[col]) if values else math.nan
+            est_ft = rec.get("tire_force")
+            ch["tire_force_estimate"][row, j] = _num(est_ft[col]) if est_ft else math.nan
+    # before the first IMU/WHEEL_LOAD reading nothing is known: the car is at rest
+    for name in ("sprung_accel", "tire_force", "travel"):
+        a = ch[name]
+        a[np.isnan(a)] = 0.0
+    ch["in_contact"][np.isnan(ch["in_contact"])] = 1.0
+    body["heave_accel"][np.isnan(body["heave_accel"])] = 0.0
+    t = np.arange(n, dtype=np.float64) * dt
+    ch["road"] = road_heights(cfg, corners, scenario, t)
+    return SimResult(
+        vehicle=kind,
+        controller=controller,
+        scenario=scenario.name,
+        dt=dt,
+        t=t,
+        corners=corners,
+        static_tire_force=fstat,
+        channels={**ch, **body},
+        window=scenario.metrics_window(),
+    )

@@ -1,0 +1,299 @@
+"""Simulation scenarios: YAML in, typed and validated :class:`Scenario` out.
+
+A scenario says what the simulated car drives over and how: the vehicle model, the road as a
+list of segments (ISO 8608 classes, level road, cosine bumps; thesis section 2.6), the speed,
+the duration, manoeuvres (longitudinal/lateral acceleration that pitch and roll the body, e.g.
+the periodic accelerating and braking of section 5.3), the random seed and the metrics window.
+Errors use the style of :mod:`semiactive.config`: one line per problem naming the file and the
+key path, raised as :class:`ScenarioError` (a :class:`~semiactive.errors.UserError`).
+
+The names ``rough`` and ``bump`` (any file stem in the repository's ``scenarios/``) resolve to
+``scenarios/<name>.yaml``; anything else is a path. The schema is a set of strict pydantic models,
+so later issues extend it by adding fields or segment kinds (faults, speed profiles).
+
+Example (``scenarios/rough.yaml``)::
+
+    name: rough
+    vehicle: quarter
+    speed: 15.0            # m/s
+    seed: 1
+    road:
+      segments:
+        - {kind: iso8608, class: A, duration: 20}   # s at the scenario speed
+        - {kind: iso8608, class: C, duration: 20}
+    metrics: {start: 1.0}
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from semiactive.config import ConfigError, _format_errors, load_yaml
+from semiactive.hil_sim.faults import Fault
+from semiactive.standards.iso8608 import ROAD_CLASSES
+
+FloatArray = npt.NDArray[np.float64]
+
+SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
+"""The repository's scenario directory (names given without a path resolve here)."""
+
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class ScenarioError(ConfigError):
+    """A scenario file is missing, unreadable or invalid; ``str()`` is the user message."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+
+class _Segment(_Strict):
+    """Common to all road segments: how long, as a distance or as a time at the speed."""
+
+    length: Positive | None = Field(None, description="segment length [m]")
+    duration: Positive | None = Field(None, description="segment duration at the speed [s]")
+
+    @model_validator(mode="after")
+    def _one_extent(self) -> _Segment:
+        if (self.length is None) == (self.duration is None):
+            raise ValueError("give exactly one of length [m] or duration [s]")
+        return self
+
+
+class Iso8608Segment(_Segment):
+    """Random road of an ISO 8608 class (Table 2.4)."""
+
+    kind: Literal["iso8608"]
+    road_class: str = Field(alias="class", description="A (very good) .. H")
+    method: Literal["spectral", "white_noise"] = Field(
+        "spectral",
+        description="spectral: random-phase cosines on the two-slope PSD (Eq 2.24); "
+        "white_noise: integrated white noise (Eq 2.27)",
+    )
+
+    @model_validator(mode="after")
+    def _known_class(self) -> Iso8608Segment:
+        if self.road_class.strip().upper() not in ROAD_CLASSES:
+            raise ValueError(
+                f"unknown road class {self.road_class!r}: expected one of {', '.join(ROAD_CLASSES)}"
+            )
+        return self
+
+
+class FlatSegment(_Segment):
+    """Level road."""
+
+    kind: Literal["flat"]
+
+
+class BumpSegment(_Segment):
+    """Level road with a cosine bump (Eq 2.28) across the chosen tracks."""
+
+    kind: Literal["bump"]
+    height: float = Field(0.06, description="bump height [m] (negative: pothole)")
+    bump_length: Positive = Field(1.5, description="bump length Lb along the road [m]")
+    at: NonNegative = Field(0.0, description="bump start from the segment start [m]")
+    tracks: Literal["both", "left", "right"] = "both"
+
+
+RoadSegment = Annotated[Iso8608Segment | FlatSegment | BumpSegment, Field(discriminator="kind")]
+
+
+class RoadSpec(_Strict):
+    segments: list[RoadSegment] = Field(min_length=1)
+    dx: Positive = Field(0.01, description="spatial step of the profile [m]")
+    tracks: Literal["independent", "identical"] = Field(
+        "independent", description="left and right random tracks independent or the same"
+    )
+
+
+class Manoeuvre(_Strict):
+    """A vehicle acceleration input that pitches (longitudinal) or rolls (lateral) the body."""
+
+    axis: Literal["longitudinal", "lateral"]
+    shape: Literal["sine", "square", "constant"] = "sine"
+    amplitude: float = Field(description="acceleration amplitude [m/s^2] (+ = forward/left)")
+    period: Positive = Field(2.0, description="period of sine/square [s]")
+    rise_time: NonNegative = Field(
+        0.1, description="square: time to swing between +-amplitude [s] (jerk limit)"
+    )
+    start: NonNegative = Field(0.0, description="from this time [s]")
+    end: Positive | None = Field(None, description="until this time [s] (default: the end)")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Manoeuvre:
+        if self.end is not None and self.end <= self.start:
+            raise ValueError("end must be after start")
+        if self.shape == "square" and self.rise_time >= self.period / 2:
+            raise ValueError("rise_time must be shorter than half the period")
+        return self
+
+    def evaluate(self, t: FloatArray) -> FloatArray:
+        """This manoeuvre's acceleration [m/s^2] at times ``t`` [s]."""
+        tau = t - self.start
+        if self.shape == "constant":
+            a = np.full_like(t, self.amplitude)
+        elif self.shape == "sine":
+            a = self.amplitude * np.sin(2.0 * math.pi * tau / self.period)
+        else:
+            phase = np.mod(tau, self.period)
+            half = 0.5 * self.period
+            r = max(self.rise_time, 1e-9)
+            # trapezoid: ramps up over r, holds +A, ramps to -A around half, holds, ramps back
+            up = np.clip(phase / r, 0.0, 1.0)
+            down = np.clip((phase - half) / r, 0.0, 1.0)
+            back = np.clip((phase - self.period + r) / r, 0.0, 1.0)
+            a = self.amplitude * (up - 2.0 * down + back)
+        end = math.inf if self.end is None else self.end
+        return np.where((t >= self.start) & (t < end), a, 0.0)
+
+
+class MetricsWindow(_Strict):
+    start: NonNegative = Field(0.0, description="metrics from this time [s]")
+    end: Positive | None = Field(None, description="metrics until this time [s] (default: end)")
+
+
+class SpeedPoint(_Strict):
+    """One point of a piecewise-linear speed profile."""
+
+    t: NonNegative = Field(description="time [s]")
+    speed: Positive = Field(description="forward speed [m/s]")
+
+
+class Scenario(_Strict):
+    name: str = "scenario"
+    description: str = ""
+    vehicle: Literal["quarter", "full"] = "quarter"
+    speed: Positive = Field(description="forward speed [m/s]")
+    duration: Positive | None = Field(None, description="simulated time [s] (default: the road)")
+    seed: int = Field(0, description="seed of the road and the sensor noise")
+    road: RoadSpec
+    manoeuvres: list[Manoeuvre] = Field(default_factory=list)
+    metrics: MetricsWindow = Field(default_factory=MetricsWindow)
+    speed_profile: list[SpeedPoint] = Field(
+        default_factory=list,
+        description="piecewise-linear speed [m/s] over time, held before the first and after "
+        "the last point; empty = constant ``speed``",
+    )
+    faults: list[Fault] = Field(
+        default_factory=list,
+        description="faults on the timeline (semiactive.hil_sim.faults), acted out by the "
+        "vehicle node of HIL runs; the offline simulation ignores them",
+    )
+
+    source: str = Field("<memory>", exclude=True)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Scenario:
+        for k, (seg, length) in enumerate(
+            zip(self.road.segments, self.segment_lengths(), strict=True)
+        ):
+            if isinstance(seg, BumpSegment) and seg.at + seg.bump_length > length + 1e-9:
+                raise ValueError(
+                    f"road.segments.{k}: bump from {seg.at:g} m to "
+                    f"{seg.at + seg.bump_length:g} m does not fit the {length:g} m segment"
+                )
+        end = self.metrics.end if self.metrics.end is not None else self.total_duration
+        if end > self.total_duration + 1e-9:
+            raise ValueError(
+                f"metrics.end {end:g} s is after the end of the run ({self.total_duration:g} s)"
+            )
+        if end <= self.metrics.start:
+            raise ValueError("metrics.end must be after metrics.start")
+        times = [p.t for p in self.speed_profile]
+        if any(times[i + 1] <= times[i] for i in range(len(times) - 1)):
+            raise ValueError("speed_profile times must increase")
+        return self
+
+    def segment_lengths(self) -> list[float]:
+        """Length of each road segment [m] (durations converted at the scenario speed)."""
+        return [
+            s.length if s.length is not None else float(s.duration or 0.0) * self.speed
+            for s in self.road.segments
+        ]
+
+    @property
+    def road_length(self) -> float:
+        return sum(self.segment_lengths())
+
+    @property
+    def total_duration(self) -> float:
+        """Simulated time [s]: ``duration`` or the time to drive the whole road."""
+        return self.duration if self.duration is not None else self.road_length / self.speed
+
+    def metrics_window(self) -> tuple[float, float]:
+        end = self.metrics.end if self.metrics.end is not None else self.total_duration
+        return self.metrics.start, end
+
+    def speed_at(self, t: FloatArray) -> FloatArray:
+        """Forward speed [m/s] at times ``t``: ``speed_profile`` interpolated, else ``speed``."""
+        if self.speed_profile:
+            tp = [p.t for p in self.speed_profile]
+            vp = [p.speed for p in self.speed_profile]
+            return np.asarray(np.interp(t, tp, vp), dtype=float)
+        return np.full_like(t, self.speed)
+
+    def distance_at(self, t: FloatArray) -> FloatArray:
+        """Distance travelled [m] at times ``t`` (trapezoidal integral of the speed)."""
+        v = self.speed_at(t)
+        out = np.zeros_like(t)
+        if t.size > 1:
+            out[1:] = np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))
+        return out + v[0] * t[0]
+
+    def acceleration_inputs(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(longitudinal, lateral) acceleration [m/s^2] at times ``t`` from the manoeuvres."""
+        ax = np.zeros_like(t)
+        ay = np.zeros_like(t)
+        for m in self.manoeuvres:
+            (ax if m.axis == "longitudinal" else ay)[:] += m.evaluate(t)
+        return ax, ay
+
+
+def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
+    """Validate an already-parsed YAML document."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: (top level): expected a mapping, got {type(data).__name__}")
+    try:
+        return Scenario.model_validate({**data, "source": source})
+    except ValidationError as err:
+        raise ScenarioError(_format_errors(source, err)) from None
+
+
+def scenario_names() -> list[str]:
+    """Names that resolve to files in :data:`SCENARIO_DIR`."""
+    if not SCENARIO_DIR.is_dir():
+        return []
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    """``rough`` -> ``scenarios/rough.yaml``; a path is returned as given."""
+    text = str(name_or_path)
+    if "/" not in text and not text.endswith((".yaml", ".yml")):
+        candidate = SCENARIO_DIR / f"{text}.yaml"
+        if candidate.is_file():
+            return candidate
+        known = ", ".join(scenario_names()) or "none found"
+        raise ScenarioError(
+            f"unknown scenario {text!r}: give a YAML file or one of: {known} (in {SCENARIO_DIR})"
+        )
+    return Path(text)
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load and validate a scenario by name (``rough``, ``bump``) or path."""
+    path = resolve_scenario_path(name_or_path)
+    try:
+        data = load_yaml(path)
+    except ConfigError as exc:
+        raise ScenarioError(str(exc)) from None
+    return parse_scenario(data, source=str(path))

@@ -1,0 +1,251 @@
+"""Simulated sensors of the test car (thesis section 5.1, Fig 5.1): what the controller may see.
+
+* IMU at the sprung-mass CoG: vertical acceleration (gravity removed) [m/s^2], roll rate p and
+  pitch rate q [rad/s] (ISO 8855). On a quarter car it sees the corner's sprung acceleration.
+* Travel sensors (string potentiometers): ``zs - zu`` per corner [m], + = extension.
+* Wheel-load sensors: the true total vertical tire force ``Fstat + Ftire`` [N] per corner, for
+  validation only (section 5.2) -- the controller never gets it.
+* Amplifier current feedback: the coil current per corner [A].
+
+Each stream has its own rate, Gaussian noise, a constant bias and the quantization of its CAN
+signal (resolution = DBC scale factor), and is sampled from the plant's true outputs whenever its
+period has elapsed; in between the last reading is held. Noise comes from a seeded
+``numpy.random.Generator`` in blocks (drawn once, consumed as Python floats), so a run is
+reproducible from its seed and the per-step cost stays small.
+
+:meth:`SensorSuite.update` is the hot-path form (updates ``suite.imu``/``suite.travel``/... in
+place and says which streams sampled); :meth:`SensorSuite.sample` returns the new readings as a
+:class:`SensorSamples` for callers that turn them into frames (HIL node, calibration logs).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+IMU = 1
+TRAVEL = 2
+WHEEL_LOAD = 4
+CURRENT = 8
+"""Bit flags returned by :meth:`SensorSuite.update`: which streams produced a new sample."""
+
+_NOISE_BLOCK = 8192
+
+
+@dataclass(frozen=True)
+class StreamConfig:
+    """One sensor stream: sample rate, noise, bias and quantization (all in the signal's unit)."""
+
+    rate_hz: float
+    noise_rms: float
+    bias: float = 0.0
+    resolution: float = 0.0
+    """Quantization step (the DBC scale factor); 0 = no quantization."""
+
+    def __post_init__(self) -> None:
+        if not self.rate_hz > 0.0:
+            raise ValueError(f"sensor rate must be > 0 Hz (got {self.rate_hz})")
+        if self.noise_rms < 0.0 or self.resolution < 0.0:
+            raise ValueError("sensor noise and resolution must be >= 0")
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """All simulated sensors. Defaults: a good automotive IMU and string potentiometers.
+
+    Noise levels: accelerometer 0.05 m/s^2 rms, gyro 0.002 rad/s (0.11 deg/s) rms, travel
+    0.1 mm rms, wheel load 10 N rms, current feedback 5 mA rms. Resolutions follow the CAN
+    scaling (accel 0.001 m/s^2, rate 0.0001 rad/s, travel 0.01 mm, load 1 N, current 1 mA).
+    """
+
+    accel: StreamConfig = field(default_factory=lambda: StreamConfig(1000.0, 0.05, 0.02, 0.001))
+    gyro: StreamConfig = field(default_factory=lambda: StreamConfig(1000.0, 0.002, 0.001, 1e-4))
+    travel: StreamConfig = field(default_factory=lambda: StreamConfig(1000.0, 1e-4, 2e-4, 1e-5))
+    wheel_load: StreamConfig = field(default_factory=lambda: StreamConfig(500.0, 10.0, 0.0, 1.0))
+    current: StreamConfig = field(default_factory=lambda: StreamConfig(100.0, 0.005, 0.0, 0.001))
+
+    @staticmethod
+    def ideal(rate_hz: float = 1000.0) -> SensorConfig:
+        """Noise-free, unbiased, unquantized sensors at ``rate_hz`` (model checks)."""
+        s = StreamConfig(rate_hz, 0.0)
+        return SensorConfig(s, s, s, s, s)
+
+
+class PlantOutputs(Protocol):
+    """What the sensors read from a plant (:class:`~semiactive.hil_sim.plant.QuarterCar`,
+    :class:`~semiactive.hil_sim.plant.FullCar`)."""
+
+    heave_accel: float
+    roll_rate: float
+    pitch_rate: float
+    travel: list[float]
+    tire_force: list[float]
+    static_tire_force: list[float]
+    coil_current: list[float]
+
+
+@dataclass(frozen=True, slots=True)
+class ImuReading:
+    heave_accel: float
+    """Vertical acceleration at the CoG, gravity removed [m/s^2]."""
+    roll_rate: float
+    """p about +x [rad/s]."""
+    pitch_rate: float
+    """q about +y [rad/s]."""
+
+
+@dataclass(frozen=True, slots=True)
+class SensorSamples:
+    """The readings that became due at ``t`` [s]; ``None`` for streams not sampled then."""
+
+    t: float
+    imu: ImuReading | None = None
+    travel: tuple[float, ...] | None = None
+    """[m] per corner (fl, fr, rl, rr order; one value on a quarter car)."""
+    wheel_load: tuple[float, ...] | None = None
+    """Total vertical tire force [N] per corner (validation only)."""
+    current: tuple[float, ...] | None = None
+    """Measured coil current [A] per corner."""
+
+
+class _Noise:
+    """Standard-normal numbers from a Generator, drawn in blocks, handed out as floats."""
+
+    __slots__ = ("_buf", "_pos", "_rng")
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self._buf: list[float] = []
+        self._pos = 0
+
+    def __call__(self) -> float:
+        pos = self._pos
+        if pos >= len(self._buf):
+            self._buf = self._rng.standard_normal(_NOISE_BLOCK).tolist()
+            pos = 0
+        self._pos = pos + 1
+        return self._buf[pos]
+
+
+class _Stream:
+    """Due-time bookkeeping and the measurement model ``q(x + bias + noise)`` of one stream."""
+
+    __slots__ = ("bias", "inv_res", "next_due", "noise", "period", "res", "rms")
+
+    def __init__(self, cfg: StreamConfig, noise: _Noise) -> None:
+        self.period = 1.0 / cfg.rate_hz
+        self.next_due = 0.0
+        self.rms = cfg.noise_rms
+        self.bias = cfg.bias
+        self.res = cfg.resolution
+        self.inv_res = 1.0 / cfg.resolution if cfg.resolution > 0.0 else 0.0
+        self.noise = noise
+
+    def due(self, t: float) -> bool:
+        # a tolerance of a microsecond keeps float time stamps from skipping a sample
+        if t + 1e-6 < self.next_due:
+            return False
+        self.next_due += self.period
+        if self.next_due <= t:  # a long gap (e.g. first call late): resynchronise
+            self.next_due = t + self.period
+        return True
+
+    def measure(self, x: float) -> float:
+        y = x + self.bias
+        if self.rms:
+            y += self.rms * self.noise()
+        if self.inv_res:
+            y = math.floor(y * self.inv_res + 0.5) * self.res
+        return y
+
+    def measure_into(self, out: list[float], values: Sequence[float]) -> None:
+        """:meth:`measure` of each value into ``out`` (one call per stream, not per value)."""
+        bias, rms, inv, res, noise = self.bias, self.rms, self.inv_res, self.res, self.noise
+        for k, x in enumerate(values):
+            y = x + bias
+            if rms:
+                y += rms * noise()
+            if inv:
+                y = math.floor(y * inv + 0.5) * res
+            out[k] = y
+
+
+class SensorSuite:
+    """The sensors of one simulated vehicle with ``n_corners`` (1 = quarter car, 4 = full car)."""
+
+    def __init__(
+        self, config: SensorConfig, n_corners: int, seed: int | np.random.Generator = 0
+    ) -> None:
+        if n_corners not in (1, 4):
+            raise ValueError(f"n_corners must be 1 or 4 (got {n_corners})")
+        self.config = config
+        self.n_corners = n_corners
+        rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        noise = _Noise(rng)
+        self._accel = _Stream(config.accel, noise)
+        self._gyro = _Stream(config.gyro, noise)
+        self._travel = _Stream(config.travel, noise)
+        self._load = _Stream(config.wheel_load, noise)
+        self._current = _Stream(config.current, noise)
+        # latest readings (held between samples)
+        self.heave_accel = 0.0
+        self.roll_rate = 0.0
+        self.pitch_rate = 0.0
+        self.travel: list[float] = [0.0] * n_corners
+        self.wheel_load: list[float] = [0.0] * n_corners
+        self.current: list[float] = [0.0] * n_corners
+
+    def update(self, t: float, plant: PlantOutputs) -> int:
+        """Sample every stream that is due at ``t`` [s]; returns the flags of those sampled."""
+        flags = 0
+        if self._accel.due(t):
+            self.heave_accel = self._accel.measure(plant.heave_accel)
+            flags |= IMU
+        if self._gyro.due(t):
+            if self.n_corners == 1:  # a quarter car has no roll or pitch to measure
+                self.roll_rate = self.pitch_rate = 0.0
+            else:
+                g = self._gyro
+                self.roll_rate = g.measure(plant.roll_rate)
+                self.pitch_rate = g.measure(plant.pitch_rate)
+            flags |= IMU
+        if self._travel.due(t):
+            self._travel.measure_into(self.travel, plant.travel)
+            flags |= TRAVEL
+        if self._load.due(t):
+            self._load.measure_into(
+                self.wheel_load,
+                [f + s for f, s in zip(plant.tire_force, plant.static_tire_force, strict=True)],
+            )
+            flags |= WHEEL_LOAD
+        if self._current.due(t):
+            self._current.measure_into(self.current, plant.coil_current)
+            flags |= CURRENT
+        return flags
+
+    def sample(self, t: float, plant: PlantOutputs) -> SensorSamples:
+        """Sample the due streams at ``t`` [s] and return the new readings."""
+        flags = self.update(t, plant)
+        return SensorSamples(
+            t=t,
+            imu=ImuReading(self.heave_accel, self.roll_rate, self.pitch_rate)
+            if flags & IMU
+            else None,
+            travel=tuple(self.travel) if flags & TRAVEL else None,
+            wheel_load=tuple(self.wheel_load) if flags & WHEEL_LOAD else None,
+            current=tuple(self.current) if flags & CURRENT else None,
+        )
+
+
+def sensor_rates(config: SensorConfig) -> dict[str, float]:
+    """Rate of each stream [Hz] (for logs and docs)."""
+    return {
+        "imu": config.accel.rate_hz,
+        "travel": config.travel.rate_hz,
+        "wheel_load": config.wheel_load.rate_hz,
+        "current": config.current.rate_hz,
+    }

@@ -1,0 +1,397 @@
+"""Offline closed loop: a control-core controller against the simulated car, no bus.
+
+One control cycle at ``t_k = k dt`` (``dt = 1 / controller.rate_hz``):
+
+1. the sensors sample the plant's true outputs that are due (noise, bias, quantization, rates);
+2. the controller runs on those readings only -- never on the true states. Quarter car:
+   :class:`~semiactive.control.pipeline.CornerPipeline` with the IMU on the corner's sprung
+   mass; full car: :class:`~semiactive.control.pipeline.VehicleController` with the CoG IMU;
+3. its current demands become duty commands (what the daemon would send) and the simulated
+   amplifier turns them into coil drive currents (gain, offset, timeout fallback of the
+   firmware interface's :class:`AmplifierContract`);
+4. the plant integrates ``dt`` with the road under each wheel and the manoeuvre accelerations.
+
+The time histories are recorded into preallocated lists (cheaper per element than numpy item
+assignment) and handed out as numpy arrays in :class:`SimResult`. With ``record_sensors`` the
+sensor samples are also kept at their own rates (:class:`SensorLog`), which is what
+:func:`run_open_loop` is for (calibration logs: constant-current schedules and pitching).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from semiactive.config import CORNERS, Config, ScheduleStep
+from semiactive.control.damper_map import DamperMap, load_damper_map
+from semiactive.control.damper_model import MRDamperCharacteristic
+from semiactive.control.pipeline import CornerPipeline, CornerResult, VehicleController
+from semiactive.hil_sim.amplifier import SimAmplifier
+from semiactive.hil_sim.plant import DamperCharacteristic, FullCar, QuarterCar
+from semiactive.hil_sim.roads import RoadTrack, scenario_tracks
+from semiactive.hil_sim.scenario import Scenario
+from semiactive.hil_sim.sensors import CURRENT, IMU, TRAVEL, WHEEL_LOAD, SensorConfig, SensorSuite
+
+if TYPE_CHECKING:  # metrics pulls in scipy.signal: seconds at start-up the node does not need
+    from semiactive.hil_sim import metrics
+
+FloatArray = npt.NDArray[np.float64]
+VehicleKind = Literal["quarter", "full"]
+
+CORNER_CHANNELS: tuple[str, ...] = (
+    "sprung_accel",  # true corner sprung acceleration [m/s^2]
+    "tire_force",  # true dynamic tire force [N]
+    "travel",  # true zs - zu [m]
+    "rattle_velocity",  # true d/dt travel [m/s]
+    "in_contact",  # 1.0 while the tire touches the road
+    "damper_force",  # true damper force [N]
+    "coil_current",  # true coil current [A]
+    "current_command",  # controller output [A]
+    "force_demand",  # controller force demand [N] (nan for current controllers)
+    "alpha",
+    "alpha_f",
+    "alpha_s",
+    "tire_force_estimate",  # estimator's Ftire [N] (Eq 4.4)
+    "road",  # road height under the wheel [m]
+)
+BODY_CHANNELS: tuple[str, ...] = (
+    "heave_accel",
+    "roll_rate",
+    "pitch_rate",
+    "long_accel",
+    "lat_accel",
+)
+_PLANT_CHANNELS = CORNER_CHANNELS[:7]  # copied from the plant each cycle, in this order
+_RESULT_CHANNELS = CORNER_CHANNELS[7:13]  # from the CornerResult of each cycle
+
+
+@dataclass
+class SensorLog:
+    """Sensor samples at their own rates: ``times[stream]`` [s] and ``values[stream]`` arrays.
+
+    Streams: ``imu`` (columns heave_accel [m/s^2], roll_rate, pitch_rate [rad/s]), ``travel``
+    [m], ``wheel_load`` [N] and ``current`` [A] (one column per corner, fl fr rl rr order).
+    """
+
+    times: dict[str, FloatArray] = field(default_factory=dict)
+    values: dict[str, FloatArray] = field(default_factory=dict)
+
+
+@dataclass
+class SimResult:
+    """Time histories of one run: ``t[k] = k dt``, channels of :data:`CORNER_CHANNELS` as
+    ``(n, n_corners)`` arrays and :data:`BODY_CHANNELS` as ``(n,)`` arrays."""
+
+    vehicle: VehicleKind
+    controller: str
+    scenario: str
+    dt: float
+    t: FloatArray
+    corners: tuple[str, ...]
+    static_tire_force: FloatArray
+    channels: dict[str, FloatArray]
+    window: tuple[float, float]
+    """Metrics window [s] of the scenario."""
+    sensors: SensorLog | None = None
+
+    @property
+    def fs(self) -> float:
+        return 1.0 / self.dt
+
+    def corner_index(self, corner: str | int) -> int:
+        if isinstance(corner, int):
+            return corner
+        if corner not in self.corners:
+            raise ValueError(f"corner {corner!r} not simulated (have {', '.join(self.corners)})")
+        return self.corners.index(corner)
+
+    def corner(self, name: str, corner: str | int = 0) -> FloatArray:
+        """One corner's channel ``name`` as a 1-D array."""
+        return self.channels[name][:, self.corner_index(corner)]
+
+    def window_slice(self) -> tuple[int, int]:
+        start, end = self.window
+        return round(start / self.dt), min(self.t.size, round(end / self.dt) + 1)
+
+    def metrics(self, corner: str | int = 0) -> metrics.CornerMetrics:
+        """Table 5.1 figures of one corner over the scenario's metrics window."""
+        from semiactive.hil_sim import metrics
+
+        i0, i1 = self.window_slice()
+        return metrics.corner_metrics(
+            self.corner("sprung_accel", corner),
+            self.corner("tire_force", corner),
+            self.corner("travel", corner),
+            self.corner("in_contact", corner) > 0.5,
+            self.fs,
+            i0,
+            i1,
+        )
+
+
+def damper_map_for(cfg: Config) -> DamperMap:
+    """The damper map named by ``cfg.vehicle.damper_map`` (``builtin:...`` or a path relative
+    to the config file)."""
+    name = cfg.vehicle.damper_map
+    return load_damper_map(name if name.startswith("builtin:") else cfg.resolve_path(name))
+
+
+def with_controller(cfg: Config, kind: str, **changes: object) -> Config:
+    """``cfg`` with ``controller.kind = kind`` (and other controller fields changed)."""
+    ctl = cfg.controller.model_copy(update={"kind": kind, **changes})
+    return cfg.model_copy(update={"controller": ctl})
+
+
+def corner_road_offsets(cfg: Config, corners: Sequence[str]) -> list[float]:
+    """Position of each wheel along the road relative to the front axle [m] (<= 0).
+
+    Rear wheels read the track ``wheelbase`` metres behind the front ones: delay wheelbase / V.
+    """
+    xs = [cfg.vehicle.corner(c).x for c in corners]
+    front = max(cfg.vehicle.corner(c).x for c in CORNERS)
+    return [x - front for x in xs]
+
+
+def corner_tracks(
+    cfg: Config, corners: Sequence[str], left: RoadTrack, right: RoadTrack
+) -> list[RoadTrack]:
+    """The track under each corner: left for y >= 0, right for y < 0 (ISO 8855, y left)."""
+    return [left if cfg.vehicle.corner(c).y >= 0.0 else right for c in corners]
+
+
+def road_heights(
+    cfg: Config,
+    corners: Sequence[str],
+    scenario: Scenario,
+    t: FloatArray,
+) -> FloatArray:
+    """Road height under each wheel [m] at times ``t``: shape ``(t.size, len(corners))``."""
+    left, right = scenario_tracks(scenario)
+    s = scenario.distance_at(t)
+    tracks = corner_tracks(cfg, corners, left, right)
+    offsets = corner_road_offsets(cfg, corners)
+    return np.column_stack(
+        [tr.heights_at(s + off) for tr, off in zip(tracks, offsets, strict=True)]
+    )
+
+
+def _progress(total: int, enabled: bool, desc: str) -> Callable[[int], None]:
+    if not enabled:
+        return lambda n: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=desc, unit="step", file=sys.stderr, leave=False)
+
+    def update(n: int) -> None:
+        bar.update(n)
+        if bar.n >= total:
+            bar.close()
+
+    return update
+
+
+def build_plant(
+    cfg: Config,
+    vehicle: VehicleKind,
+    corner: str = "fl",
+    damper: DamperCharacteristic | None = None,
+) -> QuarterCar | FullCar:
+    """The plant for ``vehicle`` with the true damper (default :class:`MRDamperCharacteristic`)."""
+    true_damper: DamperCharacteristic = damper if damper is not None else MRDamperCharacteristic()
+    amp = cfg.amplifier
+    if vehicle == "quarter":
+        return QuarterCar(
+            cfg.vehicle.corner(corner), true_damper, amp.coil_time_constant, amp.max_current
+        )
+    return FullCar(cfg.vehicle, true_damper, amp.coil_time_constant, amp.max_current)
+
+
+def simulate(
+    cfg: Config,
+    scenario: Scenario,
+    vehicle: VehicleKind | None = None,
+    *,
+    controller: str | None = None,
+    corner: str = "fl",
+    damper: DamperCharacteristic | None = None,
+    damper_map: DamperMap | None = None,
+    sensor_config: SensorConfig | None = None,
+    record_sensors: bool = False,
+    progress: bool = False,
+) -> SimResult:
+    """Run ``cfg.controller`` (or ``controller`` kind) over ``scenario`` on the model.
+
+    ``vehicle`` defaults to the scenario's; a quarter car simulates ``corner`` of the config.
+    ``damper`` is the true damper of the plant (default: the analytic model behind the default
+    map), ``damper_map`` the controller's map (default: the config's).
+    """
+    kind: VehicleKind = vehicle or scenario.vehicle
+    if controller is not None:
+        cfg = with_controller(cfg, controller)
+    dt = 1.0 / cfg.controller.rate_hz
+    n = max(1, round(scenario.total_duration / dt))
+    t = np.arange(n + 1, dtype=np.float64) * dt
+    corners: tuple[str, ...] = (corner,) if kind == "quarter" else CORNERS
+    nc = len(corners)
+    dmap = damper_map if damper_map is not None else damper_map_for(cfg)
+
+    plant = build_plant(cfg, kind, corner, damper)
+    amp = SimAmplifier(cfg.amplifier, corners)
+    suite = SensorSuite(
+        sensor_config or SensorConfig(),
+        nc,
+        np.random.default_rng(np.random.SeedSequence(scenario.seed).spawn(3)[2]),
+    )
+    road = road_heights(cfg, corners, scenario, t).tolist()
+    ax_arr, ay_arr = scenario.acceleration_inputs(t)
+    ax, ay = ax_arr.tolist(), ay_arr.tolist()
+
+    # One row per cycle (a tuple/list copy is much cheaper than one store per channel); the
+    # rows become arrays once at the end.
+    plant_rows: list[Any] = [None] * n
+    result_rows: list[Any] = [None] * n
+    body_rows: list[Any] = [None] * n
+    log = _SensorRecorder(nc) if record_sensors else None
+
+    if kind == "quarter":
+        pipe = CornerPipeline(cfg.vehicle.corner(corner), cfg.controller, dmap, dt)
+
+        def control(tk: float) -> list[CornerResult]:
+            return [pipe.step(suite.heave_accel, suite.travel[0], tk)]
+
+    else:
+        vc = VehicleController(cfg, dmap, dt)
+
+        def control(tk: float) -> list[CornerResult]:
+            return vc.step(suite.heave_accel, suite.roll_rate, suite.pitch_rate, suite.travel, tk)
+
+    tick = _progress(n, progress, f"{cfg.controller.kind} {kind}")
+    chunk = 1000
+    command = amp.command_currents
+    output = amp.output
+    step = plant.step
+    update = suite.update
+    for k in range(n):
+        tk = k * dt
+        flags = update(tk, plant)
+        if log is not None:
+            log.add(tk, flags, suite)
+        results = control(tk)
+        result_rows[k] = [
+            (r.current, r.force_demand, r.alpha, r.alpha_f, r.alpha_s, r.state.tire_force)
+            for r in results
+        ]
+        plant_rows[k] = (
+            plant.corner_accel[:],
+            plant.tire_force[:],
+            plant.travel[:],
+            plant.rattle_velocity[:],
+            plant.in_contact[:],
+            plant.damper_force[:],
+            plant.coil_current[:],
+        )
+        body_rows[k] = (plant.heave_accel, plant.roll_rate, plant.pitch_rate)
+        command(tk, [r.current for r in results])
+        step(dt, road[k + 1], output(tk), ax[k + 1], ay[k + 1])
+        if k % chunk == chunk - 1:
+            tick(chunk)
+    tick(n % chunk)
+
+    p_arr = np.array(plant_rows, dtype=float)  # (n, 7, nc)
+    r_arr = np.array(result_rows, dtype=float)  # (n, nc, 6)
+    b_arr = np.array(body_rows, dtype=float)  # (n, 3)
+    channels: dict[str, FloatArray] = {}
+    for i, name in enumerate(_PLANT_CHANNELS):
+        channels[name] = p_arr[:, i, :]
+    for i, name in enumerate(_RESULT_CHANNELS):
+        channels[name] = np.ascontiguousarray(r_arr[:, :, i])
+    channels["road"] = np.array(road[:n], dtype=float)
+    for i, name in enumerate(("heave_accel", "roll_rate", "pitch_rate")):
+        channels[name] = b_arr[:, i]
+    channels["long_accel"] = ax_arr[:n]
+    channels["lat_accel"] = ay_arr[:n]
+    return SimResult(
+        vehicle=kind,
+        controller=cfg.controller.kind,
+        scenario=scenario.name,
+        dt=dt,
+        t=t[:n],
+        corners=corners,
+        static_tire_force=np.array(plant.static_tire_force, dtype=float),
+        channels=channels,
+        window=scenario.metrics_window(),
+        sensors=log.finish() if log is not None else None,
+    )
+
+
+class _SensorRecorder:
+    """Appends the sensor samples that became due (at their own rates)."""
+
+    def __init__(self, n_corners: int) -> None:
+        self.t: dict[str, list[float]] = {s: [] for s in ("imu", "travel", "wheel_load", "current")}
+        self.v: dict[str, list[list[float]]] = {s: [] for s in self.t}
+        self.nc = n_corners
+
+    def add(self, t: float, flags: int, suite: SensorSuite) -> None:
+        if flags & IMU:
+            self.t["imu"].append(t)
+            self.v["imu"].append([suite.heave_accel, suite.roll_rate, suite.pitch_rate])
+        if flags & TRAVEL:
+            self.t["travel"].append(t)
+            self.v["travel"].append(list(suite.travel))
+        if flags & WHEEL_LOAD:
+            self.t["wheel_load"].append(t)
+            self.v["wheel_load"].append(list(suite.wheel_load))
+        if flags & CURRENT:
+            self.t["current"].append(t)
+            self.v["current"].append(list(suite.current))
+
+    def finish(self) -> SensorLog:
+        width = {"imu": 3, "travel": self.nc, "wheel_load": self.nc, "current": self.nc}
+        return SensorLog(
+            times={s: np.array(v, dtype=float) for s, v in self.t.items()},
+            values={s: np.array(v, dtype=float).reshape(-1, width[s]) for s, v in self.v.items()},
+        )
+
+
+def run_open_loop(
+    cfg: Config,
+    scenario: Scenario,
+    schedule: Sequence[ScheduleStep] | Sequence[tuple[float, float]],
+    *,
+    vehicle: VehicleKind = "full",
+    damper: DamperCharacteristic | None = None,
+    sensor_config: SensorConfig | None = None,
+    progress: bool = False,
+) -> SimResult:
+    """Drive the car with a constant-current schedule and record the sensors at their rates.
+
+    ``schedule`` is a list of ``(current [A], duration [s])`` steps (or
+    :class:`~semiactive.config.ScheduleStep`), repeated, applied to every corner through the
+    control core's ``current_schedule`` controller, the amplifier and the coil lag. The
+    scenario's manoeuvres (e.g. ``scenarios/pitching.yaml``, the periodic accelerating and
+    braking of section 5.3) excite the suspension. ``result.sensors`` holds IMU, travel,
+    wheel-load and amplifier-current samples; ``result.channels`` the true histories
+    (``damper_force``, ``rattle_velocity`` ... for checking a damper fit).
+    """
+    steps = [
+        s if isinstance(s, ScheduleStep) else ScheduleStep(current=s[0], duration=s[1])
+        for s in schedule
+    ]
+    if not steps:
+        raise ValueError("the current schedule is empty")
+    cfg = with_controller(cfg, "current_schedule", schedule=steps)
+    return simulate(
+        cfg,
+        scenario,
+        vehicle,
+        damper=damper,
+        sensor_config=sensor_config,
+        record_sensors=True,
+        progress=progress,
+    )

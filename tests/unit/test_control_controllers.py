@@ -1,0 +1,206 @@
+"""Control laws of sections 2.7 and 4.4: formulas, passivity, adaptive limits, current laws."""
+
+from __future__ import annotations
+
+import math
+import typing
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from semiactive.config import ControllerConfig, CornerConfig, ScheduleStep
+from semiactive.control.controllers import (
+    Adaptive,
+    CurrentSchedule,
+    Demand,
+    ForceController,
+    handling_force,
+    make_controller,
+    rakheja_sankar_force,
+)
+from semiactive.control.estimator import CornerState
+
+DT = 1e-3
+CORNER = CornerConfig(
+    sprung_mass=493, unsprung_mass=62, spring_stiffness=35600, tire_stiffness=277000, x=1.0, y=0.8
+)
+KINDS = typing.get_args(ControllerConfig.model_fields["kind"].annotation)
+FORCE_KINDS = [
+    "skyhook",
+    "skyhook_onoff",
+    "groundhook",
+    "rakheja_sankar",
+    "rakheja_sankar_onoff",
+    "adaptive",
+]
+
+
+def _state(
+    vs: float = 0.0,
+    rv: float = 0.0,
+    travel: float = 0.0,
+    au: float = 0.0,
+    tire: float = 0.0,
+) -> CornerState:
+    return CornerState(0.0, travel, vs, rv, 0.0, vs - rv, au, tire)
+
+
+def _cfg(kind: str, **kw: typing.Any) -> ControllerConfig:
+    if kind == "current_schedule" and "schedule" not in kw:
+        kw["schedule"] = [ScheduleStep(current=1.0, duration=0.1)]
+    return ControllerConfig(kind=kind, **kw)
+
+
+def test_every_kind_has_a_controller() -> None:
+    assert set(KINDS) == {*FORCE_KINDS, "passive", "constant_current", "current_schedule"}
+    for kind in KINDS:
+        ctl = make_controller(_cfg(kind), CORNER, DT)
+        assert ctl.name == kind
+        d = ctl.command(_state(vs=0.1, rv=-0.2, travel=0.01), 0.0)
+        assert isinstance(d, Demand)
+        assert d.is_force == (kind in FORCE_KINDS)
+        assert math.isnan(d.current) == d.is_force
+
+
+def test_skyhook_eq_2_29() -> None:
+    ctl = make_controller(_cfg("skyhook", sky_damping=2000.0), CORNER, DT)
+    assert ctl.command(_state(vs=0.3, rv=0.1), 0).force == pytest.approx(-600.0)
+    assert ctl.command(_state(vs=0.3, rv=-0.1), 0).force == 0.0
+    assert ctl.command(_state(vs=-0.3, rv=-0.1), 0).force == pytest.approx(600.0)
+
+
+def test_skyhook_onoff_eq_2_30() -> None:
+    ctl = make_controller(
+        _cfg("skyhook_onoff", onoff_min_damping=300.0, onoff_max_damping=4000.0), CORNER, DT
+    )
+    assert ctl.command(_state(vs=0.3, rv=0.1), 0).force == pytest.approx(-400.0)
+    assert ctl.command(_state(vs=0.3, rv=-0.1), 0).force == pytest.approx(30.0)
+
+
+def test_groundhook_eq_2_31() -> None:
+    ctl = make_controller(_cfg("groundhook", ground_damping=2500.0), CORNER, DT)
+    # zu' = vs - rv
+    assert ctl.command(_state(vs=0.0, rv=-0.2), 0).force == pytest.approx(500.0)  # zu' = 0.2
+    assert ctl.command(_state(vs=0.0, rv=0.2), 0).force == pytest.approx(-500.0)  # zu' = -0.2
+    assert ctl.command(_state(vs=0.5, rv=0.2), 0).force == 0.0  # zu' = 0.3, same sign as rv
+
+
+def test_rakheja_sankar_eq_2_32_and_onoff_eq_2_33() -> None:
+    rs = make_controller(_cfg("rakheja_sankar"), CORNER, DT)
+    assert rs.command(_state(travel=0.01, rv=-0.1), 0).force == pytest.approx(356.0)
+    assert rs.command(_state(travel=0.01, rv=0.1), 0).force == 0.0
+    onoff = make_controller(
+        _cfg("rakheja_sankar_onoff", onoff_min_damping=300.0, onoff_max_damping=4000.0),
+        CORNER,
+        DT,
+    )
+    assert onoff.command(_state(travel=0.01, rv=-0.1), 0).force == pytest.approx(400.0)
+    assert onoff.command(_state(travel=0.01, rv=0.1), 0).force == pytest.approx(-30.0)
+
+
+FINITE = st.floats(-1e4, 1e4, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    kind=st.sampled_from(FORCE_KINDS),
+    vs=FINITE,
+    rv=FINITE,
+    travel=st.floats(-1.0, 1.0),
+    au=FINITE,
+    tire=st.floats(-2e4, 2e4),
+)
+def test_every_force_law_is_passive(
+    kind: str, vs: float, rv: float, travel: float, au: float, tire: float
+) -> None:
+    ctl = make_controller(_cfg(kind), CORNER, DT)
+    for _ in range(3):  # a few steps so the adaptive law also runs with alpha > 0
+        f = ctl.command(_state(vs=vs, rv=rv, travel=travel, au=au, tire=tire), 0.0).force
+        assert f * rv <= 0.0
+        assert math.isfinite(f)
+
+
+def _adaptive() -> Adaptive:
+    ctl = make_controller(_cfg("adaptive"), CORNER, DT)
+    assert isinstance(ctl, Adaptive)
+    return ctl
+
+
+@settings(max_examples=200, deadline=None)
+@given(rv=FINITE, travel=st.floats(-0.2, 0.2), au=FINITE)
+def test_adaptive_is_rakheja_sankar_at_alpha_zero(rv: float, travel: float, au: float) -> None:
+    ctl = _adaptive()
+    s = _state(rv=rv, travel=travel, au=au, tire=0.0)  # no tire force: alpha stays 0
+    f = ctl.command(s, 0.0).force
+    assert ctl.alpha == 0.0
+    assert f == rakheja_sankar_force(s, CORNER.spring_stiffness)
+
+
+def test_adaptive_is_the_handling_law_eq_4_8_at_alpha_one() -> None:
+    ctl = _adaptive()
+    fstat = CORNER.static_tire_force
+    for _ in range(round(2.0 / DT)):  # a tire force far beyond Fstat saturates both branches
+        ctl.command(_state(tire=2.0 * fstat), 0.0)
+    assert (ctl.alpha, ctl.alpha_s) == (1.0, 1.0)
+    for rv, travel, au in [
+        (0.1, 0.01, 30.0),
+        (-0.1, 0.01, 30.0),
+        (0.2, -0.02, -5.0),
+        (-0.3, 0.0, 9.0),
+    ]:
+        s = _state(rv=rv, travel=travel, au=au, tire=2.0 * fstat)
+        f = ctl.command(s, 0.0).force
+        assert f == handling_force(s, CORNER.spring_stiffness, CORNER.unsprung_mass)
+        raw = CORNER.spring_stiffness * travel - CORNER.unsprung_mass * au
+        assert f == (raw if raw * rv <= 0 else 0.0)
+    ctl.reset()
+    assert (ctl.alpha_f, ctl.alpha_s, ctl.alpha) == (0.0, 0.0, 0.0)
+
+
+def test_adaptive_in_between_is_eq_4_10() -> None:
+    ctl = _adaptive()
+    for _ in range(30):
+        ctl.command(_state(tire=0.9 * CORNER.static_tire_force), 0.0)
+    a = ctl.alpha
+    assert 0.0 < a < 1.0
+    s = _state(rv=-0.1, travel=0.01, au=-20.0, tire=0.9 * CORNER.static_tire_force)
+    f = ctl.command(s, 0.0).force
+    a = ctl.alpha  # the alpha used for this step
+    assert f == pytest.approx(CORNER.spring_stiffness * 0.01 + a * CORNER.unsprung_mass * 20.0)
+
+
+def test_current_controllers() -> None:
+    assert (
+        make_controller(_cfg("passive", passive_current=2.0), CORNER, DT)
+        .command(_state(), 0)
+        .current
+        == 2.0
+    )
+    assert (
+        make_controller(_cfg("constant_current", constant_current=3.3), CORNER, DT)
+        .command(_state(), 5.0)
+        .current
+        == 3.3
+    )
+
+
+def test_schedule_repeats_from_the_first_call() -> None:
+    steps = [ScheduleStep(current=1.0, duration=0.5), ScheduleStep(current=2.0, duration=0.25)]
+    ctl = make_controller(_cfg("current_schedule", schedule=steps), CORNER, DT)
+    assert isinstance(ctl, CurrentSchedule) and ctl.repeat
+    got = [ctl.command(_state(), 100.0 + t).current for t in (0.0, 0.49, 0.5, 0.74, 0.75, 1.3, 1.6)]
+    assert got == [1.0, 1.0, 2.0, 2.0, 1.0, 2.0, 1.0]
+    ctl.reset()
+    assert ctl.command(_state(), 7.0).current == 1.0  # restarted at the new first call
+
+
+def test_schedule_without_repeat_holds_the_last_step() -> None:
+    steps = [ScheduleStep(current=1.0, duration=0.5), ScheduleStep(current=2.0, duration=0.25)]
+    ctl = CurrentSchedule("s", steps, repeat=False)
+    assert [ctl.current(t) for t in (0.0, 0.6, 0.75, 100.0)] == [1.0, 2.0, 2.0, 2.0]
+
+
+def test_force_controllers_share_the_base() -> None:
+    for kind in FORCE_KINDS:
+        assert isinstance(make_controller(_cfg(kind), CORNER, DT), ForceController)

@@ -1,0 +1,106 @@
+"""The daemon's MCAP log: queue + writer thread, rotation, drops counted, write failure survived."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+from typing import Any
+
+import can
+import pytest
+
+from semiactive.config import LoggingConfig
+from semiactive.daemon.logwriter import RunLog
+from semiactive.errors import UserError
+from semiactive.recording import read_cycles, read_events, read_frames, read_metadata
+
+
+def _msg(i: int) -> can.Message:
+    return can.Message(arbitration_id=0x100 + (i % 4), data=bytes([i % 256] * 8), timestamp=i)
+
+
+def test_frames_cycles_and_events_land_in_one_file(tmp_path: Path) -> None:
+    log = RunLog(LoggingConfig(directory=str(tmp_path)), {"vehicle": "test"}, run_name="run")
+    log.start()
+    for i in range(50):
+        log.frame("rx" if i % 2 else "tx", _msg(i), i * 1000)
+        log.cycle({"cycle": i, "current": [1.0, 2.0, 3.0, 4.0]}, i * 1000)
+    log.event("mode", "mode INIT -> WAIT_SENSORS: test", 7, old="INIT", new="WAIT_SENSORS")
+    log.close()
+    assert log.files == [tmp_path / "run-0001.mcap"]
+    frames = list(read_frames(log.files[0]))
+    assert len(frames) == 50
+    assert sum(f.direction == "tx" for f in frames) == 25
+    assert frames[3].data == bytes([3] * 8)
+    assert [c["cycle"] for c in read_cycles(log.files[0])] == list(range(50))
+    [event] = read_events(log.files[0])
+    assert event["kind"] == "mode" and event["new"] == "WAIT_SENSORS"
+    assert read_metadata(log.files[0])["vehicle"] == "test"
+    assert (log.written, log.dropped, log.failed) == (101, 0, None)
+
+
+def test_rotation_by_size_splits_the_run_without_losing_records(tmp_path: Path) -> None:
+    cfg = LoggingConfig(directory=str(tmp_path), rotate_bytes=20_000)
+    log = RunLog(cfg, {}, run_name="run")
+    log.start()
+    n = 6000
+    for i in range(n):
+        log.frame("rx", _msg(i))
+    log.close()
+    assert len(log.files) >= 2
+    assert [p.name for p in log.files][:2] == ["run-0001.mcap", "run-0002.mcap"]
+    total = sum(len(list(read_frames(p))) for p in log.files)
+    assert total == n and log.dropped == 0
+    assert [read_metadata(p)["part"] for p in log.files] == [
+        str(i + 1) for i in range(len(log.files))
+    ]
+
+
+def test_a_full_queue_drops_and_counts_instead_of_blocking(tmp_path: Path) -> None:
+    cfg = LoggingConfig(directory=str(tmp_path), queue_size=10)
+    log = RunLog(cfg, {}, run_name="run")
+    gate = threading.Event()
+    original = log._write
+
+    def slow_write(item: tuple[Any, ...]) -> None:
+        gate.wait(10)  # the writer is stuck (slow disk) until the producer is done
+        original(item)
+
+    log._write = slow_write  # type: ignore[method-assign]
+    log.start()
+    for i in range(100):
+        log.frame("tx", _msg(i))  # must return at once even though nothing is written
+    gate.set()
+    log.close()
+    written = len(list(read_frames(log.files[0])))
+    assert log.dropped > 0
+    assert written + log.dropped == 100
+
+
+def test_a_write_error_stops_logging_with_one_message(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    log = RunLog(LoggingConfig(directory=str(tmp_path)), {}, run_name="run")
+    log.start()
+    log.frame("rx", _msg(0))
+
+    def disk_full(item: tuple[Any, ...]) -> None:
+        raise OSError(28, "No space left on device")
+
+    log._write = disk_full  # type: ignore[method-assign]
+    with caplog.at_level("ERROR", logger="semiactive.daemon"):
+        for i in range(20):
+            log.frame("rx", _msg(i))
+        log.close()
+    assert log.failed is not None and "No space left on device" in log.failed
+    errors = [r for r in caplog.records if "logging stopped" in r.getMessage()]
+    assert len(errors) == 1
+    assert log.dropped >= 19  # after the failure everything is counted, nothing raised
+
+
+def test_an_unwritable_directory_is_a_clear_error(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    log = RunLog(LoggingConfig(directory=str(blocker / "logs")), {})
+    with pytest.raises(UserError, match="cannot write logs to"):
+        log.start()
