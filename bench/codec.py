@@ -6,9 +6,10 @@ Prints the median cost [us] of
   lockstep   the same plus decoding the SYNC frame;
   full set   encode and decode one frame of every message of the matrix;
 and the same work done with cantools' own encode/decode (CRC-8 added in Python) for
-comparison. Each figure is the median over --repeats runs of --cycles cycles; the fastest
-run ("best") and the 1-minute load average are printed too, because on a shared machine
-other processes inflate the median.
+comparison. Each figure is the median over --repeats runs of --cycles cycles of wall-clock
+time; the fastest run ("best"), the median CPU time of this thread ("cpu", what the work
+itself costs when other processes share the cores) and the 1-minute load average are
+printed too, because on a shared machine other processes inflate the wall-clock median.
 
     .venv/bin/python bench/codec.py [--json] [--cycles N] [--repeats N]
 """
@@ -57,14 +58,19 @@ FULL_SET: list[Any] = [
 ]
 
 
-def _runs_us(fn: Callable[[int], None], cycles: int, repeats: int) -> list[float]:
+def _runs_us(
+    fn: Callable[[int], None], cycles: int, repeats: int
+) -> tuple[list[float], list[float]]:
+    """Per-cycle cost [us] of each run: (wall clock, CPU time of this thread)."""
     fn(cycles)  # warm up
-    runs = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         fn(cycles)
-        runs.append((time.perf_counter() - t0) / cycles * 1e6)
-    return runs
+        c1, t1 = time.thread_time(), time.perf_counter()
+        wall.append((t1 - t0) / cycles * 1e6)
+        cpu.append((c1 - c0) / cycles * 1e6)
+    return wall, cpu
 
 
 def measure(cycles: int, repeats: int) -> dict[str, Any]:
@@ -157,8 +163,9 @@ def measure(cycles: int, repeats: int) -> dict[str, Any]:
         "cantools_cycle_us": _runs_us(ct_cycle, max(cycles // 4, 1), repeats),
         "cantools_full_set_us": _runs_us(ct_full, max(cycles // 4, 1), repeats),
     }
-    results = {k: statistics.median(v) for k, v in runs.items()}
-    best = {k: min(v) for k, v in runs.items()}
+    results = {k: statistics.median(v[0]) for k, v in runs.items()}
+    best = {k: min(v[0]) for k, v in runs.items()}
+    cpu = {k: statistics.median(v[1]) for k, v in runs.items()}
     return {
         "target_us": TARGET_US,
         "cycles": cycles,
@@ -168,7 +175,9 @@ def measure(cycles: int, repeats: int) -> dict[str, Any]:
         "loadavg_1min": [load_before, os.getloadavg()[0]],
         "results": results,
         "best": best,
+        "cpu": cpu,
         "cycle_within_target": results["cycle_us"] <= TARGET_US,
+        "cycle_cpu_within_target": cpu["cycle_us"] <= TARGET_US,
     }
 
 
@@ -184,24 +193,29 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
-    r, b = out["results"], out["best"]
+    r, b, c = out["results"], out["best"], out["cpu"]
     la = out["loadavg_1min"]
     print(
-        f"CAN codec cost per control cycle, median (best) of {args.repeats} x {args.cycles} "
-        f"cycles; load average {la[0]:.2f} -> {la[1]:.2f} on {out['cpus']} CPUs"
+        f"CAN codec cost per control cycle [us]: wall-clock median / best / CPU-time median of "
+        f"{args.repeats} x {args.cycles} cycles; load average {la[0]:.2f} -> {la[1]:.2f} on "
+        f"{out['cpus']} CPUs"
     )
-    print(f"{'work':<50} {'fast path':>18} {'cantools':>18}")
+    print(f"{'work':<50} {'fast path':>22} {'cantools':>22}")
+
+    def cell(key: str) -> str:
+        if key not in r:
+            return "-"
+        return f"{r[key]:.1f} / {b[key]:.1f} / {c[key]:.1f}"
+
     for key, label in (
         ("cycle", "cycle: decode IMU + TRAVEL, encode DAMPER_COMMAND"),
         ("lockstep_cycle", "lockstep cycle: + decode SYNC"),
         ("full_set", "full set: encode + decode every message once"),
     ):
-        fast = f"{r[key + '_us']:.1f} ({b[key + '_us']:.1f}) us"
-        ct_key = "cantools_" + key + "_us"
-        ct = f"{r[ct_key]:.1f} ({b[ct_key]:.1f}) us" if ct_key in r else "-"
-        print(f"{label:<50} {fast:>18} {ct:>18}")
-    verdict = "within" if out["cycle_within_target"] else "OVER"
-    print(f"target {TARGET_US:g} us per cycle (median): {verdict}")
+        print(f"{label:<50} {cell(key + '_us'):>22} {cell('cantools_' + key + '_us'):>22}")
+    wall = "within" if out["cycle_within_target"] else "OVER"
+    cpu = "within" if out["cycle_cpu_within_target"] else "OVER"
+    print(f"target {TARGET_US:g} us per cycle: wall-clock median {wall}, CPU time {cpu}")
     return 0
 
 

@@ -154,17 +154,23 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     cfg = load_config(REPO / "config" / "sts.yaml")
+    tmp = tempfile.TemporaryDirectory(prefix="loop-timing-")
+    runlog = None
+    if args.log:  # started first and then raised, exactly as `semiactive run` does
+        runlog = RunLog(cfg.logging, {"bench": "loop_timing"}, directory=tmp.name, run_name="b")
+        runlog.start()
     rt: dict[str, str] = {}
     if not args.no_realtime:
         rt_cfg = cfg.realtime.model_copy(update={"lock_memory": False})
         if args.fifo is not None:
             rt_cfg = rt_cfg.model_copy(update={"sched_fifo_priority": args.fifo})
         rt = configure_realtime(rt_cfg)
-    tmp = tempfile.TemporaryDirectory(prefix="loop-timing-")
-    runlog = None
-    if args.log:
-        runlog = RunLog(cfg.logging, {"bench": "loop_timing"}, directory=tmp.name, run_name="b")
-        runlog.start()
+        if (
+            runlog is not None
+            and rt_cfg.sched_fifo_priority > 1
+            and "SCHED_FIFO" in rt.get("sched_fifo", "")
+        ):
+            rt["log_writer"] = runlog.set_fifo_priority(rt_cfg.sched_fifo_priority - 1)
     work = make_work(cfg, runlog)
     if not args.json:
         print(

@@ -34,6 +34,9 @@ CORNERS: tuple[CornerName, ...] = ("fl", "fr", "rl", "rr")
 """Corner order used everywhere (arrays, CAN signals, logs): front-left, front-right, rear-left,
 rear-right."""
 
+BUILTIN_PREFIX = "builtin:"
+"""Prefix of a file shipped inside the package (``builtin:default``, ``builtin:semiactive``)."""
+
 GRAVITY = 9.81
 """Standard gravity [m/s^2] used for static wheel loads (Fstat = (ms + mu) g)."""
 
@@ -249,6 +252,13 @@ class Config(_Strict):
         if p.is_absolute() or self.source.startswith("<"):
             return p
         return Path(self.source).parent / p
+
+    def resolve_ref(self, value: str) -> str:
+        """A file reference of this config (``dbc``, ``damper_map``): ``builtin:NAME`` as it is,
+        a path resolved against the config file's directory."""
+        if value.startswith(BUILTIN_PREFIX):
+            return value
+        return str(self.resolve_path(value))
 
 
 def _format_errors(source: str, err: ValidationError) -> str:

@@ -231,9 +231,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_pareto(args: argparse.Namespace) -> int:
-    import csv
-
-    from semiactive.analysis.pareto import pareto_front
+    from semiactive.analysis.pareto import pareto_front, write_pareto_csv
     from semiactive.analysis.plots import plot_pareto
 
     designs = _parse_struts(args.struts)
@@ -243,34 +241,14 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
     model = _model(args)
     out = _out_dir(args.out)
     fronts = []
-    per_front = args.points - 2
-    with _progress(len(designs) * len(kps) * max(per_front, 1), "pareto", args.json) as bar:
+    with _progress(len(designs) * len(kps) * args.points, "pareto", args.json) as bar:
         for kp in kps:
             for d in designs:
-                fronts.append(
-                    pareto_front(model, d, kp, args.points, progress=lambda _k: bar.update(1))
-                )
-                if per_front == 0:
-                    bar.update(1)
-    files = []
-    csv_path = out / "pareto.csv"
-    names = sorted({n for fr in fronts for n in fr.names})
-    with csv_path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["strut", "kp_N_per_m", "comfort_rms_m_s2", "tire_rms_N", *names])
-        for fr in fronts:
-            for p in fr.points:
-                params = dict(zip(fr.names, p.values, strict=True))
-                w.writerow(
-                    [
-                        fr.strut,
-                        f"{fr.kp:g}",
-                        f"{p.comfort:.6g}",
-                        f"{p.tire:.6g}",
-                        *(f"{params[n]:.6g}" if n in params else "" for n in names),
-                    ]
-                )
-    files.append(csv_path)
+                fr = pareto_front(model, d, kp, args.points, progress=lambda: bar.update(1))
+                fronts.append(fr)
+                bar.update(2)  # the two single-objective optima at the ends
+    files = [out / "pareto.csv"]
+    write_pareto_csv(fronts, files[0])
     for kp in kps:
         files.append(
             plot_pareto([fr for fr in fronts if fr.kp == kp], out / f"pareto_kp{kp:g}.png")

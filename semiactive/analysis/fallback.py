@@ -168,8 +168,7 @@ def vehicle_fallback(
                 tire_optimum=best_f,
                 damping=c_bal,
                 costs=balanced.costs,
-                balance=balanced.costs.comfort / best_a.costs.comfort
-                + balanced.costs.tire / best_f.costs.tire,
+                balance=balanced.score,
                 fit=fit_current(damper_map, [c_bal], v),
             )
         )

@@ -38,11 +38,12 @@ class Optimum:
     costs: Costs
     at_bound: tuple[bool, ...]  # parameter pinned at its search bound (e.g. k2 -> infinity)
     evaluations: int
+    score: float  # the minimised quantity: a_comf,RMS [m/s^2], F_tire,RMS [N] or a custom score
 
     @property
     def value(self) -> float:
-        """The optimised objective: a_comf,RMS [m/s^2] or F_tire,RMS [N]."""
-        return self.costs.comfort if self.objective == "comfort" else self.costs.tire
+        """The optimised objective (same as :attr:`score`)."""
+        return self.score
 
     def parameters(self) -> dict[str, float]:
         """``{name: value}`` of the optimum."""
@@ -124,13 +125,15 @@ def minimize(
     assert best is not None
     x = best[1]
     values = scaled.to_values(x)
+    costs = model.evaluate(design.build(kp, values))
     return Optimum(
         strut=design.name,
         objective=objective,
         kp=kp,
         values=tuple(float(v) for v in values),
         names=design.parameter_names,
-        costs=model.evaluate(design.build(kp, values)),
+        costs=costs,
         at_bound=tuple(bool(xi <= 1e-6 or xi >= 1.0 - 1e-6) for xi in x),
         evaluations=evaluations,
+        score=cost_of(costs),
     )

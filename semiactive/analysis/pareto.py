@@ -10,9 +10,11 @@ and the flat end of the front get points. Dominated points are dropped at the en
 
 from __future__ import annotations
 
+import csv
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -61,11 +63,11 @@ def pareto_front(
     design: StrutDesign,
     kp: float,
     points: int = 15,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[], None] | None = None,
 ) -> ParetoFront:
     """Trace the front of ``design`` at main spring ``kp`` [N/m] with up to ``points`` points.
 
-    ``progress(k)`` is called after each of the ``points - 2`` interior points.
+    ``progress()`` is called once per interior point (``points - 2`` times).
     """
     if points < 2:
         raise ValueError("a front needs at least 2 points")
@@ -82,11 +84,11 @@ def pareto_front(
         c = model.evaluate(design.build(kp, scaled.to_values(x)))
         return c.comfort, c.tire
 
-    def trace(constrained: int, levels: FloatArray, start: Optimum, done: int) -> None:
+    def trace(constrained: int, levels: FloatArray, start: Optimum) -> None:
         """Minimise the other cost with cost ``constrained`` <= each level, warm-started."""
         free = 1 - constrained
         x_prev = scaled.to_unit(start.values)
-        for k, eps in enumerate(levels):
+        for eps in levels:
 
             def slack(x: FloatArray, log_eps: float = math.log(eps)) -> float:
                 return log_eps - math.log(costs_at(x)[constrained])
@@ -109,7 +111,7 @@ def pareto_front(
                 a, f = costs_at(best[1])
                 found.append(ParetoPoint(a, f, tuple(float(v) for v in scaled.to_values(best[1]))))
             if progress is not None:
-                progress(done + k + 1)
+                progress()
 
     # Half the levels in comfort (fills the flat, handling end of the front), half in tire
     # force (fills the steep, comfort end); each run walks away from the optimum it starts at.
@@ -118,10 +120,11 @@ def pareto_front(
     a_lo, a_hi = best_a.costs.comfort, best_f.costs.comfort
     f_lo, f_hi = best_f.costs.tire, best_a.costs.tire
     if a_hi > a_lo and f_hi > f_lo:
-        trace(0, np.geomspace(a_hi, a_lo, n_comfort + 2)[1:-1], best_f, 0)
-        trace(1, np.geomspace(f_hi, f_lo, interior - n_comfort + 2)[1:-1], best_a, n_comfort)
-    elif progress is not None and interior > 0:
-        progress(interior)  # both optima coincide: the front is a single point
+        trace(0, np.geomspace(a_hi, a_lo, n_comfort + 2)[1:-1], best_f)
+        trace(1, np.geomspace(f_hi, f_lo, interior - n_comfort + 2)[1:-1], best_a)
+    elif progress is not None:
+        for _ in range(interior):  # both optima coincide: the front is a single point
+            progress()
     return ParetoFront(
         strut=design.name,
         kp=kp,
@@ -130,3 +133,16 @@ def pareto_front(
         comfort_optimum=best_a,
         tire_optimum=best_f,
     )
+
+
+def write_pareto_csv(fronts: Sequence[ParetoFront], path: Path) -> None:
+    """One row per front point: strut, kp, both costs and the parameters (blank if absent)."""
+    names = sorted({n for fr in fronts for n in fr.names})
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["strut", "kp_N_per_m", "comfort_rms_m_s2", "tire_rms_N", *names])
+        for fr in fronts:
+            for p in fr.points:
+                params = dict(zip(fr.names, p.values, strict=True))
+                cells = [f"{params[n]:.6g}" if n in params else "" for n in names]
+                w.writerow([fr.strut, f"{fr.kp:g}", f"{p.comfort:.6g}", f"{p.tire:.6g}", *cells])

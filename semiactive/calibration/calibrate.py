@@ -59,7 +59,7 @@ class FitOptions:
     """Smallest |velocity| and prominence of an extremum [m/s]."""
     extrema_window: float = 0.01
     """Largest distance between a velocity extremum and its force extremum [s]."""
-    smooth_hz: float = 10.0
+    smooth_hz: float = 8.0
     """Zero-phase low-pass on velocity and force before picking extrema [Hz]."""
     static: StaticMode = "auto"
     allow_truncated: bool = False

@@ -186,8 +186,8 @@ def register(sub: Any) -> None:
     g.add_argument(
         "--smooth-hz",
         type=_positive,
-        default=10.0,
-        help="zero-phase low-pass before picking extrema [Hz] (default 10)",
+        default=8.0,
+        help="zero-phase low-pass before picking extrema [Hz] (default 8: below wheel hop)",
     )
     g.add_argument("--bins", type=_count, default=8, help="velocity bins per side (default 8)")
     g.add_argument(

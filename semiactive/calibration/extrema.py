@@ -49,14 +49,21 @@ class ExtremaPoints:
         )
 
 
-def zero_phase_lowpass(x: npt.ArrayLike, cutoff_hz: float, dt: float) -> FloatArray:
-    """Second-order Butterworth run forward and backward (no lag); short inputs pass through."""
+def zero_phase_lowpass(
+    x: npt.ArrayLike, cutoff_hz: float, dt: float, order: int = 4
+) -> FloatArray:
+    """Butterworth low-pass run forward and backward (no lag); short inputs pass through.
+
+    The default fourth order (eighth after the two passes) at 8 Hz keeps the pitching
+    (1-3 Hz) within 0.5 % and takes the 11 Hz wheel hop down to a few percent, so the picked
+    peaks are those of the body motion the thesis's manoeuvre makes.
+    """
     a = np.asarray(x, dtype=float)
     nyquist = 0.5 / dt
-    if cutoff_hz >= nyquist or a.size < 16:
+    if cutoff_hz >= nyquist or a.size < 64:
         return a.copy()
-    sos = butter(2, cutoff_hz / nyquist, output="sos")
-    return np.asarray(sosfiltfilt(sos, a, padlen=min(a.size - 1, 3 * 7)), dtype=float)
+    sos = butter(order, cutoff_hz / nyquist, output="sos")
+    return np.asarray(sosfiltfilt(sos, a), dtype=float)
 
 
 def find_extrema(

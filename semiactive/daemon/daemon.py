@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
 import signal
 import sys
 import time
@@ -52,6 +53,9 @@ log = logging.getLogger("semiactive.daemon")
 # Consecutive failed sends (queue full, no ACK) before the bus is treated as broken: 100 ms.
 _SEND_FAILURES_PER_SECOND_FOR_REOPEN = 0.1
 
+STATS_INTERVAL_S = 60.0
+"""How often the running daemon logs its cycle/lateness statistics."""
+
 
 @dataclass
 class RunSummary:
@@ -68,6 +72,8 @@ class RunSummary:
     error_frames: int = 0
     backup_cycles: int = 0
     """imu trigger: cycles the backup timer ran because no IMU frame came."""
+    cycle_errors: int = 0
+    """Cycles whose control step raised (failsafe currents were sent instead)."""
     reloads: int = 0
     reloads_refused: int = 0
     mode: str = "INIT"
@@ -405,9 +411,13 @@ class Daemon:
                 # afresh instead of from states that are stale by the length of the gap.
                 self.controller.reset()
             imu = inputs.imu
-            results = self.controller.step(
-                imu.heave_accel, imu.roll_rate, imu.pitch_rate, inputs.travel, t
-            )
+            try:
+                results = self.controller.step(
+                    imu.heave_accel, imu.roll_rate, imu.pitch_rate, inputs.travel, t
+                )
+            except Exception as exc:  # a control-law bug must still leave a safe command
+                self._cycle_error(exc)
+        if results is not None:
             demanded = [r.current for r in results]
         else:
             demanded = [self.cfg.safety.failsafe_current] * len(CORNERS)
@@ -452,6 +462,11 @@ class Daemon:
                 ),
                 time.time_ns(),
             )
+
+    def _cycle_error(self, exc: Exception) -> None:
+        self.summary.cycle_errors += 1
+        if self.summary.cycle_errors <= 10:  # the first few in full, then only counted
+            log.exception("control step failed (failsafe currents this cycle): %s", exc)
 
     # ---- calibration reload ---------------------------------------------------------------
 
@@ -513,6 +528,10 @@ class Daemon:
 
                 for step, outcome in configure_realtime(self.cfg.realtime).items():
                     self._event("realtime", f"realtime {step}: {outcome}")
+                prio = self.cfg.realtime.sched_fifo_priority
+                if self.runlog is not None and prio > 1 and _is_fifo():
+                    outcome = self.runlog.set_fifo_priority(prio - 1)
+                    self._event("realtime", f"realtime log writer thread: {outcome}")
             self._open_bus()
             self._publish_transitions(self.health.start())
             if handle_signals:
@@ -524,6 +543,7 @@ class Daemon:
             self.notifier.notify("READY=1", f"STATUS={self.health.mode.name}")
             if self.notifier.watchdog_interval:
                 self._tasks.append(loop.create_task(self._watchdog()))
+            self._tasks.append(loop.create_task(self._periodic_stats()))
             if ready is not None:
                 ready()
             await self._stop.wait()
@@ -608,6 +628,28 @@ class Daemon:
                 self.notifier.notify("WATCHDOG=1")
             await asyncio.sleep(interval)
 
+    async def _periodic_stats(self) -> None:
+        """Every STATS_INTERVAL_S: cycles, missed deadlines, lateness, log drops (journal+MCAP)."""
+        while True:
+            await asyncio.sleep(STATS_INTERVAL_S)
+            self._fill_summary()
+            s = self.summary
+            lat = s.lateness
+            self._event(
+                "stats",
+                f"{s.cycles} cycles, {s.missed_deadlines} missed, mode {s.mode}"
+                + (
+                    f", lateness p50 {lat['p50_us']:.0f} us p99 {lat['p99_us']:.0f} us "
+                    f"max {lat['max_us']:.0f} us"
+                    if lat.get("samples")
+                    else ""
+                )
+                + f", {s.frames_rejected} frames rejected, {s.log_dropped} log records dropped",
+                cycles=s.cycles,
+                missed=s.missed_deadlines,
+                lateness=lat,
+            )
+
     def _shutdown(self) -> None:
         if self._ticker is not None:
             self._ticker.stop()
@@ -638,6 +680,13 @@ class Daemon:
             s.log_records = self.runlog.written
             s.log_dropped = self.runlog.dropped
             s.log_failed = self.runlog.failed
+
+
+def _is_fifo() -> bool:
+    try:
+        return os.sched_getscheduler(0) == os.SCHED_FIFO
+    except (OSError, AttributeError):
+        return False
 
 
 def run_cli(

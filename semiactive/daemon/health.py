@@ -1,4 +1,4 @@
-"""Controller health: which mode the daemon is in and which corners get their failsafe current.
+r"""Controller health: which mode the daemon is in and which corners get their failsafe current.
 
 Pure logic (no bus, no clock): each cycle the daemon hands :meth:`HealthMonitor.update` the
 validity of the signals the control law needs, as the frame receiver judges them (CRC, counter,
@@ -7,9 +7,10 @@ plausibility, staleness after ``SafetyConfig.stale_cycles`` message periods, rec
 
 Modes (``ControllerMode``)::
 
-    INIT --start()--> WAIT_SENSORS --IMU + amplifier status valid--> ACTIVE <--> DEGRADED
-                                                                        ^  \\      /
-                                                                        |   FAILSAFE
+    INIT --start()--> WAIT_SENSORS --sensors valid--> ACTIVE <---> DEGRADED
+                                                          ^ \          / ^
+                                                          |  v        v  |
+                                                          +-- FAILSAFE --+
 
 * a corner whose travel signal is stale or invalid gets ``failsafe_current`` while the others
   keep control (DEGRADED);

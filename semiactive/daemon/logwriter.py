@@ -11,6 +11,7 @@ directory) stops logging with one clear message; control goes on.
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import threading
 import time
@@ -180,6 +181,22 @@ class RunLog:
     def dropped(self) -> int:
         """Records not written: queue full, after a write failure, or after close()."""
         return self._dropped_queue + self._dropped_writer
+
+    def set_fifo_priority(self, priority: int) -> str:
+        """Run the writer thread SCHED_FIFO at ``priority``; returns the outcome for the log.
+
+        Why: the writer holds the GIL while it encodes. As a SCHED_OTHER thread on a busy
+        machine it can be preempted by other processes *while holding it*, and the real-time
+        cycle then waits for the GIL for milliseconds (priority inversion through the GIL).
+        """
+        if self._thread is None or self._thread.native_id is None:
+            return "not applied (writer not started)"
+        try:
+            os.sched_setscheduler(self._thread.native_id, os.SCHED_FIFO, os.sched_param(priority))
+        except (OSError, AttributeError) as exc:
+            why = "not permitted" if isinstance(exc, PermissionError) else str(exc)
+            return f"not applied ({why})"
+        return f"SCHED_FIFO priority {priority}"
 
     def stats(self) -> dict[str, Any]:
         return {

@@ -19,7 +19,7 @@ import sys
 
 from semiactive.config import RealtimeConfig
 
-SWITCH_INTERVAL_S = 0.0002
+SWITCH_INTERVAL_S = 0.00005
 
 MCL_CURRENT = 1
 MCL_FUTURE = 2

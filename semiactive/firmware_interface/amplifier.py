@@ -41,6 +41,7 @@ from semiactive.firmware_interface.frames import (
     Corners,
     DamperCommand,
 )
+from semiactive.firmware_interface.matrix import slot_builder
 
 
 def _clamp(x: float, lo: float, hi: float, what: str) -> float:
@@ -108,25 +109,41 @@ class AmplifierOutput:
     fallback: bool
 
 
+_OFF: Corners = (0.0, 0.0, 0.0, 0.0)
+
+
 class AmplifierContract:
     """The amplifier's reaction to commands, their absence, and power-stage faults."""
 
     def __init__(self, config: AmplifierConfig, *, start_time: float = 0.0) -> None:
         self.config = config
         self._amps = _corner_amps(config)
-        self._start = start_time
+        self._timeout = config.command_timeout
+        self._fallback_duty = config.fallback_duty
+        self.start_time = start_time
+        """Power-up time [s]; the power-up fallback lasts until the first accepted command."""
         self._last_command: DamperCommand | None = None
         self._last_command_time: float | None = None
         self._last_reject_time: float | None = None
-        self._overtemperature = False
-        self._undervoltage = False
-        self._overcurrent: CornerFlags = NO_FAULTS
-        self._open_coil: CornerFlags = NO_FAULTS
+        # the command's duties and currents, computed once per accepted command
+        self._cmd_duty: Corners = _OFF
+        self._cmd_current: Corners = _OFF
+        self.set_power_stage()
 
     # -- inputs -------------------------------------------------------------------------------
 
     def command(self, command: DamperCommand, now: float) -> None:
         """An accepted DAMPER_COMMAND frame arrived at ``now``."""
+        if command is not self._last_command:
+            d = command.duty
+            duty = (
+                _clamp(d[0], 0.0, 1.0, "duty"),
+                _clamp(d[1], 0.0, 1.0, "duty"),
+                _clamp(d[2], 0.0, 1.0, "duty"),
+                _clamp(d[3], 0.0, 1.0, "duty"),
+            )
+            self._cmd_duty = duty
+            self._cmd_current = self._currents(duty)
         self._last_command = command
         self._last_command_time = now
 
@@ -154,61 +171,86 @@ class AmplifierContract:
         open_coil: CornerFlags = NO_FAULTS,
     ) -> None:
         """Hardware conditions seen by the power stage (held until set again)."""
-        self._overtemperature = overtemperature
-        self._undervoltage = undervoltage
-        self._overcurrent = tuple(bool(x) for x in overcurrent)  # type: ignore[assignment]
-        self._open_coil = tuple(bool(x) for x in open_coil)  # type: ignore[assignment]
+        oc = tuple(bool(x) for x in overcurrent)
+        op = tuple(bool(x) for x in open_coil)
+        if len(oc) != 4 or len(op) != 4:
+            raise ValueError("overcurrent and open_coil need one flag per corner (fl fr rl rr)")
+        bits = AmplifierFault.NONE
+        if any(oc):
+            bits |= AmplifierFault.OVERCURRENT
+        if any(op):
+            bits |= AmplifierFault.OPEN_COIL
+        if overtemperature:
+            bits |= AmplifierFault.OVERTEMPERATURE
+        if undervoltage:
+            bits |= AmplifierFault.UNDERVOLTAGE
+        self._hw_faults = int(bits)
+        self._stage_off = overtemperature or undervoltage
+        self._channel_faults: CornerFlags = (
+            oc[0] or op[0],
+            oc[1] or op[1],
+            oc[2] or op[2],
+            oc[3] or op[3],
+        )
+        self._channel_ok = not any(self._channel_faults)
+        fb = self._fallback_duty
+        self._fallback: tuple[Corners, Corners] = self._mask((fb, fb, fb, fb))
+
+    def _currents(self, duty: Corners) -> Corners:
+        a, m = self._amps, self.config.max_current
+        return (
+            current_for_duty(duty[0], a[0], m),
+            current_for_duty(duty[1], a[1], m),
+            current_for_duty(duty[2], a[2], m),
+            current_for_duty(duty[3], a[3], m),
+        )
+
+    def _mask(self, duty: Corners) -> tuple[Corners, Corners]:
+        """(duty, current) with faulted channels switched off."""
+        cf = self._channel_faults
+        d: Corners = (
+            0.0 if cf[0] else duty[0],
+            0.0 if cf[1] else duty[1],
+            0.0 if cf[2] else duty[2],
+            0.0 if cf[3] else duty[3],
+        )
+        c = self._currents(d)
+        return d, (
+            0.0 if cf[0] else c[0],
+            0.0 if cf[1] else c[1],
+            0.0 if cf[2] else c[2],
+            0.0 if cf[3] else c[3],
+        )
 
     # -- outputs ------------------------------------------------------------------------------
 
     def timed_out(self, now: float) -> bool:
         """No accepted command for longer than command_timeout (or none yet)."""
         t = self._last_command_time
-        return t is None or now - t > self.config.command_timeout
+        return t is None or now - t > self._timeout
 
     def output(self, now: float) -> AmplifierOutput:
         """Duty and current per channel, fault bits and flags at time ``now``."""
-        faults = AmplifierFault.NONE
-        fallback = self.timed_out(now)
-        cmd = self._last_command
+        t = self._last_command_time
+        fallback = t is None or now - t > self._timeout
+        bits = self._hw_faults
         if fallback:
-            faults |= AmplifierFault.COMMAND_TIMEOUT
+            bits |= AmplifierFault.COMMAND_TIMEOUT
         r = self._last_reject_time
-        if r is not None and now - r <= self.config.command_timeout:
-            faults |= AmplifierFault.COMMAND_INVALID
-        if any(self._overcurrent):
-            faults |= AmplifierFault.OVERCURRENT
-        if any(self._open_coil):
-            faults |= AmplifierFault.OPEN_COIL
-        if self._overtemperature:
-            faults |= AmplifierFault.OVERTEMPERATURE
-        if self._undervoltage:
-            faults |= AmplifierFault.UNDERVOLTAGE
-        channel_faults: CornerFlags = tuple(  # type: ignore[assignment]
-            o or c for o, c in zip(self._overcurrent, self._open_coil, strict=True)
-        )
+        if r is not None and now - r <= self._timeout:
+            bits |= AmplifierFault.COMMAND_INVALID
+        cmd = self._last_command
         enabled = fallback or cmd is None or cmd.enable
-        stage_off = self._overtemperature or self._undervoltage or not enabled
-        duty: list[float] = []
-        current: list[float] = []
-        for k in range(4):
-            if stage_off or channel_faults[k]:
-                duty.append(0.0)
-                current.append(0.0)
-                continue
-            if fallback or cmd is None:
-                d = self.config.fallback_duty
-            else:
-                d = _clamp(cmd.duty[k], 0.0, 1.0, "duty")
-            duty.append(d)
-            current.append(current_for_duty(d, self._amps[k], self.config.max_current))
-        return AmplifierOutput(
-            duty=(duty[0], duty[1], duty[2], duty[3]),
-            current=(current[0], current[1], current[2], current[3]),
-            faults=faults,
-            channel_faults=channel_faults,
-            output_enabled=enabled,
-            fallback=fallback,
+        if self._stage_off or not enabled:
+            duty, current = _OFF, _OFF
+        elif fallback:
+            duty, current = self._fallback
+        elif self._channel_ok:
+            duty, current = self._cmd_duty, self._cmd_current
+        else:
+            duty, current = self._mask(self._cmd_duty)
+        return _new_output(
+            duty, current, AmplifierFault(bits), self._channel_faults, enabled, fallback
         )
 
     def status(self, now: float, measured_current: Corners) -> AmplifierStatus:
@@ -220,3 +262,6 @@ class AmplifierContract:
             channel_faults=out.channel_faults,
             output_enabled=out.output_enabled,
         )
+
+
+_new_output = slot_builder(AmplifierOutput)

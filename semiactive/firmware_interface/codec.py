@@ -20,6 +20,7 @@ module never reads a clock.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass
 from enum import StrEnum
@@ -247,7 +248,8 @@ class _Track:
     """Receive state of one tracked message; codec callables copied flat for the hot path."""
 
     spec: MessageSpec
-    stale_after: float | None
+    stale_after: float
+    """stale_cycles x cycle time [s]; inf for a message without GenMsgCycleTime."""
     name: str
     dlc: int
     check: Any
@@ -258,6 +260,8 @@ class _Track:
     bad_run: int = 0
     valid: bool = False
     last_good: float | None = None
+    stale_at: float = math.inf
+    """last_good + stale_after: later than this without a good frame the message is stale."""
     last_counter: int | None = None
     latest: Any = None
     accepted: int = 0
@@ -267,7 +271,7 @@ class _Track:
         c = spec.compiled
         return cls(
             spec=spec,
-            stale_after=c.cycle_time * stale_cycles if c.cycle_time else None,
+            stale_after=c.cycle_time * stale_cycles if c.cycle_time else math.inf,
             name=c.name,
             dlc=c.dlc,
             check=c.check,
@@ -358,12 +362,7 @@ class FrameReceiver:
         data = msg.data
         if msg.dlc != track.dlc or len(data) != track.dlc:
             return self._reject(track, RejectReason.DLC)
-        last_good = track.last_good
-        if (
-            last_good is not None
-            and track.stale_after is not None
-            and now - last_good > track.stale_after
-        ):
+        if now > track.stale_at:
             track.good_run = 0
             track.valid = False
             track.last_counter = None
@@ -389,6 +388,7 @@ class FrameReceiver:
             return self._reject(track, RejectReason.OUT_OF_RANGE)
         track.latest = sample
         track.last_good = now
+        track.stale_at = now + track.stale_after
         track.bad_run = 0
         track.good_run += 1
         if track.good_run >= self._valid_after:
@@ -424,9 +424,7 @@ class FrameReceiver:
         """Valid: ``valid_after`` good frames in a row, fewer than ``invalid_after`` bad ones
         since, and the last good frame at most ``stale_cycles`` cycle times before ``now``."""
         t = self._track(sample_type)
-        if not t.valid or t.last_good is None:
-            return False
-        return t.stale_after is None or now - t.last_good <= t.stale_after
+        return t.valid and now <= t.stale_at
 
     def latest(self, sample_type: type[S]) -> S | None:
         """The last accepted sample of this type (valid or not), None before the first."""

@@ -79,17 +79,30 @@ def read_run(files: Sequence[Path], db: Database, *, keep_frames: bool = False) 
                 out.wheel_load.append(latest)
             else:
                 payload.setdefault("log_time_ns", log_time)
+                # decided in the cycle being computed, whose record is written after it
+                payload.setdefault("cycle_index", len(out.cycles))
                 out.events.append(payload)
     return out
 
 
-def transitions(data: RunLogData) -> list[dict[str, Any]]:
-    """Mode transitions and corner events, each with the cycle time ``t`` it happened at."""
+def transitions(data: RunLogData, dt: float | None = None) -> list[dict[str, Any]]:
+    """Mode transitions and corner events, with the index of the cycle that made them
+    (``cycle_index``, counted in the log from its first cycle) and that cycle's time ``t`` on
+    the daemon's clock (in lockstep the node's ``k * dt``; ``cycle_index * dt`` if the log
+    ends first; None without ``dt``)."""
     out = []
     for e in data.events:
         if e.get("kind") in ("mode", "corner"):
+            idx = int(e.get("cycle_index", 0))
+            t: float | None = None
+            if idx < len(data.cycles) and data.cycles[idx].get("t") is not None:
+                t = float(data.cycles[idx]["t"])
+            elif dt is not None:
+                t = idx * dt
             out.append(
                 {
+                    "cycle_index": idx,
+                    "t": t,
                     "old": e.get("old"),
                     "new": e.get("new"),
                     "corner": e.get("corner"),

@@ -212,7 +212,9 @@ async def _run_virtual(
             and c.t >= (kill_at or 0.0) + restart_after
         ):
             events["restart"] = True
-            fut = asyncio.run_coroutine_threadsafe(_start_daemon(cfg, log_dir, "restart"), loop)
+            fut = asyncio.run_coroutine_threadsafe(
+                _start_daemon(cfg, log_dir / f"restart-{len(daemons)}", "restart"), loop
+            )
             d2, s2, (t2, h2) = fut.result(timeout=60)
             daemons.append((d2, s2, t2, h2))
 
@@ -323,12 +325,13 @@ def run_processes(
     startup_timeout: float = 120.0,
     kill_daemon_at: float | None = None,
     restart_daemon_after: float | None = None,
+    lost_poll: float | None = None,
     progress: Progress | None = None,
 ) -> HilRun:
     """``semiactive run`` and ``semiactive sim node`` as two processes on SocketCAN ``channel``.
 
-    ``kill_daemon_at`` [s, wall clock after the node started]: SIGKILL the daemon (no
-    failsafe command, no goodbye); ``restart_daemon_after`` [s] later start a new one.
+    ``kill_daemon_at`` [s, simulated, as the node reports it]: SIGKILL the daemon (no failsafe
+    command, no goodbye); ``restart_daemon_after`` [s, wall clock] later start a new one.
     """
     log_dir.mkdir(parents=True, exist_ok=True)
     bus = f"socketcan:{channel}"
@@ -363,6 +366,10 @@ def run_processes(
         ]
         if lockstep:
             node_cmd.append("--lockstep")
+        if kill_daemon_at is not None:
+            node_cmd += ["--progress", "0.01"]
+        if lost_poll is not None:
+            node_cmd += ["--lost-poll", f"{lost_poll:g}"]
         if duration is not None:
             node_cmd += ["--duration", f"{duration:g}"]
         notify = _NotifySocket()
@@ -379,6 +386,7 @@ def run_processes(
             return proc
 
         node: subprocess.Popen[bytes] | None = None
+        out = b""
         try:
             if progress:
                 progress(f"{controller}: starting the daemon")
@@ -386,13 +394,24 @@ def run_processes(
             if progress:
                 progress(f"{controller}: daemon ready, starting the vehicle node")
             node = subprocess.Popen(node_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            watcher = _NodeWatcher(node, progress, controller)
             if kill_daemon_at is not None:
-                _kill_and_restart(node, daemons, kill_daemon_at, restart_daemon_after, start_daemon)
-            out, err = node.communicate(timeout=_node_timeout(scenario, duration, startup_timeout))
+                watcher.wait_sim_time(kill_daemon_at)
+                daemons[-1].send_signal(signal.SIGKILL)
+                daemons[-1].wait()
+                if restart_daemon_after is not None and node.poll() is None:
+                    time.sleep(restart_daemon_after)
+                    start_daemon()
+            try:
+                out, _ = node.communicate(
+                    timeout=_node_timeout(scenario, duration, startup_timeout)
+                )
+            except subprocess.TimeoutExpired:
+                raise HilError("the vehicle node did not finish in time") from None
+            watcher.join()
             if node.returncode != 0:
                 raise HilError(
-                    f"the vehicle node failed (exit {node.returncode}): "
-                    + err.decode(errors="replace").strip()[-2000:]
+                    f"the vehicle node failed (exit {node.returncode}): " + watcher.tail()
                 )
         finally:
             if node is not None and node.poll() is None:
@@ -419,31 +438,53 @@ def run_processes(
     )
 
 
+class _NodeWatcher:
+    """Reads the node's stderr as it comes: progress lines (``sim node: t = ...``) and errors."""
+
+    def __init__(
+        self, proc: subprocess.Popen[bytes], progress: Progress | None, controller: str
+    ) -> None:
+        self.proc = proc
+        self.lines: list[str] = []
+        self.sim_time = 0.0
+        self._cond = threading.Condition()
+        self._progress = progress
+        self._controller = controller
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        assert self.proc.stderr is not None
+        for raw in self.proc.stderr:
+            line = raw.decode(errors="replace").rstrip()
+            with self._cond:
+                self.lines.append(line)
+                if line.startswith("sim node: t = "):
+                    with contextlib.suppress(ValueError, IndexError):
+                        self.sim_time = float(line.split()[4])
+                    if self._progress is not None:
+                        self._progress(f"{self._controller}: {line.removeprefix('sim node: ')}")
+                self._cond.notify_all()
+        with self._cond:
+            self._cond.notify_all()
+
+    def wait_sim_time(self, t: float) -> None:
+        """Block until the node reports simulated time >= ``t`` [s] (or exits)."""
+        with self._cond:
+            while self.sim_time < t - 1e-9 and self.proc.poll() is None:
+                self._cond.wait(0.2)
+
+    def join(self) -> None:
+        self._thread.join(timeout=10)
+
+    def tail(self) -> str:
+        return "\n".join(self.lines[-20:])
+
+
 def _node_timeout(scenario: Scenario, duration: float | None, startup: float) -> float:
     sim = duration if duration is not None else scenario.total_duration
     # lockstep in an emulated guest runs ~50x slower than real time; never hang for ever
     return startup + 200.0 * sim + 60.0
-
-
-def _kill_and_restart(
-    node: subprocess.Popen[bytes],
-    daemons: list[subprocess.Popen[bytes]],
-    kill_at: float,
-    restart_after: float | None,
-    start: Callable[[], subprocess.Popen[bytes]],
-) -> None:
-    end = time.monotonic() + kill_at
-    while time.monotonic() < end and node.poll() is None:
-        time.sleep(0.05)
-    daemons[-1].send_signal(signal.SIGKILL)
-    daemons[-1].wait()
-    if restart_after is None:
-        return
-    end = time.monotonic() + restart_after
-    while time.monotonic() < end and node.poll() is None:
-        time.sleep(0.05)
-    if node.poll() is None:
-        start()
 
 
 def _stop_daemon(proc: subprocess.Popen[bytes], err: Any) -> str:

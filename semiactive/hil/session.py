@@ -90,7 +90,8 @@ class HilComparison:
             trans = self.transitions.get(name, [])
             lines.append(f"  mode transitions ({len(trans)}):")
             for t in trans:
-                lines.append(f"    {t['message']}")
+                when = f"t = {t['t']:.3f} s" if self.lockstep else f"cycle {t['cycle_index']}"
+                lines.append(f"    {when}: {t['message']}")
             rej = run.rejections
             lines.append(
                 f"  rejected frames ({run.rejections_source}): "
@@ -218,7 +219,7 @@ def run_scenario(
             run.rejections = logread.replay_rejections(data, db, cfg)
             run.rejections_source = "log replay"
         runs[name] = run
-        trans[name] = logread.transitions(data)
+        trans[name] = logread.transitions(data, 1.0 / cfg.controller.rate_hz)
         results[name] = logread.sim_result(
             data, cfg, scenario, name, align_to_first_imu=not lockstep
         )

@@ -59,8 +59,11 @@ class SimAmplifier:
     def command_duties(self, t: float, duties: Sequence[float]) -> None:
         """Duties (0..1) for the simulated corners, in the order of :attr:`corners`."""
         d = self._duty
-        for k, duty in zip(self._index, duties, strict=True):
-            d[k] = duty
+        index = self._index
+        if len(duties) != len(index):
+            raise ValueError(f"expected {len(index)} duties, got {len(duties)}")
+        for j, k in enumerate(index):
+            d[k] = duties[j]
         sent = self._sent
         if isinstance(sent, DamperCommand) and sent.enable and sent.duty == tuple(d):
             self.contract.command(sent, t)  # same duties: no new frame object needed
@@ -71,12 +74,9 @@ class SimAmplifier:
         """What the daemon does with the controller's current demands [A]: duty per corner."""
         m = self.config.max_current
         amps = self._amps
-        if len(amps) == 1:
-            self.command_duties(t, (duty_for_current(currents[0], amps[0], m),))
-            return
-        self.command_duties(
-            t, [duty_for_current(i, a, m) for i, a in zip(currents, amps, strict=True)]
-        )
+        if len(currents) != len(amps):
+            raise ValueError(f"expected {len(amps)} currents, got {len(currents)}")
+        self.command_duties(t, [duty_for_current(currents[k], a, m) for k, a in enumerate(amps)])
 
     def output(self, t: float) -> list[float]:
         """Currents [A] the amplifier drives into the simulated corners' coils at ``t``."""
@@ -100,10 +100,8 @@ class SimAmplifier:
             return [out.current[k] for k in self._index]
         duty = sent.duty  # type: ignore[attr-defined]
         m = self.config.max_current
-        idx, amps = self._index, self._amps
-        if len(idx) == 1:
-            return [current_for_duty(duty[idx[0]], amps[0], m)]
-        return [current_for_duty(duty[k], a, m) for k, a in zip(idx, amps, strict=True)]
+        amps = self._amps
+        return [current_for_duty(duty[k], amps[j], m) for j, k in enumerate(self._index)]
 
     def set_power_stage(self, **faults: object) -> None:
         """Forward power-stage conditions to the contract (see its ``set_power_stage``)."""

@@ -86,6 +86,21 @@ def add_node_command(sim_sub: Any) -> None:
         metavar="SECONDS",
         help="lockstep: how long to wait for the daemon's first answer (default 60)",
     )
+    p.add_argument(
+        "--lost-poll",
+        type=_positive,
+        default=0.005,
+        metavar="SECONDS",
+        help="lockstep: after 3 unanswered SYNCs in a row (daemon gone), wait only this long "
+        "per period for it to come back (default 0.005)",
+    )
+    p.add_argument(
+        "--progress",
+        type=_positive,
+        default=1.0,
+        metavar="SECONDS",
+        help="print the simulated time to stderr every SECONDS of it (default 1)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     p.set_defaults(handler=_cmd_node)
@@ -129,17 +144,15 @@ def _cmd_node(args: argparse.Namespace) -> int:
     scenario = shortened(load_scenario(args.scenario), args.duration)
     core = VehicleNodeCore(cfg, scenario)
     bus = _open_bus(args.bus, cfg)
-    quiet = args.json
 
     def progress(c: VehicleNodeCore) -> None:
-        if not quiet:
-            print(
-                f"sim node: t = {c.t:.1f} / {scenario.total_duration:g} s",
-                file=sys.stderr,
-                flush=True,
-            )
+        print(
+            f"sim node: t = {c.t:.3f} / {scenario.total_duration:g} s",
+            file=sys.stderr,
+            flush=True,
+        )
 
-    every = max(1, round(1.0 / core.dt))
+    every = max(1, round(args.progress / core.dt))
     try:
         if args.lockstep:
             clock: Any = LockstepClock(
@@ -147,12 +160,13 @@ def _cmd_node(args: argparse.Namespace) -> int:
                 bus,
                 reply_timeout=args.reply_timeout,
                 startup_timeout=args.startup_timeout,
+                lost_poll=args.lost_poll,
                 progress=progress,
                 progress_every=every,
             )
         else:
             clock = RealtimeClock(core, bus, progress=progress, progress_every=every)
-        if not quiet:
+        if not args.json:
             print(
                 f"sim node: {scenario.name} ({scenario.vehicle} car, {scenario.total_duration:g} s"
                 f", {len(scenario.faults)} faults) on {bus.channel_info}, "

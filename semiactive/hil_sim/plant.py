@@ -319,8 +319,7 @@ class FullCar:
         vz, vth, vph = self.vz, self.vtheta, self.vphi
         zu, vu, au, fd_out, ft_out = self.zu, self.vu, self._au, self.damper_force, self.tire_force
         fsum = my = mx = 0.0
-        k = 0
-        for xk, yk, kp, kt, fstat, inv_mu, force in self._corner_consts:
+        for k, (xk, yk, kp, kt, fstat, inv_mu, force) in enumerate(self._corner_consts):
             zuk = zu[k]
             fd = force(vz + yk * vph - xk * vth - vu[k], cur[k])
             fs = fd - kp * (z + yk * ph - xk * th - zuk)
@@ -333,7 +332,6 @@ class FullCar:
             fsum += fs
             my -= xk * fs
             mx += yk * fs
-            k += 1
         mh = self._mh
         return (
             fsum * self._inv_mass,
@@ -377,13 +375,16 @@ class FullCar:
             self.vz, self.vtheta, self.vphi = vz + h * az, vth + h * ath, vph + h * aph
             vu_old = vu[:]
             au_old = au[:]
-            zu[:] = [q + h * v + hh * a for q, v, a in zip(zu, vu_old, au_old, strict=True)]
-            vu[:] = [v + h * a for v, a in zip(vu_old, au_old, strict=True)]
+            for k in range(4):  # index loops: cheaper than comprehensions for 4 items
+                v, a = vu_old[k], au_old[k]
+                zu[k] += h * v + hh * a
+                vu[k] = v + h * a
             bz, bth, bph = self._evaluate(zr, cur, long_accel, lat_accel)
             self.vz = vz + h2 * (az + bz)
             self.vtheta = vth + h2 * (ath + bth)
             self.vphi = vph + h2 * (aph + bph)
-            vu[:] = [v + h2 * (a + b) for v, a, b in zip(vu_old, au_old, au, strict=True)]
+            for k in range(4):
+                vu[k] = vu_old[k] + h2 * (au_old[k] + au[k])
             az, ath, aph = bz, bth, bph
         self._zr = zr_end
         self.heave_accel, self.pitch_accel, self.roll_accel = az, ath, aph
@@ -442,12 +443,10 @@ class FullCar:
         az, ath, aph = self.heave_accel, self.pitch_accel, self.roll_accel
         self.roll_rate = vph
         self.pitch_rate = vth
-        xy = self._xy
-        self.corner_accel[:] = [az + y * aph - x * ath for x, y in xy]
-        self.travel[:] = [z + y * ph - x * th - q for (x, y), q in zip(xy, self.zu, strict=True)]
-        self.rattle_velocity[:] = [
-            vz + y * vph - x * vth - v for (x, y), v in zip(xy, self.vu, strict=True)
-        ]
-        self.in_contact[:] = [
-            f > -s for f, s in zip(self.tire_force, self.static_tire_force, strict=True)
-        ]
+        acc, trv, rat, con = self.corner_accel, self.travel, self.rattle_velocity, self.in_contact
+        zu, vu, ft, fstat = self.zu, self.vu, self.tire_force, self.static_tire_force
+        for k, (x, y) in enumerate(self._xy):
+            acc[k] = az + y * aph - x * ath
+            trv[k] = z + y * ph - x * th - zu[k]
+            rat[k] = vz + y * vph - x * vth - vu[k]
+            con[k] = ft[k] > -fstat[k]

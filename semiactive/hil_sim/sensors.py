@@ -57,16 +57,18 @@ class StreamConfig:
 class SensorConfig:
     """All simulated sensors. Defaults: a good automotive IMU and string potentiometers.
 
-    Noise levels: accelerometer 0.05 m/s^2 rms, gyro 0.002 rad/s (0.11 deg/s) rms, travel
-    0.1 mm rms, wheel load 10 N rms, current feedback 5 mA rms. Resolutions follow the CAN
-    scaling (accel 0.001 m/s^2, rate 0.0001 rad/s, travel 0.01 mm, load 1 N, current 1 mA).
+    Noise: accelerometer 0.05 m/s^2 rms, gyro 0.002 rad/s (0.11 deg/s) rms, travel 0.1 mm rms,
+    wheel load 10 N rms, current feedback 5 mA rms. Rates and resolutions are those of the CAN
+    matrix (dbc/semiactive.dbc): IMU and TRAVEL every 1 ms, WHEEL_LOAD and AMPLIFIER_STATUS
+    every 10 ms; scale factors accel 0.002 m/s^2, rate 0.0005 rad/s, travel 0.1 mm, load 5 N,
+    current 5 mA.
     """
 
-    accel: StreamConfig = field(default_factory=lambda: StreamConfig(1000.0, 0.05, 0.02, 0.001))
-    gyro: StreamConfig = field(default_factory=lambda: StreamConfig(1000.0, 0.002, 0.001, 1e-4))
-    travel: StreamConfig = field(default_factory=lambda: StreamConfig(1000.0, 1e-4, 2e-4, 1e-5))
-    wheel_load: StreamConfig = field(default_factory=lambda: StreamConfig(500.0, 10.0, 0.0, 1.0))
-    current: StreamConfig = field(default_factory=lambda: StreamConfig(100.0, 0.005, 0.0, 0.001))
+    accel: StreamConfig = field(default_factory=lambda: StreamConfig(1000.0, 0.05, 0.02, 0.002))
+    gyro: StreamConfig = field(default_factory=lambda: StreamConfig(1000.0, 0.002, 0.001, 5e-4))
+    travel: StreamConfig = field(default_factory=lambda: StreamConfig(1000.0, 1e-4, 2e-4, 1e-4))
+    wheel_load: StreamConfig = field(default_factory=lambda: StreamConfig(100.0, 10.0, 0.0, 5.0))
+    current: StreamConfig = field(default_factory=lambda: StreamConfig(100.0, 0.005, 0.0, 0.005))
 
     @staticmethod
     def ideal(rate_hz: float = 1000.0) -> SensorConfig:
@@ -162,11 +164,14 @@ class _Stream:
             y = math.floor(y * self.inv_res + 0.5) * self.res
         return y
 
-    def measure_into(self, out: list[float], values: Sequence[float]) -> None:
-        """:meth:`measure` of each value into ``out`` (one call per stream, not per value)."""
+    def measure_into(
+        self, out: list[float], values: Sequence[float], offsets: Sequence[float] | None = None
+    ) -> None:
+        """:meth:`measure` of each ``values[k] (+ offsets[k])`` into ``out`` (one call per
+        stream, not per value)."""
         bias, rms, inv, res, noise = self.bias, self.rms, self.inv_res, self.res, self.noise
         for k, x in enumerate(values):
-            y = x + bias
+            y = x + bias if offsets is None else x + offsets[k] + bias
             if rms:
                 y += rms * noise()
             if inv:
@@ -191,6 +196,7 @@ class SensorSuite:
         self._travel = _Stream(config.travel, noise)
         self._load = _Stream(config.wheel_load, noise)
         self._current = _Stream(config.current, noise)
+        self._streams = (self._accel, self._gyro, self._travel, self._load, self._current)
         # latest readings (held between samples)
         self.heave_accel = 0.0
         self.roll_rate = 0.0
@@ -202,28 +208,24 @@ class SensorSuite:
     def update(self, t: float, plant: PlantOutputs) -> int:
         """Sample every stream that is due at ``t`` [s]; returns the flags of those sampled."""
         flags = 0
-        if self._accel.due(t):
-            self.heave_accel = self._accel.measure(plant.heave_accel)
+        late = t + 1e-6  # the comparison of _Stream.due, inlined: most calls find no work
+        acc, gyro, travel, load, current = self._streams
+        if late >= acc.next_due and acc.due(t):
+            self.heave_accel = acc.measure(plant.heave_accel)
             flags |= IMU
-        if self._gyro.due(t):
-            if self.n_corners == 1:  # a quarter car has no roll or pitch to measure
-                self.roll_rate = self.pitch_rate = 0.0
-            else:
-                g = self._gyro
-                self.roll_rate = g.measure(plant.roll_rate)
-                self.pitch_rate = g.measure(plant.pitch_rate)
+        if late >= gyro.next_due and gyro.due(t):
+            if self.n_corners > 1:  # a quarter car has no roll or pitch to measure
+                self.roll_rate = gyro.measure(plant.roll_rate)
+                self.pitch_rate = gyro.measure(plant.pitch_rate)
             flags |= IMU
-        if self._travel.due(t):
-            self._travel.measure_into(self.travel, plant.travel)
+        if late >= travel.next_due and travel.due(t):
+            travel.measure_into(self.travel, plant.travel)
             flags |= TRAVEL
-        if self._load.due(t):
-            self._load.measure_into(
-                self.wheel_load,
-                [f + s for f, s in zip(plant.tire_force, plant.static_tire_force, strict=True)],
-            )
+        if late >= load.next_due and load.due(t):
+            load.measure_into(self.wheel_load, plant.tire_force, plant.static_tire_force)
             flags |= WHEEL_LOAD
-        if self._current.due(t):
-            self._current.measure_into(self.current, plant.coil_current)
+        if late >= current.next_due and current.due(t):
+            current.measure_into(self.current, plant.coil_current)
             flags |= CURRENT
         return flags
 

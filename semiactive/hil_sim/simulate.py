@@ -19,6 +19,7 @@ sensor samples are also kept at their own rates (:class:`SensorLog`), which is w
 
 from __future__ import annotations
 
+import gc
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -276,31 +277,39 @@ def simulate(
     output = amp.output
     step = plant.step
     update = suite.update
-    for k in range(n):
-        tk = k * dt
-        flags = update(tk, plant)
-        if log is not None:
-            log.add(tk, flags, suite)
-        results = control(tk)
-        result_rows[k] = [
-            (r.current, r.force_demand, r.alpha, r.alpha_f, r.alpha_s, r.state.tire_force)
-            for r in results
-        ]
-        plant_rows[k] = (
-            plant.corner_accel[:],
-            plant.tire_force[:],
-            plant.travel[:],
-            plant.rattle_velocity[:],
-            plant.in_contact[:],
-            plant.damper_force[:],
-            plant.coil_current[:],
-        )
-        body_rows[k] = (plant.heave_accel, plant.roll_rate, plant.pitch_rate)
-        command(tk, [r.current for r in results])
-        step(dt, road[k + 1], output(tk), ax[k + 1], ay[k + 1])
-        if k % chunk == chunk - 1:
-            tick(chunk)
-    tick(n % chunk)
+    # The rows are many small containers that live to the end: without this the cyclic
+    # garbage collector would rescan all of them again and again (half the loop's time).
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for k in range(n):
+            tk = k * dt
+            flags = update(tk, plant)
+            if log is not None:
+                log.add(tk, flags, suite)
+            results = control(tk)
+            result_rows[k] = [
+                (r.current, r.force_demand, r.alpha, r.alpha_f, r.alpha_s, r.state.tire_force)
+                for r in results
+            ]
+            plant_rows[k] = (
+                plant.corner_accel[:],
+                plant.tire_force[:],
+                plant.travel[:],
+                plant.rattle_velocity[:],
+                plant.in_contact[:],
+                plant.damper_force[:],
+                plant.coil_current[:],
+            )
+            body_rows[k] = (plant.heave_accel, plant.roll_rate, plant.pitch_rate)
+            command(tk, [r.current for r in results])
+            step(dt, road[k + 1], output(tk), ax[k + 1], ay[k + 1])
+            if k % chunk == chunk - 1:
+                tick(chunk)
+        tick(n % chunk)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
 
     p_arr = np.array(plant_rows, dtype=float)  # (n, 7, nc)
     r_arr = np.array(result_rows, dtype=float)  # (n, nc, 6)

@@ -18,7 +18,8 @@ with f5 = f6 the upward step would be identically one.
 The digital filter (:func:`wk_sos`) is each section through the prewarped bilinear transform, as
 one second-order-section cascade. At fs = 1000 Hz it follows the analog gain within 1 % from
 0.5 Hz to 80 Hz (tested); the residual error is frequency warping, so it grows as fs falls
-(measured worst case: 0.1 % at 1000 Hz, 0.5 % at 500 Hz, 7 % at 250 Hz).
+(measured worst case: 0.1 % at 1000 Hz, 0.5 % at 500 Hz; 7 % at 250 Hz, where the design
+band ends at fs/4 = 62.5 Hz).
 """
 
 from __future__ import annotations
@@ -167,6 +168,14 @@ def _digital_sos(
     return np.asarray(rows, dtype=np.float64)
 
 
+def _sos_response(sos: FloatArray, zinv: ComplexArray) -> ComplexArray:
+    """Frequency response of ``sos`` at the points ``1/z = zinv`` (cheaper than sosfreqz)."""
+    h = np.ones_like(zinv)
+    for b0, b1, b2, a0, a1, a2 in sos:
+        h = h * ((b0 + zinv * (b1 + zinv * b2)) / (a0 + zinv * (a1 + zinv * a2)))
+    return np.asarray(h, dtype=np.complex128)
+
+
 def _bilinear_biquad(c: tuple[float, float, float], k: float) -> FloatArray:
     """``c0 s^2 + c1 s + c2`` with ``s = k (1 - 1/z)/(1 + 1/z)``, times ``(1 + 1/z)^2``."""
     c0, c1, c2 = c[0] * k * k, c[1] * k, c[2]
@@ -180,28 +189,29 @@ def _design(fs: float, params: WeightingParameters, band_limit: bool) -> FloatAr
     lo, hi = DESIGN_BAND_HZ[0], min(DESIGN_BAND_HZ[1], 0.25 * fs)
     f = np.geomspace(lo, hi, 160)
     target = np.abs(_analog(sections, f))
+    zinv = np.exp(-2j * np.pi * f / fs)
     # Bilinear warping only matters for the sections whose gain still slopes near the top of the
     # band (the 1/f transition and the band-limiting low-pass); their prewarp frequencies are
     # chosen to minimise the worst relative gain error over the design band.
     tuned = [i for i, sec in enumerate(sections) if sec.prewarp_hz >= params.f4_hz]
     ceiling = 0.45 * fs
 
-    def worst_error(log_fp: FloatArray) -> float:
+    def prewarps(log_fp: FloatArray) -> list[float]:
         fp = list(corners)
         for i, v in zip(tuned, log_fp, strict=True):
             fp[i] = min(math.exp(float(v)), ceiling)
-        _, h = signal.sosfreqz(_digital_sos(sections, fp, fs), worN=f, fs=fs)
+        return fp
+
+    def worst_error(log_fp: FloatArray) -> float:
+        h = _sos_response(_digital_sos(sections, prewarps(log_fp), fs), zinv)
         return float(np.max(np.abs(np.abs(h) / target - 1.0)))
 
     x0 = np.log([min(corners[i], 0.9 * ceiling) for i in tuned])
     best = optimize.minimize(
         worst_error, x0, method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-6}
     )
-    fp = list(corners)
     x = best.x if best.fun < worst_error(x0) else x0
-    for i, v in zip(tuned, x, strict=True):
-        fp[i] = min(math.exp(float(v)), ceiling)
-    sos = _digital_sos(sections, fp, fs)
+    sos = _digital_sos(sections, prewarps(x), fs)
     sos.setflags(write=False)
     return sos
 
@@ -212,9 +222,9 @@ def wk_sos(fs: float, params: WeightingParameters = WK, *, band_limit: bool = Tr
     Each analog section goes through the bilinear transform with prewarping: the high-pass and
     the upward step at their own corner frequencies, the acceleration-velocity transition and
     the 100 Hz low-pass at frequencies chosen (once per ``fs``, cached) to minimise the worst
-    relative gain error over :data:`DESIGN_BAND_HZ`. The 100 Hz band-limiting low-pass needs
-    ``fs > 2*f2``; for slower signals pass ``band_limit=False`` (that section then only acts above
-    Nyquist anyway).
+    relative gain error over :data:`DESIGN_BAND_HZ` (capped at fs/4). The 100 Hz band-limiting
+    low-pass needs ``fs > 2*f2``; for slower signals pass ``band_limit=False`` (that section then
+    only acts above Nyquist anyway).
     """
     if not math.isfinite(fs) or fs <= 0.0:
         raise ValueError(f"sample rate must be a positive number of Hz, got {fs!r}")

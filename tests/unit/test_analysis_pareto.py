@@ -29,8 +29,8 @@ def test_y1_front_spans_the_two_optima() -> None:
 
 def test_front_reports_progress() -> None:
     calls: list[int] = []
-    pareto_front(CostModel(), STRUTS["Y1"], 40_000.0, points=4, progress=calls.append)
-    assert calls == [1, 2]
+    pareto_front(CostModel(), STRUTS["Y1"], 40_000.0, points=4, progress=lambda: calls.append(1))
+    assert len(calls) == 2
     with pytest.raises(ValueError, match="at least 2"):
         pareto_front(CostModel(), STRUTS["Y1"], 40_000.0, points=1)
 

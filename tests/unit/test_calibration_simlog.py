@@ -28,8 +28,6 @@ from semiactive.hil_sim.simulate import SimResult, run_open_loop
 from semiactive.recording import McapRecorder, read_frames
 
 QUIET = 3.0
-import os
-ROAD = os.environ.get("ROAD", "iso8608")
 """Standing-still start of the simulated runs [s] (the plan's quiet start)."""
 
 
@@ -37,15 +35,46 @@ def sts_config() -> Config:
     return load_config(builtin_config_path())
 
 
-def pitching_scenario(duration: float, seed: int = 3, quiet: float = QUIET) -> Scenario:
-    """Harsh accelerating and braking on a smooth road (thesis 5.3), after a quiet start.
+HARSHNESS = (0.6, 1.5, 2.6, 3.8, 5.2)
+"""Peak longitudinal accelerations [m/s^2] the simulated driver cycles through, one 2 s
+accelerate-brake cycle each (soft to harsh, as the plan asks)."""
 
-    Two square waves of different periods add up to pitching of varying harshness (soft to
-    harsh, as the plan asks the driver), so the extrema spread over the velocity range. The
-    car stands still during the quiet start (flat road, no manoeuvre): speed is constant in the
-    model, so the road is flat for the first ``quiet`` seconds of travel.
+
+def pitching_scenario(
+    duration: float,
+    seed: int = 3,
+    quiet: float = QUIET,
+    road_class: str | None = None,
+    harshness: Sequence[float] = HARSHNESS,
+) -> Scenario:
+    """Harsh accelerating and braking in a straight line (thesis 5.3) after a quiet start.
+
+    Square-wave accelerate/brake cycles of 2 s whose amplitude steps through ``harshness``, so
+    the velocity extrema spread from small to large speeds. The road is smooth and level (the
+    plan's test track) unless ``road_class`` names an ISO 8608 class. During the quiet start
+    there is no manoeuvre and the road is flat (the model's speed is constant, so "standing
+    still" is a flat stretch).
     """
     speed = 10.0
+    period = 2.0
+    rest = (
+        {"kind": "iso8608", "class": road_class, "length": speed * duration + 20.0}
+        if road_class
+        else {"kind": "flat", "length": speed * duration + 20.0}
+    )
+    n = int(np.ceil((duration - quiet) / period))
+    manoeuvres = [
+        {
+            "axis": "longitudinal",
+            "shape": "square",
+            "amplitude": harshness[k % len(harshness)],
+            "period": period,
+            "rise_time": 0.12,
+            "start": quiet + k * period,
+            "end": quiet + (k + 1) * period,
+        }
+        for k in range(n)
+    ]
     return parse_scenario(
         {
             "name": "calibration-pitching",
@@ -53,30 +82,8 @@ def pitching_scenario(duration: float, seed: int = 3, quiet: float = QUIET) -> S
             "speed": speed,
             "duration": duration,
             "seed": seed,
-            "road": {
-                "segments": [
-                    {"kind": "flat", "length": speed * quiet},
-                    {"kind": ROAD, "class": "A", "length": speed * duration + 20.0} if ROAD == "iso8608" else {"kind": "flat", "length": speed * duration + 20.0},
-                ]
-            },
-            "manoeuvres": [
-                {
-                    "axis": "longitudinal",
-                    "shape": "square",
-                    "amplitude": 3.0,
-                    "period": 2.0,
-                    "rise_time": 0.12,
-                    "start": quiet,
-                },
-                {
-                    "axis": "longitudinal",
-                    "shape": "square",
-                    "amplitude": 1.5,
-                    "period": 2.9,
-                    "rise_time": 0.2,
-                    "start": quiet,
-                },
-            ],
+            "road": {"segments": [{"kind": "flat", "length": speed * quiet}, rest]},
+            "manoeuvres": manoeuvres,
         }
     )
 
@@ -131,24 +138,33 @@ def write_frames(result: SimResult, path: Path, db: Any | None = None) -> int:
 
 
 def simulate_plan(
-    schedule: Sequence[tuple[float, float]], seed: int = 3, quiet: float = QUIET
+    schedule: Sequence[tuple[float, float]],
+    seed: int = 3,
+    quiet: float = QUIET,
+    road_class: str | None = None,
 ) -> SimResult:
     """The full car driving the plan: quiet start at the first current, then the steps."""
     steps = [(schedule[0][0], quiet), *schedule]
     duration = sum(d for _, d in steps)
-    return run_open_loop(sts_config(), pitching_scenario(duration, seed, quiet), steps)
+    scenario = pitching_scenario(duration, seed, quiet, road_class)
+    return run_open_loop(sts_config(), scenario, steps)
 
 
 @lru_cache(maxsize=4)
-def _cached_run(schedule: tuple[tuple[float, float], ...], seed: int) -> SimResult:
-    return simulate_plan(schedule, seed)
+def _cached_run(
+    schedule: tuple[tuple[float, float], ...], seed: int, road_class: str | None
+) -> SimResult:
+    return simulate_plan(schedule, seed, road_class=road_class)
 
 
 def write_sim_log(
-    path: Path, schedule: Sequence[tuple[float, float]], seed: int = 3
+    path: Path,
+    schedule: Sequence[tuple[float, float]],
+    seed: int = 3,
+    road_class: str | None = None,
 ) -> tuple[Path, SimResult]:
     """A calibration MCAP of the simulated car executing ``schedule`` (cached per schedule)."""
-    result = _cached_run(tuple((float(c), float(d)) for c, d in schedule), seed)
+    result = _cached_run(tuple((float(c), float(d)) for c, d in schedule), seed, road_class)
     write_frames(result, path)
     return path, result
 
@@ -170,7 +186,7 @@ def test_sim_log_has_every_stream_at_its_dbc_rate(tmp_path: Path) -> None:
 
 
 def test_sim_log_currents_follow_the_schedule() -> None:
-    result = _cached_run(SMALL_PLAN, 3)
+    result = _cached_run(SMALL_PLAN, 3, None)
     assert result.sensors is not None
     t = result.sensors.times["current"]
     cur = result.sensors.values["current"]

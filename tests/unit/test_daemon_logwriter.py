@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import threading
 from pathlib import Path
 from typing import Any
@@ -104,3 +105,22 @@ def test_an_unwritable_directory_is_a_clear_error(tmp_path: Path) -> None:
     log = RunLog(LoggingConfig(directory=str(blocker / "logs")), {})
     with pytest.raises(UserError, match="cannot write logs to"):
         log.start()
+
+
+def test_writer_thread_priority_outcome_is_reported(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    log = RunLog(LoggingConfig(directory=str(tmp_path)), {}, run_name="run")
+    assert log.set_fifo_priority(10) == "not applied (writer not started)"
+    log.start()
+    seen: list[tuple[int, int]] = []
+
+    def refuse(tid: int, policy: int, param: object) -> None:
+        seen.append((tid, policy))
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr("os.sched_setscheduler", refuse)
+    assert log.set_fifo_priority(10) == "not applied (not permitted)"
+    log.close()
+    # It addressed the writer thread itself, not the process.
+    assert log._thread is not None and seen == [(log._thread.native_id, os.SCHED_FIFO)]

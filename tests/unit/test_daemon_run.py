@@ -439,3 +439,46 @@ def test_a_bus_that_cannot_be_opened_is_a_clear_error(cfg: Config, tmp_path: Pat
     # The log file of the aborted start is still a complete MCAP file.
     [path] = list((tmp_path / "logs").glob("*.mcap"))
     assert [e["kind"] for e in read_events(path)][-1] == "stop"
+
+
+def test_disk_full_stops_logging_but_not_control(cfg: Config) -> None:
+    def disk_full(item: Any) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    async def main() -> RunSummary:
+        async with running(cfg) as (daemon, feeder, finish):
+            for k in range(20):
+                await feeder.step(k)
+            assert daemon.runlog is not None
+            daemon.runlog._write = disk_full  # type: ignore[method-assign]
+            for k in range(20, 60):
+                await feeder.step(k)  # control goes on, every cycle still answers
+            return await finish()
+
+    summary = run(main())
+    assert summary.cycles == 60
+    assert summary.log_failed is not None and "No space left on device" in summary.log_failed
+    assert summary.log_dropped > 0
+
+
+class _BrokenController:
+    def step(self, *args: Any) -> Any:
+        raise ValueError("boom")
+
+    def reset(self) -> None:
+        pass
+
+
+def test_a_failing_control_step_still_sends_the_failsafe_command(cfg: Config) -> None:
+    async def main() -> RunSummary:
+        async with running(cfg) as (daemon, feeder, finish):
+            for k in range(30):
+                await feeder.step(k)
+            daemon.controller = _BrokenController()  # type: ignore[assignment]
+            cmds = [await feeder.step(k) for k in range(30, 40)]
+            fs = duty_for_current(2.0, cfg.amplifier.corners["fl"], cfg.amplifier.max_current)
+            assert all(c.duty == pytest.approx((fs,) * 4, abs=1e-3) for c in cmds)
+            return await finish()
+
+    summary = run(main())
+    assert summary.cycles == 40 and summary.cycle_errors == 10

@@ -204,6 +204,34 @@ def test_crc8_known_answers(data: bytes, j1850: int, h2f: int) -> None:
     assert crc8_h2f(data) == h2f
 
 
+def _min_undetected_weight(poly: int, data_bits: int) -> int:
+    """Smallest weight (2, 3, or 4 meaning >= 4) of an error a CRC-8 misses in a codeword of
+    ``data_bits`` + 8 bits: e is missed iff e(x) mod g(x) == 0, i.e. its syndromes cancel."""
+    n = data_bits + 8
+    syndrome = []
+    for i in range(n):
+        r = 1 << i
+        while r.bit_length() > 8:
+            r ^= (0x100 | poly) << (r.bit_length() - 9)
+        syndrome.append(r)
+    if len(set(syndrome)) < n:
+        return 2
+    where = {r: i for i, r in enumerate(syndrome)}
+    for i in range(n):
+        for j in range(i + 1, n):
+            k = where.get(syndrome[i] ^ syndrome[j])
+            if k is not None and k not in (i, j):
+                return 3
+    return 4
+
+
+@pytest.mark.parametrize("data_bits", [64, 72])  # data id + 6 or 7 payload bytes
+def test_hamming_distance_of_the_two_crc8_at_our_lengths(data_bits: int) -> None:
+    assert _min_undetected_weight(0x2F, data_bits) == 4  # CRC-8H2F: HD 4
+    assert _min_undetected_weight(0x1D, data_bits) == 3  # SAE J1850: HD 3
+    assert _min_undetected_weight(0x2F, 120) == 2  # 0x2F's HD-4 range ends at 119 bits
+
+
 def test_e2e_crc_detects_every_3_bit_error_where_j1850_does_not() -> None:
     # the reason for 0x2F (docs/firmware_interface.md): HD 4 at our 72-bit messages
     base = bytes(range(9))

@@ -221,16 +221,17 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
             "does not fit 12 signed bits",
         ),
         (
-            " SG_ IMU_HeaveAccel : 12|16@1- (0.002,0)",
-            " SG_ IMU_HeaveAccel : 12|16@0- (0.002,0)",
-            "",
+            " SG_ SYNC_Cycle : 0|8@1+ (1,0)",
+            " SG_ SYNC_Cycle : 7|8@0+ (1,0)",
+            "only little-endian",
         ),
+        ('BA_ "VFrameFormat" BO_ 48 0;', 'BA_ "VFrameFormat" BO_ 48 14;', "classic frame"),
         ('BA_ "E2EDataId" BO_ 49 6705;', 'BA_ "E2EDataId" BO_ 49 6704;', "share E2EDataId"),
         ('BA_ "E2EDataId" BO_ 49 6705;', "", "TRAVEL: needs an E2EDataId"),
         (
             " SG_ CS_Overruns : 48|16@1+ (1,0) [0|65535]",
             " SG_ CS_Overruns : 40|16@1+ (1,0) [0|65535]",
-            "",
+            "overlapping",
         ),
         ("BO_ 272 VEHICLE_SPEED: 2 SPEED", "BO_ 2147484000 VEHICLE_SPEED: 2 SPEED", "11-bit"),
         ("BU_: IMU", "BU_ IMU", "not a usable DBC"),
@@ -261,3 +262,34 @@ def test_relative_path_resolves_against_base(tmp_path: Path) -> None:
     (tmp_path / "m.dbc").write_text(DBC.read_text())
     db = load_database("m.dbc", base=tmp_path)
     assert db.path == tmp_path / "m.dbc"
+
+
+def test_codec_bench_runs_and_reports_json() -> None:
+    # a smoke test of the script's output format; the figures themselves are not asserted
+    res = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "bench" / "codec.py"),
+            "--json",
+            "--cycles",
+            "3",
+            "--repeats",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert out["target_us"] == 20.0
+    for section in ("results", "best", "cpu"):
+        assert set(out[section]) == {
+            "cycle_us",
+            "lockstep_cycle_us",
+            "full_set_us",
+            "cantools_cycle_us",
+            "cantools_full_set_us",
+        }
+        assert all(v > 0 for v in out[section].values())

@@ -75,9 +75,9 @@ def test_open_loop_schedule_and_pitching_give_sensor_samples_at_their_rates() ->
     log = res.sensors
     assert log is not None
     rates = {s: len(log.times[s]) / 3.0 for s in ("imu", "travel", "wheel_load", "current")}
-    assert rates == {"imu": 1000.0, "travel": 1000.0, "wheel_load": 500.0, "current": 100.0}
+    assert rates == {"imu": 1000.0, "travel": 1000.0, "wheel_load": 100.0, "current": 100.0}
     assert log.values["imu"].shape == (3000, 3)
-    assert log.values["wheel_load"].shape == (1500, 4)
+    assert log.values["wheel_load"].shape == (300, 4)
     cur = log.values["current"]
     t = log.times["current"]
     assert np.all(np.abs(cur[(t > 0.5) & (t < 1.5)] - 1.0) < 0.05)

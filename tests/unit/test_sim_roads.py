@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy import signal
@@ -32,7 +34,7 @@ def test_white_noise_profile_follows_the_minus_2_line_in_third_octaves() -> None
     f, p = f[1:], p[1:]
     ref = iso8608.spatial_psd(f, gd0) / (1 + (0.002 / f) ** 2)
     edges = 0.05 * 2 ** (np.arange(0, 21) / 3)  # 0.05 .. 5 cycles/m
-    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+    for lo, hi in itertools.pairwise(edges):
         sel = (f >= lo) & (f < hi)
         err_db = 10 * np.log10(p[sel].mean() / ref[sel].mean())
         assert abs(err_db) < 2.0, (lo, hi, err_db)

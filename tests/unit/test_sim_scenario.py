@@ -77,7 +77,7 @@ def test_bad_scenarios_name_the_source_and_the_key(change: dict, message: str) -
 
 
 def test_file_errors(tmp_path: Path) -> None:
-    with pytest.raises(ScenarioError, match="unknown scenario 'nope'.*bump"):
+    with pytest.raises(ScenarioError, match=r"unknown scenario 'nope'.*bump"):
         load_scenario("nope")
     with pytest.raises(ScenarioError, match="file not found"):
         load_scenario(tmp_path / "missing.yaml")

@@ -54,8 +54,8 @@ def test_each_stream_samples_at_its_own_rate() -> None:
             ("current", CURRENT),
         )
     }
-    assert count == {"imu": 1000, "travel": 1000, "load": 500, "current": 100}
-    s = suite.sample(0.9995, FakePlant())  # before the next 100 Hz sample (t = 1 s)
+    assert count == {"imu": 1000, "travel": 1000, "load": 100, "current": 100}
+    s = suite.sample(0.9995, FakePlant())  # before the next 100 Hz samples (t = 1 s)
     assert s.current is None
 
 

@@ -1,0 +1,208 @@
+"""HIL tier virtual: the daemon and the vehicle node in one process on python-can's virtual bus.
+
+Lockstep everywhere except where real time is the point (bus flood, counted). Scenario lengths:
+the bump is the full thesis scenario (3 s: the body settles); the rough road is
+``scenarios/rough.yaml`` with 3 s of class A then 3 s of class C (metrics from 1 s), the
+shortest that still holds both road classes and several seconds of each for the RMS figures.
+The fault scenarios are ``scenarios/faults/*.yaml`` (1-1.5 s each).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from conftest import Outcome, fault_scenario, short_rough, virtual_run
+
+from semiactive.config import Config
+from semiactive.hil_sim.scenario import Scenario, load_scenario
+from semiactive.hil_sim.simulate import simulate
+
+MATCH_PERCENT = 3.0
+COMPARED = ("accel_rms", "accel_wk_rms", "tire_force_rms")
+
+
+def _first_transition(o: Outcome, new: str, after: float) -> dict:
+    for t in o.transitions():
+        if t["new"] == new and t["corner"] is None and t["t"] >= after - 1e-9:
+            return t
+    raise AssertionError(f"no transition to {new} after {after} s: {o.transitions()}")
+
+
+def _cycles_between(o: Outcome, t0: float, t1: float) -> list[dict]:
+    """Cycle records with ``t0 <= t < t1`` on the daemon's (lockstep) clock."""
+    eps = o.dt / 2
+    out = [c for c in o.data.cycles if t0 - eps <= c["t"] < t1 - eps]
+    assert out, f"no cycles in [{t0}, {t1})"
+    return out
+
+
+# ---- rough and bump: HIL == offline within 3 %, adaptive beats passive ---------------------
+
+
+@pytest.fixture(scope="module", params=["bump", "rough"])
+def road_runs(
+    request: pytest.FixtureRequest, cfg: Config, tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Scenario, dict[str, Outcome]]:
+    scenario = load_scenario("bump") if request.param == "bump" else short_rough(3.0)
+    out = tmp_path_factory.mktemp(f"hil-{request.param}")
+    return scenario, {c: virtual_run(cfg, scenario, out, c) for c in ("passive", "adaptive")}
+
+
+@pytest.mark.parametrize("controller", ["passive", "adaptive"])
+def test_lockstep_metrics_match_the_offline_simulation(
+    road_runs: tuple[Scenario, dict[str, Outcome]], cfg: Config, controller: str
+) -> None:
+    scenario, runs = road_runs
+    o = runs[controller]
+    assert o.run.node["reply_timeouts"] == 0
+    assert o.run.node["commands_accepted"] == o.run.node["periods"]
+    hil = o.result().metrics()
+    off = simulate(cfg, scenario, controller=controller).metrics()
+    for attr in COMPARED:
+        h, f = getattr(hil, attr), getattr(off, attr)
+        assert abs(h - f) <= MATCH_PERCENT / 100 * abs(f), (
+            f"{scenario.name} {controller} {attr}: HIL {h:.4g} vs offline {f:.4g}"
+        )
+
+
+def test_adaptive_beats_passive_on_comfort(
+    road_runs: tuple[Scenario, dict[str, Outcome]],
+) -> None:
+    scenario, runs = road_runs
+    a, p = runs["adaptive"].result().metrics(), runs["passive"].result().metrics()
+    assert a.accel_wk_rms < p.accel_wk_rms, f"{scenario.name}: {a} vs passive {p}"
+
+
+def test_adaptive_beats_passive_on_handling(
+    road_runs: tuple[Scenario, dict[str, Outcome]],
+) -> None:
+    scenario, runs = road_runs
+    a, p = runs["adaptive"].result().metrics(), runs["passive"].result().metrics()
+    assert a.tire_force_rms < p.tire_force_rms, (
+        f"{scenario.name}: adaptive RMS dynamic tire force {a.tire_force_rms:.0f} N vs passive "
+        f"{p.tire_force_rms:.0f} N"
+    )
+
+
+# ---- faults ----------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def out_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("hil-faults")
+
+
+def test_sensor_dropout_failsafe_within_3_cycles_commands_flow_and_recovery(
+    cfg: Config, out_dir: Path
+) -> None:
+    o = virtual_run(cfg, fault_scenario("dropout"), out_dir / "dropout")
+    assert o.run.node["faulted"] == {"dropout IMU": 50, "dropout TRAVEL": 30}
+    for start, length in ((0.5, 0.05), (1.0, 0.03)):
+        fs = _first_transition(o, "FAILSAFE", start)
+        assert fs["t"] <= start + 3 * o.dt + 1e-9, fs
+        back = _first_transition(o, "ACTIVE", start)
+        assert start + length < back["t"] < start + length + 0.02, back
+    # commands kept flowing: one accepted per period, none missing, at the failsafe current
+    assert o.run.node["commands_accepted"] == o.run.node["periods"]
+    assert o.run.node["fallback_periods"] == 0
+    during = _cycles_between(o, 0.51, 0.55)
+    assert all(c["mode"] == "FAILSAFE" and c["sent"] for c in during)
+    assert all(c["current"] == [cfg.safety.failsafe_current] * 4 for c in during)
+    assert o.modes()[-1] == "ACTIVE"
+
+
+def test_stuck_travel_degrades_that_corner_only(cfg: Config, out_dir: Path) -> None:
+    o = virtual_run(cfg, fault_scenario("stuck"), out_dir / "stuck")
+    assert o.run.node["faulted"]["stuck TRAVEL"] == 200
+    corner = [t for t in o.transitions() if t["corner"] == "fl"]
+    assert corner and 0.5 <= corner[0]["t"] < 0.7, o.transitions()
+    during = _cycles_between(o, 0.65, 0.7)
+    assert all(c["failsafe"] == [True, False, False, False] for c in during)
+    assert all(c["mode"] == "DEGRADED" for c in during)
+    assert o.modes()[-1] == "ACTIVE"
+    assert o.mode_changes() == [t for t in o.mode_changes() if t["new"] in ("DEGRADED", "ACTIVE")]
+
+
+def test_crc_and_counter_faults_rejected_and_counted_no_flapping(
+    cfg: Config, out_dir: Path
+) -> None:
+    o = virtual_run(cfg, fault_scenario("crc_counter"), out_dir / "crc")
+    node, rej = o.run.node["faulted"], o.run.rejections
+    assert node["bad_crc IMU"] == 2 and node["bad_crc TRAVEL"] == 20
+    # every corrupted frame is rejected and counted as such, nothing else is
+    assert rej["IMU:crc"] == 2 and rej["TRAVEL:crc"] == 20
+    # a frozen counter: the first frame is legit, the repeats are rejected (until the message
+    # goes stale and the receiver takes a new counter reference)
+    assert rej["TRAVEL:counter_repeat"] == node["frozen_counter TRAVEL"] - 1
+    assert 1 <= rej["IMU:counter_repeat"] < node["frozen_counter IMU"]
+    assert set(rej) == {"IMU:crc", "TRAVEL:crc", "IMU:counter_repeat", "TRAVEL:counter_repeat"}
+    # the 2-frame bursts change nothing; each 20 ms burst: one FAILSAFE, one recovery
+    changes = [(t["new"], round(t["t"], 3)) for t in o.mode_changes()]
+    assert [c[0] for c in changes] == ["FAILSAFE", "ACTIVE", "FAILSAFE", "ACTIVE"], changes
+    assert 0.7 <= changes[0][1] < 0.72 and 1.0 <= changes[2][1] < 1.02, changes
+
+
+def test_amplifier_fault_bit_failsafe(cfg: Config, out_dir: Path) -> None:
+    o = virtual_run(cfg, fault_scenario("amplifier"), out_dir / "amp")
+    fs = _first_transition(o, "FAILSAFE", 0.5)
+    assert "overtemperature" in fs["message"] and fs["t"] <= 0.5 + 0.011, fs
+    assert all(c["mode"] == "FAILSAFE" for c in _cycles_between(o, 0.51, 0.6))
+    assert _first_transition(o, "ACTIVE", 0.6)["t"] <= 0.62
+    assert o.modes()[-1] == "ACTIVE"
+
+
+def test_bus_silence_amplifier_falls_back_by_itself(cfg: Config, out_dir: Path) -> None:
+    o = virtual_run(cfg, fault_scenario("silence"), out_dir / "silence")
+    node = o.run.node
+    # no SYNC for 40 periods: no commands, the amplifier falls back after command_timeout
+    (start, end) = node["fallback_intervals"][0]
+    assert start == pytest.approx(0.5 + cfg.amplifier.command_timeout, abs=1.5e-3)
+    assert end == pytest.approx(0.54, abs=1.5e-3)
+    assert node["fallback_periods"] == round((end - start) / o.dt)
+    assert _first_transition(o, "FAILSAFE", 0.5)["t"] >= 0.54  # first cycle after the silence
+    assert o.modes()[-1] == "ACTIVE"
+
+
+def test_bus_flood_lockstep_no_missed_cycle(cfg: Config, out_dir: Path) -> None:
+    o = virtual_run(cfg, fault_scenario("flood"), out_dir / "flood-lockstep")
+    node = o.run.node
+    assert node["faulted"]["flood 0x7E0"] == 5000  # 10 kHz for 0.5 s
+    assert o.run.rejections == {"<unknown>:unknown_id": 5000}
+    assert node["reply_timeouts"] == 0 and node["commands_accepted"] == node["periods"]
+    assert len(o.data.cycles) == node["periods"]
+    assert set(o.modes()[50:]) == {"ACTIVE"}
+
+
+def test_bus_flood_real_time_counted(cfg: Config, out_dir: Path) -> None:
+    o = virtual_run(cfg, fault_scenario("flood"), out_dir / "flood-rt", lockstep=False)
+    node, daemon = o.run.node, o.run.daemon
+    assert node["clock"] == "realtime" and node["ticks"] > 0
+    assert o.run.rejections.get("<unknown>:unknown_id", 0) == node["faulted"]["flood 0x7E0"]
+    # whatever this machine manages, the misses are counted and reported, never hidden
+    assert node["late_ticks"] >= 0 and node["missed_periods"] >= node["late_ticks"]
+    assert daemon["lateness"]["samples"] == daemon["cycles"] > 0
+    # every deadline of the run either ran a cycle or is counted as missed
+    deadlines = daemon["cycles"] + daemon["missed_deadlines"]
+    assert deadlines >= 0.95 * node["wall_time"] / o.dt
+
+
+def test_daemon_killed_amplifier_falls_back_and_restart_resumes(cfg: Config, out_dir: Path) -> None:
+    scenario = fault_scenario("silence").model_copy(update={"faults": [], "name": "kill"})
+    o = virtual_run(
+        cfg,
+        scenario,
+        out_dir / "kill",
+        kill_daemon_at=0.3,
+        restart_daemon_after=0.2,
+        reply_timeout=0.05,
+    )
+    node = o.run.node
+    (start, end) = node["fallback_intervals"][0]
+    # the last command came in the period before the kill; fallback after command_timeout
+    assert start == pytest.approx(0.3 + cfg.amplifier.command_timeout, abs=2.5e-3)
+    # the restarted daemon's commands end the fallback once its sensors are valid again
+    assert 0.5 - 1e-9 <= end < 0.6
+    assert node["last_command_time"] == pytest.approx(scenario.total_duration - o.dt)
+    assert len(o.run.log_files) == 2
+    assert o.modes()[-1] == "ACTIVE"
