@@ -126,8 +126,10 @@ def measure(vehicle: str, controller: str, seconds: float, repeats: int) -> dict
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
-    ap.add_argument("--seconds", type=float, default=10.0, help="simulated time per run [s]")
-    ap.add_argument("--repeats", type=int, default=3, help="runs per figure (median)")
+    ap.add_argument(
+        "--seconds", type=float, default=40.0, help="simulated time per run [s] (rough: 40)"
+    )
+    ap.add_argument("--repeats", type=int, default=2, help="runs per figure (median)")
     ap.add_argument("--strict", action="store_true", help="exit 1 if a target is missed")
     args = ap.parse_args(argv)
     rows = [

@@ -33,6 +33,8 @@ controller:
     rms_window: 1.0
     slow_target: 0.1666667
     slow_gain: 5.0
+    handling_lead: 0.04     # s, zu'' prediction of the handling term (docs/control.md)
+    velocity_lead: 0.04     # s, rattle velocity prediction for the inverse map
 
 amplifier:
   max_current: 4.2
@@ -60,7 +62,7 @@ logging:
   queue_size: 100000
 
 realtime:
-  sched_fifo_priority: 50
+  sched_fifo_priority: 40   # systemd unit: LimitRTPRIO=40, CPUSchedulingPriority=40
   gc_freeze: true
   lock_memory: true
 

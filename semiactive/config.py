@@ -125,6 +125,16 @@ class AdaptiveConfig(_Strict):
     rms_window: Positive = Field(1.0, description="window T of the running RMS [s]")
     slow_target: Positive = Field(1.0 / 6.0, description="RMS(Ftire)/Fstat threshold (6 sigma)")
     slow_gain: Positive = Field(5.0, description="integrator gain of e_s [1/s]")
+    handling_lead: NonNegative = Field(
+        0.04,
+        description="prediction horizon of zu'' in the handling term of Eq 4.10 [s]; compensates "
+        "the estimator low-pass and coil lag (docs/control.md, delay compensation); 0 = literal",
+    )
+    velocity_lead: NonNegative = Field(
+        0.04,
+        description="prediction horizon of the rattle velocity at which the adaptive law's "
+        "force demand is turned into a current [s] (coil lag + estimator delay); 0 = none",
+    )
 
     @model_validator(mode="after")
     def _ordered(self) -> AdaptiveConfig:

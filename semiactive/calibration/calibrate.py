@@ -29,7 +29,12 @@ from semiactive.calibration.fit import (
     force_table,
     velocity_grid,
 )
-from semiactive.calibration.forces import StaticMode, StaticReference, corner_series, static_reference
+from semiactive.calibration.forces import (
+    StaticMode,
+    StaticReference,
+    corner_series,
+    static_reference,
+)
 from semiactive.calibration.segment import group_currents, nearest_level, segment_current
 from semiactive.calibration.signals import LogSignals, read_log_signals
 from semiactive.config import CORNERS, Config
@@ -246,7 +251,7 @@ def _process_log(
         for s in series
     ]
     for corner in opt.corners:
-        k = CORNERS.index(corner)  # type: ignore[arg-type]
+        k = [str(c) for c in CORNERS].index(corner)
         steps = segment_current(
             signals.current.time,
             signals.current.values[:, k],
@@ -322,8 +327,7 @@ def _fit_quality(
         },
         "velocity_range": [round(reach_lo, 4), round(reach_hi, 4)],
         "velocity_range_per_current": {
-            _level_key(c.current): [round(c.covered[0], 4), round(c.covered[1], 4)]
-            for c in curves
+            _level_key(c.current): [round(c.covered[0], 4), round(c.covered[1], 4)] for c in curves
         },
         "extrema_per_current": {
             _level_key(c.current): {"negative": c.count_negative, "positive": c.count_positive}

@@ -128,8 +128,9 @@ def register(sub: Any) -> None:
     )
     f.add_argument("logs", nargs="+", metavar="LOG", help=".mcap, .log, .asc, .blf files")
     f.add_argument(
-        "--config", required=True, help="vehicle config (masses, stiffnesses, corner positions, "
-        "DBC, estimator filters)"
+        "--config",
+        required=True,
+        help="vehicle config (masses, stiffnesses, corner positions, DBC, estimator filters)",
     )
     f.add_argument("-o", "--output", required=True, help="calibration file to write (YAML)")
     f.add_argument("--dbc", help="DBC to decode with (default: the config's `dbc:`)")
@@ -258,9 +259,22 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         text = plan_yaml(doc)
     write_text_atomic(args.output, text)
     if args.json:
-        _print_json({"output": args.output, "kind": "config" if base is not None else "plan",
-                     **{k: doc[k] for k in ("currents", "step_seconds", "quiet_seconds",
-                                            "total_seconds", "schedule")}})
+        _print_json(
+            {
+                "output": args.output,
+                "kind": "config" if base is not None else "plan",
+                **{
+                    k: doc[k]
+                    for k in (
+                        "currents",
+                        "step_seconds",
+                        "quiet_seconds",
+                        "total_seconds",
+                        "schedule",
+                    )
+                },
+            }
+        )
     else:
         what = "daemon config" if base is not None else "plan"
         print(
@@ -396,8 +410,9 @@ def _fit_text(result: Any, output: Path) -> str:
             f"not in the DBC; {log.time_range[1] - log.time_range[0]:.1f} s; static load from "
             f"{log.static.source.replace('_', ' ')}"
         )
-    lines.append(f"{'current [A]':>11}  {'extrema -/+':>11}  {'covered [m/s]':>17}  "
-                 f"{'residual RMS':>12}")
+    lines.append(
+        f"{'current [A]':>11}  {'extrema -/+':>11}  {'covered [m/s]':>17}  {'residual RMS':>12}"
+    )
     for c in result.curves:
         key = f"{c.current:g}"
         lo, hi = fq["velocity_range_per_current"][key]
@@ -450,7 +465,9 @@ def _cmd_diff(args: argparse.Namespace) -> int:
                     {
                         "current": r.current,
                         "rms": r.rms,
-                        "relative_rms": None if r.relative_rms != r.relative_rms else r.relative_rms,
+                        "relative_rms": None
+                        if r.relative_rms != r.relative_rms
+                        else r.relative_rms,
                         "max_abs": r.max_abs,
                         "at_velocity": r.at_velocity,
                     }

@@ -67,7 +67,9 @@ def diff_maps(a: DamperMap, b: DamperMap, n_velocity: int = 201) -> MapDiff:
         ref = float(np.sqrt(np.mean(fa[k] ** 2)))
         rms = float(np.sqrt(np.mean(d * d)))
         rows.append(
-            CurrentDiff(float(c), rms, float(abs(d[j])), float(v[j]), rms / ref if ref > 0 else np.nan)
+            CurrentDiff(
+                float(c), rms, float(abs(d[j])), float(v[j]), rms / ref if ref > 0 else np.nan
+            )
         )
     return MapDiff(v, cur, fa, fb, rows)
 

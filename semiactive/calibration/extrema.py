@@ -49,9 +49,7 @@ class ExtremaPoints:
         )
 
 
-def zero_phase_lowpass(
-    x: npt.ArrayLike, cutoff_hz: float, dt: float, order: int = 4
-) -> FloatArray:
+def zero_phase_lowpass(x: npt.ArrayLike, cutoff_hz: float, dt: float, order: int = 4) -> FloatArray:
     """Butterworth low-pass run forward and backward (no lag); short inputs pass through.
 
     The default fourth order (eighth after the two passes) at 8 Hz keeps the pitching

@@ -8,8 +8,8 @@ Per current level the ``(v, Fd)`` extrema points are
    weighted pool-adjacent-violators pass per side, and clipped to the passive sign;
 3. joined through the origin by a PCHIP (:class:`scipy.interpolate.PchipInterpolator`): a
    smooth, shape-preserving curve that stays monotone between monotone knots, so no overshoot
-   between peaks. Outside the covered range the curve continues linearly with the slope of its
-   last knot pair (only used where another current covers more).
+   between peaks. Outside its covered range a curve continues parallel to a lower current
+   that covers more (:func:`force_table`), or linearly for the lowest one.
 
 The map then tabulates every curve on one velocity grid. :func:`check_curves` gives the
 reasons to refuse a fit: too few extrema, too little velocity coverage, force not increasing with
@@ -18,6 +18,7 @@ current.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -118,12 +119,17 @@ class CurrentCurve:
         return (min(0.0, float(v.min())), max(0.0, float(v.max())))
 
     def force(self, velocity: npt.ArrayLike) -> FloatArray:
-        """Fitted Fd [N] at ``velocity`` [m/s]: PCHIP inside the knots, linear outside."""
+        """Fitted Fd [N] at ``velocity`` [m/s]: PCHIP inside the knots, linear outside.
+
+        The linear continuation uses the slope over the outer half of each side's knots (the
+        post-yield, viscous part); :func:`force_table` prefers the shape of a better-covered
+        lower current where there is one.
+        """
         v = np.asarray(velocity, dtype=float)
         kv, kf = self.knots_velocity, self.knots_force
         out = np.asarray(self._pchip(np.clip(v, kv[0], kv[-1])), dtype=float)
-        lo_slope = min(0.0, (kf[1] - kf[0]) / (kv[1] - kv[0]))
-        hi_slope = min(0.0, (kf[-1] - kf[-2]) / (kv[-1] - kv[-2]))
+        lo_slope = min(0.0, _outer_slope(kv, kf, first=True))
+        hi_slope = min(0.0, _outer_slope(kv, kf, first=False))
         out = np.where(v < kv[0], kf[0] + lo_slope * (v - kv[0]), out)
         return np.where(v > kv[-1], kf[-1] + hi_slope * (v - kv[-1]), out)
 
@@ -140,6 +146,19 @@ class CurrentCurve:
             return float("nan")
         scale = float(np.sqrt(np.mean(self.points.force**2)))
         return self.residual_rms() / scale if scale > 0 else float("nan")
+
+
+def _outer_slope(kv: FloatArray, kf: FloatArray, *, first: bool) -> float:
+    """Secant slope from the outermost knot of one side to the knot nearest half its reach."""
+    if first:
+        edge = 0
+        mid = int(np.argmin(np.abs(kv - 0.5 * kv[0])))
+    else:
+        edge = kv.size - 1
+        mid = int(np.argmin(np.abs(kv - 0.5 * kv[-1])))
+    if mid == edge:
+        mid = edge + 1 if first else edge - 1
+    return float((kf[edge] - kf[mid]) / (kv[edge] - kv[mid]))
 
 
 def fit_curve(current: float, points: ExtremaPoints, bins_per_side: int = 8) -> CurrentCurve:
@@ -176,9 +195,10 @@ def check_curves(curves: Sequence[CurrentCurve], settings: FitSettings) -> list[
     problems: list[str] = []
     for c in curves:
         name = f"{c.current:.2f} A"
-        if c.count < settings.min_extrema or min(
-            c.count_positive, c.count_negative
-        ) < settings.min_extrema_per_side:
+        if (
+            c.count < settings.min_extrema
+            or min(c.count_positive, c.count_negative) < settings.min_extrema_per_side
+        ):
             problems.append(
                 f"current step {name}: too few extrema ({c.count_positive} at positive and "
                 f"{c.count_negative} at negative velocity; need {settings.min_extrema} in all and "
@@ -192,7 +212,7 @@ def check_curves(curves: Sequence[CurrentCurve], settings: FitSettings) -> list[
                 f"need at least ±{settings.min_coverage:g} m/s): harsher pitching manoeuvres"
             )
     ordered = sorted(curves, key=lambda c: c.current)
-    for a, b in zip(ordered, ordered[1:], strict=False):
+    for a, b in itertools.pairwise(ordered):
         worst = _worst_drop(a, b, settings.monotone_tolerance)
         if worst is not None:
             v, fa, fb = worst
@@ -237,18 +257,42 @@ def velocity_grid(curves: Sequence[CurrentCurve], settings: FitSettings) -> Floa
     return np.round(grid, 6)
 
 
-def force_table(
-    curves: Sequence[CurrentCurve], grid: FloatArray
-) -> tuple[FloatArray, float]:
+def force_table(curves: Sequence[CurrentCurve], grid: FloatArray) -> tuple[FloatArray, float]:
     """Forces [n_current, n_velocity] of the curves (current ascending) on ``grid``.
 
-    The table is made passive (sign opposing v, 0 at v = 0) and |Fd| non-decreasing in current
-    (running maximum over current), which the inverse map needs; the second value is the largest
-    change that made [N] (0 for a fit that passed :func:`check_curves` cleanly, small within
-    its tolerance).
+    Beyond the knots of a current (the stiffer the damper, the smaller the speeds the
+    manoeuvre reaches) the row continues parallel to the nearest lower current whose data
+    reaches further: its force increments are added to this current's edge force. That keeps
+    the MR shape (yield, then viscous) instead of extrapolating the steep knee, and keeps |Fd|
+    ordered in current. The lowest current continues linearly (:meth:`CurrentCurve.force`).
+
+    The table is then made passive (sign opposing v, 0 at v = 0) and |Fd| non-decreasing in
+    current (running maximum over current), which the inverse map needs; the second value is
+    the largest change that made [N] (0 for a fit that passed :func:`check_curves` cleanly).
     """
     ordered = sorted(curves, key=lambda c: c.current)
-    table = np.vstack([c.force(grid) for c in ordered])
+    rows: list[FloatArray] = []
+    for k, c in enumerate(ordered):
+        row = c.force(grid)
+        for edge, beyond in (
+            (float(c.knots_velocity[-1]), grid > c.knots_velocity[-1]),
+            (float(c.knots_velocity[0]), grid < c.knots_velocity[0]),
+        ):
+            further = [
+                j
+                for j in range(k)
+                if (
+                    ordered[j].knots_velocity[-1] > edge
+                    if edge > 0
+                    else ordered[j].knots_velocity[0] < edge
+                )
+            ]
+            if further and beyond.any():
+                donor = rows[further[-1]]
+                base = float(np.interp(edge, grid, donor))
+                row[beyond] = float(c.force(np.asarray(edge))) + donor[beyond] - base
+        rows.append(row)
+    table = np.vstack(rows)
     sign = -np.sign(grid)[None, :]
     mag = np.maximum(table * sign, 0.0)
     mono = np.maximum.accumulate(mag, axis=0)

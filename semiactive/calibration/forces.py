@@ -5,8 +5,9 @@ of docs/architecture.md)::
 
     Fd = -mu zu'' + kp (zs - zu) - kt (zu - zr)
 
-* ``zu''`` = corner sprung acceleration (Eq 5.1 from the CoG IMU: heave, and roll/pitch rates
-  differentiated by central differences) minus the rattle acceleration ``d2/dt2 (zs - zu)``; the estimator of Fig 4.5
+* ``zu''`` = corner sprung acceleration (Eq 5.1 from the CoG IMU: heave, and roll/pitch
+  rates differentiated by central differences) minus the rattle acceleration
+  ``d2/dt2 (zs - zu)``; the estimator of Fig 4.5
   (:class:`~semiactive.control.estimator.CornerEstimator`) computes both, with its low-pass;
 * ``kp (zs - zu)``: the spring on the travel measured from the static equilibrium;
 * ``-kt (zu - zr)`` is the dynamic tire force: the wheel-load sensor minus the static load.
@@ -137,7 +138,11 @@ def time_spans(signals: LogSignals) -> tuple[float, list[FloatArray]]:
     edges = np.flatnonzero(np.diff(ok.astype(np.int8)))
     starts = np.concatenate(([0] if ok[0] else [], edges[~ok[edges]] + 1)).astype(int)
     ends = np.concatenate((edges[ok[edges]] + 1, [ok.size] if ok[-1] else [])).astype(int)
-    spans = [base[a:b] for a, b in zip(starts, ends, strict=True) if (b - a) * dt >= MIN_SPAN]
+    spans: list[FloatArray] = [
+        np.asarray(base[a:b], dtype=float)
+        for a, b in zip(starts, ends, strict=True)
+        if (b - a) * dt >= MIN_SPAN
+    ]
     if not spans:
         raise RecordingError(
             f"{signals.path}: no stretch of {MIN_SPAN:g} s without a gap longer than "
@@ -233,12 +238,16 @@ def corner_series(
         # would low-pass the rotational part twice and bias Eq 5.2 at the pitch peaks)
         roll_accel = np.gradient(imu[:, 1], dt)
         pitch_accel = np.gradient(imu[:, 2], dt)
-        accel = np.asarray(corner_accelerations(heave, roll_accel, pitch_accel, corners))  # type: ignore[arg-type]
+        # Eq 5.1 is linear: the float function applied to whole arrays at once
+        accel: FloatArray = np.asarray(
+            corner_accelerations(heave, roll_accel, pitch_accel, corners),  # type: ignore[arg-type]
+            dtype=np.float64,
+        )
         for k, (name, corner) in enumerate(zip(CORNERS, corners, strict=True)):
             est = CornerEstimator(corner, estimator, dt)
             velocity = np.empty(t.size)
             unsprung_accel = np.empty(t.size)
-            for n, (a, x) in enumerate(zip(accel[k].tolist(), travel[:, k].tolist())):
+            for n, (a, x) in enumerate(zip(accel[k].tolist(), travel[:, k].tolist(), strict=True)):
                 state = est.update(a, x)
                 velocity[n] = state.rattle_velocity
                 unsprung_accel[n] = state.unsprung_accel

@@ -34,11 +34,11 @@ Damper calibration run (thesis section 5.3). Straight, level, dry road with room
 1. Start the daemon with this schedule (controller.kind: current_schedule) and logging on.
 2. Quiet start: stand still for the first {quiet:g} s (engine running, nobody moving in the car);
    the fit takes the static wheel loads and travels from this part of the log.
-3. Then, for the whole run ({total:.0f} s, {n} steps of {step:g} s at {currents}), drive harsh
-   pitching manoeuvres in a straight line: accelerate hard, brake hard, repeat about every
-   1-2 s, varying how hard you accelerate and brake (soft to harsh) so the suspension sees both
+3. Then, for {n} steps of {step:g} s at {currents}, drive harsh pitching
+   manoeuvres in a straight line: accelerate hard, brake hard, repeat about every 1-2 s,
+   varying how hard you accelerate and brake (soft to harsh) so the suspension sees both
    small and large speeds. Keep pitching through every step; the current changes by itself.
-4. Stop the daemon; calibrate with:
+4. Stop the daemon after {total:.0f} s (the schedule would start over); calibrate with:
    semiactive calibrate fit RUN.mcap --config vehicle.yaml -o damper.yaml
 """
 
@@ -129,13 +129,29 @@ def plan_document(
     }
 
 
+class _Dumper(yaml.SafeDumper):
+    """Safe YAML with multi-line strings as literal blocks (the instructions stay readable)."""
+
+
+def _str(dumper: yaml.SafeDumper, value: str) -> yaml.ScalarNode:
+    style = "|" if "\n" in value else None
+    return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
+
+
+_Dumper.add_representer(str, _str)
+
+
+def _dump(data: Any) -> str:
+    return yaml.dump(data, Dumper=_Dumper, sort_keys=False, width=100)
+
+
 def plan_yaml(doc: dict[str, Any]) -> str:
     header = (
         "# semiactive calibration run plan (thesis section 5.3).\n"
         "# `schedule:` is a ready controller.schedule: put it under `controller:` with\n"
         "# `kind: current_schedule` (or make a whole config: semiactive calibrate plan --config).\n"
     )
-    return header + yaml.safe_dump(doc, sort_keys=False, width=100)
+    return header + _dump(doc)
 
 
 def plan_as_config(base: dict[str, Any], doc: dict[str, Any], base_dir: str) -> dict[str, Any]:
@@ -167,5 +183,5 @@ def config_yaml(config: dict[str, Any], doc: dict[str, Any]) -> str:
     return (
         "# semiactive daemon config for a damper calibration run (semiactive calibrate plan).\n"
         + comment
-        + yaml.safe_dump(config, sort_keys=False, width=100)
+        + _dump(config)
     )

@@ -167,9 +167,7 @@ def read_log_signals(
         db, safety, accept={ImuSample, TravelSample, WheelLoadSample, AmplifierStatus}
     )
     stats = DecodeStats()
-    cols: dict[str, tuple[list[float], list[tuple[float, ...]]]] = {
-        s: ([], []) for s in STREAMS
-    }
+    cols: dict[str, tuple[list[float], list[tuple[float, ...]]]] = {s: ([], []) for s in STREAMS}
     for fr in frames:
         stats.frames += 1
         known = index.get(fr.arbitration_id)
@@ -271,6 +269,12 @@ def _check_content(
         rejected = sum(stats.rejected.values())
         if rejected:
             detail = f"; {rejected} frames were rejected by the counter/CRC checks"
+        unknown = sum(stats.unknown_ids.values())
+        if unknown:
+            detail += (
+                f"; {unknown} frames have IDs the DBC does not define "
+                f"({_ids(stats.unknown_ids)}): was the log recorded with this DBC?"
+            )
         raise RecordingError(
             f"{p}: the log lacks signals the calibration needs: no valid {names} frames in "
             f"{stats.frames} frames{detail} (needs IMU, TRAVEL, WHEEL_LOAD and "

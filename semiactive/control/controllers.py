@@ -22,6 +22,17 @@ adaptive               ``kp (zs-zu) - alpha mu zu''``, passivity-clipped        
 The adaptive law is the handling law Eq 4.8 (``-mu zu'' + kp (zs-zu)``) at alpha = 1 and R-S
 (Eq 2.32/4.9) at alpha = 0; alpha comes from :class:`~semiactive.control.adaptation.AlphaAdaptation`
 fed with the estimated tire force (section 4.4.1).
+
+Delay compensation of the adaptive law (docs/control.md, "Delay compensation"): the estimated
+``zu''`` reaches the law through the estimator low-pass (~8 ms at wheel hop) and the force it asks
+for is produced through the coil lag (10 ms), ~18 ms in all, i.e. ~70 degrees at the ~11 Hz wheel
+hop. Fed back that late, ``-mu zu''`` damps the wheel negatively (Eq 4.8 is an algebraic loop:
+``mu zu'' = kp (zs-zu) - Fd + Ftire``). So the handling term uses the first-order prediction
+``zu''(t + T_h) ~ zu'' + T_h d/dt zu''`` (``AdaptiveConfig.handling_lead``), and the inverse map is
+evaluated at the predicted rattle velocity ``v + T_v d/dt v`` (``velocity_lead``,
+:meth:`ForceController.map_velocity`). A first-order prediction advances a sinusoid of angular
+frequency w by ``atan(w T)``, so cancelling a delay d needs ``T ~ tan(w d) / w`` (~40 ms for
+18 ms at 11 Hz), more than d itself. The passivity check keeps the measured rattle velocity.
 """
 
 from __future__ import annotations
@@ -117,6 +128,11 @@ class ForceController:
 
     def command(self, state: CornerState, t: float) -> Demand:
         return Demand(self.force(state, t), NAN)
+
+    def map_velocity(self, state: CornerState) -> float:
+        """Rattle velocity [m/s] at which the inverse damper map turns the demand into a
+        current: the estimate itself, unless the law predicts it (:class:`Adaptive`)."""
+        return state.rattle_velocity
 
     def reset(self) -> None:
         """Forget internal state (only the adaptive law has any)."""
@@ -263,27 +279,72 @@ class RakhejaSankarOnOff(ForceController):
 
 class Adaptive(ForceController):
     """Eq 4.10/4.11 with alpha from section 4.4.1; ``alpha_f``, ``alpha_s``, ``alpha`` hold the
-    values used in the last step (for logging)."""
+    values used in the last step (for logging).
 
-    __slots__ = ("adaptation", "alpha", "alpha_f", "alpha_s", "kp", "mu")
+    ``handling_lead`` [s] predicts the ``zu''`` of the handling term (backward difference over
+    one cycle, none on the first cycle after construction/reset or after a NaN);
+    ``velocity_lead`` [s] predicts the rattle velocity for the inverse map
+    (``v + velocity_lead * rattle_accel``). Both 0 give the literal Eq 4.10.
+    """
 
-    def __init__(self, adaptation: AlphaAdaptation, kp: float, mu: float) -> None:
+    __slots__ = (
+        "_lead_gain",
+        "_prev_unsprung_accel",
+        "adaptation",
+        "alpha",
+        "alpha_f",
+        "alpha_s",
+        "handling_lead",
+        "kp",
+        "mu",
+        "velocity_lead",
+    )
+
+    def __init__(
+        self,
+        adaptation: AlphaAdaptation,
+        kp: float,
+        mu: float,
+        *,
+        handling_lead: float = 0.0,
+        velocity_lead: float = 0.0,
+    ) -> None:
         super().__init__("adaptive")
+        if not (handling_lead >= 0.0 and velocity_lead >= 0.0):
+            raise ValueError("handling_lead and velocity_lead must be >= 0 s")
         self.adaptation = adaptation
         self.kp = float(kp)
         self.mu = float(mu)
+        self.handling_lead = float(handling_lead)
+        self.velocity_lead = float(velocity_lead)
+        self._lead_gain = self.handling_lead / adaptation.dt
+        self._prev_unsprung_accel = NAN
         self.alpha_f = 0.0
         self.alpha_s = 0.0
         self.alpha = 0.0
 
     def reset(self) -> None:
         self.adaptation.reset()
+        self._prev_unsprung_accel = NAN
         self.alpha_f = self.alpha_s = self.alpha = 0.0
+
+    def predicted_unsprung_accel(self, unsprung_accel: float) -> float:
+        """``zu''(t + handling_lead)`` from this and the previous cycle's estimate [m/s^2];
+        advances the history, so call it once per cycle (``force`` does)."""
+        prev = self._prev_unsprung_accel
+        self._prev_unsprung_accel = unsprung_accel
+        if prev != prev:  # first cycle (or after a NaN): no slope yet
+            return unsprung_accel
+        return unsprung_accel + self._lead_gain * (unsprung_accel - prev)
 
     def force(self, state: CornerState, t: float) -> float:
         self.alpha_f, self.alpha_s, alpha = self.adaptation.update(state.tire_force)
         self.alpha = alpha
-        return adaptive_force(state, self.kp, self.mu, alpha)
+        au = self.predicted_unsprung_accel(state.unsprung_accel)
+        return passive_clip(self.kp * state.travel - alpha * self.mu * au, state.rattle_velocity)
+
+    def map_velocity(self, state: CornerState) -> float:
+        return state.rattle_velocity + self.velocity_lead * state.rattle_accel
 
 
 AnyController = ForceController | CurrentController
@@ -310,5 +371,11 @@ def make_controller(cfg: ControllerConfig, corner: CornerConfig, dt: float) -> A
         return RakhejaSankarOnOff(cfg.onoff_min_damping, cfg.onoff_max_damping)
     if kind == "adaptive":
         adaptation = AlphaAdaptation(cfg.adaptive, corner.static_tire_force, dt)
-        return Adaptive(adaptation, corner.spring_stiffness, corner.unsprung_mass)
+        return Adaptive(
+            adaptation,
+            corner.spring_stiffness,
+            corner.unsprung_mass,
+            handling_lead=cfg.adaptive.handling_lead,
+            velocity_lead=cfg.adaptive.velocity_lead,
+        )
     raise ValueError(f"unknown controller kind {kind!r}")

@@ -4,17 +4,25 @@ A smooth Bingham-like characteristic shaped after thesis Fig 5.4/5.5 (section 5.
 
     Fd(v, i) = -k(v) * (Fy(i) * tanh(v / v0) + c(i) * v)         [N], thesis sign
     Fy(i)    = yield_force_0 + yield_force_span * g(i)
-    g(i)     = (1 - exp(-i / i_sat)) / (1 - exp(-i_ref / i_sat))
-               (i_sat = saturation_current, i_ref = reference_current)
+    g(i)     = (1 - exp(-(i / i_sat)^p)) / (1 - exp(-(i_ref / i_sat)^p))
+               (i_sat = saturation_current, i_ref = reference_current, p = saturation_exponent)
     c(i)     = viscous_0 + viscous_span * i / reference_current
     k(v)     = 1 - (1 - compression_ratio) * (1 - tanh(v / v0)) / 2
 
 ``v`` is the rattle velocity d/dt(zs - zu) [m/s] (+ = extension/rebound) and ``i`` the coil
 current [A]. The force opposes the velocity (``Fd * v <= 0``, zero at ``v = 0``), is strictly
-increasing in ``|Fd|`` with current (``Fy`` and ``c`` both rise; the yield part saturates like
-the magnetic circuit), has a higher force/velocity ratio at low speed (the tanh "yield"), and is
-weaker in compression (``v < 0``) than in rebound by ``compression_ratio``. With the defaults:
-about 0.37 kN at 0 A and 3.1 kN at 4.2 A at 1 m/s rebound, 2.0 kN at 2 A.
+increasing in ``|Fd|`` with current (``Fy`` and ``c`` both rise), has a higher force/velocity
+ratio at low speed (the tanh "yield"), and is weaker in compression (``v < 0``) than in rebound by
+``compression_ratio``.
+
+``g`` is S-shaped for ``p > 1``: the yield stress of an MR fluid grows faster than linearly with
+the field at low field and saturates with the magnetic circuit, which is how the thesis's damper
+behaves: at 1 m/s about 1 kN at 1.26 A and 3 kN at 3.36 A (Fig 5.4), curves at 2.52, 3.36 and
+4.2 A bunched (Fig 5.5). The defaults (``p = 4``, ``i_sat = 1.7 A``) give at 1 m/s rebound
+0.37, 1.06, 2.47, 2.91 and 2.97 kN at 0, 1.26, 2, 3.36 and 4.2 A: the 2 A "passive" setting of
+section 5.4 is a firm one (85 % of the yield span), as on the thesis's car. (The first default,
+``p = 1``, ``i_sat = 3 A``, gave 1.49 kN at 1.26 A and put 2 A near the handling optimum of the
+quarter car, which no semi-active law can beat by the margins of Table 5.1; docs/control.md.)
 
 ``python -m semiactive.control.damper_model`` regenerates ``semiactive/data/default_damper.yaml``
 (see :func:`default_damper_yaml`); a unit test checks the shipped file equals that output.
@@ -46,15 +54,17 @@ class MRDamperParameters:
 
     yield_force_0: float = 120.0
     """Yield-like force at 0 A [N]."""
-    yield_force_span: float = 2000.0
+    yield_force_span: float = 2300.0
     """Extra yield force at ``reference_current`` [N]."""
-    saturation_current: float = 3.0
+    saturation_current: float = 1.7
     """Current scale of the magnetic saturation of the yield force [A]."""
+    saturation_exponent: float = 4.0
+    """Shape ``p`` of the yield force's current dependence (1 = saturating from 0 A, > 1 = S)."""
     reference_current: float = 4.2
     """Current at which the yield span is reached (the amplifier limit) [A]."""
     viscous_0: float = 250.0
     """Viscous coefficient at 0 A [N s/m]."""
-    viscous_span: float = 700.0
+    viscous_span: float = 300.0
     """Extra viscous coefficient at ``reference_current`` [N s/m]."""
     v0: float = 0.08
     """Velocity scale of the tanh yield transition [m/s]."""
@@ -62,7 +72,7 @@ class MRDamperParameters:
     """Compression (v < 0) force relative to rebound at the same |v| (0 < r <= 1)."""
 
     def __post_init__(self) -> None:
-        for name in ("saturation_current", "reference_current", "v0"):
+        for name in ("saturation_current", "saturation_exponent", "reference_current", "v0"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")
         for name in ("yield_force_0", "yield_force_span", "viscous_0", "viscous_span"):
@@ -80,7 +90,18 @@ class MRDamperCharacteristic:
     Currents below 0 are treated as 0 (the coil cannot be driven negative by the amplifier).
     """
 
-    __slots__ = ("_c0", "_comp", "_cs", "_fy0", "_fys", "_isat", "_norm", "_v0", "params")
+    __slots__ = (
+        "_c0",
+        "_comp",
+        "_cs",
+        "_fy0",
+        "_fys",
+        "_isat",
+        "_norm",
+        "_pow",
+        "_v0",
+        "params",
+    )
 
     def __init__(self, params: MRDamperParameters | None = None) -> None:
         p = params or MRDamperParameters()
@@ -88,7 +109,10 @@ class MRDamperCharacteristic:
         self._fy0 = p.yield_force_0
         self._fys = p.yield_force_span
         self._isat = p.saturation_current
-        self._norm = 1.0 / (1.0 - math.exp(-p.reference_current / p.saturation_current))
+        self._pow = p.saturation_exponent
+        self._norm = 1.0 / (
+            1.0 - math.exp(-((p.reference_current / p.saturation_current) ** p.saturation_exponent))
+        )
         self._c0 = p.viscous_0
         self._cs = p.viscous_span / p.reference_current
         self._v0 = p.v0
@@ -98,7 +122,7 @@ class MRDamperCharacteristic:
         """Damper force [N] on the sprung mass at ``rattle_velocity`` [m/s] and ``current`` [A]."""
         i = current if current > 0.0 else 0.0
         t = math.tanh(rattle_velocity / self._v0)
-        fy = self._fy0 + self._fys * (1.0 - math.exp(-i / self._isat)) * self._norm
+        fy = self._fy0 + self._fys * (1.0 - math.exp(-((i / self._isat) ** self._pow))) * self._norm
         c = self._c0 + self._cs * i
         k = 1.0 - self._comp * (1.0 - t)
         return -k * (fy * t + c * rattle_velocity)
@@ -108,7 +132,7 @@ class MRDamperCharacteristic:
         v = np.asarray(rattle_velocity, dtype=float)
         i = np.maximum(np.asarray(current, dtype=float), 0.0)
         t = np.tanh(v / self._v0)
-        fy = self._fy0 + self._fys * (1.0 - np.exp(-i / self._isat)) * self._norm
+        fy = self._fy0 + self._fys * (1.0 - np.exp(-((i / self._isat) ** self._pow))) * self._norm
         c = self._c0 + self._cs * i
         k = 1.0 - self._comp * (1.0 - t)
         return np.asarray(-k * (fy * t + c * v), dtype=float)

@@ -51,7 +51,16 @@ class CornerResult:
 class CornerPipeline:
     """Estimator -> controller -> inverse map for one corner (sampled every ``dt`` s)."""
 
-    __slots__ = ("_adaptive", "_force_law", "controller", "corner", "dmap", "dt", "estimator")
+    __slots__ = (
+        "_adaptive",
+        "_force_law",
+        "_map_velocity",
+        "controller",
+        "corner",
+        "dmap",
+        "dt",
+        "estimator",
+    )
 
     def __init__(
         self,
@@ -67,6 +76,7 @@ class CornerPipeline:
         self.dmap = damper_map
         ctl = self.controller
         self._force_law = ctl.force if isinstance(ctl, ForceController) else None
+        self._map_velocity = ctl.map_velocity if isinstance(ctl, ForceController) else None
         self._adaptive = ctl if isinstance(ctl, Adaptive) else None
 
     def set_damper_map(self, dmap: DamperMap) -> None:
@@ -88,9 +98,9 @@ class CornerPipeline:
         """:meth:`step` with an explicit map (lets a vehicle use one map for all corners)."""
         state = self.estimator.update(sprung_accel, travel)
         law = self._force_law
-        if law is not None:
+        if law is not None and self._map_velocity is not None:
             force = law(state, t)
-            current = dmap.current_for(state.rattle_velocity, force)
+            current = dmap.current_for(self._map_velocity(state), force)
         else:
             force = NAN
             current = self.controller.command(state, t).current

@@ -140,8 +140,10 @@ def load_database(spec: str = "builtin:semiactive", base: Path | None = None) ->
     signals, unsupported layouts, extended/FD frames, duplicate E2E data ids.
     """
     path = resolve_dbc(spec, base)
-    if not path.is_file():
+    if not path.exists():
         raise UserError(f"{path}: DBC file not found")
+    if not path.is_file():
+        raise UserError(f"{path}: is a directory, expected a DBC file")
     try:
         dbc = cantools.database.load_file(str(path), database_format="dbc", strict=True)
     except Exception as exc:  # cantools raises many types (ParseError, Error, UnicodeError)
@@ -172,6 +174,9 @@ def _compile_all(dbc: Any) -> list[MessageSpec]:
             raise MatrixError(f"message {b.message} missing") from None
         if msg.is_extended_frame or msg.is_fd:
             raise MatrixError(f"message {msg.name}: must be a classic frame with an 11-bit ID")
+        if msg.frame_id in frame_ids:
+            raise MatrixError(f"message {msg.name}: frame ID {msg.frame_id:#x} used twice")
+        frame_ids.add(msg.frame_id)
         data_id = _data_id(msg)
         if b.protected and data_id is None:
             raise MatrixError(f"message {msg.name}: needs an E2EDataId (counter + CRC)")
@@ -181,7 +186,6 @@ def _compile_all(dbc: Any) -> list[MessageSpec]:
                     f"messages {data_ids[data_id]} and {msg.name} share E2EDataId {data_id:#06x}"
                 )
             data_ids[data_id] = msg.name
-        frame_ids.add(msg.frame_id)
         specs.append(MessageSpec(b, compile_message(msg, b.signals, data_id)))
     return specs
 

@@ -286,7 +286,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print("              /control/cycle fields (current, alpha, sprung_accel) and /events")
     if logs:
         example = logs[-1]
-        print(f"  mcap CLI:   mcap info {example}")
+        print(f"  mcap CLI:   mcap info {example}   (github.com/foxglove/mcap releases)")
         print(f"              mcap cat --json --topics /events {example}")
     print(
         "  Python:     from semiactive.recording import read_cycles; next(read_cycles('FILE.mcap'))"

@@ -45,8 +45,9 @@ class RunLogData:
     wheel_load: list[tuple[float, float, float, float] | None] = field(default_factory=list)
     """The latest WHEEL_LOAD reading at each cycle (None before the first)."""
     events: list[dict[str, Any]] = field(default_factory=list)
-    rx_frames: list[tuple[float, int, bytes, bool]] = field(default_factory=list)
-    """(timestamp, id, data, extended) of every received frame (for the rejection replay)."""
+    rx_frames: list[tuple[float, int, bytes, bool, float | None]] = field(default_factory=list)
+    """(timestamp, id, data, extended, t of the daemon's latest cycle) of every received frame
+    (for the rejection replay)."""
 
 
 def read_run(files: Sequence[Path], db: Database, *, keep_frames: bool = False) -> RunLogData:
@@ -61,8 +62,15 @@ def read_run(files: Sequence[Path], db: Database, *, keep_frames: bool = False) 
                 frame_id = int(payload["id"])
                 data = bytes.fromhex(str(payload["data"]))
                 if keep_frames:
+                    last_t = out.cycles[-1].get("t") if out.cycles else None
                     out.rx_frames.append(
-                        (float(payload["timestamp"]), frame_id, data, bool(payload["extended"]))
+                        (
+                            float(payload["timestamp"]),
+                            frame_id,
+                            data,
+                            bool(payload["extended"]),
+                            float(last_t) if last_t is not None else None,
+                        )
                     )
                 if frame_id == wl.frame_id and len(data) == wl.dlc:
                     values = wl.unpack(data)
@@ -118,31 +126,40 @@ def modes_per_cycle(data: RunLogData) -> list[str]:
     return [str(c.get("mode")) for c in data.cycles]
 
 
-def replay_rejections(data: RunLogData, db: Database, cfg: Config) -> dict[str, int]:
+def replay_rejections(
+    data: RunLogData, db: Database, cfg: Config, *, lockstep: bool
+) -> dict[str, int]:
     """Rejections by ``MESSAGE:reason`` of the logged received frames, re-checked by a fresh
-    receive path with the run's safety settings (used where the daemon's own counters are not
-    reachable, i.e. another process)."""
+    receive path with the run's safety settings (where the daemon's own counters are not
+    reachable: another process).
+
+    The clock is the daemon's: in lockstep the time of its latest cycle (``k * dt``, what its
+    receiver was given), else the frames' bus timestamps.
+    """
     import can
 
     rx = FrameReceiver(db, cfg.safety)
-    for ts, frame_id, payload, ext in data.rx_frames:
+    for ts, frame_id, payload, ext, cycle_t in data.rx_frames:
         msg = can.Message(
             timestamp=ts, arbitration_id=frame_id, data=payload, is_extended_id=ext, check=False
         )
-        rx.receive(msg, ts)
+        now = (cycle_t or 0.0) if lockstep else ts
+        rx.receive(msg, now)
     counts: Counter[str] = Counter()
     for (name, reason), n in rx.rejections.items():
         counts[f"{name}:{reason.value}"] += n
     return dict(counts)
 
 
-def rejections_from_events(files: Iterable[Path]) -> dict[str, int]:
-    """The daemon's own rejection counters if its log has a ``rejections`` event, else {}."""
-    out: dict[str, int] = {}
+def rejections_from_events(files: Iterable[Path]) -> dict[str, int] | None:
+    """The daemon's own rejection counters if its log has an event carrying ``rejections``
+    (``{"MESSAGE:reason": n}``), else None."""
+    out: dict[str, int] | None = None
     for path in files:
         for _, _, payload in iter_mcap_json(path, [TOPIC_EVENTS], allow_truncated=True):
             counts = payload.get("rejections")
             if isinstance(counts, dict):
+                out = out if out is not None else {}
                 for k, v in counts.items():
                     out[str(k)] = out.get(str(k), 0) + int(v)
     return out

@@ -421,9 +421,16 @@ def run_processes(
             notify.close()
     node_stats = _last_json(out.decode(errors="replace"))
     files = sorted(log_dir.glob("*.mcap"))
-    from semiactive.hil.logread import rejections_from_events
+    from semiactive.hil import logread
+    from semiactive.hil_sim.node import load_node_database
 
-    rejections = rejections_from_events(files)
+    rejections = logread.rejections_from_events(files)
+    source = "daemon"
+    if rejections is None:
+        db = load_node_database(rcfg)
+        data = logread.read_run(files, db, keep_frames=True)
+        rejections = logread.replay_rejections(data, db, rcfg, lockstep=lockstep)
+        source = "log replay"
     return HilRun(
         controller=controller,
         scenario=scenario.name,
@@ -433,7 +440,7 @@ def run_processes(
         node=node_stats,
         daemon={"stderr_summary": summaries},
         rejections=rejections,
-        rejections_source="daemon" if rejections else "",
+        rejections_source=source,
         wall_time=time.monotonic() - t0,
     )
 

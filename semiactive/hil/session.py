@@ -213,11 +213,7 @@ def run_scenario(
             )
         else:
             raise UserError(f"--bus {bus!r}: expected virtual or socketcan:CHANNEL")
-        replay = not run.rejections_source
-        data = logread.read_run(run.log_files, db, keep_frames=replay)
-        if replay:
-            run.rejections = logread.replay_rejections(data, db, cfg)
-            run.rejections_source = "log replay"
+        data = logread.read_run(run.log_files, db)
         runs[name] = run
         trans[name] = logread.transitions(data, 1.0 / cfg.controller.rate_hz)
         results[name] = logread.sim_result(

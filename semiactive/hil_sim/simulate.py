@@ -288,18 +288,26 @@ def simulate(
             if log is not None:
                 log.add(tk, flags, suite)
             results = control(tk)
-            result_rows[k] = [
-                (r.current, r.force_demand, r.alpha, r.alpha_f, r.alpha_s, r.state.tire_force)
-                for r in results
-            ]
+            row: list[float] = []
+            for r in results:
+                row += (
+                    r.current,
+                    r.force_demand,
+                    r.alpha,
+                    r.alpha_f,
+                    r.alpha_s,
+                    r.state.tire_force,
+                )
+            result_rows[k] = row
+            # flat rows: cheaper to build and to turn into an array than nested lists
             plant_rows[k] = (
-                plant.corner_accel[:],
-                plant.tire_force[:],
-                plant.travel[:],
-                plant.rattle_velocity[:],
-                plant.in_contact[:],
-                plant.damper_force[:],
-                plant.coil_current[:],
+                *plant.corner_accel,
+                *plant.tire_force,
+                *plant.travel,
+                *plant.rattle_velocity,
+                *plant.in_contact,
+                *plant.damper_force,
+                *plant.coil_current,
             )
             body_rows[k] = (plant.heave_accel, plant.roll_rate, plant.pitch_rate)
             command(tk, [r.current for r in results])
@@ -311,12 +319,12 @@ def simulate(
         if gc_was_enabled:
             gc.enable()
 
-    p_arr = np.array(plant_rows, dtype=float)  # (n, 7, nc)
-    r_arr = np.array(result_rows, dtype=float)  # (n, nc, 6)
+    p_arr = np.array(plant_rows, dtype=float).reshape(n, len(_PLANT_CHANNELS), nc)
+    r_arr = np.array(result_rows, dtype=float).reshape(n, nc, len(_RESULT_CHANNELS))
     b_arr = np.array(body_rows, dtype=float)  # (n, 3)
     channels: dict[str, FloatArray] = {}
     for i, name in enumerate(_PLANT_CHANNELS):
-        channels[name] = p_arr[:, i, :]
+        channels[name] = np.ascontiguousarray(p_arr[:, i, :])
     for i, name in enumerate(_RESULT_CHANNELS):
         channels[name] = np.ascontiguousarray(r_arr[:, :, i])
     channels["road"] = np.array(road[:n], dtype=float)

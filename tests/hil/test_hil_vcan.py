@@ -22,14 +22,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from conftest import FAULTS, ROOT, Outcome, process_run
+from hilkit import FAULTS, ROOT, Outcome, process_run
 
 from semiactive.config import Config
 from semiactive.hil_sim.node_cli import shortened
 from semiactive.hil_sim.scenario import load_scenario
 from semiactive.hil_sim.simulate import simulate
 
-pytestmark = pytest.mark.vcan
+# each process start costs tens of seconds in the emulated guest
+pytestmark = [pytest.mark.vcan, pytest.mark.timeout(1500)]
 
 BUMP = ROOT / "scenarios" / "bump.yaml"
 BUMP_S = 1.0

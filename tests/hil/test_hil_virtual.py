@@ -12,9 +12,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from conftest import Outcome, fault_scenario, short_rough, virtual_run
+from hilkit import Outcome, fault_scenario, short_rough, virtual_run
 
 from semiactive.config import Config
+from semiactive.firmware_interface.codec import Database
+from semiactive.hil import logread
 from semiactive.hil_sim.scenario import Scenario, load_scenario
 from semiactive.hil_sim.simulate import simulate
 
@@ -125,7 +127,7 @@ def test_stuck_travel_degrades_that_corner_only(cfg: Config, out_dir: Path) -> N
 
 
 def test_crc_and_counter_faults_rejected_and_counted_no_flapping(
-    cfg: Config, out_dir: Path
+    cfg: Config, db: Database, out_dir: Path
 ) -> None:
     o = virtual_run(cfg, fault_scenario("crc_counter"), out_dir / "crc")
     node, rej = o.run.node["faulted"], o.run.rejections
@@ -137,6 +139,8 @@ def test_crc_and_counter_faults_rejected_and_counted_no_flapping(
     assert rej["TRAVEL:counter_repeat"] == node["frozen_counter TRAVEL"] - 1
     assert 1 <= rej["IMU:counter_repeat"] < node["frozen_counter IMU"]
     assert set(rej) == {"IMU:crc", "TRAVEL:crc", "IMU:counter_repeat", "TRAVEL:counter_repeat"}
+    # what two-process runs use: the same counts re-checked from the daemon's log
+    assert logread.replay_rejections(o.data, db, cfg, lockstep=True) == rej
     # the 2-frame bursts change nothing; each 20 ms burst: one FAILSAFE, one recovery
     changes = [(t["new"], round(t["t"], 3)) for t in o.mode_changes()]
     assert [c[0] for c in changes] == ["FAILSAFE", "ACTIVE", "FAILSAFE", "ACTIVE"], changes

@@ -15,7 +15,7 @@ import os
 from pathlib import Path
 
 import pytest
-from conftest import virtual_run
+from hilkit import virtual_run
 
 from semiactive.config import Config
 from semiactive.hil_sim.scenario import parse_scenario

@@ -309,3 +309,57 @@ def test_wheel_load_and_amplifier_status_fields() -> None:
         output_enabled=False,
     )
     assert rx.receive(enc.encode(st_in), 0.0) == st_in
+
+
+@pytest.fixture(scope="module")
+def variant_db(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """The matrix with other layouts/scalings: offsets, integer scale with offset, unsigned."""
+    from pathlib import Path
+
+    text = Path(DB.path).read_text()
+    for old, new in (
+        (
+            ' SG_ SPD_Speed : 0|16@1- (0.01,0) [-30|100] "m/s"',
+            ' SG_ SPD_Speed : 0|16@1+ (0.005,-50) [-50|100] "m/s"',
+        ),
+        (
+            ' SG_ WL_LoadFL : 0|12@1+ (5,0) [0|20000] "N"',
+            ' SG_ WL_LoadFL : 0|12@1+ (5,-100) [-100|20000] "N"',
+        ),
+        (
+            " SG_ IMU_HeaveAccel : 12|16@1- (0.002,0) [-50|50]",
+            " SG_ IMU_HeaveAccel : 12|16@1- (0.0025,1.5) [-48.5|51.5]",
+        ),
+    ):
+        assert old in text
+        text = text.replace(old, new)
+    p = tmp_path_factory.mktemp("variant") / "variant.dbc"
+    p.write_text(text)
+    return load_database(str(p))
+
+
+@settings(max_examples=200, deadline=None)
+@given(data=st.data())
+def test_generated_code_follows_a_changed_dbc(variant_db: Any, data: st.DataObject) -> None:
+    db = variant_db
+    name = data.draw(st.sampled_from(["VEHICLE_SPEED", "WHEEL_LOAD", "IMU"]))
+    c = db.spec_by_name(name).compiled
+    msg = db.dbc.get_message_by_name(name)
+    values = tuple(
+        data.draw(
+            st.floats(
+                float(msg.get_signal_by_name(n).minimum),
+                float(msg.get_signal_by_name(n).maximum),
+                allow_nan=False,
+            )
+        )
+        for n in c.signals
+    )
+    payload = c.pack(values, 0)
+    signals = dict(zip(c.signals, values, strict=True))
+    if c.e2e is not None:
+        signals[c.e2e.counter_signal] = 0
+        signals[c.e2e.crc_signal] = payload[c.e2e.crc_byte]
+    assert payload == msg.encode(signals, strict=True)
+    ref = msg.decode(payload, decode_choices=False)
+    assert c.unpack(payload) == tuple(ref[n] for n in c.signals)

@@ -235,6 +235,7 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
         ),
         ("BO_ 272 VEHICLE_SPEED: 2 SPEED", "BO_ 2147484000 VEHICLE_SPEED: 2 SPEED", "11-bit"),
         ("BU_: IMU", "BU_ IMU", "not a usable DBC"),
+        ("BO_ 49 TRAVEL: 8 TRAVEL", "BO_ 48 TRAVEL: 8 TRAVEL", "frame ID 0x30 used twice"),
     ],
 )
 def test_bad_dbc_is_a_user_error(tmp_path: Path, old: str, new: str, message: str) -> None:
@@ -256,6 +257,14 @@ def test_extra_signal_is_rejected(tmp_path: Path) -> None:
     )
     with pytest.raises(UserError, match="SPD_Extra unknown to the codec"):
         load_database(str(p))
+
+
+def test_directory_and_empty_file_are_user_errors(tmp_path: Path) -> None:
+    with pytest.raises(UserError, match="is a directory"):
+        load_database(str(tmp_path))
+    (tmp_path / "empty.dbc").write_text("")
+    with pytest.raises(UserError, match="not a usable DBC"):
+        load_database(str(tmp_path / "empty.dbc"))
 
 
 def test_relative_path_resolves_against_base(tmp_path: Path) -> None:

@@ -162,3 +162,12 @@ def test_adaptive_beats_passive_on_both_by_the_thesis_margins(
 @pytest.mark.parametrize("scenario", ["rough", "bump"])
 def test_adaptive_is_more_comfortable_than_passive(comparisons: dict, scenario: str) -> None:
     assert comparisons[scenario].change("adaptive", "accel_rms") <= -6.0
+
+
+def test_bad_offline_arguments() -> None:
+    sc = parse_scenario({**SHORT_ROUGH, "duration": 0.1})
+    with pytest.raises(ValueError, match="schedule is empty"):
+        run_open_loop(CFG, sc, [])
+    res = simulate(CFG, sc, "quarter", controller="passive")
+    with pytest.raises(ValueError, match="not simulated"):
+        res.metrics("rr")
