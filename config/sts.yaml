@@ -20,7 +20,7 @@ controller:
   trigger: timer
   passive_current: 2.0      # A, the thesis's "passive" run (section 5.4)
   sky_damping: 2500         # N s/m, Eq 2.29
-  ground_damping: 2500      # N s/m, Eq 2.31
+  ground_damping: 4000      # N s/m, Eq 2.31 (~0.45 of the wheel critical damping)
   onoff_min_damping: 300    # N s/m, Eq 2.30/2.33
   onoff_max_damping: 4000
   estimator:

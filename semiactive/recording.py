@@ -22,6 +22,7 @@ Readers accept MCAP and every format ``can.LogReader`` knows (candump ``.log``, 
 from __future__ import annotations
 
 import json
+import struct
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -249,7 +250,10 @@ def iter_mcap_json(
             raise
         except Exception as exc:  # the mcap/zstd stack raises many types on corrupted input
             name = type(exc).__name__
-            if name == "EndOfFile" or "EndOfFile" in repr(exc):
+            # a record cut short by the end of the file surfaces as EndOfFile or, inside a
+            # record header, as a struct.error with the file read to its end
+            at_end = isinstance(exc, struct.error) and f.tell() >= p.stat().st_size
+            if name == "EndOfFile" or "EndOfFile" in repr(exc) or at_end:
                 if allow_truncated:
                     return
                 raise RecordingError(

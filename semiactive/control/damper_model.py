@@ -18,11 +18,12 @@ ratio at low speed (the tanh "yield"), and is weaker in compression (``v < 0``) 
 ``g`` is S-shaped for ``p > 1``: the yield stress of an MR fluid grows faster than linearly with
 the field at low field and saturates with the magnetic circuit, which is how the thesis's damper
 behaves: at 1 m/s about 1 kN at 1.26 A and 3 kN at 3.36 A (Fig 5.4), curves at 2.52, 3.36 and
-4.2 A bunched (Fig 5.5). The defaults (``p = 4``, ``i_sat = 1.7 A``) give at 1 m/s rebound
-0.37, 1.06, 2.47, 2.91 and 2.97 kN at 0, 1.26, 2, 3.36 and 4.2 A: the 2 A "passive" setting of
-section 5.4 is a firm one (85 % of the yield span), as on the thesis's car. (The first default,
-``p = 1``, ``i_sat = 3 A``, gave 1.49 kN at 1.26 A and put 2 A near the handling optimum of the
-quarter car, which no semi-active law can beat by the margins of Table 5.1; docs/control.md.)
+4.2 A bunched (Fig 5.5). The defaults (``p = 4``, ``i_sat = 1.6 A``) give at 1 m/s rebound
+0.37, 1.22, 2.06, 2.53, 2.79, 2.93 and 3.07 kN at 0, 1.26, 1.68, 2, 2.52, 3.36 and 4.2 A: the
+2 A "passive" setting of section 5.4 is a firm one (91 % of the yield span). The first default
+(``p = 1``, ``i_sat = 3 A``: 1.49 kN at 1.26 A, 2 A at 65 % of the span) put 2 A next to the
+tire-force optimum of the Table 4.1 quarter car, so no semi-active law could show the Table 5.1
+margins against it; docs/control.md has the measurements.
 
 ``python -m semiactive.control.damper_model`` regenerates ``semiactive/data/default_damper.yaml``
 (see :func:`default_damper_yaml`); a unit test checks the shipped file equals that output.
@@ -54,9 +55,9 @@ class MRDamperParameters:
 
     yield_force_0: float = 120.0
     """Yield-like force at 0 A [N]."""
-    yield_force_span: float = 2300.0
+    yield_force_span: float = 2000.0
     """Extra yield force at ``reference_current`` [N]."""
-    saturation_current: float = 1.7
+    saturation_current: float = 1.6
     """Current scale of the magnetic saturation of the yield force [A]."""
     saturation_exponent: float = 4.0
     """Shape ``p`` of the yield force's current dependence (1 = saturating from 0 A, > 1 = S)."""
@@ -64,7 +65,7 @@ class MRDamperParameters:
     """Current at which the yield span is reached (the amplifier limit) [A]."""
     viscous_0: float = 250.0
     """Viscous coefficient at 0 A [N s/m]."""
-    viscous_span: float = 300.0
+    viscous_span: float = 700.0
     """Extra viscous coefficient at ``reference_current`` [N s/m]."""
     v0: float = 0.08
     """Velocity scale of the tanh yield transition [m/s]."""
@@ -149,8 +150,11 @@ def default_velocity_grid() -> list[float]:
     return [-v for v in reversed(pos)] + [0.0] + pos
 
 
-def default_current_grid(i_max: float = 4.2, steps: int = 20) -> list[float]:
-    """Current grid of the default map [A]: 0 to ``i_max`` in ``steps`` equal steps (0.21 A)."""
+def default_current_grid(i_max: float = 4.2, steps: int = 40) -> list[float]:
+    """Current grid of the default map [A]: 0 to ``i_max`` in ``steps`` equal steps (0.105 A).
+
+    Fine enough that bilinear interpolation stays within 1.5 % (or 5 N) of the model where the
+    S-shaped current dependence bends most (0.5-2 A)."""
     return [round(i_max * k / steps, 10) for k in range(steps + 1)]
 
 

@@ -50,12 +50,19 @@ class RunLogData:
     (for the rejection replay)."""
 
 
+def nonempty(files: Iterable[Path]) -> list[Path]:
+    """The log files that hold anything: a daemon killed with SIGKILL before its first chunk
+    was written leaves an empty file (what it had not written is lost with it)."""
+    return [p for p in files if p.is_file() and p.stat().st_size > 0]
+
+
 def read_run(files: Sequence[Path], db: Database, *, keep_frames: bool = False) -> RunLogData:
-    """Cycles, events and the wheel loads of the log ``files`` (in the order given)."""
+    """Cycles, events and the wheel loads of the log ``files`` (in the order given; empty
+    files skipped, a file cut short by a killed writer read up to its last complete chunk)."""
     wl = db.spec_for(WheelLoadSample).compiled
     out = RunLogData()
     latest: tuple[float, float, float, float] | None = None
-    for path in files:
+    for path in nonempty(files):
         topics = [TOPIC_CAN_RX, TOPIC_CYCLE, TOPIC_EVENTS]
         for topic, log_time, payload in iter_mcap_json(path, topics, allow_truncated=True):
             if topic == TOPIC_CAN_RX:
@@ -155,7 +162,7 @@ def rejections_from_events(files: Iterable[Path]) -> dict[str, int] | None:
     """The daemon's own rejection counters if its log has an event carrying ``rejections``
     (``{"MESSAGE:reason": n}``), else None."""
     out: dict[str, int] | None = None
-    for path in files:
+    for path in nonempty(files):
         for _, _, payload in iter_mcap_json(path, [TOPIC_EVENTS], allow_truncated=True):
             counts = payload.get("rejections")
             if isinstance(counts, dict):

@@ -111,6 +111,13 @@ class HilComparison:
             if self.lockstep:
                 lines.append(f"  unanswered SYNC: {node.get('reply_timeouts', 0)}")
             else:
+                missed = int(node.get("missed_periods", 0))
+                if missed > 0.01 * max(1, int(node.get("periods", 1))):
+                    lines.append(
+                        f"  WARNING: the node missed {missed} of {node.get('periods')} periods in "
+                        "real time (this machine cannot keep up at this rate): the figures "
+                        "above are not meaningful; --lockstep gives deterministic ones"
+                    )
                 lines.append(
                     f"  node late ticks {node.get('late_ticks', 0)} (missed periods "
                     f"{node.get('missed_periods', 0)}, max lateness "

@@ -10,8 +10,8 @@
 Each stream has its own rate, Gaussian noise, a constant bias and the quantization of its CAN
 signal (resolution = DBC scale factor), and is sampled from the plant's true outputs whenever its
 period has elapsed; in between the last reading is held. Noise comes from a seeded
-``numpy.random.Generator`` in blocks (drawn once, consumed as Python floats), so a run is
-reproducible from its seed and the per-step cost stays small.
+``numpy.random.Generator`` in blocks (drawn once per 8192 numbers, consumed as Python floats by
+one C call each), so a run is reproducible from its seed and the per-step cost stays small.
 
 :meth:`SensorSuite.update` is the hot-path form (updates ``suite.imu``/``suite.travel``/... in
 place and says which streams sampled); :meth:`SensorSuite.sample` returns the new readings as a
@@ -21,8 +21,10 @@ place and says which streams sampled); :meth:`SensorSuite.sample` returns the ne
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from functools import partial
+from itertools import chain
 from typing import Protocol
 
 import numpy as np
@@ -114,23 +116,18 @@ class SensorSamples:
     """Measured coil current [A] per corner."""
 
 
-class _Noise:
-    """Standard-normal numbers from a Generator, drawn in blocks, handed out as floats."""
+def _noise_blocks(rng: np.random.Generator) -> Iterator[list[float]]:
+    while True:
+        yield rng.standard_normal(_NOISE_BLOCK).tolist()
 
-    __slots__ = ("_buf", "_pos", "_rng")
 
-    def __init__(self, rng: np.random.Generator) -> None:
-        self._rng = rng
-        self._buf: list[float] = []
-        self._pos = 0
+def _noise_source(rng: np.random.Generator) -> Callable[[], float]:
+    """Standard-normal numbers from ``rng``, drawn in blocks, handed out one float per call.
 
-    def __call__(self) -> float:
-        pos = self._pos
-        if pos >= len(self._buf):
-            self._buf = self._rng.standard_normal(_NOISE_BLOCK).tolist()
-            pos = 0
-        self._pos = pos + 1
-        return self._buf[pos]
+    ``next`` on a chain of the blocks: one C call per number (no Python frame), the same
+    sequence as drawing the blocks one after the other.
+    """
+    return partial(next, chain.from_iterable(_noise_blocks(rng)))
 
 
 class _Stream:
@@ -138,7 +135,7 @@ class _Stream:
 
     __slots__ = ("bias", "inv_res", "next_due", "noise", "period", "res", "rms")
 
-    def __init__(self, cfg: StreamConfig, noise: _Noise) -> None:
+    def __init__(self, cfg: StreamConfig, noise: Callable[[], float]) -> None:
         self.period = 1.0 / cfg.rate_hz
         self.next_due = 0.0
         self.rms = cfg.noise_rms
@@ -147,13 +144,22 @@ class _Stream:
         self.inv_res = 1.0 / cfg.resolution if cfg.resolution > 0.0 else 0.0
         self.noise = noise
 
+    def is_due(self, t: float) -> bool:
+        """A sample is due at ``t`` [s] (a microsecond of tolerance keeps float time stamps
+        from skipping one)."""
+        return t + 1e-6 >= self.next_due
+
+    def advance(self, t: float) -> None:
+        """Schedule the next sample after one taken at ``t`` [s]."""
+        next_due = self.next_due + self.period
+        # a long gap (e.g. first call late): resynchronise
+        self.next_due = next_due if next_due > t else t + self.period
+
     def due(self, t: float) -> bool:
-        # a tolerance of a microsecond keeps float time stamps from skipping a sample
+        """:meth:`is_due`, and if so :meth:`advance`."""
         if t + 1e-6 < self.next_due:
             return False
-        self.next_due += self.period
-        if self.next_due <= t:  # a long gap (e.g. first call late): resynchronise
-            self.next_due = t + self.period
+        self.advance(t)
         return True
 
     def measure(self, x: float) -> float:
@@ -164,18 +170,29 @@ class _Stream:
             y = math.floor(y * self.inv_res + 0.5) * self.res
         return y
 
-    def measure_into(
-        self, out: list[float], values: Sequence[float], offsets: Sequence[float] | None = None
+    def sample(self, t: float, x: float) -> float:
+        """:meth:`advance` and :meth:`measure` ``x`` in one call (the per-cycle streams)."""
+        self.advance(t)
+        return self.measure(x)
+
+    def sample_into(
+        self,
+        t: float,
+        out: list[float],
+        values: Sequence[float],
+        offsets: Sequence[float] | None = None,
     ) -> None:
-        """:meth:`measure` of each ``values[k] (+ offsets[k])`` into ``out`` (one call per
-        stream, not per value)."""
+        """:meth:`advance`, then :meth:`measure` of each ``values[k] (+ offsets[k])`` into
+        ``out`` (one call per stream, not per value)."""
+        self.advance(t)
         bias, rms, inv, res, noise = self.bias, self.rms, self.inv_res, self.res, self.noise
+        floor = math.floor
         for k, x in enumerate(values):
             y = x + bias if offsets is None else x + offsets[k] + bias
             if rms:
                 y += rms * noise()
             if inv:
-                y = math.floor(y * inv + 0.5) * res
+                y = floor(y * inv + 0.5) * res
             out[k] = y
 
 
@@ -190,7 +207,7 @@ class SensorSuite:
         self.config = config
         self.n_corners = n_corners
         rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-        noise = _Noise(rng)
+        noise = _noise_source(rng)
         self._accel = _Stream(config.accel, noise)
         self._gyro = _Stream(config.gyro, noise)
         self._travel = _Stream(config.travel, noise)
@@ -208,24 +225,26 @@ class SensorSuite:
     def update(self, t: float, plant: PlantOutputs) -> int:
         """Sample every stream that is due at ``t`` [s]; returns the flags of those sampled."""
         flags = 0
-        late = t + 1e-6  # the comparison of _Stream.due, inlined: most calls find no work
+        late = t + 1e-6  # _Stream.is_due, inlined: this runs every control cycle
         acc, gyro, travel, load, current = self._streams
-        if late >= acc.next_due and acc.due(t):
-            self.heave_accel = acc.measure(plant.heave_accel)
-            flags |= IMU
-        if late >= gyro.next_due and gyro.due(t):
+        if late >= acc.next_due:
+            self.heave_accel = acc.sample(t, plant.heave_accel)
+            flags = IMU
+        if late >= gyro.next_due:
             if self.n_corners > 1:  # a quarter car has no roll or pitch to measure
-                self.roll_rate = gyro.measure(plant.roll_rate)
+                self.roll_rate = gyro.sample(t, plant.roll_rate)
                 self.pitch_rate = gyro.measure(plant.pitch_rate)
+            else:
+                gyro.advance(t)
             flags |= IMU
-        if late >= travel.next_due and travel.due(t):
-            travel.measure_into(self.travel, plant.travel)
+        if late >= travel.next_due:
+            travel.sample_into(t, self.travel, plant.travel)
             flags |= TRAVEL
-        if late >= load.next_due and load.due(t):
-            load.measure_into(self.wheel_load, plant.tire_force, plant.static_tire_force)
+        if late >= load.next_due:
+            load.sample_into(t, self.wheel_load, plant.tire_force, plant.static_tire_force)
             flags |= WHEEL_LOAD
-        if late >= current.next_due and current.due(t):
-            current.measure_into(self.current, plant.coil_current)
+        if late >= current.next_due:
+            current.sample_into(t, self.current, plant.coil_current)
             flags |= CURRENT
         return flags
 

@@ -273,8 +273,7 @@ def simulate(
 
     tick = _progress(n, progress, f"{cfg.controller.kind} {kind}")
     chunk = 1000
-    command = amp.command_currents
-    output = amp.output
+    drive = amp.drive
     step = plant.step
     update = suite.update
     # The rows are many small containers that live to the end: without this the cyclic
@@ -310,8 +309,7 @@ def simulate(
                 *plant.coil_current,
             )
             body_rows[k] = (plant.heave_accel, plant.roll_rate, plant.pitch_rate)
-            command(tk, [r.current for r in results])
-            step(dt, road[k + 1], output(tk), ax[k + 1], ay[k + 1])
+            step(dt, road[k + 1], drive(tk, [r.current for r in results]), ax[k + 1], ay[k + 1])
             if k % chunk == chunk - 1:
                 tick(chunk)
         tick(n % chunk)

@@ -113,15 +113,20 @@ def test_daemon_sigkilled_amplifier_falls_back_restart_resumes(
         kill_daemon_at=0.2,
         restart_daemon_after=0.0,
         reply_timeout=0.5,
+        lost_poll=0.1,  # the node waits out the new daemon's start-up (tens of s in the guest)
     )
     node = o.run.node
     summaries = o.run.daemon["stderr_summary"]
     assert summaries[0] == "exit -9"  # killed: no failsafe command, no summary
     assert "semiactive run:" in summaries[1]
+    # the node's amplifier fell back by itself command_timeout after the last command of the
+    # killed daemon (killed once the node reported t >= 0.2 s: a few periods may pass first)
     (start, end) = node["fallback_intervals"][0]
-    assert start >= 0.2 and end is not None and end > start
-    # fallback began command_timeout after the last command of the first daemon
-    assert node["reply_timeouts"] >= 1
+    timeout = cfg.amplifier.command_timeout
+    assert 0.2 + timeout <= start + 1e-9 <= 0.2 + timeout + 0.05, node["fallback_intervals"]
+    # ... and the restarted daemon's commands ended it
+    assert end is not None and end > start
+    assert node["reply_timeouts"] >= 3
     assert len(o.run.log_files) == 2
     assert o.modes()[-1] == "ACTIVE"
     assert node["last_command_time"] == pytest.approx(0.8 - o.dt)

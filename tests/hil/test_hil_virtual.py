@@ -9,6 +9,7 @@ The fault scenarios are ``scenarios/faults/*.yaml`` (1-1.5 s each).
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -210,3 +211,43 @@ def test_daemon_killed_amplifier_falls_back_and_restart_resumes(cfg: Config, out
     assert node["last_command_time"] == pytest.approx(scenario.total_duration - o.dt)
     assert len(o.run.log_files) == 2
     assert o.modes()[-1] == "ACTIVE"
+
+
+# ---- the command ------------------------------------------------------------------------------
+
+
+def test_hil_run_command_prints_the_table_and_writes_logs_and_plots(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from semiactive.cli import main
+
+    out = tmp_path / "hil-out"
+    argv = [
+        "hil",
+        "run",
+        "--scenario",
+        "bump",
+        "--lockstep",
+        "--duration",
+        "1.0",
+        "--controllers",
+        "passive,adaptive",
+        "--out",
+        str(out),
+    ]
+    assert main([*argv, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["bus"] == "virtual" and data["lockstep"] is True
+    ctl = data["metrics"]["controllers"]
+    assert set(ctl) == {"passive", "adaptive"} and "percent_change" in ctl["adaptive"]
+    for name in ("passive", "adaptive"):
+        run = data["runs"][name]
+        assert [t["new"] for t in run["transitions"]] == ["WAIT_SENSORS", "ACTIVE"]
+        assert run["rejections"] == {} and run["rejections_source"] == "daemon"
+        assert all(Path(p).is_file() for p in run["log_files"])
+    assert [Path(p).name for p in data["plots"]] == ["bump-quarter-fig4.10.png"]
+    assert main([*argv, "--no-plots"]) == 0
+    text = capsys.readouterr().out
+    assert "Wk-weighted RMS accel" in text and "mode WAIT_SENSORS -> ACTIVE" in text
+    # the second run replaced the first one's logs instead of adding to them
+    assert len(list((out / "bump" / "adaptive").glob("*.mcap"))) == 1

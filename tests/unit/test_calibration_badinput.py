@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from test_calibration_simlog import SMALL_PLAN, write_sim_log
+from test_calibration_simlog import SMALL_PLAN, run_cli, write_sim_log
 
 from semiactive.cli import main
 from semiactive.config import builtin_config_path
@@ -27,15 +27,10 @@ from semiactive.recording import McapRecorder, read_frames
 CONFIG = str(builtin_config_path())
 
 
-def _run(args: list[str]) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(args)
-    return rc, out.getvalue(), err.getvalue()
-
-
 def _fit(logs: list[Path], out: Path, *extra: str) -> tuple[int, str, str]:
-    return _run(["calibrate", "fit", *map(str, logs), "--config", CONFIG, "-o", str(out), *extra])
+    return run_cli(
+        ["calibrate", "fit", *map(str, logs), "--config", CONFIG, "-o", str(out), *extra]
+    )
 
 
 def synthetic_log(
@@ -114,8 +109,7 @@ def test_truncated_mcap(tmp_path: Path) -> None:
 def test_corrupted_mcap(tmp_path: Path) -> None:
     good = synthetic_log(tmp_path / "good.mcap", 3.0)
     data = bytearray(good.read_bytes())
-    mid = len(data) // 2
-    data[mid : mid + 64] = bytes(64)  # wipe bytes inside a compressed chunk
+    data[1000:1064] = bytes(64)  # wipe bytes inside the first (compressed, CRC'd) chunk
     log = tmp_path / "bad.mcap"
     log.write_bytes(bytes(data))
     out = tmp_path / "damper.yaml"
@@ -208,6 +202,27 @@ def sim_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return log
 
 
+def test_truncated_mcap_is_read_up_to_its_last_chunk_when_allowed(
+    tmp_path: Path, sim_log: Path
+) -> None:
+    from mcap.reader import make_reader
+
+    with open(sim_log, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    last = max(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    data = sim_log.read_bytes()
+    log = tmp_path / "cut.mcap"
+    log.write_bytes(data[: last.chunk_start_offset + last.chunk_length // 2])  # killed writer
+    out = tmp_path / "damper.yaml"
+    assert _fit([log], out)[0] == 2 and not out.exists()
+    rc, stdout, err = _fit([log], out, "--allow-truncated", "--force", "--json")
+    assert rc == 0, err
+    (entry,) = json.loads(stdout)["inputs"]
+    full = sum(1 for _ in read_frames(sim_log))
+    assert 0.5 * full < entry["frames"]["frames"] < full
+
+
 def test_corrupted_frames_are_rejected_and_counted(tmp_path: Path, sim_log: Path) -> None:
     db = load_database()
     imu_id = db.spec_by_name("IMU").frame_id
@@ -258,3 +273,23 @@ def test_refusal_keeps_an_existing_map(tmp_path: Path, sim_log: Path) -> None:
     rc, _, _ = _fit([sim_log], out, "--min-extrema", "500")
     assert rc == 3
     assert out.read_text() == "previous map\n"
+
+
+class _Tty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_bar_on_a_terminal_only(tmp_path: Path) -> None:
+    log = synthetic_log(tmp_path / "run.mcap", 3.0)
+    args = ["calibrate", "fit", str(log), "--config", CONFIG, "-o", str(tmp_path / "d.yaml")]
+    err = _Tty()
+    with contextlib.redirect_stderr(err):
+        main(args)
+    assert "reading run.mcap" in err.getvalue()
+    err = _Tty()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        main([*args, "--json"])
+    assert "reading" not in err.getvalue()
+    _, _, plain = run_cli(args)  # captured stderr is not a terminal
+    assert "reading" not in plain

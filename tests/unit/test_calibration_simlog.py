@@ -2,11 +2,13 @@
 gives: the offline loop's sensor samples become frames with the firmware interface's encoder at
 the DBC cycle times and are written with the daemon's McapRecorder (/can/rx).
 
-Other calibration tests import :func:`write_sim_log` from here.
+Other calibration tests import :func:`write_sim_log` and :func:`run_cli` from here.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -15,6 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from semiactive.cli import main
 from semiactive.config import Config, builtin_config_path, load_config
 from semiactive.firmware_interface.codec import FrameEncoder, load_database
 from semiactive.firmware_interface.frames import (
@@ -167,6 +170,14 @@ def write_sim_log(
     result = _cached_run(tuple((float(c), float(d)) for c, d in schedule), seed, road_class)
     write_frames(result, path)
     return path, result
+
+
+def run_cli(args: list[str]) -> tuple[int, str, str]:
+    """``semiactive ARGS`` in process: (exit code, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(args)
+    return rc, out.getvalue(), err.getvalue()
 
 
 SMALL_PLAN = ((0.0, 4.0), (2.1, 4.0))

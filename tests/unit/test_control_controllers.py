@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from semiactive.config import ControllerConfig, CornerConfig, ScheduleStep
+from semiactive.config import AdaptiveConfig, ControllerConfig, CornerConfig, ScheduleStep
 from semiactive.control.controllers import (
     Adaptive,
     CurrentSchedule,
@@ -17,6 +17,7 @@ from semiactive.control.controllers import (
     ForceController,
     handling_force,
     make_controller,
+    passive_clip,
     rakheja_sankar_force,
 )
 from semiactive.control.estimator import CornerState
@@ -121,16 +122,25 @@ def test_every_force_law_is_passive(
         assert math.isfinite(f)
 
 
-def _adaptive() -> Adaptive:
-    ctl = make_controller(_cfg("adaptive"), CORNER, DT)
+def _adaptive(**adaptive: float) -> Adaptive:
+    ctl = make_controller(_cfg("adaptive", adaptive=AdaptiveConfig(**adaptive)), CORNER, DT)
     assert isinstance(ctl, Adaptive)
     return ctl
+
+
+def _saturate(ctl: Adaptive) -> None:
+    """Drive alpha to 1: a tire force far beyond Fstat saturates both branches."""
+    for _ in range(round(2.0 / DT)):
+        ctl.command(_state(tire=2.0 * CORNER.static_tire_force), 0.0)
+    assert (ctl.alpha, ctl.alpha_s) == (1.0, 1.0)
 
 
 @settings(max_examples=200, deadline=None)
 @given(rv=FINITE, travel=st.floats(-0.2, 0.2), au=FINITE)
 def test_adaptive_is_rakheja_sankar_at_alpha_zero(rv: float, travel: float, au: float) -> None:
-    ctl = _adaptive()
+    ctl = _adaptive()  # default handling lead: it must not leak into the R-S law
+    assert ctl.handling_lead > 0.0
+    ctl.command(_state(au=-au), 0.0)  # a previous zu'' so the predicted one differs
     s = _state(rv=rv, travel=travel, au=au, tire=0.0)  # no tire force: alpha stays 0
     f = ctl.command(s, 0.0).force
     assert ctl.alpha == 0.0
@@ -138,11 +148,9 @@ def test_adaptive_is_rakheja_sankar_at_alpha_zero(rv: float, travel: float, au: 
 
 
 def test_adaptive_is_the_handling_law_eq_4_8_at_alpha_one() -> None:
-    ctl = _adaptive()
+    ctl = _adaptive(handling_lead=0.0)  # the literal law
     fstat = CORNER.static_tire_force
-    for _ in range(round(2.0 / DT)):  # a tire force far beyond Fstat saturates both branches
-        ctl.command(_state(tire=2.0 * fstat), 0.0)
-    assert (ctl.alpha, ctl.alpha_s) == (1.0, 1.0)
+    _saturate(ctl)
     for rv, travel, au in [
         (0.1, 0.01, 30.0),
         (-0.1, 0.01, 30.0),
@@ -158,8 +166,71 @@ def test_adaptive_is_the_handling_law_eq_4_8_at_alpha_one() -> None:
     assert (ctl.alpha_f, ctl.alpha_s, ctl.alpha) == (0.0, 0.0, 0.0)
 
 
+def test_handling_lead_predicts_the_unsprung_accel_along_its_slope() -> None:
+    lead = 0.04
+    ctl = _adaptive(handling_lead=lead)
+    _saturate(ctl)  # last zu'' seen: 0
+    kp, mu = CORNER.spring_stiffness, CORNER.unsprung_mass
+    slope = 2000.0  # m/s^3: zu'' rises 2 m/s^2 per cycle
+    for k, (rv, travel) in enumerate([(0.1, 0.01), (-0.1, 0.01), (0.2, -0.02), (-0.3, 0.0)]):
+        au = slope * DT * (k + 1)
+        s = _state(rv=rv, travel=travel, au=au, tire=2.0 * CORNER.static_tire_force)
+        f = ctl.command(s, 0.0).force
+        predicted = au + lead * slope  # zu''(t + lead) of the ramp
+        assert f == pytest.approx(passive_clip(kp * travel - mu * predicted, rv), rel=1e-12)
+        assert f * rv <= 0.0
+
+
+def test_handling_lead_needs_a_previous_sample() -> None:
+    ctl = _adaptive(handling_lead=0.04)
+    _saturate(ctl)
+    ctl.reset()
+    assert ctl.predicted_unsprung_accel(7.0) == 7.0  # first cycle after reset: no slope
+    assert ctl.predicted_unsprung_accel(9.0) == pytest.approx(9.0 + 0.04 / DT * 2.0)
+    assert ctl.predicted_unsprung_accel(math.nan) != ctl.predicted_unsprung_accel(math.nan)
+    assert ctl.predicted_unsprung_accel(3.0) == 3.0  # after a NaN: no slope either
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    rv=FINITE,
+    travel=st.floats(-1.0, 1.0),
+    au0=FINITE,
+    au1=FINITE,
+    tire=st.floats(-2e4, 2e4),
+)
+def test_adaptive_with_the_lead_stays_passive(
+    rv: float, travel: float, au0: float, au1: float, tire: float
+) -> None:
+    ctl = _adaptive(handling_lead=0.04, velocity_lead=0.04)
+    for au in (au0, au1, au0):  # changing zu'': the prediction extrapolates far
+        f = ctl.command(_state(rv=rv, travel=travel, au=au, tire=tire), 0.0).force
+        assert math.isfinite(f)
+        assert f * rv <= 0.0
+
+
+def test_velocity_lead_is_the_map_velocity_of_the_adaptive_law_only() -> None:
+    s = CornerState(0.0, 0.01, 0.2, 0.3, -5.0, -0.1, 1.0, 0.0)
+    assert _adaptive(velocity_lead=0.04).map_velocity(s) == pytest.approx(0.3 - 0.04 * 5.0)
+    assert _adaptive(velocity_lead=0.0).map_velocity(s) == 0.3
+    for kind in FORCE_KINDS[:-1]:
+        ctl = make_controller(_cfg(kind), CORNER, DT)
+        assert isinstance(ctl, ForceController)
+        assert ctl.map_velocity(s) == 0.3
+
+
+def test_negative_leads_are_rejected() -> None:
+    with pytest.raises(ValueError, match="handling_lead"):
+        AdaptiveConfig(handling_lead=-0.01)
+    with pytest.raises(ValueError, match="velocity_lead"):
+        AdaptiveConfig(velocity_lead=-0.01)
+    adaptation = _adaptive().adaptation
+    with pytest.raises(ValueError, match=">= 0 s"):
+        Adaptive(adaptation, 1.0, 1.0, handling_lead=-1.0)
+
+
 def test_adaptive_in_between_is_eq_4_10() -> None:
-    ctl = _adaptive()
+    ctl = _adaptive(handling_lead=0.0)
     for _ in range(30):
         ctl.command(_state(tire=0.9 * CORNER.static_tire_force), 0.0)
     a = ctl.alpha

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from semiactive.config import Config, ControllerConfig, builtin_config_path, load_config
+from semiactive.control.controllers import Adaptive
 from semiactive.control.damper_map import DamperMap, default_damper_map
 from semiactive.control.estimator import BodyRateDifferentiator, corner_accelerations
 from semiactive.control.pipeline import CornerPipeline, VehicleController
@@ -53,11 +54,14 @@ def test_force_pipeline_goes_through_the_inverse_map() -> None:
     p = CornerPipeline(CORNER, ControllerConfig(kind="adaptive"), DMAP, DT)
     for k, (heave, _, _, travel) in enumerate(_inputs(500)):
         r = p.step(heave, travel[0], k * DT)
-        assert r.current == DMAP.current_for(r.state.rattle_velocity, r.force_demand)
+        ctl = p.controller
+        assert isinstance(ctl, Adaptive) and ctl.velocity_lead > 0.0
+        # evaluated at the predicted rattle velocity (velocity_lead), passivity at the estimate
+        v_map = r.state.rattle_velocity + ctl.velocity_lead * r.state.rattle_accel
+        assert r.current == DMAP.current_for(v_map, r.force_demand)
         assert 0.0 <= r.current <= DMAP.i_max
         assert r.force_demand * r.state.rattle_velocity <= 0.0
-        ctl = p.controller
-        assert (r.alpha_f, r.alpha_s, r.alpha) == (ctl.alpha_f, ctl.alpha_s, ctl.alpha)  # type: ignore[union-attr]
+        assert (r.alpha_f, r.alpha_s, r.alpha) == (ctl.alpha_f, ctl.alpha_s, ctl.alpha)
 
 
 def test_vehicle_feeds_each_corner_eq_5_1() -> None:
