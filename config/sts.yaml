@@ -30,7 +30,7 @@ controller:
     fast_threshold: 0.8
     fast_full: 1.0
     tau_f: 0.05
-    rms_window: 1.0
+    rms_window: 0.5         # s (docs/control.md: faster detection of a rougher road)
     slow_target: 0.1666667
     slow_gain: 5.0
     handling_lead: 0.04     # s, zu'' prediction of the handling term (docs/control.md)

@@ -122,7 +122,7 @@ class AdaptiveConfig(_Strict):
     fast_threshold: Positive = Field(0.8, description="|Ftire|/Fstat where h(u) starts rising")
     fast_full: Positive = Field(1.0, description="|Ftire|/Fstat where h(u) reaches 1")
     tau_f: Positive = Field(0.05, description="low-pass time constant of alpha_f [s]")
-    rms_window: Positive = Field(1.0, description="window T of the running RMS [s]")
+    rms_window: Positive = Field(0.5, description="window T of the running RMS [s]")
     slow_target: Positive = Field(1.0 / 6.0, description="RMS(Ftire)/Fstat threshold (6 sigma)")
     slow_gain: Positive = Field(5.0, description="integrator gain of e_s [1/s]")
     handling_lead: NonNegative = Field(

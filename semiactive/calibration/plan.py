@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import yaml
@@ -160,8 +161,6 @@ def plan_as_config(base: dict[str, Any], doc: dict[str, Any], base_dir: str) -> 
     Relative file paths of ``base`` (damper map, DBC) are made absolute against ``base_dir`` so
     the new file works from wherever it is written.
     """
-    from pathlib import Path
-
     out = dict(base)
     controller = dict(out.get("controller") or {})
     controller["kind"] = "current_schedule"

@@ -63,8 +63,10 @@ def plot_characteristic(dmap: DamperMap, path: Path, title: str | None = None) -
             ax.plot(v, f, color=color, label=f"{c:.2f} A")
             continue
         inside = (v >= rng[0] - 1e-9) & (v <= rng[1] + 1e-9)
+        # the dashed part starts at the last point inside, so the two parts join
+        outside = ~inside | np.convolve(~inside, [True, True, True], mode="same")
         ax.plot(v, np.where(inside, f, np.nan), color=color, label=f"{c:.2f} A")
-        ax.plot(v, np.where(inside, np.nan, f), color=color, ls="--", lw=0.8)
+        ax.plot(v, np.where(outside, f, np.nan), color=color, ls="--", lw=0.8)
     ax.axhline(0, color="0.6", lw=0.5)
     ax.axvline(0, color="0.6", lw=0.5)
     ax.set_xlabel("Suspension speed [m/s]")

@@ -12,7 +12,7 @@ Input: the (estimated) dynamic tire force ``Ftire`` [N]; normalised ``u = Ftire 
   ``rms_window`` seconds (a true sliding window, Eq 4.12; until the window has filled, the missing
   samples count as zero, so the start-up never overestimates), and
   ``alpha_s = clamp(alpha_s + slow_gain * e_s * dt, 0, 1)`` (integrator with output limits).
-  With the defaults (T = 1 s, gain 5 /s) an RMS of 1.5x the 1/6 target drives alpha_s from 0 to
+  With the defaults (T = 0.5 s, gain 5 /s) an RMS of 1.5x the 1/6 target drives alpha_s from 0 to
   1 in about 2.4 s; when the excitation stops the RMS falls below target and alpha_s integrates
   back to 0 (at most 5/6 per second).
 * ``alpha = min(1, alpha_f + alpha_s)``.

@@ -185,13 +185,26 @@ class DamperMap:
         f_lo = a[0] + w * (b[0] - a[0])
         if demand <= f_lo:
             return 0.0
-        hi = len(a) - 1
-        f_hi = a[hi] + w * (b[hi] - a[hi])
+        top = len(a) - 1
+        f_hi = a[top] + w * (b[top] - a[top])
         if demand >= f_hi:
             return self.i_max
-        lo = 0
-        # bisection over the current grid: |F| is non-decreasing in current in every column
-        # (checked at load) and the column pair has one sign (0 is on the velocity grid)
+        # |F| is non-decreasing in current in every column (checked at load) and the column
+        # pair has one sign (0 is on the velocity grid), so the interpolated column is too and
+        # lies between the two: its crossing of the demand is bracketed by theirs (two C
+        # bisections), usually one cell apart; bisect what is left.
+        ka = bisect_right(a, demand)
+        kb = bisect_right(b, demand)
+        lo = (ka if ka < kb else kb) - 1
+        hi = ka if ka > kb else kb
+        if lo > 0:
+            f_lo = a[lo] + w * (b[lo] - a[lo])
+        else:
+            lo = 0
+        if hi < top:
+            f_hi = a[hi] + w * (b[hi] - a[hi])
+        else:
+            hi = top
         while hi - lo > 1:
             mid = (lo + hi) >> 1
             fm = a[mid] + w * (b[mid] - a[mid])

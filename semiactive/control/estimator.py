@@ -60,17 +60,14 @@ class CornerEstimator:
 
     The first sample after construction or :meth:`reset` primes every filter as if that input
     had been constant forever, so a non-zero start value causes no derivative spike.
+
+    The three filters (travel ``LP``/``s LP``/``s^2 LP``, sprung acceleration ``LP``, both with
+    the same poles, and ``HP/s``) run fused in :meth:`update` on local floats; their states
+    are one tuple ``(w1, w2)`` travel, ``(w1, w2)`` acceleration, ``(s1, s2)`` high-pass, and
+    the coefficients another (this runs 4x per control cycle).
     """
 
-    __slots__ = (
-        "_hp",
-        "_lp_accel",
-        "_lp_travel",
-        "dt",
-        "estimator",
-        "ms",
-        "mu",
-    )
+    __slots__ = ("_coef", "_hp", "_lp", "_state", "dt", "estimator", "ms", "mu")
 
     def __init__(self, corner: CornerConfig, estimator: EstimatorConfig, dt: float) -> None:
         if not dt > 0.0:
@@ -79,45 +76,51 @@ class CornerEstimator:
         self.estimator = estimator
         self.ms = float(corner.sprung_mass)
         self.mu = float(corner.unsprung_mass)
-        self._lp_travel = LowpassDerivatives(estimator.lowpass_hz, dt)
-        self._lp_accel = LowpassDerivatives(estimator.lowpass_hz, dt)
+        self._lp = LowpassDerivatives(estimator.lowpass_hz, dt)
         self._hp = Biquad1(highpass_integrator_biquad(estimator.highpass_hz, dt))
+        lp, hp = self._lp, self._hp
+        self._coef = (
+            lp.a1, lp.a2, lp.g0, lp.g1, lp.g2, hp.b0, hp.b1, hp.b2, hp.a1, hp.a2, self.ms, self.mu
+        )  # fmt: skip
+        self._state: tuple[float, float, float, float, float, float] | None = None
 
     def reset(self) -> None:
         """Forget all filter states (next sample primes them again)."""
-        self._lp_travel.reset()
-        self._lp_accel.reset()
-        self._hp.reset()
+        self._state = None
+
+    def _rest_state(
+        self, sprung_accel: float, travel: float
+    ) -> tuple[float, float, float, float, float, float]:
+        """The filter states of inputs constant forever (priming)."""
+        wt = self._lp.rest_state(travel)
+        wa = self._lp.rest_state(sprung_accel)
+        s1, s2 = self._hp.rest_state(sprung_accel)
+        return wt, wt, wa, wa, s1, s2
 
     def update(self, sprung_accel: float, travel: float) -> CornerState:
         """One cycle: sprung acceleration [m/s^2] and travel [m] in, estimated state out."""
-        # Everything is inlined on local floats: this runs 4x per control cycle.
-        f = self._lp_travel
-        if not f.primed:
-            f.prime(travel)
-        w = travel - f.a1 * f.w1 - f.a2 * f.w2
-        w1 = f.w1
-        w2 = f.w2
-        rattle_velocity = f.g1 * (w - w2)
-        rattle_accel = f.g2 * (w - 2.0 * w1 + w2)
-        f.w2 = w1
-        f.w1 = w
-
-        g = self._lp_accel
-        if not g.primed:
-            g.prime(sprung_accel)
-        w = sprung_accel - g.a1 * g.w1 - g.a2 * g.w2
-        accel_lp = g.g0 * (w + 2.0 * g.w1 + g.w2)
-        g.w2 = g.w1
-        g.w1 = w
-
-        h = self._hp
-        if not h.primed:
-            h.prime(sprung_accel)
-        sprung_velocity = h.b0 * sprung_accel + h.s1
-        h.s1 = h.b1 * sprung_accel - h.a1 * sprung_velocity + h.s2
-        h.s2 = h.b2 * sprung_accel - h.a2 * sprung_velocity
-
+        state = self._state
+        if state is None:
+            state = self._rest_state(sprung_accel, travel)
+        wt1, wt2, wa1, wa2, s1, s2 = state
+        a1, a2, g0, g1, g2, b0, b1, b2, c1, c2, ms, mu = self._coef
+        # travel: LP, s LP, s^2 LP (direct form II, shared states)
+        wt = travel - a1 * wt1 - a2 * wt2
+        rattle_velocity = g1 * (wt - wt2)
+        rattle_accel = g2 * (wt - 2.0 * wt1 + wt2)
+        # sprung acceleration: the same LP
+        wa = sprung_accel - a1 * wa1 - a2 * wa2
+        accel_lp = g0 * (wa + 2.0 * wa1 + wa2)
+        # sprung velocity: HP(s)/s (transposed direct form II)
+        sprung_velocity = b0 * sprung_accel + s1
+        self._state = (
+            wt,
+            wt1,
+            wa,
+            wa1,
+            b1 * sprung_accel - c1 * sprung_velocity + s2,
+            b2 * sprung_accel - c2 * sprung_velocity,
+        )
         unsprung_accel = accel_lp - rattle_accel
         return CornerState(
             sprung_accel,
@@ -127,7 +130,7 @@ class CornerEstimator:
             rattle_accel,
             sprung_velocity - rattle_velocity,
             unsprung_accel,
-            self.ms * accel_lp + self.mu * unsprung_accel,
+            ms * accel_lp + mu * unsprung_accel,
         )
 
 
@@ -172,26 +175,27 @@ class BodyRateDifferentiator:
     signals. The first sample primes the filter (no start-up spike).
     """
 
-    __slots__ = ("_pitch", "_roll")
+    __slots__ = ("_lp", "_state")
 
     def __init__(self, cutoff_hz: float, dt: float) -> None:
-        self._roll = LowpassDerivatives(cutoff_hz, dt)
-        self._pitch = LowpassDerivatives(cutoff_hz, dt)
+        self._lp = LowpassDerivatives(cutoff_hz, dt)
+        self._state: tuple[float, float, float, float] | None = None
 
     def reset(self) -> None:
-        self._roll.reset()
-        self._pitch.reset()
+        self._state = None
 
     def update(self, roll_rate: float, pitch_rate: float) -> tuple[float, float]:
         """Rates in, (roll_accel, pitch_accel) out."""
-        return _derivative(self._roll, roll_rate), _derivative(self._pitch, pitch_rate)
-
-
-def _derivative(f: LowpassDerivatives, x: float) -> float:
-    if not f.primed:
-        f.prime(x)
-    w = x - f.a1 * f.w1 - f.a2 * f.w2
-    y = f.g1 * (w - f.w2)
-    f.w2 = f.w1
-    f.w1 = w
-    return y
+        lp = self._lp
+        state = self._state
+        if state is None:
+            r = lp.rest_state(roll_rate)
+            p = lp.rest_state(pitch_rate)
+            state = (r, r, p, p)
+        r1, r2, p1, p2 = state
+        a1, a2 = lp.a1, lp.a2
+        wr = roll_rate - a1 * r1 - a2 * r2
+        wp = pitch_rate - a1 * p1 - a2 * p2
+        self._state = (wr, r1, wp, p1)
+        g1 = lp.g1
+        return g1 * (wr - r2), g1 * (wp - p2)

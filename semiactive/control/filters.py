@@ -15,8 +15,8 @@ adds phase. Each analog section is discretised with the bilinear (Tustin) transf
 pre-warped so the corner frequency is exact. :func:`frequency_response` gives the resulting
 gain and phase (docs/control.md tabulates them at 1, 5 and 10 Hz).
 
-The hot-path classes keep their coefficients and states as plain float attributes (``__slots__``)
-so one update is a handful of float operations.
+The hot paths (the estimator, 4x per control cycle) run the updates on local floats: coefficients
+and states are read as tuples once per step, so one update is a handful of float operations.
 """
 
 from __future__ import annotations
@@ -101,12 +101,16 @@ class Biquad1:
         self.s2 = 0.0
         self.primed = False
 
-    def prime(self, x: float) -> None:
-        """Set the states as if ``x`` had been the input forever (no start-up transient)."""
+    def rest_state(self, x: float) -> tuple[float, float]:
+        """``(s1, s2)`` as if ``x`` had been the input forever (no start-up transient)."""
         b0, b1, b2, a1, a2 = self.b0, self.b1, self.b2, self.a1, self.a2
         y = (b0 + b1 + b2) / (1.0 + a1 + a2) * x
-        self.s2 = b2 * x - a2 * y
-        self.s1 = b1 * x - a1 * y + self.s2
+        s2 = b2 * x - a2 * y
+        return b1 * x - a1 * y + s2, s2
+
+    def prime(self, x: float) -> None:
+        """Set the states as if ``x`` had been the input forever (no start-up transient)."""
+        self.s1, self.s2 = self.rest_state(x)
         self.primed = True
 
     def update(self, x: float) -> float:
@@ -119,14 +123,18 @@ class Biquad1:
 
 
 class LowpassDerivatives:
-    """``LP(s)``, ``s LP(s)`` and ``s^2 LP(s)`` of one input, direct form II with shared states.
+    """Design of ``LP(s)``, ``s LP(s)`` and ``s^2 LP(s)`` of one input, run in direct form II
+    with shared states ``w1, w2`` (the last two ``w``).
 
     By construction (:func:`tustin` of the three numerators) the digital numerators are
-    ``g0 (1 + 2 z^-1 + z^-2)``, ``g1 (1 - z^-2)`` and ``g2 (1 - 2 z^-1 + z^-2)``. Callers inline
-    the update (``w = x - a1 w1 - a2 w2``, outputs from ``w, w1, w2``) in their hot paths.
+    ``g0 (1 + 2 z^-1 + z^-2)``, ``g1 (1 - z^-2)`` and ``g2 (1 - 2 z^-1 + z^-2)``, so one update
+    is ``w = x - a1 w1 - a2 w2`` and the outputs ``g0 (w + 2 w1 + w2)``, ``g1 (w - w2)``,
+    ``g2 (w - 2 w1 + w2)``. The estimator runs that update itself on states it keeps (several
+    filters with the same poles in one step, the states as one tuple): this class holds the
+    coefficients and the rest state.
     """
 
-    __slots__ = ("a1", "a2", "g0", "g1", "g2", "primed", "w1", "w2")
+    __slots__ = ("a1", "a2", "g0", "g1", "g2")
 
     def __init__(self, cutoff_hz: float, dt: float) -> None:
         lp, d1, d2 = lowpass_derivative_biquads(cutoff_hz, dt)
@@ -134,14 +142,7 @@ class LowpassDerivatives:
         self.g0 = lp[0]
         self.g1 = d1[0]
         self.g2 = d2[0]
-        self.reset()
 
-    def reset(self) -> None:
-        self.w1 = 0.0
-        self.w2 = 0.0
-        self.primed = False
-
-    def prime(self, x: float) -> None:
-        """Set the states as if ``x`` had been the input forever (zero derivatives)."""
-        self.w1 = self.w2 = x / (1.0 + self.a1 + self.a2)
-        self.primed = True
+    def rest_state(self, x: float) -> float:
+        """``w1 = w2`` as if ``x`` had been the input forever (zero derivatives)."""
+        return x / (1.0 + self.a1 + self.a2)

@@ -75,8 +75,13 @@ class CornerPipeline:
         self.controller: AnyController = make_controller(controller_cfg, corner, dt)
         self.dmap = damper_map
         ctl = self.controller
-        self._force_law = ctl.force if isinstance(ctl, ForceController) else None
-        self._map_velocity = ctl.map_velocity if isinstance(ctl, ForceController) else None
+        self._force_law = None
+        self._map_velocity = None
+        if isinstance(ctl, ForceController):
+            self._force_law = ctl.force
+            # a law that maps at the estimated rattle velocity itself needs no call per cycle
+            if type(ctl).map_velocity is not ForceController.map_velocity:
+                self._map_velocity = ctl.map_velocity
         self._adaptive = ctl if isinstance(ctl, Adaptive) else None
 
     def set_damper_map(self, dmap: DamperMap) -> None:
@@ -98,9 +103,11 @@ class CornerPipeline:
         """:meth:`step` with an explicit map (lets a vehicle use one map for all corners)."""
         state = self.estimator.update(sprung_accel, travel)
         law = self._force_law
-        if law is not None and self._map_velocity is not None:
+        if law is not None:
             force = law(state, t)
-            current = dmap.current_for(self._map_velocity(state), force)
+            map_velocity = self._map_velocity
+            v = state.rattle_velocity if map_velocity is None else map_velocity(state)
+            current = dmap.current_for(v, force)
         else:
             force = NAN
             current = self.controller.command(state, t).current

@@ -540,12 +540,14 @@ class LockstepClock:
         return core.stats
 
     def _first_reply(self, sync: can.Message, stop: threading.Event | None) -> None:
+        cycle = self.core.k  # 0, unless the scenario starts with bus silence
         give_up = time.monotonic() + self.startup_timeout
-        while not self._wait_reply(0, self.reply_timeout):
+        while not self._wait_reply(cycle, self.reply_timeout):
             if time.monotonic() >= give_up or (stop is not None and stop.is_set()):
                 raise NodeError(
-                    f"no DAMPER_COMMAND answered SYNC(0) within {self.startup_timeout:g} s: is "
-                    "the daemon running on this bus with --trigger sync?"
+                    f"no DAMPER_COMMAND answered SYNC({cycle}) within "
+                    f"{self.startup_timeout:g} s: is the daemon running on this bus with "
+                    "--trigger sync?"
                 )
             self.bus.send(sync)
             self.core.stats.sync_sent += 1

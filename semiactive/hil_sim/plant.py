@@ -305,39 +305,57 @@ class FullCar:
         self.z, self.vz, self.theta, self.vtheta, self.phi, self.vphi = (float(b) for b in body)
         self.zu[:] = [float(v) for v in zu]
         self.vu[:] = [0.0] * 4 if vu is None else [float(v) for v in vu]
-        self.heave_accel, self.pitch_accel, self.roll_accel = self._evaluate(
-            self._zr, self.coil.current, 0.0, 0.0
-        )
+        self._substep(0.0, self._zr, self.coil.current, 0.0, 0.0)
         self._outputs()
 
-    def _evaluate(
-        self, zr: Sequence[float], cur: Sequence[float], long_accel: float, lat_accel: float
-    ) -> tuple[float, float, float]:
-        """Body accelerations (z'', theta'', phi''); fills ``_au`` (wheel accelerations) and the
-        tire/damper force lists at the current state."""
-        z, th, ph = self.z, self.theta, self.phi
+    def _substep(
+        self, h: float, zr: Sequence[float], cur: Sequence[float], long_accel: float, lat_accel: float
+    ) -> None:
+        """One velocity-Verlet sub-step of ``h`` [s] with a velocity predictor for the damper
+        forces, on the whole state; also stores the accelerations (body and ``_au``) and the
+        tire/damper forces at its end. ``h = 0`` moves nothing: it evaluates the forces and
+        accelerations at the present state (:meth:`set_state`, the RK4 reference).
+
+        One pass per corner does the wheel's predictor, forces and corrector (a wheel's
+        acceleration depends on the body only through the predicted body state).
+        """
+        hh = 0.5 * h * h
+        h2 = 0.5 * h
+        az, ath, aph = self.heave_accel, self.pitch_accel, self.roll_accel
         vz, vth, vph = self.vz, self.vtheta, self.vphi
+        z = self.z + (h * vz + hh * az)
+        th = self.theta + (h * vth + hh * ath)
+        ph = self.phi + (h * vph + hh * aph)
+        # predicted body velocities for the velocity-dependent (damper) forces
+        pz, pth, pph = vz + h * az, vth + h * ath, vph + h * aph
         zu, vu, au, fd_out, ft_out = self.zu, self.vu, self._au, self.damper_force, self.tire_force
         fsum = my = mx = 0.0
         for k, (xk, yk, kp, kt, fstat, inv_mu, force) in enumerate(self._corner_consts):
-            zuk = zu[k]
-            fd = force(vz + yk * vph - xk * vth - vu[k], cur[k])
+            v, a = vu[k], au[k]
+            zuk = zu[k] + (h * v + hh * a)
+            fd = force(pz + yk * pph - xk * pth - (v + h * a), cur[k])
             fs = fd - kp * (z + yk * ph - xk * th - zuk)
             ft = kt * (zr[k] - zuk)
-            if ft < fstat:
+            if ft < fstat:  # lift-off: the contact cannot pull
                 ft = fstat
-            au[k] = (ft - fs) * inv_mu
+            b = (ft - fs) * inv_mu
+            zu[k] = zuk
+            vu[k] = v + h2 * (a + b)
+            au[k] = b
             fd_out[k] = fd
             ft_out[k] = ft
             fsum += fs
             my -= xk * fs
             mx += yk * fs
         mh = self._mh
-        return (
-            fsum * self._inv_mass,
-            (my - mh * long_accel) * self._inv_pitch,
-            (mx + mh * lat_accel) * self._inv_roll,
-        )
+        bz = fsum * self._inv_mass
+        bth = (my - mh * long_accel) * self._inv_pitch
+        bph = (mx + mh * lat_accel) * self._inv_roll
+        self.z, self.theta, self.phi = z, th, ph
+        self.vz = vz + h2 * (az + bz)
+        self.vtheta = vth + h2 * (ath + bth)
+        self.vphi = vph + h2 * (aph + bph)
+        self.heave_accel, self.pitch_accel, self.roll_accel = bz, bth, bph
 
     def step(
         self,
@@ -355,39 +373,18 @@ class FullCar:
         cur = self.coil.advance(dt, damper_currents)
         n = self.substeps
         h = dt / n
-        hh = 0.5 * h * h
-        h2 = 0.5 * h
         zr0 = self._zr
         zr_end = list(road_inputs)
-        zu, vu, au = self.zu, self.vu, self._au
-        az, ath, aph = self.heave_accel, self.pitch_accel, self.roll_accel
-        for s in range(1, n + 1):
-            zr = (
-                zr_end
-                if s == n
-                else [a + (b - a) * (s / n) for a, b in zip(zr0, zr_end, strict=True)]
+        for s in range(1, n):
+            self._substep(
+                h,
+                [a + (b - a) * (s / n) for a, b in zip(zr0, zr_end, strict=True)],
+                cur,
+                long_accel,
+                lat_accel,
             )
-            vz, vth, vph = self.vz, self.vtheta, self.vphi
-            self.z += h * vz + hh * az
-            self.theta += h * vth + hh * ath
-            self.phi += h * vph + hh * aph
-            # velocity predictor for the velocity-dependent (damper) forces
-            self.vz, self.vtheta, self.vphi = vz + h * az, vth + h * ath, vph + h * aph
-            vu_old = vu[:]
-            au_old = au[:]
-            for k in range(4):  # index loops: cheaper than comprehensions for 4 items
-                v, a = vu_old[k], au_old[k]
-                zu[k] += h * v + hh * a
-                vu[k] = v + h * a
-            bz, bth, bph = self._evaluate(zr, cur, long_accel, lat_accel)
-            self.vz = vz + h2 * (az + bz)
-            self.vtheta = vth + h2 * (ath + bth)
-            self.vphi = vph + h2 * (aph + bph)
-            for k in range(4):
-                vu[k] = vu_old[k] + h2 * (au_old[k] + au[k])
-            az, ath, aph = bz, bth, bph
+        self._substep(h, zr_end, cur, long_accel, lat_accel)
         self._zr = zr_end
-        self.heave_accel, self.pitch_accel, self.roll_accel = az, ath, aph
         self._outputs()
 
     def _get(self) -> list[float]:
@@ -402,7 +399,8 @@ class FullCar:
         self, s: Sequence[float], zr: Sequence[float], cur: Sequence[float], ax: float, ay: float
     ) -> list[float]:
         self._put(s)
-        az, ath, aph = self._evaluate(zr, cur, ax, ay)
+        self._substep(0.0, zr, cur, ax, ay)
+        az, ath, aph = self.heave_accel, self.pitch_accel, self.roll_accel
         return [s[1], az, s[3], ath, s[5], aph, *s[10:14], *self._au]
 
     def _step_rk4(
@@ -435,7 +433,7 @@ class FullCar:
             ]
         self._put(s)
         self._zr = [float(r) for r in road_inputs]
-        self.heave_accel, self.pitch_accel, self.roll_accel = self._evaluate(self._zr, cur, ax, ay)
+        self._substep(0.0, self._zr, cur, ax, ay)
         self._outputs()
 
     def _outputs(self) -> None:

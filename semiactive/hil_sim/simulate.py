@@ -20,9 +20,11 @@ sensor samples are also kept at their own rates (:class:`SensorLog`), which is w
 from __future__ import annotations
 
 import gc
+import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from itertools import chain
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
@@ -276,6 +278,7 @@ def simulate(
     drive = amp.drive
     step = plant.step
     update = suite.update
+    width = len(_RESULT_CHANNELS)
     # The rows are many small containers that live to the end: without this the cyclic
     # garbage collector would rescan all of them again and again (half the loop's time).
     gc_was_enabled = gc.isenabled()
@@ -286,9 +289,10 @@ def simulate(
             flags = update(tk, plant)
             if log is not None:
                 log.add(tk, flags, suite)
-            results = control(tk)
+            # one flat row per cycle (cheaper to build and to turn into an array than one
+            # store per channel or nested lists), in the order of _RESULT_CHANNELS
             row: list[float] = []
-            for r in results:
+            for r in control(tk):
                 row += (
                     r.current,
                     r.force_demand,
@@ -298,7 +302,6 @@ def simulate(
                     r.state.tire_force,
                 )
             result_rows[k] = row
-            # flat rows: cheaper to build and to turn into an array than nested lists
             plant_rows[k] = (
                 *plant.corner_accel,
                 *plant.tire_force,
@@ -309,7 +312,8 @@ def simulate(
                 *plant.coil_current,
             )
             body_rows[k] = (plant.heave_accel, plant.roll_rate, plant.pitch_rate)
-            step(dt, road[k + 1], drive(tk, [r.current for r in results]), ax[k + 1], ay[k + 1])
+            # row[::width]: the current command of each corner
+            step(dt, road[k + 1], drive(tk, row[::width]), ax[k + 1], ay[k + 1])
             if k % chunk == chunk - 1:
                 tick(chunk)
         tick(n % chunk)
@@ -317,9 +321,9 @@ def simulate(
         if gc_was_enabled:
             gc.enable()
 
-    p_arr = np.array(plant_rows, dtype=float).reshape(n, len(_PLANT_CHANNELS), nc)
-    r_arr = np.array(result_rows, dtype=float).reshape(n, nc, len(_RESULT_CHANNELS))
-    b_arr = np.array(body_rows, dtype=float)  # (n, 3)
+    p_arr = _rows_to_array(plant_rows, (n, len(_PLANT_CHANNELS), nc))
+    r_arr = _rows_to_array(result_rows, (n, nc, width))
+    b_arr = _rows_to_array(body_rows, (n, 3))
     channels: dict[str, FloatArray] = {}
     for i, name in enumerate(_PLANT_CHANNELS):
         channels[name] = np.ascontiguousarray(p_arr[:, i, :])
@@ -342,6 +346,13 @@ def simulate(
         window=scenario.metrics_window(),
         sensors=log.finish() if log is not None else None,
     )
+
+
+def _rows_to_array(rows: list[Any], shape: tuple[int, ...]) -> FloatArray:
+    """Equal-length flat rows of floats as one array of ``shape`` (``fromiter`` over the chained
+    rows: a third faster than ``np.array`` of the nested lists)."""
+    count = math.prod(shape)
+    return np.fromiter(chain.from_iterable(rows), dtype=float, count=count).reshape(shape)
 
 
 class _SensorRecorder:

@@ -183,7 +183,12 @@ def test_bus_flood_real_time_counted(cfg: Config, out_dir: Path) -> None:
     o = virtual_run(cfg, fault_scenario("flood"), out_dir / "flood-rt", lockstep=False)
     node, daemon = o.run.node, o.run.daemon
     assert node["clock"] == "realtime" and node["ticks"] > 0
-    assert o.run.rejections.get("<unknown>:unknown_id", 0) == node["faulted"]["flood 0x7E0"]
+    # every foreign frame the daemon received is rejected and counted (frames still queued
+    # when the run stopped were never received)
+    received = sum(1 for f in o.data.rx_frames if f[1] == 0x7E0)
+    assert daemon["log_dropped"] == 0
+    assert o.run.rejections["<unknown>:unknown_id"] == received
+    assert 0 < received <= node["faulted"]["flood 0x7E0"]
     # whatever this machine manages, the misses are counted and reported, never hidden
     assert node["late_ticks"] >= 0 and node["missed_periods"] >= node["late_ticks"]
     assert daemon["lateness"]["samples"] == daemon["cycles"] > 0

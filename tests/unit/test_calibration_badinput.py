@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -40,8 +41,10 @@ def synthetic_log(
     current: float = 0.0,
     kinds: tuple[type, ...] = (ImuSample, TravelSample, WheelLoadSample, AmplifierStatus),
     mangle: Callable[[int, bytes], bytes] | None = None,
+    moving: bool = False,
 ) -> Path:
-    """A quiet car at a constant current, frames at the DBC rates (no physics needed)."""
+    """A quiet car at a constant current, frames at the DBC rates (no physics needed);
+    ``moving``: the travel swings +-10 mm at 1 Hz from the start (no quiet start)."""
     db = load_database()
     enc = FrameEncoder(db)
     rec = McapRecorder(path)
@@ -54,6 +57,9 @@ def synthetic_log(
     n = round(seconds / 0.001)
     for k in range(n):
         t = k * 0.001
+        if moving:
+            x = 0.01 * math.sin(2 * math.pi * t)
+            samples[TravelSample] = (0.001, TravelSample((x, x, x, x)))
         for kind in kinds:
             period, sample = samples[kind]
             if k % round(period / 0.001) == 0:
@@ -179,6 +185,22 @@ def test_missing_zero_current_step(tmp_path: Path) -> None:
     out = tmp_path / "damper.yaml"
     rc, _, err = _fit([log], out)
     assert rc == 2 and "the map needs a 0 A step" in err
+    assert not out.exists()
+
+
+def test_static_load_from_a_quiet_start_that_is_not_there(tmp_path: Path) -> None:
+    log = synthetic_log(tmp_path / "run.mcap", 4.0, moving=True)
+    out = tmp_path / "damper.yaml"
+    rc, _, err = _fit([log], out, "--static-load", "quiet")
+    assert rc == 2 and "no quiet start" in err and "--static-load config" in err
+    assert not out.exists()
+
+
+def test_unknown_corner(tmp_path: Path) -> None:
+    log = synthetic_log(tmp_path / "run.mcap", 1.0)
+    out = tmp_path / "damper.yaml"
+    rc, _, err = _fit([log], out, "--corners", "fl,xx")
+    assert rc == 2 and "unknown corner 'xx'" in err
     assert not out.exists()
 
 

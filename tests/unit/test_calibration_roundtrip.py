@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from test_calibration_simlog import SMALL_PLAN, sts_config, write_sim_log
 
-from semiactive.calibration.calibrate import Calibration, calibrate
+from semiactive.calibration.calibrate import Calibration, FitOptions, calibrate
 from semiactive.cli import main
 from semiactive.config import builtin_config_path
 from semiactive.control.damper_map import load_damper_map
@@ -55,7 +55,9 @@ def fitted(tmp_path_factory: pytest.TempPathFactory) -> Fitted:
     d = tmp_path_factory.mktemp("roundtrip")
     log, _ = write_sim_log(d / "calibration.mcap", PLAN)
     out = d / "damper.yaml"
+    # the stiffest settings reach about +-0.11 m/s in the model: demand 0.08 (default 0.1)
     args = ["calibrate", "fit", str(log), "--config", str(builtin_config_path())]
+    args += ["--min-coverage", "0.08"]
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         rc = main([*args, "-o", str(out), "--json"])
@@ -158,3 +160,60 @@ def test_python_can_logs_give_the_same_map_as_the_mcap(
     assert b.dmap.current_grid.tolist() == a.dmap.current_grid.tolist()
     # time stamps are stored to a microsecond (or better) in these formats
     np.testing.assert_allclose(b.dmap.force_table, a.dmap.force_table, atol=2.0)
+
+
+def test_static_load_from_the_config(small_fit: tuple[Path, Calibration]) -> None:
+    mcap, a = small_fit
+    b = calibrate([mcap], sts_config(), load_database(), FitOptions(static="config"))
+    assert b.logs[0].static.source == "config" and a.logs[0].static.source == "quiet_start"
+    fstat = sts_config().vehicle.corner("fl").static_tire_force
+    assert b.logs[0].static.wheel_load == (fstat,) * 4
+    # the model's static load is (ms + mu) g: only the travel sensor's 0.2 mm bias
+    # (kp * 0.2 mm = 7 N) and the heave offset separate the two fits
+    for ca, cb in zip(a.curves, b.curves, strict=True):
+        grid = np.linspace(*ca.covered, 41)
+        np.testing.assert_allclose(cb.force(grid), ca.force(grid), atol=15.0)
+
+
+def test_one_corner_only(small_fit: tuple[Path, Calibration]) -> None:
+    mcap, a = small_fit
+    b = calibrate([mcap], sts_config(), load_database(), FitOptions(corners=("fl",)))
+    assert b.provenance["corners"] == ["fl"]
+    assert {s.corner for s in b.logs[0].steps} == {"fl"}
+    assert list(b.fit_quality["residual_rms_per_corner"]) == ["fl"]
+    assert 0 < b.curves[0].count < a.curves[0].count
+
+
+def _measure(seed: int, tmp: Path) -> dict[str, Any]:
+    """Figures of the round trip for one seed (run this file with python to print them)."""
+    log, _ = write_sim_log(tmp / f"run-{seed}.mcap", PLAN, seed)
+    cal = calibrate([log], sts_config(), load_database())
+    true = MRDamperCharacteristic()
+    rows = []
+    for c in cal.curves:
+        lo, hi = c.covered
+        v = np.linspace(lo, hi, 400)
+        ref = true.force_array(v, c.current)
+        err = cal.dmap.forces(v, np.full_like(v, c.current)) - ref
+        rel = float(np.sqrt(np.mean(err**2)) / np.sqrt(np.mean(ref**2)))
+        rows.append({"current": c.current, "covered": [lo, hi], "rms_error_percent": 100 * rel})
+    return {"seed": seed, "problems": cal.problems, "currents": rows}
+
+
+if __name__ == "__main__":
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        results = [_measure(seed, Path(tmp)) for seed in (3, 7)]
+    if "--json" in sys.argv:
+        print(json.dumps(results, indent=2))
+    else:
+        print(f"{'seed':>4}  {'current [A]':>11}  {'covered [m/s]':>17}  {'RMS error [%]':>13}")
+        for r in results:
+            for row in r["currents"]:
+                lo, hi = row["covered"]
+                print(
+                    f"{r['seed']:4d}  {row['current']:11.2f}  {lo:+8.3f}..{hi:+7.3f}  "
+                    f"{row['rms_error_percent']:13.2f}"
+                )

@@ -140,17 +140,7 @@ def test_groundhook_is_better_on_tire_force_and_worse_on_comfort(
     assert cmp.change("groundhook", "accel_rms") > 0
 
 
-ADAPTIVE_MISSES = pytest.mark.xfail(
-    strict=True,
-    reason="Eq 4.10's handling term -alpha mu zu'' closes an algebraic loop through Fd; in "
-    "discrete time with the estimator lag it raises the tire force; see docs/hil_sim.md",
-)
-
-
-@pytest.mark.parametrize(
-    "scenario",
-    [pytest.param("rough", marks=ADAPTIVE_MISSES), pytest.param("bump", marks=ADAPTIVE_MISSES)],
-)
+@pytest.mark.parametrize("scenario", ["rough", "bump"])
 def test_adaptive_beats_passive_on_both_by_the_thesis_margins(
     comparisons: dict, scenario: str
 ) -> None:
