@@ -8,9 +8,12 @@ recording, everything of one control cycle at 1 kHz -- on the rough scenario for
   full      the 7-DOF full car with the VehicleController, four corners (target >= 25x),
 
 for the passive (constant current) and the adaptive controller, with the share of one cycle
-spent in the parts (plant, sensors, amplifier, controller) measured separately. Speeds are
-the median of --repeats runs, from CPU time of this process (``time.process_time``) so that
-other load on a shared machine does not count; wall-clock figures are printed too.
+spent in the parts (plant, sensors, amplifier, controller) measured separately, ``other`` =
+what the loop spends besides them (recording, glue, and the parts running slower inside the
+full loop than alone: caches), and ``setup`` = the fixed cost of a run (road tracks, arrays;
+included in the speed). Speeds are the median of --repeats runs, from CPU time of this
+process (``time.process_time``) so that other load on a shared machine does not count;
+wall-clock figures are printed too.
 
     .venv/bin/python bench/sim_speed.py [--json] [--seconds S] [--repeats N] [--strict]
 
@@ -72,9 +75,9 @@ def _parts(vehicle: str, controller: str, n: int = 5000) -> dict[str, float]:
             suite.update(k * dt, plant)
 
     def amp_run(m: int) -> None:
+        drive = amp.drive  # command and output at the same time: what simulate() does
         for k in range(m):
-            amp.command_currents(k * dt, [1.0 + 0.001 * (k % 7)] * nc)
-            amp.output(k * dt)
+            drive(k * dt, [1.0 + 0.001 * (k % 7)] * nc)
 
     if vehicle == "quarter":
         pipe = CornerPipeline(cfg.vehicle.corner("fl"), cfg.controller, dmap, dt)
@@ -103,6 +106,8 @@ def measure(vehicle: str, controller: str, seconds: float, repeats: int) -> dict
     cfg = load_config(builtin_config_path())
     scenario = load_scenario("rough").model_copy(update={"duration": seconds})
     cpu, wall = [], []
+    # untimed warm-up: imports and the damper map's first load are not the loop's speed
+    simulate(cfg, scenario.model_copy(update={"duration": 0.5}), vehicle, controller=controller)  # type: ignore[arg-type]
     for _ in range(repeats):
         t0, w0 = time.process_time(), time.perf_counter()
         simulate(cfg, scenario, vehicle, controller=controller)  # type: ignore[arg-type]
@@ -110,14 +115,22 @@ def measure(vehicle: str, controller: str, seconds: float, repeats: int) -> dict
         wall.append(time.perf_counter() - w0)
     speed = seconds / statistics.median(cpu)
     parts = _parts(vehicle, controller)
+    # the fixed cost of a run (road tracks, arrays), whatever its length
+    t0 = time.process_time()
+    simulate(cfg, scenario.model_copy(update={"duration": 0.001}), vehicle, controller=controller)  # type: ignore[arg-type]
+    setup = time.process_time() - t0
+    cycles = seconds * cfg.controller.rate_hz
+    cycle_us = 1e6 * statistics.median(cpu) / cycles
     return {
         "vehicle": vehicle,
         "controller": controller,
         "simulated_s": seconds,
         "realtime_factor": speed,
         "realtime_factor_wall": seconds / statistics.median(wall),
-        "cycle_us": 1e6 * statistics.median(cpu) / (seconds * cfg.controller.rate_hz),
+        "cycle_us": cycle_us,
         **parts,
+        "setup_ms": 1e3 * setup,
+        "other_us": cycle_us - sum(parts.values()) - 1e6 * setup / cycles,
         "target": TARGETS[vehicle],
         "meets_target": speed >= TARGETS[vehicle],
     }
@@ -142,13 +155,15 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(
             f"{'vehicle':8s} {'controller':10s} {'x real time':>12s} {'(wall)':>8s} "
-            f"{'cycle us':>9s} {'plant':>7s} {'sensors':>8s} {'amp':>6s} {'ctrl':>6s} target"
+            f"{'cycle us':>9s} {'plant':>7s} {'sensors':>8s} {'amp':>6s} {'ctrl':>6s} "
+            f"{'other':>6s} {'setup ms':>8s} target"
         )
         for r in rows:
             print(
                 f"{r['vehicle']:8s} {r['controller']:10s} {r['realtime_factor']:12.1f} "
                 f"{r['realtime_factor_wall']:8.1f} {r['cycle_us']:9.1f} {r['plant_us']:7.1f} "
                 f"{r['sensors_us']:8.1f} {r['amplifier_us']:6.1f} {r['controller_us']:6.1f} "
+                f"{r['other_us']:6.1f} {r['setup_ms']:8.1f} "
                 f">= {r['target']:g}x {'ok' if r['meets_target'] else 'MISSED'}"
             )
     missed = [r for r in rows if not r["meets_target"]]

@@ -167,10 +167,14 @@ class VehicleController:
         t: float,
     ) -> list[CornerResult]:
         """One control cycle for the whole vehicle; results in the order fl, fr, rl, rr."""
+        pipelines = self.pipelines
+        if len(travel) != len(pipelines):
+            raise ValueError(f"expected {len(pipelines)} travels, got {len(travel)}")
         roll_accel, pitch_accel = self._rates.update(roll_rate, pitch_rate)
         accels = corner_accelerations(heave_accel, roll_accel, pitch_accel, self._positions)
         dmap = self._dmap
+        # lengths checked above (zip's strict check costs more than a corner's arithmetic)
         return [
             p.step_with_map(a, tr, t, dmap)
-            for p, a, tr in zip(self.pipelines, accels, travel, strict=True)
+            for p, a, tr in zip(pipelines, accels, travel)  # noqa: B905
         ]

@@ -30,7 +30,8 @@ class _Channels:
     """``duty_for_current`` / ``current_for_duty`` of the firmware interface for some channels,
     on plain floats read once from the config (pydantic attribute reads and per-value clamp
     calls cost microseconds per cycle). tests/unit/test_sim_amplifier.py checks that both equal
-    the firmware interface's functions for any input, NaN included."""
+    the firmware interface's functions for any input, NaN included. The callers check that
+    there is one value per channel (``zip(strict=True)`` costs more than the loop here)."""
 
     __slots__ = ("_gain_offset", "max_current")
 
@@ -42,7 +43,7 @@ class _Channels:
         """Duty (0..1) per channel for ``currents`` [A] (demand clamped to 0..max_current)."""
         m = self.max_current
         out = []
-        for (gain, offset), i in zip(self._gain_offset, currents, strict=True):
+        for (gain, offset), i in zip(self._gain_offset, currents):  # noqa: B905 (callers check)
             if i != i:
                 raise ValueError("current is NaN")
             i = 0.0 if i < 0.0 else m if i > m else i
@@ -54,7 +55,7 @@ class _Channels:
         """Current [A] per channel for ``duties`` (duty clamped to 0..1, result to 0..max)."""
         m = self.max_current
         out = []
-        for (gain, offset), d in zip(self._gain_offset, duties, strict=True):
+        for (gain, offset), d in zip(self._gain_offset, duties):  # noqa: B905 (callers check)
             if d != d:
                 raise ValueError("duty is NaN")
             d = 0.0 if d < 0.0 else 1.0 if d > 1.0 else d
@@ -73,6 +74,7 @@ class SimAmplifier:
         "_duty",
         "_index",
         "_pending",
+        "_pending_duties",
         "_sent",
         "config",
         "corners",
@@ -96,7 +98,9 @@ class SimAmplifier:
         self._sent: object = None
         self._cached: tuple[tuple[bool, object], bool] | None = None
         self._pending: float | None = None
-        """Time [s] of a command in ``_duty`` the contract has not been given yet."""
+        """Time [s] of the command :meth:`drive` held back from the contract (if any)..."""
+        self._pending_duties: list[float] = []
+        """... and its duties, in the order of :attr:`corners`."""
 
     @property
     def contract(self) -> AmplifierContract:
@@ -110,6 +114,8 @@ class SimAmplifier:
         if t is not None:
             self._pending = None
             d = self._duty
+            for j, k in enumerate(self._index):
+                d[k] = self._pending_duties[j]
             command = DamperCommand(duty=(d[0], d[1], d[2], d[3]))
             self._contract.command(command, t)
             self._sent = command
@@ -159,14 +165,12 @@ class SimAmplifier:
         applied as sent, so the currents are those of its duties and the contract gets the
         command when next looked at.
         """
-        if self._cached != _FOLLOWING or len(currents) != len(self._index):
+        if self._cached is not _FOLLOWING or len(currents) != len(self._index):
             self.command_currents(t, currents)
             return self.output(t)
         channels = self._channels
         duties = channels.duties(currents)
-        d = self._duty
-        for j, k in enumerate(self._index):
-            d[k] = duties[j]
+        self._pending_duties = duties
         self._pending = t
         return channels.currents(duties)
 
@@ -189,7 +193,9 @@ class SimAmplifier:
                 and out.output_enabled
                 and out.faults == AmplifierFault.NONE
             )
-            self._cached = (key, normal)
+            state = (key, normal)
+            # the one shared object, so that drive() tests it by identity
+            self._cached = _FOLLOWING if state == _FOLLOWING else state
             return [out.current[k] for k in self._index]
         duty = sent.duty  # type: ignore[attr-defined]
         return self._channels.currents([duty[k] for k in self._index])

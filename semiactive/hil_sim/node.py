@@ -79,6 +79,10 @@ _SENT: tuple[tuple[type[Any], str], ...] = (
 )
 
 
+MAX_INTERVALS = 1000
+"""Fallback intervals kept in :class:`NodeStats` (the count goes on)."""
+
+
 def sensor_rng(scenario: Scenario) -> np.random.Generator:
     """The sensor-noise generator of a scenario: the same child stream of ``scenario.seed`` as
     :func:`semiactive.hil_sim.simulate.simulate` uses, so a HIL run sees the same noise."""
@@ -100,8 +104,11 @@ class NodeStats:
     """DAMPER_COMMAND frames the amplifier refused, by reject reason."""
     fallback_periods: int = 0
     """Periods the amplifier ran on its fallback duty (command timeout)."""
+    fallbacks: int = 0
+    """How many times the amplifier entered its fallback."""
     fallback_intervals: list[list[float | None]] = field(default_factory=list)
-    """``[start, end]`` [s, sim time] of each fallback (end None while it lasts)."""
+    """``[start, end]`` [s, sim time] of the first :data:`MAX_INTERVALS` fallbacks (end None
+    while it lasts)."""
     last_command_time: float | None = None
     sync_sent: int = 0
     reply_timeouts: int = 0
@@ -124,6 +131,7 @@ class NodeStats:
             "commands_accepted": self.commands_accepted,
             "commands_rejected": dict(self.commands_rejected),
             "fallback_periods": self.fallback_periods,
+            "fallbacks": self.fallbacks,
             "fallback_intervals": self.fallback_intervals,
             "last_command_time": self.last_command_time,
             "sync_sent": self.sync_sent,
@@ -168,7 +176,8 @@ class VehicleNodeCore:
     """The simulated vehicle on the bus, one period at a time (pure: no bus, no clock).
 
     ``rate_hz`` is the period of the node's steps and defaults to ``cfg.controller.rate_hz``
-    (the offline loop's step, so lockstep runs step exactly like :func:`simulate`).
+    (the offline loop's step, so lockstep runs step exactly like :func:`simulate`);
+    ``substeps`` integration sub-steps per period (1, like the offline loop).
     """
 
     def __init__(
@@ -180,7 +189,10 @@ class VehicleNodeCore:
         rate_hz: float | None = None,
         sensor_config: SensorConfig | None = None,
         damper: DamperCharacteristic | None = None,
+        substeps: int = 1,
     ) -> None:
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1 (got {substeps})")
         self.cfg = cfg
         self.scenario = scenario
         self.db = db if db is not None else load_node_database(cfg)
@@ -196,6 +208,8 @@ class VehicleNodeCore:
         self._ay: list[float] = ay.tolist()
         self._speed: list[float] = scenario.speed_at(t).tolist()
         self.plant = build_plant(cfg, self.kind, "fl", damper)
+        # integration sub-steps per period (road heights interpolated within the period)
+        self.plant.substeps = substeps
         self.sensors = SensorSuite(
             sensor_config or SensorConfig(), len(self.corners), sensor_rng(scenario)
         )
@@ -323,8 +337,10 @@ class VehicleNodeCore:
         if fallback:
             s.fallback_periods += 1
             if not self._in_fallback:
-                s.fallback_intervals.append([now, None])
-        elif self._in_fallback and s.fallback_intervals:
+                s.fallbacks += 1
+                if len(s.fallback_intervals) < MAX_INTERVALS:  # bounded: runs may be long
+                    s.fallback_intervals.append([now, None])
+        elif self._in_fallback and s.fallback_intervals and s.fallbacks <= MAX_INTERVALS:
             s.fallback_intervals[-1][1] = now
         self._in_fallback = fallback
 

@@ -72,6 +72,13 @@ def add_node_command(sim_sub: Any) -> None:
         help="stop after this much simulated time (default: the whole scenario)",
     )
     p.add_argument(
+        "--substeps",
+        type=int,
+        default=1,
+        metavar="N",
+        help="plant integration sub-steps per period (default 1, as the offline simulation)",
+    )
+    p.add_argument(
         "--reply-timeout",
         type=_positive,
         default=1.0,
@@ -142,7 +149,9 @@ def _cmd_node(args: argparse.Namespace) -> int:
     )
     cfg = load_config(args.config or builtin_config_path())
     scenario = shortened(load_scenario(args.scenario), args.duration)
-    core = VehicleNodeCore(cfg, scenario)
+    if args.substeps < 1:
+        raise UserError(f"--substeps must be >= 1 (got {args.substeps})")
+    core = VehicleNodeCore(cfg, scenario, substeps=args.substeps)
     bus = _open_bus(args.bus, cfg)
 
     def progress(c: VehicleNodeCore) -> None:

@@ -309,7 +309,12 @@ class FullCar:
         self._outputs()
 
     def _substep(
-        self, h: float, zr: Sequence[float], cur: Sequence[float], long_accel: float, lat_accel: float
+        self,
+        h: float,
+        zr: Sequence[float],
+        cur: Sequence[float],
+        long_accel: float,
+        lat_accel: float,
     ) -> None:
         """One velocity-Verlet sub-step of ``h`` [s] with a velocity predictor for the damper
         forces, on the whole state; also stores the accelerations (body and ``_au``) and the

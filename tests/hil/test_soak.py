@@ -11,7 +11,9 @@ and log records dropped. ``SEMIACTIVE_SOAK_SECONDS`` shortens it for a quick loo
 from __future__ import annotations
 
 import json
+import logging
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -20,7 +22,7 @@ from hilkit import virtual_run
 from semiactive.config import Config
 from semiactive.hil_sim.scenario import parse_scenario
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow]
 
 SOAK_S = float(os.environ.get("SEMIACTIVE_SOAK_SECONDS", "600"))
 WARMUP_S = min(60.0, SOAK_S / 5)
@@ -35,6 +37,19 @@ def _rss_mb() -> float:
     raise RuntimeError("no VmRSS in /proc/self/status")
 
 
+@pytest.fixture
+def quiet_daemon_log() -> Iterator[None]:
+    """The daemon logs each mode change; kept by pytest's log capture for the whole test, a
+    ten-minute overload would grow this process's memory by the test harness, not the product."""
+    logger = logging.getLogger("semiactive.daemon")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    yield
+    logger.setLevel(level)
+
+
+@pytest.mark.timeout(SOAK_S * 2 + 600)
+@pytest.mark.usefixtures("quiet_daemon_log")
 def test_soak_real_time_1khz_memory_and_lateness(cfg: Config, tmp_path: Path) -> None:
     scenario = parse_scenario(
         {
@@ -81,6 +96,7 @@ def test_soak_real_time_1khz_memory_and_lateness(cfg: Config, tmp_path: Path) ->
         "log_records": daemon["log_records"],
         "log_dropped": daemon["log_dropped"],
         "mode_transitions": len(o.mode_changes()),
+        "amplifier_fallbacks": node["fallbacks"],
     }
     print("soak report: " + json.dumps(report), flush=True)
     assert node["periods"] == round(SOAK_S / o.dt)

@@ -147,6 +147,42 @@ def test_inverse_properties(v: float, f1: float, f2: float, sign: float) -> None
     assert DMAP.current_for(v, opposing * lo) <= DMAP.current_for(v, opposing * hi)
 
 
+def _current_by_scanning(dmap: DamperMap, v: float, demand: float) -> float:
+    """Reference inverse for a demand strictly between the 0 A and i_max forces at ``v``:
+    interpolate the whole |F| column at ``v``, take the last current whose force does not
+    exceed the demand and interpolate to the next (what current_for's bracketed bisection
+    must find)."""
+    col = [abs(dmap.force(v, float(i))) for i in dmap.current_grid]
+    lo = max(k for k, f in enumerate(col) if f <= demand)
+    f_lo, f_hi = col[lo], col[lo + 1]
+    c_lo, c_hi = float(dmap.current_grid[lo]), float(dmap.current_grid[lo + 1])
+    return c_lo + (demand - f_lo) / (f_hi - f_lo) * (c_hi - c_lo)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    v=st.floats(-1.6, 1.6, allow_nan=False).filter(lambda v: abs(v) > 1e-6),
+    frac=st.floats(0.001, 0.999),
+    steps=st.lists(st.sampled_from([0.0, 0.0, 1.0, 7.5, 40.0]), min_size=6, max_size=6),
+)
+def test_bracketed_inverse_equals_a_scan_of_the_column(
+    v: float, frac: float, steps: list[float]
+) -> None:
+    # columns with flat stretches (equal forces at neighbouring currents) as a fit can give
+    rise = np.cumsum([1.0, *steps])
+    vel = np.array([-1.5, -0.5, 0.0, 0.4, 1.5])
+    shape = np.array([1.3, 0.6, 0.0, 0.5, 1.1])
+    table = -np.sign(vel)[None, :] * (100.0 + rise[:, None] * 50.0 * shape[None, :])
+    table[:, 2] = 0.0
+    dmap = DamperMap(vel, np.linspace(0.0, 4.2, len(rise)), table)
+    f0, f1 = abs(dmap.force(v, 0.0)), abs(dmap.force(v, dmap.i_max))
+    demand = f0 + frac * (f1 - f0)
+    if not f0 < demand < f1:
+        return
+    got = dmap.current_for(v, -math.copysign(demand, v))
+    assert got == pytest.approx(_current_by_scanning(dmap, v, demand), rel=1e-12, abs=1e-12)
+
+
 # --- calibration files --------------------------------------------------------------------
 
 

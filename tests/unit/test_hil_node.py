@@ -404,3 +404,15 @@ def test_socketcan_detection_reports_why_not() -> None:
     status = socketcan_status("nosuch9")
     assert not status.ok and status.reason
     assert ("no SocketCAN" in status.reason) or ("nosuch9" in status.reason)
+
+
+def test_substeps_refine_the_same_trajectory(cfg: Config) -> None:
+    one = VehicleNodeCore(cfg, scenario(t=0.2))
+    four = VehicleNodeCore(cfg, scenario(t=0.2), substeps=4)
+    run_periods(one, 150)
+    run_periods(four, 150)
+    a, b = one.plant.travel, four.plant.travel
+    assert a != b  # really integrated differently ...
+    assert max(abs(x - y) for x, y in zip(a, b, strict=True)) < 0.02 * max(map(abs, a))  # same
+    with pytest.raises(ValueError, match="substeps must be >= 1"):
+        VehicleNodeCore(cfg, scenario(), substeps=0)
