@@ -11,8 +11,9 @@ One control cycle at ``t_k = k dt`` (``dt = 1 / controller.rate_hz``):
    firmware interface's :class:`AmplifierContract`);
 4. the plant integrates ``dt`` with the road under each wheel and the manoeuvre accelerations.
 
-The time histories are recorded into preallocated lists (cheaper per element than numpy item
-assignment) and handed out as numpy arrays in :class:`SimResult`. With ``record_sensors`` the
+The time histories are recorded into flat ``array('d')`` buffers, one C-level ``extend`` per
+plant output list and per corner result (cheaper than numpy item assignment or Python rows),
+and handed out as numpy arrays in :class:`SimResult`. With ``record_sensors`` the
 sensor samples are also kept at their own rates (:class:`SensorLog`), which is what
 :func:`run_open_loop` is for (calibration logs: constant-current schedules and pitching).
 """
@@ -20,12 +21,11 @@ sensor samples are also kept at their own rates (:class:`SensorLog`), which is w
 from __future__ import annotations
 
 import gc
-import math
 import sys
+from array import array
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from itertools import chain
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -254,11 +254,11 @@ def simulate(
     ax_arr, ay_arr = scenario.acceleration_inputs(t)
     ax, ay = ax_arr.tolist(), ay_arr.tolist()
 
-    # One row per cycle (a tuple/list copy is much cheaper than one store per channel); the
-    # rows become arrays once at the end.
-    plant_rows: list[Any] = [None] * n
-    result_rows: list[Any] = [None] * n
-    body_rows: list[Any] = [None] * n
+    # The histories grow in flat arrays of doubles, a whole row per call (a C copy of the
+    # plant's output lists, no Python object kept per value), viewed as numpy arrays at the end.
+    plant_rec = array("d")
+    result_rec = array("d")
+    body_rec = array("d")
     log = _SensorRecorder(nc) if record_sensors else None
 
     if kind == "quarter":
@@ -278,9 +278,13 @@ def simulate(
     drive = amp.drive
     step = plant.step
     update = suite.update
+    record_plant = plant_rec.extend
+    record_result = result_rec.extend
+    record_body = body_rec.extend
     width = len(_RESULT_CHANNELS)
-    # The rows are many small containers that live to the end: without this the cyclic
-    # garbage collector would rescan all of them again and again (half the loop's time).
+    span = width * nc
+    # The loop allocates and frees many small containers per cycle but makes no reference
+    # cycles: the cyclic collector's passes would cost time and find nothing.
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
@@ -289,31 +293,21 @@ def simulate(
             flags = update(tk, plant)
             if log is not None:
                 log.add(tk, flags, suite)
-            # one flat row per cycle (cheaper to build and to turn into an array than one
-            # store per channel or nested lists), in the order of _RESULT_CHANNELS
-            row: list[float] = []
-            for r in control(tk):
-                row += (
-                    r.current,
-                    r.force_demand,
-                    r.alpha,
-                    r.alpha_f,
-                    r.alpha_s,
-                    r.state.tire_force,
+            for r in control(tk):  # in the order of _RESULT_CHANNELS
+                record_result(
+                    (r.current, r.force_demand, r.alpha, r.alpha_f, r.alpha_s, r.state.tire_force)
                 )
-            result_rows[k] = row
-            plant_rows[k] = (
-                *plant.corner_accel,
-                *plant.tire_force,
-                *plant.travel,
-                *plant.rattle_velocity,
-                *plant.in_contact,
-                *plant.damper_force,
-                *plant.coil_current,
-            )
-            body_rows[k] = (plant.heave_accel, plant.roll_rate, plant.pitch_rate)
-            # row[::width]: the current command of each corner
-            step(dt, road[k + 1], drive(tk, row[::width]), ax[k + 1], ay[k + 1])
+            # in the order of _PLANT_CHANNELS
+            record_plant(plant.corner_accel)
+            record_plant(plant.tire_force)
+            record_plant(plant.travel)
+            record_plant(plant.rattle_velocity)
+            record_plant(plant.in_contact)
+            record_plant(plant.damper_force)
+            record_plant(plant.coil_current)
+            record_body((plant.heave_accel, plant.roll_rate, plant.pitch_rate))
+            # result_rec[-span::width]: this cycle's current command of each corner
+            step(dt, road[k + 1], drive(tk, result_rec[-span::width]), ax[k + 1], ay[k + 1])
             if k % chunk == chunk - 1:
                 tick(chunk)
         tick(n % chunk)
@@ -321,17 +315,17 @@ def simulate(
         if gc_was_enabled:
             gc.enable()
 
-    p_arr = _rows_to_array(plant_rows, (n, len(_PLANT_CHANNELS), nc))
-    r_arr = _rows_to_array(result_rows, (n, nc, width))
-    b_arr = _rows_to_array(body_rows, (n, 3))
+    p_arr = np.frombuffer(plant_rec, dtype=float).reshape(n, len(_PLANT_CHANNELS), nc)
+    r_arr = np.frombuffer(result_rec, dtype=float).reshape(n, nc, width)
+    b_arr = np.frombuffer(body_rec, dtype=float).reshape(n, 3)
     channels: dict[str, FloatArray] = {}
     for i, name in enumerate(_PLANT_CHANNELS):
-        channels[name] = np.ascontiguousarray(p_arr[:, i, :])
+        channels[name] = p_arr[:, i, :].copy()
     for i, name in enumerate(_RESULT_CHANNELS):
-        channels[name] = np.ascontiguousarray(r_arr[:, :, i])
+        channels[name] = r_arr[:, :, i].copy()
     channels["road"] = np.array(road[:n], dtype=float)
     for i, name in enumerate(("heave_accel", "roll_rate", "pitch_rate")):
-        channels[name] = b_arr[:, i]
+        channels[name] = b_arr[:, i].copy()
     channels["long_accel"] = ax_arr[:n]
     channels["lat_accel"] = ay_arr[:n]
     return SimResult(
@@ -346,13 +340,6 @@ def simulate(
         window=scenario.metrics_window(),
         sensors=log.finish() if log is not None else None,
     )
-
-
-def _rows_to_array(rows: list[Any], shape: tuple[int, ...]) -> FloatArray:
-    """Equal-length flat rows of floats as one array of ``shape`` (``fromiter`` over the chained
-    rows: a third faster than ``np.array`` of the nested lists)."""
-    count = math.prod(shape)
-    return np.fromiter(chain.from_iterable(rows), dtype=float, count=count).reshape(shape)
 
 
 class _SensorRecorder:

@@ -125,9 +125,10 @@ def test_skyhook_is_more_comfortable_and_worse_on_tire_force(
 
 GROUNDHOOK_ROUGH = pytest.mark.xfail(
     strict=True,
-    reason="against the 2 A passive (1.4 kN yield force, already close to the tire-force "
-    "optimum of this damper) groundhook at 2500 N s/m is more comfortable and no better on "
-    "tire force on the rough road; see docs/hil_sim.md 'Acceptance'",
+    reason="on the rough road the firm 2 A passive baseline (2.5 kN at 1 m/s) is stiffer than "
+    "groundhook on average (groundhook is clipped to 0 A about half of the time), so groundhook "
+    "is better on BOTH comfort and tire force there, at every gain from 2.5 to 20 kN s/m; see "
+    "docs/control.md, 'What is and is not shown'",
 )
 
 
