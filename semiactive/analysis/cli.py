@@ -292,10 +292,9 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
 
 
 def _load_map(cfg: Any) -> Any:
-    from semiactive.control.damper_map import BUILTIN_PREFIX, load_damper_map
+    from semiactive.control.damper_map import load_damper_map
 
-    ref = cfg.vehicle.damper_map
-    return load_damper_map(ref if ref.startswith(BUILTIN_PREFIX) else cfg.resolve_path(ref))
+    return load_damper_map(cfg.resolve_ref(cfg.vehicle.damper_map))
 
 
 def _cmd_fallback(args: argparse.Namespace) -> int:

@@ -125,20 +125,15 @@ def load_all(cfg: Config) -> Loaded:
     from semiactive.control.damper_map import load_damper_map
     from semiactive.firmware_interface.codec import load_database
 
-    map_spec = _resolve_spec(cfg, cfg.vehicle.damper_map)
+    map_spec = cfg.resolve_ref(cfg.vehicle.damper_map)
     dmap = load_damper_map(map_spec)
-    dbc_spec = _resolve_spec(cfg, cfg.dbc)
+    dbc_spec = cfg.resolve_ref(cfg.dbc)
     db = load_database(dbc_spec, _config_dir(cfg))
     return Loaded(cfg, dmap, db, str(map_spec), str(dbc_spec))
 
 
 def _config_dir(cfg: Config) -> Path | None:
     return None if cfg.source.startswith("<") else Path(cfg.source).parent
-
-
-def _resolve_spec(cfg: Config, spec: str) -> str:
-    """A ``builtin:...`` name as is, a path relative to the config file's directory."""
-    return spec if spec.startswith("builtin:") else str(cfg.resolve_path(spec))
 
 
 class _Listener:
@@ -474,7 +469,7 @@ class Daemon:
         """Reload the damper map named in the config; a bad file is refused, the old map stays."""
         from semiactive.control.damper_map import load_damper_map
 
-        spec = _resolve_spec(self.cfg, self.cfg.vehicle.damper_map)
+        spec = self.cfg.resolve_ref(self.cfg.vehicle.damper_map)
         loop = asyncio.get_running_loop()
         try:
             # Parsing and validating happen off the loop; the swap is one assignment between

@@ -140,8 +140,7 @@ class SimResult:
 def damper_map_for(cfg: Config) -> DamperMap:
     """The damper map named by ``cfg.vehicle.damper_map`` (``builtin:...`` or a path relative
     to the config file)."""
-    name = cfg.vehicle.damper_map
-    return load_damper_map(name if name.startswith("builtin:") else cfg.resolve_path(name))
+    return load_damper_map(cfg.resolve_ref(cfg.vehicle.damper_map))
 
 
 def with_controller(cfg: Config, kind: str, **changes: object) -> Config:
