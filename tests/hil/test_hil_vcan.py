@@ -6,15 +6,17 @@ Where the kernel has no SocketCAN this tier runs inside the QEMU guest
 lockstep cycle over vcan costs ~40 ms: so lockstep only, short scenarios, and assertions on
 behaviour (frames, modes, counters, exit codes), never on timing. What runs here:
 
-* the bump, first 1.0 s (the impact at 0.5-0.65 s and the first rebounds): HIL within 3 % of
-  the offline simulation of the same scenario, adaptive better than passive;
+* the bump, first 1.0 s (the impact at 0.5-0.65 s and the first rebounds), and the rough road
+  with 3 s of class A then 3 s of class C (as in the virtual tier; the slow adaptation needs
+  seconds of class C to act): HIL within 3 % of the offline simulation of the same scenario,
+  adaptive better than passive on comfort and tire force;
 * every fault kind of ``scenarios/faults/combined.yaml`` in one run (each process start costs
   tens of seconds in the guest);
 * the daemon killed with SIGKILL: the node's amplifier falls back by itself, a restarted daemon
   resumes control.
 
-The rough-road comparison needs several seconds of each road class to mean anything (minutes
-per run in the guest), so it is covered by the virtual tier only.
+The rough road costs minutes per run in the guest (6000 lockstep cycles at ~40 ms); it is the
+longest part of this tier.
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from hilkit import FAULTS, ROOT, Outcome, process_run
+import yaml
+from hilkit import FAULTS, ROOT, Outcome, process_run, short_rough
 
 from semiactive.config import Config
 from semiactive.hil_sim.node_cli import shortened
@@ -36,6 +39,9 @@ BUMP = ROOT / "scenarios" / "bump.yaml"
 BUMP_S = 1.0
 
 
+ROUGH_SEGMENT_S = 3.0
+
+
 @pytest.fixture(scope="module")
 def bump_runs(
     vcan0: str, cfg: Config, tmp_path_factory: pytest.TempPathFactory
@@ -44,26 +50,60 @@ def bump_runs(
     return {c: process_run(cfg, BUMP, out, c, duration=BUMP_S) for c in ("passive", "adaptive")}
 
 
+@pytest.fixture(scope="module")
+def rough_runs(
+    vcan0: str, cfg: Config, tmp_path_factory: pytest.TempPathFactory
+) -> dict[str, Outcome]:
+    out = tmp_path_factory.mktemp("vcan-rough")
+    scenario = short_rough(ROUGH_SEGMENT_S)
+    path = out / "rough-short.yaml"
+    data = scenario.model_dump(mode="json", by_alias=True, exclude={"source"}, exclude_none=True)
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return {c: process_run(cfg, path, out, c) for c in ("passive", "adaptive")}
+
+
+def _assert_lockstep_matches_offline(o: Outcome, cfg: Config, offline_scenario: object) -> None:
+    assert o.run.bus == "socketcan:vcan0"
+    assert o.run.node["clock"] == "lockstep" and o.run.node["reply_timeouts"] == 0
+    assert o.run.node["commands_accepted"] == o.run.node["periods"]
+    assert "final mode ACTIVE" in o.run.daemon["stderr_summary"][0]
+    hil = o.result().metrics()
+    off = simulate(cfg, offline_scenario, controller=o.run.controller).metrics()  # type: ignore[arg-type]
+    for attr in ("accel_rms", "accel_wk_rms", "tire_force_rms"):
+        h, f = getattr(hil, attr), getattr(off, attr)
+        assert abs(h - f) <= 0.03 * abs(f), (
+            f"{o.run.controller} {attr}: HIL {h:.4g} vs offline {f:.4g}"
+        )
+
+
 @pytest.mark.parametrize("controller", ["passive", "adaptive"])
-def test_two_processes_lockstep_match_offline(
+def test_two_processes_lockstep_match_offline_bump(
     bump_runs: dict[str, Outcome], cfg: Config, controller: str
 ) -> None:
     o = bump_runs[controller]
-    assert o.run.bus == "socketcan:vcan0"
-    assert o.run.node["clock"] == "lockstep" and o.run.node["reply_timeouts"] == 0
-    assert o.run.node["commands_accepted"] == o.run.node["periods"] == round(BUMP_S / o.dt)
-    assert "final mode ACTIVE" in o.run.daemon["stderr_summary"][0]
-    hil = o.result().metrics()
-    off = simulate(cfg, shortened(load_scenario(BUMP), BUMP_S), controller=controller).metrics()
-    for attr in ("accel_rms", "accel_wk_rms", "tire_force_rms"):
-        h, f = getattr(hil, attr), getattr(off, attr)
-        assert abs(h - f) <= 0.03 * abs(f), f"{controller} {attr}: HIL {h:.4g} vs offline {f:.4g}"
+    assert o.run.node["periods"] == round(BUMP_S / o.dt)
+    _assert_lockstep_matches_offline(o, cfg, shortened(load_scenario(BUMP), BUMP_S))
 
 
-def test_two_processes_adaptive_beats_passive_on_comfort(bump_runs: dict[str, Outcome]) -> None:
-    a = bump_runs["adaptive"].result().metrics()
-    p = bump_runs["passive"].result().metrics()
+@pytest.mark.parametrize("controller", ["passive", "adaptive"])
+def test_two_processes_lockstep_match_offline_rough(
+    rough_runs: dict[str, Outcome], cfg: Config, controller: str
+) -> None:
+    o = rough_runs[controller]
+    assert o.run.node["periods"] == round(2 * ROUGH_SEGMENT_S / o.dt)
+    _assert_lockstep_matches_offline(o, cfg, short_rough(ROUGH_SEGMENT_S))
+
+
+@pytest.mark.parametrize("scenario", ["bump", "rough"])
+def test_two_processes_adaptive_beats_passive(
+    bump_runs: dict[str, Outcome], rough_runs: dict[str, Outcome], scenario: str
+) -> None:
+    runs = bump_runs if scenario == "bump" else rough_runs
+    a = runs["adaptive"].result().metrics()
+    p = runs["passive"].result().metrics()
+    assert a.accel_rms < p.accel_rms
     assert a.accel_wk_rms < p.accel_wk_rms
+    assert a.tire_force_rms < p.tire_force_rms
 
 
 def test_two_processes_every_fault_kind(vcan0: str, cfg: Config, tmp_path: Path) -> None:
