@@ -350,6 +350,11 @@ class Daemon:
     # ---- receive --------------------------------------------------------------------------
 
     def _on_frame(self, msg: Any) -> None:
+        if self._can_notifier is None:
+            # delivered by a notifier already stopped (its callbacks queue on the loop): the bus
+            # is closed, so the frame is not received; counting it would desynchronise the
+            # receive counters from the (already closed) log
+            return
         if getattr(msg, "is_error_frame", False):
             self.summary.error_frames += 1
             self.io.note_error_frame(msg, self._event)
