@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from semiactive.cli_args import positive_float
 from semiactive.errors import UserError
 
 if TYPE_CHECKING:
@@ -26,33 +27,23 @@ STRUT_NAMES = ("Y1", "Y2", "Y3", "Y4", "Y5", "YS1", "YS2")
 _UNIT = {"comfort": "m/s^2", "tire": "N"}
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
 def _add_car_road(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("quarter car and road (defaults: thesis Table 3.1)")
-    g.add_argument("--ms", type=_positive_float, default=400.0, help="sprung mass [kg] (400)")
-    g.add_argument("--mu", type=_positive_float, default=40.0, help="unsprung mass [kg] (40)")
+    g.add_argument("--ms", type=positive_float, default=400.0, help="sprung mass [kg] (400)")
+    g.add_argument("--mu", type=positive_float, default=40.0, help="unsprung mass [kg] (40)")
     g.add_argument(
-        "--kt", type=_positive_float, default=180_000.0, help="tire stiffness [N/m] (180000)"
+        "--kt", type=positive_float, default=180_000.0, help="tire stiffness [N/m] (180000)"
     )
     _add_road(g)
 
 
 def _add_road(g: Any) -> None:
-    g.add_argument("--speed", type=_positive_float, default=25.0, help="speed V [m/s] (25)")
+    g.add_argument("--speed", type=positive_float, default=25.0, help="speed V [m/s] (25)")
     road = g.add_mutually_exclusive_group()
     road.add_argument("--road", metavar="A..H", help="ISO 8608 road class (default B)")
     road.add_argument(
         "--sg0",
-        type=_positive_float,
+        type=positive_float,
         metavar="M3",
         help="road roughness Sg(Omega0) at 1/(2 pi) cycles/m [m^3] instead of a "
         "class (class B is 16e-6)",
@@ -409,7 +400,7 @@ def register(sub: Any) -> None:
     )
     o.add_argument(
         "--kp",
-        type=_positive_float,
+        type=positive_float,
         default=40_000.0,
         help="main (static) spring stiffness [N/m] (40000)",
     )
@@ -468,7 +459,7 @@ def register(sub: Any) -> None:
     _add_road(g)
     f.add_argument(
         "--velocity-limit",
-        type=_positive_float,
+        type=positive_float,
         default=0.5,
         help="rattle-velocity range |v| of the current fit [m/s] (0.5)",
     )

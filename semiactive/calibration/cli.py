@@ -13,6 +13,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
 
+from semiactive.cli_args import count, non_negative_float, positive_float
 from semiactive.errors import UserError
 
 T = TypeVar("T")
@@ -32,36 +33,6 @@ class FitRefused(UserError):
     """The fit failed its checks; ``str()`` lists why."""
 
     exit_code = 3
-
-
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0 (got {text})")
-    return v
-
-
-def _non_negative(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not v >= 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0 (got {text})")
-    return v
-
-
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1 (got {text})")
-    return v
 
 
 def register(sub: Any) -> None:
@@ -97,13 +68,13 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--seconds",
-        type=_positive,
+        type=positive_float,
         default=DEFAULT_STEP_SECONDS,
         help=f"duration of each current step [s] (default {DEFAULT_STEP_SECONDS:g})",
     )
     p.add_argument(
         "--quiet-seconds",
-        type=_non_negative,
+        type=non_negative_float,
         default=DEFAULT_QUIET_SECONDS,
         help="standing-still start for the static wheel loads [s] "
         f"(default {DEFAULT_QUIET_SECONDS:g}; 0 = none)",
@@ -154,19 +125,19 @@ def register(sub: Any) -> None:
         help="read a truncated MCAP (killed writer) up to its last complete chunk",
     )
     g = f.add_argument_group("fit checks")
-    g.add_argument("--min-extrema", type=_count, default=12, help="per current (default 12)")
+    g.add_argument("--min-extrema", type=count, default=12, help="per current (default 12)")
     g.add_argument(
-        "--min-extrema-per-side", type=_count, default=4, help="per current and sign (default 4)"
+        "--min-extrema-per-side", type=count, default=4, help="per current and sign (default 4)"
     )
     g.add_argument(
         "--min-coverage",
-        type=_positive,
+        type=positive_float,
         default=0.1,
         help="largest |velocity| each current must reach on both sides [m/s] (default 0.1)",
     )
     g.add_argument(
         "--monotone-tolerance",
-        type=_non_negative,
+        type=non_negative_float,
         default=0.03,
         help="allowed drop of |Fd| to the next higher current, fraction of the force scale "
         "(default 0.03)",
@@ -174,29 +145,29 @@ def register(sub: Any) -> None:
     g = f.add_argument_group("fit tuning")
     g.add_argument(
         "--current-tolerance",
-        type=_positive,
+        type=positive_float,
         default=0.1,
         help="band of one constant-current step and level clustering [A] (default 0.1)",
     )
     g.add_argument(
         "--min-velocity",
-        type=_positive,
+        type=positive_float,
         default=0.02,
         help="smallest |v| and prominence of a velocity extremum [m/s] (default 0.02)",
     )
     g.add_argument(
         "--smooth-hz",
-        type=_positive,
+        type=positive_float,
         default=8.0,
         help="zero-phase low-pass before picking extrema [Hz] (default 8: below wheel hop)",
     )
-    g.add_argument("--bins", type=_count, default=8, help="velocity bins per side (default 8)")
+    g.add_argument("--bins", type=count, default=8, help="velocity bins per side (default 8)")
     g.add_argument(
-        "--velocity-points", type=_count, default=81, help="velocity grid points (default 81)"
+        "--velocity-points", type=count, default=81, help="velocity grid points (default 81)"
     )
     g.add_argument(
         "--velocity-max",
-        type=_positive,
+        type=positive_float,
         help="half-width of the velocity grid [m/s] (default: the covered range)",
     )
     f.set_defaults(handler=_cmd_fit)

@@ -7,6 +7,8 @@ import logging
 import sys
 from typing import Any
 
+from semiactive.cli_args import positive_float
+
 DEFAULT_CONFIG = "/etc/semiactive/vehicle.yaml"
 
 _DESCRIPTION = """\
@@ -50,7 +52,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--duration",
-        type=_positive_float,
+        type=positive_float,
         metavar="SECONDS",
         help="stop cleanly after this many seconds (default: run until SIGTERM/SIGINT)",
     )
@@ -73,16 +75,6 @@ def register(sub: Any) -> None:
     )
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     p.set_defaults(handler=_cmd_run)
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0 (got {text})")
-    return value
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from semiactive.cli_args import positive_float
 from semiactive.errors import UserError
 
 _RUN_DESCRIPTION = """\
@@ -74,7 +75,7 @@ def register(sub: Any) -> None:
         "passive,skyhook,groundhook,adaptive; the table needs passive)",
     )
     run.add_argument(
-        "--duration", type=_positive, metavar="SECONDS", help="only the first SECONDS of it"
+        "--duration", type=positive_float, metavar="SECONDS", help="only the first SECONDS of it"
     )
     run.add_argument(
         "--offline-check",
@@ -139,16 +140,6 @@ def _common(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="node sends SYNC, daemon answers each cycle (deterministic); default real time",
     )
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0 (got {text})")
-    return value
 
 
 def _check_bus(bus: str) -> str:

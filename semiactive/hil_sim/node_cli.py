@@ -8,6 +8,7 @@ import logging
 import sys
 from typing import Any
 
+from semiactive.cli_args import positive_float
 from semiactive.errors import UserError
 
 _DESCRIPTION = """\
@@ -67,7 +68,7 @@ def add_node_command(sim_sub: Any) -> None:
     )
     p.add_argument(
         "--duration",
-        type=_positive,
+        type=positive_float,
         metavar="SECONDS",
         help="stop after this much simulated time (default: the whole scenario)",
     )
@@ -80,7 +81,7 @@ def add_node_command(sim_sub: Any) -> None:
     )
     p.add_argument(
         "--reply-timeout",
-        type=_positive,
+        type=positive_float,
         default=1.0,
         metavar="SECONDS",
         help="lockstep: wall-clock wait for the command of a cycle before going on without "
@@ -88,14 +89,14 @@ def add_node_command(sim_sub: Any) -> None:
     )
     p.add_argument(
         "--startup-timeout",
-        type=_positive,
+        type=positive_float,
         default=60.0,
         metavar="SECONDS",
         help="lockstep: how long to wait for the daemon's first answer (default 60)",
     )
     p.add_argument(
         "--lost-poll",
-        type=_positive,
+        type=positive_float,
         default=0.005,
         metavar="SECONDS",
         help="lockstep: after 3 unanswered SYNCs in a row (daemon gone), wait only this long "
@@ -103,7 +104,7 @@ def add_node_command(sim_sub: Any) -> None:
     )
     p.add_argument(
         "--progress",
-        type=_positive,
+        type=positive_float,
         default=1.0,
         metavar="SECONDS",
         help="print the simulated time to stderr every SECONDS of it (default 1)",
@@ -111,16 +112,6 @@ def add_node_command(sim_sub: Any) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     p.set_defaults(handler=_cmd_node)
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0 (got {text})")
-    return value
 
 
 def shortened(scenario: Any, duration: float | None) -> Any:

@@ -10,7 +10,7 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[2] / "semiactive"
 
-BASE = {"config", "errors"}
+BASE = {"config", "errors", "cli_args"}
 ALLOWED: dict[str, set[str]] = {
     "standards": BASE | {"standards"},
     "control": BASE | {"control", "standards"},
