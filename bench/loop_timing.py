@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from semiactive.config import Config, load_config
-from semiactive.control.damper_map import load_damper_map
+from semiactive.control.damper_map import damper_map_for
 from semiactive.control.pipeline import VehicleController
 from semiactive.daemon.logwriter import RunLog
 from semiactive.daemon.ratekeeper import Tick, start_ticker
@@ -51,7 +51,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 def make_work(cfg: Config, runlog: RunLog | None) -> Callable[[int], None]:
     """One control cycle's real work: four-corner step, current -> duty, encode the command."""
-    ctl = VehicleController(cfg, load_damper_map(cfg.vehicle.damper_map))
+    ctl = VehicleController(cfg, damper_map_for(cfg))
     enc = FrameEncoder(load_database())
     dt = ctl.dt
 

@@ -35,7 +35,8 @@ CORNERS: tuple[CornerName, ...] = ("fl", "fr", "rl", "rr")
 rear-right."""
 
 BUILTIN_PREFIX = "builtin:"
-"""Prefix of a file shipped inside the package (``builtin:default``, ``builtin:semiactive``)."""
+"""Prefix of a file shipped inside the package (``builtin:default``, ``builtin:semiactive``).
+The one definition: the DBC and damper map loaders ask :func:`builtin_name`."""
 
 GRAVITY = 9.81
 """Standard gravity [m/s^2] used for static wheel loads (Fstat = (ms + mu) g)."""
@@ -263,12 +264,23 @@ class Config(_Strict):
             return p
         return Path(self.source).parent / p
 
-    def resolve_ref(self, value: str) -> str:
+    def resolve_ref(self, value: str, *, absolute: bool = False) -> str:
         """A file reference of this config (``dbc``, ``damper_map``): ``builtin:NAME`` as it is,
-        a path resolved against the config file's directory."""
-        if value.startswith(BUILTIN_PREFIX):
+        a path resolved against the config file's directory (made absolute if ``absolute``).
+
+        The only resolver of config file references: the loaders
+        (:func:`semiactive.firmware_interface.codec.database_for`,
+        :func:`semiactive.control.damper_map.damper_map_for`) take what it returns and never
+        resolve again, so a relative reference is joined to the config's directory once."""
+        if builtin_name(value) is not None:
             return value
-        return str(self.resolve_path(value))
+        p = self.resolve_path(value)
+        return str(p.resolve() if absolute else p)
+
+
+def builtin_name(ref: str) -> str | None:
+    """``NAME`` of a ``builtin:NAME`` reference, None for a file path."""
+    return ref.removeprefix(BUILTIN_PREFIX) if ref.startswith(BUILTIN_PREFIX) else None
 
 
 def _format_errors(source: str, err: ValidationError) -> str:

@@ -282,19 +282,14 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load_map(cfg: Any) -> Any:
-    from semiactive.control.damper_map import load_damper_map
-
-    return load_damper_map(cfg.resolve_ref(cfg.vehicle.damper_map))
-
-
 def _cmd_fallback(args: argparse.Namespace) -> int:
     from semiactive.analysis.fallback import vehicle_fallback
     from semiactive.config import load_config
+    from semiactive.control.damper_map import damper_map_for
 
     cfg = load_config(args.config)
     road = _road(args)
-    damper_map = _load_map(cfg)
+    damper_map = damper_map_for(cfg)
     res = vehicle_fallback(cfg, damper_map, road, args.velocity_limit)
     configured = cfg.safety.failsafe_current
     if args.json:

@@ -218,12 +218,13 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     max_current = 4.2
     base: Any = None
     if args.config:
-        max_current = load_config(args.config).amplifier.max_current
+        base_cfg = load_config(args.config)
+        max_current = base_cfg.amplifier.max_current
         base = load_yaml(args.config)
     currents = parse_currents(args.currents, max_current)
     doc = plan_document(currents, args.seconds, args.quiet_seconds)
     if base is not None:
-        config = plan_as_config(base, doc, str(Path(args.config).parent))
+        config = plan_as_config(base, doc, base_cfg)
         parse_config(config, source=f"{args.output} (from {args.config})")  # must load as is
         text = config_yaml(config, doc)
     else:
@@ -287,11 +288,10 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from semiactive.calibration.fit import FitSettings
     from semiactive.config import load_config
     from semiactive.control.damper_map import save_damper_map
-    from semiactive.firmware_interface.codec import load_database
+    from semiactive.firmware_interface.codec import database_for, load_database
 
     cfg = load_config(args.config)
-    base = None if cfg.source.startswith("<") else Path(cfg.source).parent
-    db = load_database(args.dbc, None) if args.dbc else load_database(cfg.dbc, base)
+    db = load_database(args.dbc) if args.dbc else database_for(cfg)
     corners = tuple(c.strip().lower() for c in args.corners.split(",") if c.strip())
     options = FitOptions(
         settings=FitSettings(

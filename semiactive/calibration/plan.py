@@ -17,11 +17,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import yaml
 
+from semiactive.config import Config
 from semiactive.errors import UserError
 
 PLAN_FORMAT = "semiactive-calibration-plan"
@@ -155,7 +155,7 @@ def plan_yaml(doc: dict[str, Any]) -> str:
     return header + _dump(doc)
 
 
-def plan_as_config(base: dict[str, Any], doc: dict[str, Any], base_dir: str) -> dict[str, Any]:
+def plan_as_config(base: dict[str, Any], doc: dict[str, Any], base_cfg: Config) -> dict[str, Any]:
     """A complete daemon config: ``base`` (parsed YAML) with its controller running the plan.
 
     Relative file paths of ``base`` (damper map, DBC) are made absolute against ``base_dir`` so
@@ -167,13 +167,11 @@ def plan_as_config(base: dict[str, Any], doc: dict[str, Any], base_dir: str) -> 
     controller["schedule"] = doc["schedule"]
     out["controller"] = controller
     vehicle = dict(out.get("vehicle") or {})
-    dm = vehicle.get("damper_map")
-    if isinstance(dm, str) and not dm.startswith("builtin:") and not Path(dm).is_absolute():
-        vehicle["damper_map"] = str((Path(base_dir) / dm).resolve())
+    if "damper_map" in vehicle:
+        vehicle["damper_map"] = base_cfg.resolve_ref(base_cfg.vehicle.damper_map, absolute=True)
     out["vehicle"] = vehicle
-    dbc = out.get("dbc")
-    if isinstance(dbc, str) and not dbc.startswith("builtin:") and not Path(dbc).is_absolute():
-        out["dbc"] = str((Path(base_dir) / dbc).resolve())
+    if "dbc" in out:
+        out["dbc"] = base_cfg.resolve_ref(base_cfg.dbc, absolute=True)
     return out
 
 

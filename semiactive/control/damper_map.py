@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from semiactive.config import BUILTIN_PREFIX, Config, builtin_name
 from semiactive.errors import UserError
 
 FORMAT_NAME = "semiactive-damper-map"
@@ -43,7 +44,6 @@ SIGN_CONVENTION = (
     "force is the damper force Fd on the sprung mass; velocity is the rattle velocity "
     "d/dt(zs - zu), + = extension; so Fd <= 0 for velocity > 0 (docs/architecture.md)"
 )
-BUILTIN_PREFIX = "builtin:"
 BUILTIN_DEFAULT_PATH = Path(__file__).resolve().parent.parent / "data" / "default_damper.yaml"
 _BUILTINS = {"default": BUILTIN_DEFAULT_PATH}
 
@@ -495,8 +495,8 @@ def load_damper_map(path: str | Path) -> DamperMap:
     monotone in current, negative currents; the :class:`DamperMapError` names file and field.
     """
     name = str(path)
-    if name.startswith(BUILTIN_PREFIX):
-        key = name[len(BUILTIN_PREFIX) :]
+    key = builtin_name(name)
+    if key is not None:
         if key not in _BUILTINS:
             raise DamperMapError(
                 f"{name}: unknown built-in damper map (available: "
@@ -524,6 +524,12 @@ def _load_builtin(key: str) -> DamperMap:
     dmap = _load_file(_BUILTINS[key])
     dmap.source = BUILTIN_PREFIX + key
     return dmap
+
+
+def damper_map_for(cfg: Config) -> DamperMap:
+    """The damper map named by ``cfg.vehicle.damper_map`` (``builtin:NAME`` or a path relative
+    to the config file): the one loader of a config's calibration."""
+    return load_damper_map(cfg.resolve_ref(cfg.vehicle.damper_map))
 
 
 def default_damper_map() -> DamperMap:

@@ -122,18 +122,16 @@ class Loaded:
 
 def load_all(cfg: Config) -> Loaded:
     """Load the calibration and DBC named by ``cfg``; raises a UserError naming what is wrong."""
-    from semiactive.control.damper_map import load_damper_map
-    from semiactive.firmware_interface.codec import load_database
+    from semiactive.control.damper_map import damper_map_for
+    from semiactive.firmware_interface.codec import database_for
 
-    map_spec = cfg.resolve_ref(cfg.vehicle.damper_map)
-    dmap = load_damper_map(map_spec)
-    dbc_spec = cfg.resolve_ref(cfg.dbc)
-    db = load_database(dbc_spec, _config_dir(cfg))
-    return Loaded(cfg, dmap, db, str(map_spec), str(dbc_spec))
-
-
-def _config_dir(cfg: Config) -> Path | None:
-    return None if cfg.source.startswith("<") else Path(cfg.source).parent
+    return Loaded(
+        cfg,
+        damper_map_for(cfg),
+        database_for(cfg),
+        cfg.resolve_ref(cfg.vehicle.damper_map),
+        cfg.resolve_ref(cfg.dbc),
+    )
 
 
 class _Listener:
@@ -472,14 +470,14 @@ class Daemon:
 
     async def reload_calibration(self) -> bool:
         """Reload the damper map named in the config; a bad file is refused, the old map stays."""
-        from semiactive.control.damper_map import load_damper_map
+        from semiactive.control.damper_map import damper_map_for
 
         spec = self.cfg.resolve_ref(self.cfg.vehicle.damper_map)
         loop = asyncio.get_running_loop()
         try:
             # Parsing and validating happen off the loop; the swap is one assignment between
             # two cycles, so a cycle never sees half a map.
-            dmap = await loop.run_in_executor(None, load_damper_map, spec)
+            dmap = await loop.run_in_executor(None, damper_map_for, self.cfg)
         except UserError as exc:
             self.summary.reloads_refused += 1
             self._event(

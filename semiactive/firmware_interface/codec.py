@@ -30,13 +30,12 @@ from typing import Any, TypeVar
 import can
 import cantools
 
-from semiactive.config import SafetyConfig
+from semiactive.config import BUILTIN_PREFIX, Config, SafetyConfig, builtin_name
 from semiactive.errors import UserError
 from semiactive.firmware_interface.fastcodec import CompiledMessage, MatrixError, compile_message
 from semiactive.firmware_interface.frames import Sample
 from semiactive.firmware_interface.matrix import BINDINGS, Binding
 
-BUILTIN_PREFIX = "builtin:"
 BUILTIN_DBCS = ("semiactive",)
 UNKNOWN = "<unknown>"
 """Message key of rejections for frames whose ID is not in the matrix."""
@@ -114,32 +113,36 @@ def builtin_dbc_path(name: str = "semiactive") -> Path:
     return Path(__file__).resolve().parent.parent / "data" / f"{name}.dbc"
 
 
-def resolve_dbc(spec: str, base: Path | None = None) -> Path:
-    """The file meant by a config ``dbc:`` value: ``builtin:NAME`` or a path (relative to
-    ``base``, the config file's directory, when given)."""
-    if spec.startswith(BUILTIN_PREFIX):
-        name = spec.removeprefix(BUILTIN_PREFIX)
-        if name not in BUILTIN_DBCS:
-            raise UserError(
-                f"dbc {spec!r}: unknown builtin (available: "
-                + ", ".join(BUILTIN_PREFIX + n for n in BUILTIN_DBCS)
-                + ")"
-            )
-        return builtin_dbc_path(name)
-    p = Path(spec)
-    if base is not None and not p.is_absolute():
-        p = base / p
-    return p
+def resolve_dbc(spec: str) -> Path:
+    """The file meant by ``spec``: ``builtin:NAME`` or a path taken as it is (a config's
+    relative ``dbc:`` is resolved by :meth:`Config.resolve_ref`, see :func:`database_for`)."""
+    name = builtin_name(spec)
+    if name is None:
+        return Path(spec)
+    if name not in BUILTIN_DBCS:
+        raise UserError(
+            f"dbc {spec!r}: unknown builtin (available: "
+            + ", ".join(BUILTIN_PREFIX + n for n in BUILTIN_DBCS)
+            + ")"
+        )
+    return builtin_dbc_path(name)
 
 
-def load_database(spec: str = "builtin:semiactive", base: Path | None = None) -> Database:
-    """Load a DBC, check it against the codec's messages and compile the fast path.
+def database_for(cfg: Config) -> Database:
+    """The DBC named by ``cfg.dbc`` (``builtin:NAME`` or a path relative to the config file):
+    the one loader of a config's CAN matrix."""
+    return load_database(cfg.resolve_ref(cfg.dbc))
+
+
+def load_database(spec: str = "builtin:semiactive") -> Database:
+    """Load a DBC (``builtin:NAME`` or a path), check it against the codec's messages and
+    compile the fast path.
 
     Raises UserError naming the file and the problem: missing/unreadable file, DBC syntax,
     overlapping or out-of-DLC signals, ranges that do not fit their bits, missing messages or
     signals, unsupported layouts, extended/FD frames, duplicate E2E data ids.
     """
-    path = resolve_dbc(spec, base)
+    path = resolve_dbc(spec)
     if not path.exists():
         raise UserError(f"{path}: DBC file not found")
     if not path.is_file():

@@ -267,11 +267,8 @@ def write_run_config(cfg: Config, path: Path) -> Path:
     """Write ``cfg`` as a YAML file ``semiactive run --config`` accepts (paths made absolute)."""
     data = cfg.model_dump(mode="json")
     data.pop("source", None)
-    veh = data["vehicle"]
-    if not str(veh["damper_map"]).startswith("builtin:"):
-        veh["damper_map"] = str(cfg.resolve_path(veh["damper_map"]).resolve())
-    if not str(data["dbc"]).startswith("builtin:"):
-        data["dbc"] = str(cfg.resolve_path(data["dbc"]).resolve())
+    data["vehicle"]["damper_map"] = cfg.resolve_ref(cfg.vehicle.damper_map, absolute=True)
+    data["dbc"] = cfg.resolve_ref(cfg.dbc, absolute=True)
     path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
     return path
 
@@ -421,13 +418,13 @@ def run_processes(
             notify.close()
     node_stats = _last_json(out.decode(errors="replace"))
     files = sorted(log_dir.glob("*.mcap"))
+    from semiactive.firmware_interface.codec import database_for
     from semiactive.hil import logread
-    from semiactive.hil_sim.node import load_node_database
 
     rejections = logread.rejections_from_events(files)
     source = "daemon"
     if rejections is None:
-        db = load_node_database(rcfg)
+        db = database_for(rcfg)
         data = logread.read_run(files, db, keep_frames=True)
         rejections = logread.replay_rejections(data, db, rcfg, lockstep=lockstep)
         source = "log replay"

@@ -194,10 +194,10 @@ def run_scenario(
     progress: Progress | None = None,
 ) -> HilComparison:
     """Run ``scenario`` once per controller over ``bus`` (``virtual`` or ``socketcan:CH``)."""
-    from semiactive.hil_sim.node import load_node_database
+    from semiactive.firmware_interface.codec import database_for
 
     names = check_controllers(cfg, controllers)
-    db = load_node_database(cfg)
+    db = database_for(cfg)
     runs: dict[str, HilRun] = {}
     results: dict[str, SimResult] = {}
     trans: dict[str, list[dict[str, Any]]] = {}

@@ -44,7 +44,7 @@ from semiactive.firmware_interface.codec import (
     FrameEncoder,
     FrameReceiver,
     MessageSpec,
-    load_database,
+    database_for,
 )
 from semiactive.firmware_interface.frames import (
     AmplifierStatus,
@@ -166,12 +166,6 @@ class NodeStats:
         return text
 
 
-def load_node_database(cfg: Config) -> Database:
-    """The DBC named by ``cfg.dbc`` (``builtin:...`` or relative to the config file)."""
-    base = None if cfg.source.startswith("<") else cfg.resolve_path(".")
-    return load_database(cfg.dbc, base)
-
-
 class VehicleNodeCore:
     """The simulated vehicle on the bus, one period at a time (pure: no bus, no clock).
 
@@ -195,7 +189,7 @@ class VehicleNodeCore:
             raise ValueError(f"substeps must be >= 1 (got {substeps})")
         self.cfg = cfg
         self.scenario = scenario
-        self.db = db if db is not None else load_node_database(cfg)
+        self.db = db if db is not None else database_for(cfg)
         self.rate_hz = float(rate_hz if rate_hz is not None else cfg.controller.rate_hz)
         self.dt = 1.0 / self.rate_hz
         self.n_periods = max(1, round(scenario.total_duration / self.dt))

@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from semiactive.config import CORNERS, Config, ScheduleStep
-from semiactive.control.damper_map import DamperMap, load_damper_map
+from semiactive.control.damper_map import DamperMap, damper_map_for
 from semiactive.control.damper_model import MRDamperCharacteristic
 from semiactive.control.pipeline import CornerPipeline, CornerResult, VehicleController
 from semiactive.hil_sim.amplifier import SimAmplifier
@@ -135,12 +135,6 @@ class SimResult:
             i0,
             i1,
         )
-
-
-def damper_map_for(cfg: Config) -> DamperMap:
-    """The damper map named by ``cfg.vehicle.damper_map`` (``builtin:...`` or a path relative
-    to the config file)."""
-    return load_damper_map(cfg.resolve_ref(cfg.vehicle.damper_map))
 
 
 def with_controller(cfg: Config, kind: str, **changes: object) -> Config:

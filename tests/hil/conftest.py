@@ -6,8 +6,7 @@ import pytest
 from hilkit import ROOT, VCAN
 
 from semiactive.config import Config, load_config
-from semiactive.firmware_interface.codec import Database
-from semiactive.hil_sim.node import load_node_database
+from semiactive.firmware_interface.codec import Database, database_for
 
 
 @pytest.fixture(scope="session")
@@ -17,7 +16,7 @@ def cfg() -> Config:
 
 @pytest.fixture(scope="session")
 def db(cfg: Config) -> Database:
-    return load_node_database(cfg)
+    return database_for(cfg)
 
 
 @pytest.fixture(scope="session")

@@ -13,9 +13,9 @@ from pathlib import Path
 from typing import Any
 
 from semiactive.config import Config
+from semiactive.firmware_interface.codec import database_for
 from semiactive.hil import logread
 from semiactive.hil.runner import HilRun, run_processes, run_virtual
-from semiactive.hil_sim.node import load_node_database
 from semiactive.hil_sim.scenario import Scenario, load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -80,7 +80,7 @@ def virtual_run(
 ) -> Outcome:
     """Tier virtual: one in-process run, its log read back."""
     run = run_virtual(cfg, scenario, controller, out / controller, lockstep=lockstep, **kw)
-    db = load_node_database(cfg)
+    db = database_for(cfg)
     return Outcome(run, logread.read_run(run.log_files, db, keep_frames=True), cfg, scenario)
 
 
@@ -107,5 +107,5 @@ def process_run(
         duration=duration,
         **kw,
     )
-    db = load_node_database(cfg)
+    db = database_for(cfg)
     return Outcome(run, logread.read_run(run.log_files, db, keep_frames=True), cfg, scenario)

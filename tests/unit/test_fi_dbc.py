@@ -267,10 +267,11 @@ def test_directory_and_empty_file_are_user_errors(tmp_path: Path) -> None:
         load_database(str(tmp_path / "empty.dbc"))
 
 
-def test_relative_path_resolves_against_base(tmp_path: Path) -> None:
+def test_a_path_is_taken_as_it_is(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # a config's relative dbc: is resolved by Config.resolve_ref (tests/unit/test_config_refs.py)
     (tmp_path / "m.dbc").write_text(DBC.read_text())
-    db = load_database("m.dbc", base=tmp_path)
-    assert db.path == tmp_path / "m.dbc"
+    monkeypatch.chdir(tmp_path)
+    assert load_database("m.dbc").path == Path("m.dbc")
 
 
 def test_codec_bench_runs_and_reports_json() -> None:
