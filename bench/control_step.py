@@ -21,8 +21,8 @@ import sys
 import time
 
 from semiactive.config import ControllerConfig, builtin_config_path, load_config
-from semiactive.control.damper_map import default_damper_map
 from semiactive.control.pipeline import VehicleController
+from semiactive.damper_file import default_damper_map
 
 TARGET_MEDIAN_US = 50.0
 

@@ -37,11 +37,11 @@ from typing import Any
 import numpy as np
 
 from semiactive.config import Config, load_config
-from semiactive.control.damper_map import damper_map_for
 from semiactive.control.pipeline import VehicleController
 from semiactive.daemon.logwriter import RunLog
 from semiactive.daemon.ratekeeper import Tick, start_ticker
 from semiactive.daemon.realtime import configure_realtime
+from semiactive.damper_file import damper_map_for
 from semiactive.firmware_interface.amplifier import duties_for_currents
 from semiactive.firmware_interface.codec import FrameEncoder, load_database
 from semiactive.firmware_interface.frames import ControllerMode, DamperCommand

@@ -31,9 +31,9 @@ from collections.abc import Callable
 from typing import Any
 
 from semiactive.config import builtin_config_path, load_config
-from semiactive.control.damper_map import default_damper_map
 from semiactive.control.damper_model import MRDamperCharacteristic
 from semiactive.control.pipeline import CornerPipeline, VehicleController
+from semiactive.damper_file import default_damper_map
 from semiactive.hil_sim.amplifier import SimAmplifier
 from semiactive.hil_sim.plant import FullCar, QuarterCar
 from semiactive.hil_sim.scenario import load_scenario

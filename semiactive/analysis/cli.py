@@ -285,7 +285,7 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
 def _cmd_fallback(args: argparse.Namespace) -> int:
     from semiactive.analysis.fallback import vehicle_fallback
     from semiactive.config import load_config
-    from semiactive.control.damper_map import damper_map_for
+    from semiactive.damper_file import damper_map_for
 
     cfg = load_config(args.config)
     road = _road(args)

@@ -205,7 +205,7 @@ def _print_json(data: Any) -> None:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from semiactive.calibration.atomic import write_text_atomic
+    from semiactive.atomic import write_text_atomic
     from semiactive.calibration.plan import (
         config_yaml,
         parse_currents,
@@ -287,7 +287,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from semiactive.calibration.calibrate import FitOptions, calibrate
     from semiactive.calibration.fit import FitSettings
     from semiactive.config import load_config
-    from semiactive.control.damper_map import save_damper_map
+    from semiactive.damper_file import save_damper_map
     from semiactive.firmware_interface.codec import database_for, load_database
 
     cfg = load_config(args.config)
@@ -403,7 +403,7 @@ def _fit_text(result: Any, output: Path) -> str:
 
 def _cmd_plot(args: argparse.Namespace) -> int:
     from semiactive.calibration.plots import plot_all
-    from semiactive.control.damper_map import load_damper_map
+    from semiactive.damper_file import load_damper_map
 
     dmap = load_damper_map(args.map)
     files = plot_all(dmap, Path(args.out))
@@ -418,7 +418,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 def _cmd_diff(args: argparse.Namespace) -> int:
     from semiactive.calibration.compare import diff_maps, diff_table
     from semiactive.calibration.plots import plot_diff
-    from semiactive.control.damper_map import load_damper_map
+    from semiactive.damper_file import load_damper_map
 
     a = load_damper_map(args.a)
     b = load_damper_map(args.b)

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from semiactive.calibration.atomic import OutputError, write_with
+from semiactive.atomic import OutputError, write_with
 from semiactive.calibration.compare import MapDiff
 from semiactive.control.damper_map import DamperMap
 

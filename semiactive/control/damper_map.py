@@ -15,37 +15,21 @@ Inverse rules (Fig 5.7, :meth:`DamperMap.current_for`):
 * at ``v == 0`` every current gives 0 N, so any non-zero demand counts as "stronger than
   reachable" -> ``i_max`` (the limit of the opposing side); a NaN input gives 0 A.
 
-File format (YAML, ``format: semiactive-damper-map``, ``version: 1``) is described in
-docs/control.md and checked field by field by :func:`load_damper_map`; every problem is a
-:class:`DamperMapError` naming the file and the field.
+The grids and the table are checked when a map is built (the invariants the inverse relies
+on); every problem is a :class:`DamperMapError` naming the source and the field. The file format
+(YAML read and write, built-in maps) is :mod:`semiactive.damper_file`: this module does no I/O.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
 from bisect import bisect_right
 from collections.abc import Mapping, Sequence
-from functools import cache
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from semiactive.config import BUILTIN_PREFIX, Config, builtin_name
 from semiactive.errors import UserError
-
-FORMAT_NAME = "semiactive-damper-map"
-FORMAT_VERSION = 1
-UNITS = {"velocity": "m/s", "current": "A", "force": "N"}
-SIGN_CONVENTION = (
-    "force is the damper force Fd on the sprung mass; velocity is the rattle velocity "
-    "d/dt(zs - zu), + = extension; so Fd <= 0 for velocity > 0 (docs/architecture.md)"
-)
-BUILTIN_DEFAULT_PATH = Path(__file__).resolve().parent.parent / "data" / "default_damper.yaml"
-_BUILTINS = {"default": BUILTIN_DEFAULT_PATH}
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -327,211 +311,3 @@ def _validate(v: FloatArray, i: FloatArray, f: FloatArray, source: str) -> None:
             f"|force| must not decrease with current: at {v[j]:g} m/s it goes from "
             f"{mag[k, j]:g} N at {i[k]:g} A to {mag[k + 1, j]:g} N at {i[k + 1]:g} A",
         )
-
-
-def _fmt(x: float, decimals: int | None = None) -> str:
-    if decimals is not None:
-        s = f"{x:.{decimals}f}"
-        return "0.0" if float(s) == 0.0 else s
-    return repr(float(x))
-
-
-def damper_map_to_yaml(
-    dmap: DamperMap,
-    *,
-    provenance: Mapping[str, Any],
-    fit_quality: Mapping[str, Any],
-    warnings: Sequence[str] = (),
-    force_decimals: int = 3,
-) -> str:
-    """The calibration file text for ``dmap`` (deterministic: same input, same bytes)."""
-    import yaml
-
-    if not isinstance(provenance, Mapping):
-        raise DamperMapError("provenance: must be a mapping")
-    if not isinstance(fit_quality, Mapping):
-        raise DamperMapError("fit_quality: must be a mapping")
-    if isinstance(warnings, str) or not all(isinstance(w, str) for w in warnings):
-        raise DamperMapError("warnings: must be a list of strings")
-
-    def block(key: str, value: Any) -> str:
-        return yaml.safe_dump({key: value}, sort_keys=False, default_flow_style=None, width=100)
-
-    rows = [
-        "  - [" + ", ".join(_fmt(x, force_decimals) for x in row) + "]"
-        for row in dmap.force_table.tolist()
-    ]
-    parts = [
-        "# MR damper map Fd(velocity, current); see docs/control.md for the format.\n",
-        f"format: {FORMAT_NAME}\n",
-        f"version: {FORMAT_VERSION}\n",
-        block("units", dict(UNITS)),
-        f"sign_convention: {json.dumps(SIGN_CONVENTION)}\n",
-        "velocity_grid: [" + ", ".join(_fmt(x) for x in dmap.velocity_grid.tolist()) + "]\n",
-        "current_grid: [" + ", ".join(_fmt(x) for x in dmap.current_grid.tolist()) + "]\n",
-        "force:  # one row per current_grid entry, one value per velocity_grid entry [N]\n",
-        "\n".join(rows) + "\n",
-        block("provenance", dict(provenance)),
-        block("fit_quality", dict(fit_quality)),
-        block("warnings", list(warnings)),
-    ]
-    return "".join(parts)
-
-
-def save_damper_map(
-    dmap: DamperMap,
-    path: str | Path,
-    *,
-    provenance: Mapping[str, Any],
-    fit_quality: Mapping[str, Any],
-    warnings: Sequence[str] = (),
-) -> None:
-    """Write ``dmap`` as a version-1 calibration file, atomically (temp file + rename).
-
-    ``provenance``: created (ISO time), tool, inputs (files with sha256), time ranges, sample
-    counts; ``fit_quality``: residual RMS per current, velocity range covered. The text is
-    checked by loading it back before it replaces ``path``, so a bad map never lands on disk.
-    """
-    p = Path(path)
-    text = damper_map_to_yaml(
-        dmap, provenance=provenance, fit_quality=fit_quality, warnings=warnings
-    )
-    parse_damper_map(_safe_load(text, str(p)), str(p))
-    directory = p.parent if str(p.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=directory)
-    except OSError as exc:
-        raise DamperMapError(f"{p}: cannot write: {exc}") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, p)
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise DamperMapError(f"{p}: cannot write: {exc}") from None
-
-
-def _safe_load(text: str, source: str) -> Any:
-    import yaml
-
-    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # C parser when available: ~10x faster
-    try:
-        return yaml.load(text, Loader=loader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise DamperMapError(f"{source}: invalid YAML{where}: {problem}") from None
-
-
-_REQUIRED = (
-    "format",
-    "version",
-    "units",
-    "sign_convention",
-    "velocity_grid",
-    "current_grid",
-    "force",
-    "provenance",
-    "fit_quality",
-)
-
-
-def parse_damper_map(data: Any, source: str = "<memory>") -> DamperMap:
-    """Validate an already-parsed calibration document (see :func:`load_damper_map`)."""
-    if not isinstance(data, Mapping):
-        raise DamperMapError(
-            f"{source}: (top level): expected a mapping with format: {FORMAT_NAME}, "
-            f"got {type(data).__name__}"
-        )
-    if data.get("format") != FORMAT_NAME:
-        got = data.get("format", "nothing")
-        raise DamperMapError(f"{source}: format: must be {FORMAT_NAME!r} (got {got!r})")
-    if "version" not in data:
-        raise DamperMapError(f"{source}: version: required key missing")
-    version = data["version"]
-    if isinstance(version, bool) or version != FORMAT_VERSION:
-        raise DamperMapError(
-            f"{source}: version: unsupported version {version!r} (this program reads "
-            f"version {FORMAT_VERSION})"
-        )
-    for key in _REQUIRED:
-        if key not in data:
-            raise DamperMapError(f"{source}: {key}: required key missing")
-    unknown = sorted(set(data) - {*_REQUIRED, "warnings"})
-    if unknown:
-        raise DamperMapError(f"{source}: {unknown[0]}: unknown key")
-    units = data["units"]
-    if not isinstance(units, Mapping) or dict(units) != UNITS:
-        raise DamperMapError(
-            f"{source}: units: must be {{velocity: m/s, current: A, force: N}} (got {units!r})"
-        )
-    if not isinstance(data["sign_convention"], str):
-        raise DamperMapError(f"{source}: sign_convention: must be text")
-    for key in ("provenance", "fit_quality"):
-        if not isinstance(data[key], Mapping):
-            raise DamperMapError(f"{source}: {key}: must be a mapping")
-    warnings = data.get("warnings", [])
-    if warnings is None:
-        warnings = []
-    if not isinstance(warnings, list) or not all(isinstance(w, str) for w in warnings):
-        raise DamperMapError(f"{source}: warnings: must be a list of strings")
-    return DamperMap(
-        data["velocity_grid"],
-        data["current_grid"],
-        data["force"],
-        source=source,
-        provenance=data["provenance"],
-        fit_quality=data["fit_quality"],
-        warnings=warnings,
-    )
-
-
-def load_damper_map(path: str | Path) -> DamperMap:
-    """Load a calibration file, or ``builtin:default`` (the shipped analytic-model map).
-
-    Rejects wrong format/version, missing or unknown fields, non-finite values, grids that are
-    not strictly increasing, shape mismatches, forces with the sign of the velocity or not
-    monotone in current, negative currents; the :class:`DamperMapError` names file and field.
-    """
-    name = str(path)
-    key = builtin_name(name)
-    if key is not None:
-        if key not in _BUILTINS:
-            raise DamperMapError(
-                f"{name}: unknown built-in damper map (available: "
-                + ", ".join(BUILTIN_PREFIX + k for k in _BUILTINS)
-                + ")"
-            )
-        return _load_builtin(key)
-    return _load_file(Path(path))
-
-
-def _load_file(p: Path) -> DamperMap:
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DamperMapError(f"{p}: file not found") from None
-    except IsADirectoryError:
-        raise DamperMapError(f"{p}: is a directory, expected a damper map YAML file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DamperMapError(f"{p}: cannot read: {exc}") from None
-    return parse_damper_map(_safe_load(text, str(p)), str(p))
-
-
-@cache
-def _load_builtin(key: str) -> DamperMap:
-    dmap = _load_file(_BUILTINS[key])
-    dmap.source = BUILTIN_PREFIX + key
-    return dmap
-
-
-def damper_map_for(cfg: Config) -> DamperMap:
-    """The damper map named by ``cfg.vehicle.damper_map`` (``builtin:NAME`` or a path relative
-    to the config file): the one loader of a config's calibration."""
-    return load_damper_map(cfg.resolve_ref(cfg.vehicle.damper_map))
-
-
-def default_damper_map() -> DamperMap:
-    """The shipped map ``builtin:default`` (tabulated :mod:`semiactive.control.damper_model`)."""
-    return load_damper_map(BUILTIN_PREFIX + "default")

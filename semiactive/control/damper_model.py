@@ -25,26 +25,21 @@ behaves: at 1 m/s about 1 kN at 1.26 A and 3 kN at 3.36 A (Fig 5.4), curves at 2
 tire-force optimum of the Table 4.1 quarter car, so no semi-active law could show the Table 5.1
 margins against it; docs/control.md has the measurements.
 
-``python -m semiactive.control.damper_model`` regenerates ``semiactive/data/default_damper.yaml``
-(see :func:`default_damper_yaml`); a unit test checks the shipped file equals that output.
+``python -m semiactive.damper_file`` regenerates ``semiactive/data/default_damper.yaml`` from this
+model (see :func:`semiactive.damper_file.default_damper_yaml`); a unit test checks the shipped
+file equals that output.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from semiactive.control.damper_map import (
-    BUILTIN_DEFAULT_PATH,
-    DamperMap,
-    damper_map_to_yaml,
-)
+from semiactive.control.damper_map import DamperMap
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -171,51 +166,3 @@ def map_from_model(
     table = np.round(model.force_array(v[None, :], i[:, None]), decimals) + 0.0  # no -0.0
     table[:, v == 0.0] = 0.0
     return DamperMap(v, i, table, source="MRDamperCharacteristic")
-
-
-def default_damper_yaml(params: MRDamperParameters | None = None) -> str:
-    """The exact text of ``semiactive/data/default_damper.yaml`` (deterministic)."""
-    model = MRDamperCharacteristic(params)
-    dmap = map_from_model(model, default_velocity_grid(), default_current_grid())
-    provenance = {
-        "created": "generated (deterministic, no timestamp)",
-        "tool": "python -m semiactive.control.damper_model",
-        "model": "MRDamperCharacteristic (semiactive/control/damper_model.py)",
-        "parameters": asdict(model.params),
-        "inputs": [],
-    }
-    fit_quality = {
-        "method": "exact tabulation of the analytic model, forces rounded to 0.001 N",
-        "residual_rms": [0.0] * len(dmap.current_grid),
-        "velocity_range": [float(dmap.velocity_grid[0]), float(dmap.velocity_grid[-1])],
-    }
-    return damper_map_to_yaml(dmap, provenance=provenance, fit_quality=fit_quality, warnings=[])
-
-
-def write_default_damper_map(path: Path = BUILTIN_DEFAULT_PATH) -> Path:
-    """Regenerate the shipped default map file; returns the path written."""
-    path.write_text(default_damper_yaml(), encoding="utf-8")
-    return path
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m semiactive.control.damper_model",
-        description="Regenerate the built-in damper map (builtin:default) from the analytic "
-        "MR damper model, or check that the shipped file is up to date.",
-    )
-    parser.add_argument(
-        "--check", action="store_true", help="only compare; exit 1 if the file differs"
-    )
-    parser.add_argument("--out", type=Path, default=BUILTIN_DEFAULT_PATH, help="file to write")
-    args = parser.parse_args(argv)
-    if args.check:
-        same = args.out.exists() and args.out.read_text(encoding="utf-8") == default_damper_yaml()
-        print(f"{args.out}: {'up to date' if same else 'differs from the model'}")
-        return 0 if same else 1
-    print(f"wrote {write_default_damper_map(args.out)}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

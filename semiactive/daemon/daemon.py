@@ -122,7 +122,7 @@ class Loaded:
 
 def load_all(cfg: Config) -> Loaded:
     """Load the calibration and DBC named by ``cfg``; raises a UserError naming what is wrong."""
-    from semiactive.control.damper_map import damper_map_for
+    from semiactive.damper_file import damper_map_for
     from semiactive.firmware_interface.codec import database_for
 
     return Loaded(
@@ -470,7 +470,7 @@ class Daemon:
 
     async def reload_calibration(self) -> bool:
         """Reload the damper map named in the config; a bad file is refused, the old map stays."""
-        from semiactive.control.damper_map import damper_map_for
+        from semiactive.damper_file import damper_map_for
 
         spec = self.cfg.resolve_ref(self.cfg.vehicle.damper_map)
         loop = asyncio.get_running_loop()

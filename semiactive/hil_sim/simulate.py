@@ -31,9 +31,10 @@ import numpy as np
 import numpy.typing as npt
 
 from semiactive.config import CORNERS, Config, ScheduleStep
-from semiactive.control.damper_map import DamperMap, damper_map_for
+from semiactive.control.damper_map import DamperMap
 from semiactive.control.damper_model import MRDamperCharacteristic
 from semiactive.control.pipeline import CornerPipeline, CornerResult, VehicleController
+from semiactive.damper_file import damper_map_for
 from semiactive.hil_sim.amplifier import SimAmplifier
 from semiactive.hil_sim.plant import DamperCharacteristic, FullCar, QuarterCar
 from semiactive.hil_sim.roads import RoadTrack, scenario_tracks

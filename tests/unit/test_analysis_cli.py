@@ -199,7 +199,7 @@ def _config_with_map(tmp_path: Path, map_ref: str) -> Path:
 def test_fallback_reads_a_map_relative_to_the_config(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    from semiactive.control.damper_map import BUILTIN_DEFAULT_PATH
+    from semiactive.damper_file import BUILTIN_DEFAULT_PATH
 
     (tmp_path / "maps").mkdir()
     (tmp_path / "maps" / "m.yaml").write_bytes(BUILTIN_DEFAULT_PATH.read_bytes())

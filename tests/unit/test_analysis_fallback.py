@@ -17,7 +17,7 @@ from semiactive.analysis.fallback import (
 from semiactive.analysis.quarter_car import QuarterCar
 from semiactive.analysis.struts import STRUTS
 from semiactive.config import load_config
-from semiactive.control.damper_map import load_damper_map
+from semiactive.damper_file import load_damper_map
 from semiactive.errors import UserError
 
 ROOT = Path(__file__).resolve().parents[2]

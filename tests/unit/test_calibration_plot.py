@@ -10,7 +10,8 @@ import pytest
 from test_calibration_simlog import run_cli
 
 from semiactive.calibration.compare import diff_maps, diff_table
-from semiactive.control.damper_map import DamperMap, default_damper_map, save_damper_map
+from semiactive.control.damper_map import DamperMap
+from semiactive.damper_file import default_damper_map, save_damper_map
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -26,13 +26,13 @@ from test_calibration_simlog import SMALL_PLAN, sts_config, write_sim_log
 from semiactive.calibration.calibrate import Calibration, FitOptions, calibrate
 from semiactive.cli import main
 from semiactive.config import builtin_config_path
-from semiactive.control.damper_map import load_damper_map
 from semiactive.control.damper_model import (
     MRDamperCharacteristic,
     default_current_grid,
     default_velocity_grid,
     map_from_model,
 )
+from semiactive.damper_file import load_damper_map
 from semiactive.firmware_interface.codec import load_database
 from semiactive.hil_sim.metrics import percent_change
 from semiactive.hil_sim.scenario import parse_scenario

@@ -16,7 +16,7 @@ import pytest
 from test_calibration_simlog import SMALL_PLAN, run_cli, write_sim_log
 
 from semiactive.config import BUILTIN_PREFIX, builtin_config_path, builtin_name, load_config
-from semiactive.control.damper_map import BUILTIN_DEFAULT_PATH, damper_map_for
+from semiactive.damper_file import BUILTIN_DEFAULT_PATH, damper_map_for
 from semiactive.firmware_interface.codec import builtin_dbc_path, database_for
 
 CFG = "cfgdir/v.yaml"

@@ -12,18 +12,15 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from semiactive.control.damper_map import (
+from semiactive.atomic import OutputError
+from semiactive.control.damper_map import DamperMap, DamperMapError
+from semiactive.control.damper_model import MRDamperCharacteristic, MRDamperParameters
+from semiactive.damper_file import (
     BUILTIN_DEFAULT_PATH,
-    DamperMap,
-    DamperMapError,
     default_damper_map,
+    default_damper_yaml,
     load_damper_map,
     save_damper_map,
-)
-from semiactive.control.damper_model import (
-    MRDamperCharacteristic,
-    MRDamperParameters,
-    default_damper_yaml,
 )
 
 DMAP = default_damper_map()
@@ -335,20 +332,20 @@ def test_failed_save_writes_nothing(tmp_path: Path) -> None:
     with pytest.raises(DamperMapError, match="warnings: must be a list of strings"):
         save_damper_map(DMAP, path, provenance={}, fit_quality={}, warnings="oops")
     assert path.read_text(encoding="utf-8") == "old content"
-    with pytest.raises(DamperMapError, match="cannot write"):
+    with pytest.raises(OutputError, match="missing does not exist"):
         save_damper_map(DMAP, tmp_path / "missing" / "x.yaml", provenance={}, fit_quality={})
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.yaml"]
 
 
 def test_shipped_default_map_is_what_the_generator_makes() -> None:
     assert BUILTIN_DEFAULT_PATH.read_text(encoding="utf-8") == default_damper_yaml(), (
-        "regenerate with: python -m semiactive.control.damper_model"
+        "regenerate with: python -m semiactive.damper_file"
     )
     assert load_damper_map("builtin:default") is DMAP  # loaded once, shared
 
 
 def test_regenerate_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from semiactive.control.damper_model import main
+    from semiactive.damper_file import main
 
     out = tmp_path / "map.yaml"
     assert main(["--check", "--out", str(out)]) == 1  # missing

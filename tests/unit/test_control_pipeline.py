@@ -9,9 +9,10 @@ import pytest
 
 from semiactive.config import Config, ControllerConfig, builtin_config_path, load_config
 from semiactive.control.controllers import Adaptive
-from semiactive.control.damper_map import DamperMap, default_damper_map
+from semiactive.control.damper_map import DamperMap
 from semiactive.control.estimator import BodyRateDifferentiator, corner_accelerations
 from semiactive.control.pipeline import CornerPipeline, VehicleController
+from semiactive.damper_file import default_damper_map
 
 DMAP = default_damper_map()
 CFG = load_config(builtin_config_path())

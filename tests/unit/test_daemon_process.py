@@ -148,7 +148,7 @@ def test_sigint_stops_cleanly_too(tmp_path: Path, sts_config_path: Path, notify:
 def test_sighup_with_a_broken_calibration_keeps_the_old_map(
     tmp_path: Path, sts_config_path: Path, notify: Notify
 ) -> None:
-    from semiactive.control.damper_map import load_damper_map, save_damper_map
+    from semiactive.damper_file import load_damper_map, save_damper_map
 
     cal = tmp_path / "damper.yaml"
     save_damper_map(load_damper_map("builtin:default"), cal, provenance={}, fit_quality={})

@@ -293,7 +293,7 @@ def test_cycle_records_hold_the_controller_state(cfg: Config) -> None:
 
 def write_map(path: Path) -> None:
     """A valid calibration file (the built-in map written out)."""
-    from semiactive.control.damper_map import load_damper_map, save_damper_map
+    from semiactive.damper_file import load_damper_map, save_damper_map
 
     dmap = load_damper_map("builtin:default")
     save_damper_map(dmap, path, provenance={"tool": "test"}, fit_quality={})
