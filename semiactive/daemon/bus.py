@@ -1,4 +1,5 @@
-"""Opening the CAN bus from :class:`~semiactive.config.BusConfig`, and the reopen back-off.
+"""The daemon's CAN bus: opening it from :class:`~semiactive.config.BusConfig`, the reopen
+back-off, and :class:`BusLink`, which owns the bus for the daemon.
 
 Any python-can interface works: ``socketcan`` on ``can0`` in the vehicle, ``vcan0`` in the vcan
 tests, ``virtual`` in-process. A failed bus is shut down and reopened with exponential back-off
@@ -7,12 +8,16 @@ tests, ``virtual`` in-process. A failed bus is shut down and reopened with expon
 
 from __future__ import annotations
 
+import asyncio
 import errno
+import logging
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
 from semiactive.config import BusConfig
 from semiactive.errors import UserError
+
+log = logging.getLogger("semiactive.daemon")
 
 BusFactory = Callable[[BusConfig], Any]
 """Makes a ``can.BusABC`` from the bus settings (tests and the HIL tool pass their own)."""
@@ -75,3 +80,229 @@ class Backoff:
 
     def reset(self) -> None:
         self.next = self.first
+
+
+# Consecutive failed sends (queue full, no ACK) before the bus is treated as broken: 100 ms.
+SEND_FAILURES_PER_SECOND_FOR_REOPEN = 0.1
+
+
+class BusCounters(Protocol):
+    """Where a :class:`BusLink` counts (the daemon's :class:`RunSummary` is one)."""
+
+    frames_sent: int
+    send_failures: int
+    bus_failures: int
+    bus_reopens: int
+
+
+EventSink = Callable[[str, str, int], None]
+"""``(kind, message, logging level)``: an event for the journal and the log."""
+
+
+class _Listener:
+    """``can.Listener``-shaped adapter: frames and reader errors go to the link."""
+
+    def __init__(self, link: BusLink) -> None:
+        self._link = link
+
+    def __call__(self, msg: Any) -> None:
+        self._link._deliver(msg)
+
+    def on_message_received(self, msg: Any) -> None:
+        self._link._deliver(msg)
+
+    def on_error(self, exc: Exception) -> None:
+        self._link.failed(exc, "receive")
+
+    def stop(self) -> None:
+        pass
+
+
+class BusLink:
+    """The daemon's CAN bus, owned in one place: open, close, reopen with back-off, send, the
+    receive listener and the loop's exception handler for reader errors.
+
+    Like ros2_control's resource manager under its controller manager: the daemon's cycle asks
+    it to send and is called back with each received frame; it never sees a ``Daemon``.
+
+    ``factory`` makes the bus from ``cfg``; ``on_frame(msg)`` gets each frame received while the
+    bus is open (on the loop); ``on_sent(msg)`` each frame sent; ``on_event(kind, message,
+    level)`` failures and reopens; ``counters`` counts sends, send failures, bus failures and
+    reopens. ``send_failure_limit`` consecutive failed sends mean the bus is broken.
+    """
+
+    def __init__(
+        self,
+        cfg: BusConfig,
+        *,
+        factory: BusFactory | None = None,
+        on_frame: Callable[[Any], None],
+        on_event: EventSink,
+        counters: BusCounters,
+        on_sent: Callable[[Any], None] | None = None,
+        send_failure_limit: int = 3,
+    ) -> None:
+        self.cfg = cfg
+        self._factory: BusFactory = factory or open_bus
+        self._on_frame = on_frame
+        self._on_sent = on_sent
+        self._on_event = on_event
+        self.counters = counters
+        self.send_failure_limit = send_failure_limit
+        self.bus: Any = None
+        self._notifier: Any = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._stop: asyncio.Event | None = None
+        self._prev_handler: Any = None
+        self._backoff = Backoff(cfg.reopen_backoff_max)
+        self._reopen_task: asyncio.Task[None] | None = None
+        self._reset_backoff_on_send = False
+        self._consecutive_send_failures = 0
+
+    @property
+    def name(self) -> str:
+        return f"{self.cfg.interface}:{self.cfg.channel}"
+
+    @property
+    def is_open(self) -> bool:
+        return self.bus is not None
+
+    # ---- lifecycle ------------------------------------------------------------------------
+
+    def attach(self, loop: asyncio.AbstractEventLoop, stop: asyncio.Event) -> None:
+        """Bind to the running loop: its exception handler routes reader errors to a reopen;
+        nothing is reopened once ``stop`` is set."""
+        self._loop, self._stop = loop, stop
+        self._prev_handler = loop.get_exception_handler()
+        loop.set_exception_handler(self._loop_exception)
+
+    def detach(self) -> None:
+        """Give the loop its exception handler back (after :meth:`close`)."""
+        if self._loop is not None:
+            self._loop.set_exception_handler(self._prev_handler)
+
+    def open(self) -> None:
+        """Open the bus and start receiving (raises :class:`BusOpenError` if it cannot)."""
+        import can
+
+        assert self._loop is not None, "attach() first"
+        bus = self._factory(self.cfg)
+        try:
+            notifier = can.Notifier(bus, [_Listener(self)], timeout=0.05, loop=self._loop)
+        except Exception:
+            bus.shutdown()
+            raise
+        self.bus, self._notifier = bus, notifier
+        self._consecutive_send_failures = 0
+
+    def cancel_reopen(self) -> None:
+        """No more reopen tries (the daemon is stopping)."""
+        if self._reopen_task is not None:
+            self._reopen_task.cancel()
+
+    def close(self) -> None:
+        """Stop receiving and shut the bus down (errors of a dead interface are ignored)."""
+        notifier, bus = self._notifier, self.bus
+        self._notifier = self.bus = None
+        if notifier is not None:
+            try:
+                notifier.stop(timeout=1.0)
+            except Exception as exc:  # a dead interface may fail to stop cleanly
+                log.debug("notifier stop: %s", exc)
+        if bus is not None:
+            try:
+                bus.shutdown()
+            except Exception as exc:
+                log.debug("bus shutdown: %s", exc)
+
+    def _stopping(self) -> bool:
+        return self._stop is not None and self._stop.is_set()
+
+    # ---- receive --------------------------------------------------------------------------
+
+    def _deliver(self, msg: Any) -> None:
+        if self._notifier is None:
+            # delivered by a notifier already stopped (its callbacks queue on the loop): the bus
+            # is closed, so the frame is not received; counting it would desynchronise the
+            # receive counters from the (already closed) log
+            return
+        self._on_frame(msg)
+
+    # ---- failure and reopen ---------------------------------------------------------------
+
+    def failed(self, exc: BaseException, where: str) -> None:
+        """A receive or send failure that means the bus is broken: tear down, reopen later."""
+        if self.bus is None or self._stopping():
+            return
+        self.counters.bus_failures += 1
+        self._on_event(
+            "bus",
+            f"CAN bus {self.name} failed on {where}: {exc}; "
+            "cycles continue, nothing can be sent until it is reopened",
+            logging.ERROR,
+        )
+        self.close()
+        if self._loop is not None and (self._reopen_task is None or self._reopen_task.done()):
+            self._reopen_task = self._loop.create_task(self._reopen())
+
+    async def _reopen(self) -> None:
+        assert self._stop is not None
+        while not self._stop.is_set():
+            delay = self._backoff.fail()
+            try:
+                await asyncio.wait_for(self._stop.wait(), timeout=delay)
+                return
+            except TimeoutError:
+                pass
+            try:
+                self.open()
+            except Exception as exc:
+                log.warning(
+                    "reopening the CAN bus failed (%s); next try in %.1f s", exc, self._backoff.next
+                )
+                continue
+            # The back-off is reset by the first successful send, not here: a socket on an
+            # interface that is down opens fine and fails on its first send.
+            self._reset_backoff_on_send = True
+            self.counters.bus_reopens += 1
+            self._on_event("bus", f"CAN bus {self.name} reopened", logging.INFO)
+            return
+
+    def _loop_exception(self, loop: asyncio.AbstractEventLoop, context: dict[str, Any]) -> None:
+        """Readers of fd-based buses raise inside the loop: route bus errors to the reopen."""
+        import can
+
+        exc = context.get("exception")
+        if isinstance(exc, can.CanError | OSError) and self.bus is not None:
+            self.failed(exc, "receive")
+            return
+        if self._prev_handler is not None:
+            self._prev_handler(loop, context)
+        else:
+            loop.default_exception_handler(context)
+
+    # ---- send -----------------------------------------------------------------------------
+
+    def send(self, msg: Any) -> bool:
+        """Send without blocking; False (and counted) if the bus is closed or the send fails."""
+        bus = self.bus
+        if bus is None:
+            return False
+        try:
+            bus.send(msg, timeout=0)
+        except Exception as exc:  # can.CanError and the OSErrors of a vanished interface
+            self.counters.send_failures += 1
+            self._consecutive_send_failures += 1
+            if is_fatal(exc) or self._consecutive_send_failures >= self.send_failure_limit:
+                self.failed(exc, "send")
+            elif self._consecutive_send_failures == 1:
+                log.warning("CAN send failed: %s", exc)
+            return False
+        self._consecutive_send_failures = 0
+        if self._reset_backoff_on_send:
+            self._reset_backoff_on_send = False
+            self._backoff.reset()
+        self.counters.frames_sent += 1
+        if self._on_sent is not None:
+            self._on_sent(msg)
+        return True

@@ -14,7 +14,11 @@ Cycles are triggered by a timerfd tick (``trigger: timer``), by each valid IMU f
 (``imu``) or by each SYNC frame of the HIL node (``sync``: the command echoes its cycle and the
 daemon's clock is ``cycle * dt``, so a lockstep run is deterministic).
 
-Received frames arrive through ``can.Notifier`` on the asyncio loop. Nothing on the cycle path
+Rooms (docs/architecture.md): :class:`Daemon` keeps the cycle and the modes (health, reload,
+signals, triggers, watchdog, stats); :class:`~semiactive.daemon.bus.BusLink` owns the bus
+(open, close, reopen with back-off, send, the ``can.Notifier`` listener on the asyncio loop,
+reader errors) and calls back with each frame; :class:`~semiactive.daemon.ratekeeper.Ratekeeper`
+and :class:`~semiactive.daemon.ratekeeper.SyncClock` keep the time. Nothing on the cycle path
 blocks: logging goes through :class:`~semiactive.daemon.logwriter.RunLog`'s bounded queue, a bus
 failure tears the bus down and reopens it with back-off while cycles go on.
 
@@ -40,18 +44,22 @@ from typing import Any
 from semiactive import __version__
 from semiactive.config import CORNERS, Config
 from semiactive.daemon import frames_io
-from semiactive.daemon.bus import Backoff, BusFactory, is_fatal, open_bus
+from semiactive.daemon.bus import SEND_FAILURES_PER_SECOND_FOR_REOPEN, BusFactory, BusLink
 from semiactive.daemon.health import HealthMonitor, Transition
 from semiactive.daemon.logwriter import RunLog
-from semiactive.daemon.ratekeeper import LatenessHistogram, Ratekeeper, Tick, Ticker, start_ticker
+from semiactive.daemon.ratekeeper import (
+    LatenessHistogram,
+    Ratekeeper,
+    SyncClock,
+    Tick,
+    Ticker,
+    start_ticker,
+)
 from semiactive.daemon.sdnotify import SdNotifier
 from semiactive.errors import UserError
-from semiactive.firmware_interface.frames import SYNC_CYCLE_MODULUS, ControllerMode
+from semiactive.firmware_interface.frames import ControllerMode
 
 log = logging.getLogger("semiactive.daemon")
-
-# Consecutive failed sends (queue full, no ACK) before the bus is treated as broken: 100 ms.
-_SEND_FAILURES_PER_SECOND_FOR_REOPEN = 0.1
 
 STATS_INTERVAL_S = 60.0
 """How often the running daemon logs its cycle/lateness statistics."""
@@ -134,25 +142,6 @@ def load_all(cfg: Config) -> Loaded:
     )
 
 
-class _Listener:
-    """``can.Listener``-shaped adapter: frames and reader errors go to the daemon."""
-
-    def __init__(self, daemon: Daemon) -> None:
-        self._daemon = daemon
-
-    def __call__(self, msg: Any) -> None:
-        self._daemon._on_frame(msg)
-
-    def on_message_received(self, msg: Any) -> None:
-        self._daemon._on_frame(msg)
-
-    def on_error(self, exc: Exception) -> None:
-        self._daemon._on_bus_error(exc, "receive")
-
-    def stop(self) -> None:
-        pass
-
-
 class Daemon:
     """The control daemon; construct it (loads and checks everything), then ``await run()``.
 
@@ -181,29 +170,27 @@ class Daemon:
         self.controller = VehicleController(cfg, self.loaded.damper_map, dt=self.dt)
         self.io = frames_io.FrameIO(self.loaded.database, cfg)
         self.health = HealthMonitor(cfg.safety, wait_grace_cycles=max(1, int(self.rate_hz)))
-        self._bus_factory: BusFactory = bus_factory or open_bus
         self._log_dir = Path(log_dir) if log_dir is not None else None
         self._record = cfg.logging.enabled if record is None else record
         self._realtime = realtime
         self.notifier = notifier or SdNotifier()
         self.summary = RunSummary()
         self.runlog: RunLog | None = None
-        self.bus: Any = None
-        self._can_notifier: Any = None
-        self._loop: asyncio.AbstractEventLoop | None = None
+        self.link = BusLink(
+            cfg.bus,
+            factory=bus_factory,
+            on_frame=self._on_frame,
+            on_sent=self._log_tx,
+            on_event=self._bus_event,
+            counters=self.summary,
+            send_failure_limit=max(3, int(self.rate_hz * SEND_FAILURES_PER_SECOND_FOR_REOPEN)),
+        )
         self._ticker: Ticker | None = None
         self._ratekeeper: Ratekeeper | None = None
-        self._prev_handler: Any = None
-        self._backoff = Backoff(cfg.bus.reopen_backoff_max)
-        self._reopen_task: asyncio.Task[None] | None = None
-        self._reset_backoff_on_send = False
         self._stop: asyncio.Event | None = None
         self._t0_ns = time.monotonic_ns()
-        self._sync_cycle: int | None = None
-        self._sync_time_cycles = 0
+        self.sync_clock = SyncClock(self.dt)
         self._stepped_last = False
-        self._consecutive_send_failures = 0
-        self._send_failure_limit = max(3, int(self.rate_hz * _SEND_FAILURES_PER_SECOND_FOR_REOPEN))
         self._cycle_hist = LatenessHistogram()
         self._last_cycle_ns = 0
         self._receive_errors_logged = 0
@@ -215,7 +202,7 @@ class Daemon:
     def now(self) -> float:
         """The daemon's clock [s]: monotonic since start, or ``sync cycle * dt`` in sync mode."""
         if self.trigger == "sync":
-            return self._sync_time_cycles * self.dt
+            return self.sync_clock.now()
         return (time.monotonic_ns() - self._t0_ns) * 1e-9
 
     # ---- events ---------------------------------------------------------------------------
@@ -242,117 +229,23 @@ class Daemon:
         self.summary.transitions = self.health.transitions
         self.summary.mode = self.health.mode.name
 
-    # ---- bus ------------------------------------------------------------------------------
+    # ---- bus (owned by self.link) -----------------------------------------------------
 
-    def _open_bus(self) -> None:
-        import can
+    @property
+    def bus(self) -> Any:
+        """The open CAN bus, None while it is closed or being reopened."""
+        return self.link.bus
 
-        assert self._loop is not None
-        bus = self._bus_factory(self.cfg.bus)
-        try:
-            notifier = can.Notifier(bus, [_Listener(self)], timeout=0.05, loop=self._loop)
-        except Exception:
-            bus.shutdown()
-            raise
-        self.bus, self._can_notifier = bus, notifier
-        self._consecutive_send_failures = 0
+    def _bus_event(self, kind: str, message: str, level: int) -> None:
+        self._event(kind, message, level)
 
-    def _close_bus(self) -> None:
-        notifier, bus = self._can_notifier, self.bus
-        self._can_notifier = self.bus = None
-        if notifier is not None:
-            try:
-                notifier.stop(timeout=1.0)
-            except Exception as exc:  # a dead interface may fail to stop cleanly
-                log.debug("notifier stop: %s", exc)
-        if bus is not None:
-            try:
-                bus.shutdown()
-            except Exception as exc:
-                log.debug("bus shutdown: %s", exc)
-
-    def _on_bus_error(self, exc: BaseException, where: str) -> None:
-        """A receive or send failure that means the bus is broken: tear down, reopen later."""
-        if self.bus is None or (self._stop is not None and self._stop.is_set()):
-            return
-        self.summary.bus_failures += 1
-        self._event(
-            "bus",
-            f"CAN bus {self.cfg.bus.interface}:{self.cfg.bus.channel} failed on {where}: {exc}; "
-            "cycles continue, nothing can be sent until it is reopened",
-            logging.ERROR,
-        )
-        self._close_bus()
-        if self._loop is not None and (self._reopen_task is None or self._reopen_task.done()):
-            self._reopen_task = self._loop.create_task(self._reopen())
-
-    async def _reopen(self) -> None:
-        assert self._stop is not None
-        while not self._stop.is_set():
-            delay = self._backoff.fail()
-            try:
-                await asyncio.wait_for(self._stop.wait(), timeout=delay)
-                return
-            except TimeoutError:
-                pass
-            try:
-                self._open_bus()
-            except Exception as exc:
-                log.warning(
-                    "reopening the CAN bus failed (%s); next try in %.1f s", exc, self._backoff.next
-                )
-                continue
-            # The back-off is reset by the first successful send, not here: a socket on an
-            # interface that is down opens fine and fails on its first send.
-            self._reset_backoff_on_send = True
-            self.summary.bus_reopens += 1
-            self._event("bus", f"CAN bus {self.cfg.bus.interface}:{self.cfg.bus.channel} reopened")
-            return
-
-    def _loop_exception(self, loop: asyncio.AbstractEventLoop, context: dict[str, Any]) -> None:
-        """Readers of fd-based buses raise inside the loop: route bus errors to the reopen."""
-        import can
-
-        exc = context.get("exception")
-        if isinstance(exc, can.CanError | OSError) and self.bus is not None:
-            self._on_bus_error(exc, "receive")
-            return
-        if self._prev_handler is not None:
-            self._prev_handler(loop, context)
-        else:
-            loop.default_exception_handler(context)
-
-    def _send(self, msg: Any) -> bool:
-        bus = self.bus
-        if bus is None:
-            return False
-        try:
-            bus.send(msg, timeout=0)
-        except Exception as exc:  # can.CanError and the OSErrors of a vanished interface
-            self.summary.send_failures += 1
-            self._consecutive_send_failures += 1
-            if is_fatal(exc) or self._consecutive_send_failures >= self._send_failure_limit:
-                self._on_bus_error(exc, "send")
-            elif self._consecutive_send_failures == 1:
-                log.warning("CAN send failed: %s", exc)
-            return False
-        self._consecutive_send_failures = 0
-        if self._reset_backoff_on_send:
-            self._reset_backoff_on_send = False
-            self._backoff.reset()
-        self.summary.frames_sent += 1
+    def _log_tx(self, msg: Any) -> None:
         if self.runlog is not None:
             self.runlog.frame("tx", msg, time.time_ns())
-        return True
 
     # ---- receive --------------------------------------------------------------------------
 
     def _on_frame(self, msg: Any) -> None:
-        if self._can_notifier is None:
-            # delivered by a notifier already stopped (its callbacks queue on the loop): the bus
-            # is closed, so the frame is not received; counting it would desynchronise the
-            # receive counters from the (already closed) log
-            return
         if getattr(msg, "is_error_frame", False):
             self.summary.error_frames += 1
             self.io.note_error_frame(msg, self._event)
@@ -371,19 +264,10 @@ class Daemon:
         if sample is None:
             return
         if self.trigger == "sync" and self.io.is_sync(sample):
-            self._advance_sync(self.io.sync_cycle(sample))
-            self._cycle(None, 0, self._sync_cycle)
+            self.sync_clock.advance(self.io.sync_cycle(sample))
+            self._cycle(None, 0, self.sync_clock.cycle)
         elif self.trigger == "imu" and self.io.is_imu(sample):
             self._cycle(None, 0, None)
-
-    def _advance_sync(self, cycle: int) -> None:
-        """The SYNC cycle travels modulo 256: unwrap it into the daemon's lockstep clock."""
-        if self._sync_cycle is not None:
-            step = (cycle - self._sync_cycle) % SYNC_CYCLE_MODULUS
-            self._sync_time_cycles += step or 1  # a repeated SYNC still moves time forward
-        else:
-            self._sync_time_cycles = cycle
-        self._sync_cycle = cycle
 
     # ---- the cycle ------------------------------------------------------------------------
 
@@ -425,10 +309,10 @@ class Daemon:
         # write
         duties = self.io.duties(currents)
         cmd = self.io.command(duties, self.health.mode, sync_cycle)
-        sent = self._send(cmd)
+        sent = self.link.send(cmd)
         if n % self.status_period_cycles == 0:
             alphas = [r.alpha for r in results] if results else [0.0] * len(CORNERS)
-            self._send(
+            self.link.send(
                 self.io.status(
                     self.health.mode,
                     alphas,
@@ -514,10 +398,8 @@ class Daemon:
         ``ready`` is called once the bus is open and cycles are about to start.
         """
         loop = asyncio.get_running_loop()
-        self._loop = loop
         self._stop = stop_event or asyncio.Event()
-        self._prev_handler = loop.get_exception_handler()
-        loop.set_exception_handler(self._loop_exception)
+        self.link.attach(loop, self._stop)
         installed: list[int] = []
         try:
             self._start_log()
@@ -530,7 +412,7 @@ class Daemon:
                 if self.runlog is not None and prio > 1 and _is_fifo():
                     outcome = self.runlog.set_fifo_priority(prio - 1)
                     self._event("realtime", f"realtime log writer thread: {outcome}")
-            self._open_bus()
+            self.link.open()
             self._publish_transitions(self.health.start())
             if handle_signals:
                 installed = self._install_signals(loop)
@@ -550,7 +432,7 @@ class Daemon:
             for sig in installed:
                 loop.remove_signal_handler(sig)
             self._shutdown()
-            loop.set_exception_handler(self._prev_handler)
+            self.link.detach()
         return self.summary
 
     def _start_log(self) -> None:
@@ -654,14 +536,13 @@ class Daemon:
             self._ticker = None
         for task in self._tasks:
             task.cancel()
-        if self._reopen_task is not None:
-            self._reopen_task.cancel()
-        if self.bus is not None:
+        self.link.cancel_reopen()
+        if self.link.is_open:
             fs = [self.cfg.safety.failsafe_current] * len(CORNERS)
-            if self._send(self.io.command(self.io.duties(fs), ControllerMode.FAILSAFE, None)):
+            if self.link.send(self.io.command(self.io.duties(fs), ControllerMode.FAILSAFE, None)):
                 self._event("stop", "failsafe command sent")
         self._event("stop", f"stopping after {self.summary.cycles} cycles")
-        self._close_bus()
+        self.link.close()
         self._fill_summary()
         if self.runlog is not None:
             self.runlog.close()

@@ -9,7 +9,8 @@ hrtimer resolution, independent of the loop's own timeout rounding.
 Missed deadlines are never replayed as a burst: the timerfd read returns how many periods
 elapsed; the tick runs once for the newest deadline and the others are counted as missed
 (like ros2_control's overrun handling). :class:`Ratekeeper` is the pure bookkeeping (rate,
-deadline index, lateness histogram, missed count), usable with any tick source.
+deadline index, lateness histogram, missed count), usable with any tick source;
+:class:`SyncClock` is the clock of the lockstep trigger (SYNC counter unwrapping).
 
 ``os.timerfd_create`` only exists from Python 3.13, so the syscalls are called through ctypes.
 Where timerfd is unavailable (non-Linux), :class:`CallAtTicker` falls back to ``loop.call_at`` on
@@ -28,6 +29,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
+
+from semiactive.firmware_interface.frames import SYNC_CYCLE_MODULUS
 
 CLOCK_MONOTONIC = 1
 TFD_TIMER_ABSTIME = 1
@@ -220,6 +223,37 @@ class Ratekeeper:
             "ticks": float(self.ticks),
             "missed": float(self.missed),
         }
+
+
+class SyncClock:
+    """The lockstep clock of ``trigger: sync``: the HIL node's SYNC cycle, which travels modulo
+    ``modulus`` (256), unwrapped into a count of control periods; time is ``count * dt`` [s].
+
+    A repeated SYNC still moves time forward by one period (the node re-sends after a timeout;
+    standing still would make the daemon's time run backwards against the node's). The first
+    SYNC sets the count to its cycle, so both sides start on the same period.
+    """
+
+    def __init__(self, dt: float, modulus: int = SYNC_CYCLE_MODULUS) -> None:
+        self.dt = dt
+        self.modulus = modulus
+        self.cycle: int | None = None
+        """The last SYNC cycle as received (0 .. modulus-1), None before the first."""
+        self.periods = 0
+        """Control periods since the node's cycle 0 (unwrapped)."""
+
+    def advance(self, cycle: int) -> None:
+        """Account one SYNC frame carrying ``cycle``."""
+        if self.cycle is not None:
+            step = (cycle - self.cycle) % self.modulus
+            self.periods += step or 1
+        else:
+            self.periods = cycle
+        self.cycle = cycle
+
+    def now(self) -> float:
+        """Lockstep time [s]."""
+        return self.periods * self.dt
 
 
 TickCallback = Callable[[Tick], None]
