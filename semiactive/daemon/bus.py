@@ -14,12 +14,14 @@ import logging
 from collections.abc import Callable
 from typing import Any, Protocol
 
+import can
+
 from semiactive.config import BusConfig
 from semiactive.errors import UserError
 
 log = logging.getLogger("semiactive.daemon")
 
-BusFactory = Callable[[BusConfig], Any]
+BusFactory = Callable[[BusConfig], can.BusABC]
 """Makes a ``can.BusABC`` from the bus settings (tests and the HIL tool pass their own)."""
 
 # errno values meaning the interface itself is gone or down: reopen at once.
@@ -28,10 +30,8 @@ FATAL_ERRNOS = frozenset(
 )
 
 
-def open_bus(cfg: BusConfig) -> Any:
+def open_bus(cfg: BusConfig) -> can.BusABC:
     """``can.Bus`` with the configured interface, channel, bitrate, FD flag and options."""
-    import can
-
     kwargs: dict[str, Any] = {"bitrate": cfg.bitrate, "fd": cfg.fd, **cfg.options}
     if cfg.interface == "virtual":
         # The virtual bus takes no bitrate; keeping it harmless avoids a confusing warning.
@@ -95,6 +95,8 @@ class BusCounters(Protocol):
     bus_reopens: int
 
 
+_ExceptionHandler = Callable[[asyncio.AbstractEventLoop, dict[str, Any]], object]
+
 EventSink = Callable[[str, str, int], None]
 """``(kind, message, logging level)``: an event for the journal and the log."""
 
@@ -105,10 +107,10 @@ class _Listener:
     def __init__(self, link: BusLink) -> None:
         self._link = link
 
-    def __call__(self, msg: Any) -> None:
+    def __call__(self, msg: can.Message) -> None:
         self._link._deliver(msg)
 
-    def on_message_received(self, msg: Any) -> None:
+    def on_message_received(self, msg: can.Message) -> None:
         self._link._deliver(msg)
 
     def on_error(self, exc: Exception) -> None:
@@ -136,10 +138,10 @@ class BusLink:
         cfg: BusConfig,
         *,
         factory: BusFactory | None = None,
-        on_frame: Callable[[Any], None],
+        on_frame: Callable[[can.Message], None],
         on_event: EventSink,
         counters: BusCounters,
-        on_sent: Callable[[Any], None] | None = None,
+        on_sent: Callable[[can.Message], None] | None = None,
         send_failure_limit: int = 3,
     ) -> None:
         self.cfg = cfg
@@ -149,11 +151,12 @@ class BusLink:
         self._on_event = on_event
         self.counters = counters
         self.send_failure_limit = send_failure_limit
-        self.bus: Any = None
-        self._notifier: Any = None
+        self.bus: can.BusABC | None = None
+        """The open bus, None while closed or being reopened."""
+        self._notifier: can.Notifier | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._stop: asyncio.Event | None = None
-        self._prev_handler: Any = None
+        self._prev_handler: _ExceptionHandler | None = None
         self._backoff = Backoff(cfg.reopen_backoff_max)
         self._reopen_task: asyncio.Task[None] | None = None
         self._reset_backoff_on_send = False
@@ -183,8 +186,6 @@ class BusLink:
 
     def open(self) -> None:
         """Open the bus and start receiving (raises :class:`BusOpenError` if it cannot)."""
-        import can
-
         assert self._loop is not None, "attach() first"
         bus = self._factory(self.cfg)
         try:
@@ -220,7 +221,7 @@ class BusLink:
 
     # ---- receive --------------------------------------------------------------------------
 
-    def _deliver(self, msg: Any) -> None:
+    def _deliver(self, msg: can.Message) -> None:
         if self._notifier is None:
             # delivered by a notifier already stopped (its callbacks queue on the loop): the bus
             # is closed, so the frame is not received; counting it would desynchronise the
@@ -270,8 +271,6 @@ class BusLink:
 
     def _loop_exception(self, loop: asyncio.AbstractEventLoop, context: dict[str, Any]) -> None:
         """Readers of fd-based buses raise inside the loop: route bus errors to the reopen."""
-        import can
-
         exc = context.get("exception")
         if isinstance(exc, can.CanError | OSError) and self.bus is not None:
             self.failed(exc, "receive")
@@ -283,7 +282,7 @@ class BusLink:
 
     # ---- send -----------------------------------------------------------------------------
 
-    def send(self, msg: Any) -> bool:
+    def send(self, msg: can.Message) -> bool:
         """Send without blocking; False (and counted) if the bus is closed or the send fails."""
         bus = self.bus
         if bus is None:

@@ -41,8 +41,12 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import can
+
 from semiactive import __version__
 from semiactive.config import CORNERS, Config
+from semiactive.control.damper_map import DamperMap
+from semiactive.control.pipeline import CornerResult
 from semiactive.daemon import frames_io
 from semiactive.daemon.bus import SEND_FAILURES_PER_SECOND_FOR_REOPEN, BusFactory, BusLink
 from semiactive.daemon.health import HealthMonitor, Transition
@@ -57,7 +61,9 @@ from semiactive.daemon.ratekeeper import (
 )
 from semiactive.daemon.sdnotify import SdNotifier
 from semiactive.errors import UserError
+from semiactive.firmware_interface.codec import Database
 from semiactive.firmware_interface.frames import ControllerMode
+from semiactive.recording import CycleRecord
 
 log = logging.getLogger("semiactive.daemon")
 
@@ -122,8 +128,8 @@ class Loaded:
     """Everything ``--check`` validates: the config plus its calibration and DBC."""
 
     cfg: Config
-    damper_map: Any
-    database: Any
+    damper_map: DamperMap
+    database: Database
     map_source: str
     dbc_source: str
 
@@ -232,21 +238,21 @@ class Daemon:
     # ---- bus (owned by self.link) -----------------------------------------------------
 
     @property
-    def bus(self) -> Any:
+    def bus(self) -> can.BusABC | None:
         """The open CAN bus, None while it is closed or being reopened."""
         return self.link.bus
 
     def _bus_event(self, kind: str, message: str, level: int) -> None:
         self._event(kind, message, level)
 
-    def _log_tx(self, msg: Any) -> None:
+    def _log_tx(self, msg: can.Message) -> None:
         if self.runlog is not None:
             self.runlog.frame("tx", msg, time.time_ns())
 
     # ---- receive --------------------------------------------------------------------------
 
-    def _on_frame(self, msg: Any) -> None:
-        if getattr(msg, "is_error_frame", False):
+    def _on_frame(self, msg: can.Message) -> None:
+        if msg.is_error_frame:
             self.summary.error_frames += 1
             self.io.note_error_frame(msg, self._event)
             return
@@ -286,7 +292,7 @@ class Daemon:
             self._publish_transitions(transitions)
 
         # update
-        results = None
+        results: Sequence[CornerResult] | None = None
         if self.health.controlling and inputs.imu is not None:
             if not self._stepped_last:
                 # Control resumes after a gap: start the estimator filters and adaptation
@@ -327,23 +333,28 @@ class Daemon:
         exec_ns = time.perf_counter_ns() - start
         self._cycle_hist.add(exec_ns)
         if self.runlog is not None:
-            self.runlog.cycle(
-                frames_io.cycle_record(
-                    n,
-                    t,
-                    self.health,
-                    inputs,
-                    results,
-                    currents,
-                    duties,
-                    sent,
-                    lateness_ns,
-                    missed,
-                    sync_cycle,
-                    exec_ns,
-                ),
-                time.time_ns(),
+            got = inputs.imu
+            fs = self.health.corner_failsafe
+            record = CycleRecord(
+                cycle=n,
+                t=t,
+                mode=self.health.mode.name,
+                failsafe=(fs[0], fs[1], fs[2], fs[3]),
+                heave_accel=got.heave_accel if got is not None else None,
+                roll_rate=got.roll_rate if got is not None else None,
+                pitch_rate=got.pitch_rate if got is not None else None,
+                travel_in=inputs.travel,
+                current=(currents[0], currents[1], currents[2], currents[3]),
+                duty=duties,
+                sent=sent,
+                lateness_us=lateness_ns / 1000.0 if lateness_ns is not None else None,
+                missed=missed,
+                sync_cycle=sync_cycle,
+                exec_us=exec_ns / 1000.0,
+                outputs=frames_io.corner_outputs(results) if results is not None else None,
             )
+            # The writer wants the JSON mapping (RunLog.cycle); built here, after the send.
+            self.runlog.cycle(record.as_json(), time.time_ns())
 
     def _cycle_error(self, exc: Exception) -> None:
         self.summary.cycle_errors += 1

@@ -2,7 +2,8 @@
 
 Thin glue over :mod:`semiactive.firmware_interface` (which owns decoding, counters, CRCs,
 validity and duty<->current) so that :mod:`semiactive.daemon.daemon` reads as read -> update ->
-write. Also builds the per-cycle log record.
+write. Also turns the control step's outputs into the cycle record's
+(:class:`semiactive.recording.CornerOutputs`).
 """
 
 from __future__ import annotations
@@ -11,10 +12,13 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeGuard
+
+import can
 
 from semiactive.config import CORNERS, Config
-from semiactive.daemon.health import HealthInputs, HealthMonitor, SignalHealth, TravelPlausibility
+from semiactive.control.pipeline import CornerResult
+from semiactive.daemon.health import HealthInputs, SignalHealth, TravelPlausibility
 from semiactive.firmware_interface.amplifier import duties_for_currents
 from semiactive.firmware_interface.codec import Database, FrameEncoder, FrameReceiver
 from semiactive.firmware_interface.frames import (
@@ -23,9 +27,11 @@ from semiactive.firmware_interface.frames import (
     ControllerStatus,
     DamperCommand,
     ImuSample,
+    Sample,
     SyncFrame,
     TravelSample,
 )
+from semiactive.recording import CornerOutputs, Estimates4
 
 log = logging.getLogger("semiactive.daemon")
 
@@ -61,28 +67,29 @@ class FrameIO:
 
     # ---- receive --------------------------------------------------------------------------
 
-    def receive(self, msg: Any, now: float) -> Any:
+    def receive(self, msg: can.Message, now: float) -> Sample | None:
+        """The decoded sample of a good frame, None for a rejected or untracked one."""
         sample = self.receiver.receive(msg, now)
         if isinstance(sample, TravelSample):
             self.plausibility.update(sample.travel)
         return sample
 
     @staticmethod
-    def is_sync(sample: Any) -> bool:
+    def is_sync(sample: Sample) -> TypeGuard[SyncFrame]:
         return isinstance(sample, SyncFrame)
 
     @staticmethod
-    def is_imu(sample: Any) -> bool:
+    def is_imu(sample: Sample) -> TypeGuard[ImuSample]:
         return isinstance(sample, ImuSample)
 
     @staticmethod
-    def sync_cycle(sample: Any) -> int:
+    def sync_cycle(sample: SyncFrame) -> int:
         return int(sample.cycle)
 
     def rejected(self) -> int:
         return int(self.receiver.stats.rejected)
 
-    def note_error_frame(self, msg: Any, event: Callable[..., None]) -> None:
+    def note_error_frame(self, msg: can.Message, event: Callable[[str, str, int], None]) -> None:
         """Bus-off and controller errors become events (the kernel restarts the controller)."""
         cls = msg.arbitration_id
         if cls & _CAN_ERR_BUSOFF:
@@ -135,7 +142,7 @@ class FrameIO:
 
     def command(
         self, duties: tuple[float, float, float, float], mode: ControllerMode, sync: int | None
-    ) -> Any:
+    ) -> can.Message:
         """One DAMPER_COMMAND frame (counter and CRC filled in by the encoder)."""
         return self.encoder.encode(DamperCommand(duties, True, mode, sync))
 
@@ -145,7 +152,7 @@ class FrameIO:
         alphas: Sequence[float],
         overruns: int,
         degraded: Sequence[bool],
-    ) -> Any:
+    ) -> can.Message:
         """One CONTROLLER_STATUS frame; the heartbeat advances by one per frame."""
         a = [min(max(float(x), 0.0), 1.0) if math.isfinite(x) else 0.0 for x in alphas]
         hb = self._heartbeat
@@ -162,66 +169,28 @@ def _fault_text(amp: AmplifierStatus) -> str:
     return ", ".join(names) + (f" on {', '.join(chans)}" if chans else "")
 
 
-_STATE_FIELDS = (
-    "sprung_accel",
-    "travel",
-    "sprung_velocity",
-    "rattle_velocity",
-    "rattle_accel",
-    "unsprung_velocity",
-    "unsprung_accel",
-    "tire_force",
-)
-_RESULT_FIELDS = ("alpha_f", "alpha_s", "alpha", "force_demand")
-
-
 def _num(x: float) -> float | None:
     return x if math.isfinite(x) else None  # JSON has no nan
 
 
-def cycle_record(
-    n: int,
-    t: float,
-    health: HealthMonitor,
-    inputs: CycleInputs,
-    results: Sequence[Any] | None,
-    currents: Sequence[float],
-    duties: Sequence[float],
-    sent: bool,
-    lateness_ns: int | None,
-    missed: int,
-    sync_cycle: int | None,
-    exec_ns: int,
-) -> dict[str, Any]:
-    """The ``/control/cycle`` record: per-corner lists in the order fl, fr, rl, rr, SI units.
+def _four(values: Sequence[float]) -> Estimates4:
+    return (_num(values[0]), _num(values[1]), _num(values[2]), _num(values[3]))
 
-    Keys: ``cycle``, ``t`` [s], ``mode``, ``failsafe`` (per corner), inputs ``heave_accel``,
-    ``roll_rate``, ``pitch_rate``, ``travel_in``; estimator outputs (``sprung_accel`` ...
-    ``tire_force``), ``alpha_f``, ``alpha_s``, ``alpha``, ``force_demand`` (null for current
-    controllers and when not controlling), ``current`` [A], ``duty``, ``sent``,
-    ``lateness_us`` (timer trigger), ``missed``, ``sync_cycle``, ``exec_us``.
-    """
-    imu = inputs.imu
-    rec: dict[str, Any] = {
-        "cycle": n,
-        "t": t,
-        "mode": health.mode.name,
-        "failsafe": list(health.corner_failsafe),
-        "heave_accel": imu.heave_accel if imu is not None else None,
-        "roll_rate": imu.roll_rate if imu is not None else None,
-        "pitch_rate": imu.pitch_rate if imu is not None else None,
-        "travel_in": list(inputs.travel),
-        "current": list(currents),
-        "duty": list(duties),
-        "sent": sent,
-        "lateness_us": lateness_ns / 1000.0 if lateness_ns is not None else None,
-        "missed": missed,
-        "sync_cycle": sync_cycle,
-        "exec_us": exec_ns / 1000.0,
-    }
-    if results is not None:
-        for f in _STATE_FIELDS:
-            rec[f] = [_num(getattr(r.state, f)) for r in results]
-        for f in _RESULT_FIELDS:
-            rec[f] = [_num(getattr(r, f)) for r in results]
-    return rec
+
+def corner_outputs(results: Sequence[CornerResult]) -> CornerOutputs:
+    """The control step's per-corner outputs as the cycle record holds them (nan -> None)."""
+    st = [r.state for r in results]
+    return CornerOutputs(
+        sprung_accel=_four([x.sprung_accel for x in st]),
+        travel=_four([x.travel for x in st]),
+        sprung_velocity=_four([x.sprung_velocity for x in st]),
+        rattle_velocity=_four([x.rattle_velocity for x in st]),
+        rattle_accel=_four([x.rattle_accel for x in st]),
+        unsprung_velocity=_four([x.unsprung_velocity for x in st]),
+        unsprung_accel=_four([x.unsprung_accel for x in st]),
+        tire_force=_four([x.tire_force for x in st]),
+        alpha_f=_four([r.alpha_f for r in results]),
+        alpha_s=_four([r.alpha_s for r in results]),
+        alpha=_four([r.alpha for r in results]),
+        force_demand=_four([r.force_demand for r in results]),
+    )

@@ -19,7 +19,9 @@ from typing import Any
 from semiactive.config import Config
 from semiactive.errors import UserError
 from semiactive.hil import logread
-from semiactive.hil.runner import HilRun, run_processes, run_virtual
+from semiactive.hil.inprocess import run_virtual
+from semiactive.hil.runner import HilRun
+from semiactive.hil.twoprocess import run_processes
 from semiactive.hil_sim.compare import CONTROLLERS, Comparison, comparison_json, format_table
 from semiactive.hil_sim.scenario import Scenario
 from semiactive.hil_sim.simulate import SimResult

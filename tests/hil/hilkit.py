@@ -15,7 +15,9 @@ from typing import Any
 from semiactive.config import Config
 from semiactive.firmware_interface.codec import database_for
 from semiactive.hil import logread
-from semiactive.hil.runner import HilRun, run_processes, run_virtual
+from semiactive.hil.inprocess import run_virtual
+from semiactive.hil.runner import HilRun
+from semiactive.hil.twoprocess import run_processes
 from semiactive.hil_sim.scenario import Scenario, load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import errno
 import itertools
+import json
 import math
 import time
 from collections.abc import AsyncIterator, Callable
@@ -36,7 +37,7 @@ from semiactive.firmware_interface.frames import (
     TravelSample,
     sync_echo_matches,
 )
-from semiactive.recording import read_cycles, read_events, read_frames
+from semiactive.recording import CYCLE_SCHEMA, read_cycles, read_events, read_frames
 
 _channels = itertools.count()
 DT = 1e-3
@@ -286,9 +287,66 @@ def test_cycle_records_hold_the_controller_state(cfg: Config) -> None:
     assert len(active["current"]) == len(active["duty"]) == 4
     assert active["mode"] == "ACTIVE" and active["sync_cycle"] == 59
     assert active["t"] == pytest.approx(59 * DT)
+    # every record is what the channel's schema (made from CycleRecord) says
+    written = [{k: v for k, v in c.items() if k != "log_time_ns"} for c in cycles]  # reader's
+    assert set(written[-1]) == set(CYCLE_SCHEMA["properties"])
+    for c in written:
+        _conforms(c, CYCLE_SCHEMA)
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        summary_mcap = make_reader(fh).get_summary()
+    assert summary_mcap is not None
+    [schema] = [s for s in summary_mcap.schemas.values() if s.name == "semiactive.ControlCycle"]
+    assert json.loads(schema.data) == CYCLE_SCHEMA
     frames = list(read_frames(path))
     assert sum(f.direction == "tx" for f in frames) == summary.frames_sent
     assert sum(f.direction == "rx" for f in frames) == summary.frames_received
+
+
+_JSON_TYPES = {
+    "integer": int,
+    "number": (int, float),
+    "string": str,
+    "boolean": bool,
+    "array": list,
+    "null": type(None),
+}
+
+
+def _conforms(value: Any, schema: dict[str, Any], where: str = "record") -> None:
+    """A small JSON-schema check (type, properties, required, items, min/maxItems)."""
+    kinds = schema["type"] if isinstance(schema["type"], list) else [schema["type"]]
+    ok = any(
+        isinstance(value, _JSON_TYPES[k]) and not (k in ("integer", "number") and value is True)
+        for k in kinds
+        if k != "object"
+    ) or ("object" in kinds and isinstance(value, dict))
+    assert ok, f"{where}: {value!r} is not {kinds}"
+    if isinstance(value, dict):
+        missing = set(schema.get("required", ())) - set(value)
+        assert not missing, f"{where}: missing {sorted(missing)}"
+        unknown = set(value) - set(schema.get("properties", {}))
+        assert not unknown, f"{where}: keys not in the schema {sorted(unknown)}"
+        for k, v in value.items():
+            _conforms(v, schema["properties"][k], f"{where}.{k}")
+    if isinstance(value, list):
+        assert schema["minItems"] <= len(value) <= schema["maxItems"], where
+        for i, v in enumerate(value):
+            _conforms(v, schema["items"], f"{where}[{i}]")
+
+
+def test_the_schema_checker_sees_a_bad_record() -> None:
+    good = {"cycle": 1, "failsafe": [True, False, False, True]}
+    schema = {
+        "type": "object",
+        "properties": {k: CYCLE_SCHEMA["properties"][k] for k in good},
+        "required": list(good),
+    }
+    _conforms(good, schema)
+    for bad in ({"cycle": 1.5, "failsafe": good["failsafe"]}, {"cycle": 1, "failsafe": [True]}):
+        with pytest.raises(AssertionError):
+            _conforms(bad, schema)
 
 
 def write_map(path: Path) -> None:
