@@ -284,8 +284,27 @@ class TimerFdTicker:
         loop.add_reader(self._timer.fd, self._on_readable)
 
     def _on_readable(self) -> None:
-        n = self._timer.read_expirations()
-        tick = self.ratekeeper.on_expirations(n, time.monotonic_ns())
+        # The clock first and the timerfd read after the cycle: the read is a syscall that
+        # releases the GIL (another thread may take it for a switch interval) and costs ~9 us
+        # at the median on the development machine (bench/loop_timing.py --breakdown). The
+        # periods elapsed come from the clock (deadlines are start + k*period on the same
+        # CLOCK_MONOTONIC as the timer's), so the tick is the one the read would have given.
+        tick = self.ratekeeper.on_wakeup(time.monotonic_ns())
+        try:
+            if tick is not None:
+                self._callback(tick)
+        finally:
+            if self._timer.fd >= 0:  # the callback may have stopped the ticker
+                self._timer.read_expirations()  # clear the fd (level-triggered epoll)
+                # A deadline that passed during the cycle has just been read away: run its
+                # tick now (late, the ones before it missed), as a read-first loop would.
+                if self.ratekeeper.next_deadline_ns() <= time.monotonic_ns():
+                    self._loop.call_soon(self._on_overrun)
+
+    def _on_overrun(self) -> None:
+        if self._timer.fd < 0:
+            return
+        tick = self.ratekeeper.on_wakeup(time.monotonic_ns())
         if tick is not None:
             self._callback(tick)
 

@@ -13,6 +13,7 @@ from semiactive.daemon.ratekeeper import (
     CallAtTicker,
     LatenessHistogram,
     Ratekeeper,
+    Tick,
     TimerFd,
     TimerFdTicker,
     start_ticker,
@@ -124,3 +125,34 @@ def test_tickers_drive_callbacks_on_the_loop(kind: str) -> None:
 
     asyncio.run(main())
     assert ticks == sorted(set(ticks))  # deadlines strictly advance, never replayed
+
+
+def test_an_overrunning_cycle_runs_the_next_tick_at_once_and_counts_the_missed() -> None:
+    # The timerfd ticker reads the clock first and the fd after the cycle: a cycle that
+    # overruns still gets the tick of the deadline that passed meanwhile (late), the ones
+    # before it counted as missed, never a burst.
+    ticks: list[tuple[int, int, int]] = []
+
+    async def main() -> TimerFdTicker:
+        loop = asyncio.get_running_loop()
+        done = asyncio.Event()
+
+        def cb(tick: Tick) -> None:
+            ticks.append((tick.index, tick.missed, tick.lateness_ns))
+            if len(ticks) == 3:
+                time.sleep(0.0035)  # this cycle overruns by 2.5 periods of 1 ms
+            if len(ticks) >= 6:
+                done.set()
+
+        ticker, _ = start_ticker(loop, 1000.0, cb)
+        await asyncio.wait_for(done.wait(), timeout=10)
+        ticker.stop()
+        assert isinstance(ticker, TimerFdTicker)
+        return ticker
+
+    ticker = asyncio.run(main())
+    index, missed, lateness = ticks[3]  # the tick right after the overrun
+    assert index - ticks[2][0] == missed + 1 and missed >= 2
+    assert lateness < 1_000_000  # run as soon as the overrun ended, within the period
+    assert ticker.ratekeeper.missed >= 2
+    assert [t[0] for t in ticks] == sorted({t[0] for t in ticks})
