@@ -283,6 +283,20 @@ def builtin_name(ref: str) -> str | None:
     return ref.removeprefix(BUILTIN_PREFIX) if ref.startswith(BUILTIN_PREFIX) else None
 
 
+def builtin_file(
+    ref: str, files: Mapping[str, Path], what: str, error: type[UserError]
+) -> Path | None:
+    """The shipped file a ``builtin:NAME`` reference names (None for a path); an unknown NAME
+    is an ``error`` listing the known ones."""
+    name = builtin_name(ref)
+    if name is None:
+        return None
+    if name not in files:
+        known = ", ".join(BUILTIN_PREFIX + k for k in files)
+        raise error(f"{ref}: unknown built-in {what} (available: {known})")
+    return files[name]
+
+
 def _format_errors(source: str, err: ValidationError) -> str:
     lines = []
     for e in err.errors():
@@ -326,17 +340,23 @@ def _check_finite(cfg: BaseModel, source: str, prefix: str = "") -> None:
                     _check_finite(v, source, f"{path}.{k}.")
 
 
+def read_text(path: Path, expected: str = "a YAML file", error: type[UserError] = UserError) -> str:
+    """A text file's contents; a missing, unreadable or not-a-file path is a one-line
+    ``error`` naming it (``expected`` says what it should have been)."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(f"{path}: file not found") from None
+    except IsADirectoryError:
+        raise error(f"{path}: is a directory, expected {expected}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: cannot read: {exc}") from None
+
+
 def load_yaml(path: str | Path) -> Any:
     """Read a YAML file, turning every failure into a :class:`ConfigError` naming the file."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: file not found") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{p}: is a directory, expected a YAML file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{p}: cannot read: {exc}") from None
+    text = read_text(p, "a YAML file", ConfigError)
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:

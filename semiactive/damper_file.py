@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from semiactive.atomic import write_text_atomic
-from semiactive.config import BUILTIN_PREFIX, Config, builtin_name
+from semiactive.config import BUILTIN_PREFIX, Config, builtin_file, read_text
 from semiactive.control.damper_map import DamperMap, DamperMapError
 from semiactive.control.damper_model import (
     MRDamperCharacteristic,
@@ -205,34 +205,20 @@ def load_damper_map(path: str | Path) -> DamperMap:
     monotone in current, negative currents; the :class:`DamperMapError` names file and field.
     """
     name = str(path)
-    key = builtin_name(name)
-    if key is not None:
-        if key not in _BUILTINS:
-            raise DamperMapError(
-                f"{name}: unknown built-in damper map (available: "
-                + ", ".join(BUILTIN_PREFIX + k for k in _BUILTINS)
-                + ")"
-            )
-        return _load_builtin(key)
+    if builtin_file(name, _BUILTINS, "damper map", DamperMapError) is not None:
+        return _load_builtin(name)
     return _load_file(Path(path))
 
 
 def _load_file(p: Path) -> DamperMap:
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DamperMapError(f"{p}: file not found") from None
-    except IsADirectoryError:
-        raise DamperMapError(f"{p}: is a directory, expected a damper map YAML file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DamperMapError(f"{p}: cannot read: {exc}") from None
+    text = read_text(p, "a damper map YAML file", DamperMapError)
     return parse_damper_map(_safe_load(text, str(p)), str(p))
 
 
 @cache
-def _load_builtin(key: str) -> DamperMap:
-    dmap = _load_file(_BUILTINS[key])
-    dmap.source = BUILTIN_PREFIX + key
+def _load_builtin(ref: str) -> DamperMap:
+    dmap = _load_file(_BUILTINS[ref.removeprefix(BUILTIN_PREFIX)])
+    dmap.source = ref
     return dmap
 
 

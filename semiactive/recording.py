@@ -134,12 +134,13 @@ class CycleRecord:
         }
         out = self.outputs
         if out is not None:
-            for name in _OUTPUT_FIELDS:
+            for name in OUTPUT_FIELDS:
                 rec[name] = getattr(out, name)
         return rec
 
 
-_OUTPUT_FIELDS = tuple(f.name for f in fields(CornerOutputs))
+OUTPUT_FIELDS = tuple(f.name for f in fields(CornerOutputs))
+"""The keys a record has when the control step ran, in order."""
 
 
 def _json_type(hint: Any) -> dict[str, Any]:

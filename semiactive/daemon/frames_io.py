@@ -31,7 +31,7 @@ from semiactive.firmware_interface.frames import (
     SyncFrame,
     TravelSample,
 )
-from semiactive.recording import CornerOutputs, Estimates4
+from semiactive.recording import OUTPUT_FIELDS, CornerOutputs, Estimates4
 
 log = logging.getLogger("semiactive.daemon")
 
@@ -177,20 +177,26 @@ def _four(values: Sequence[float]) -> Estimates4:
     return (_num(values[0]), _num(values[1]), _num(values[2]), _num(values[3]))
 
 
+_STATE_FIELDS = (
+    "sprung_accel",
+    "travel",
+    "sprung_velocity",
+    "rattle_velocity",
+    "rattle_accel",
+    "unsprung_velocity",
+    "unsprung_accel",
+    "tire_force",
+)
+"""CornerOutputs' fields taken from the estimator's CornerState, in CornerOutputs' order..."""
+_RESULT_FIELDS = ("alpha_f", "alpha_s", "alpha", "force_demand")
+"""... then those taken from the CornerResult itself."""
+assert _STATE_FIELDS + _RESULT_FIELDS == OUTPUT_FIELDS, "CornerOutputs changed: update these"
+
+
 def corner_outputs(results: Sequence[CornerResult]) -> CornerOutputs:
     """The control step's per-corner outputs as the cycle record holds them (nan -> None)."""
-    st = [r.state for r in results]
+    states = [r.state for r in results]
     return CornerOutputs(
-        sprung_accel=_four([x.sprung_accel for x in st]),
-        travel=_four([x.travel for x in st]),
-        sprung_velocity=_four([x.sprung_velocity for x in st]),
-        rattle_velocity=_four([x.rattle_velocity for x in st]),
-        rattle_accel=_four([x.rattle_accel for x in st]),
-        unsprung_velocity=_four([x.unsprung_velocity for x in st]),
-        unsprung_accel=_four([x.unsprung_accel for x in st]),
-        tire_force=_four([x.tire_force for x in st]),
-        alpha_f=_four([r.alpha_f for r in results]),
-        alpha_s=_four([r.alpha_s for r in results]),
-        alpha=_four([r.alpha for r in results]),
-        force_demand=_four([r.force_demand for r in results]),
+        *(_four([getattr(s, name) for s in states]) for name in _STATE_FIELDS),
+        *(_four([getattr(r, name) for r in results]) for name in _RESULT_FIELDS),
     )

@@ -30,7 +30,7 @@ from typing import Any, TypeVar
 import can
 import cantools
 
-from semiactive.config import BUILTIN_PREFIX, Config, SafetyConfig, builtin_name
+from semiactive.config import Config, SafetyConfig, builtin_file
 from semiactive.errors import UserError
 from semiactive.firmware_interface.fastcodec import CompiledMessage, MatrixError, compile_message
 from semiactive.firmware_interface.frames import Sample
@@ -116,16 +116,8 @@ def builtin_dbc_path(name: str = "semiactive") -> Path:
 def resolve_dbc(spec: str) -> Path:
     """The file meant by ``spec``: ``builtin:NAME`` or a path taken as it is (a config's
     relative ``dbc:`` is resolved by :meth:`Config.resolve_ref`, see :func:`database_for`)."""
-    name = builtin_name(spec)
-    if name is None:
-        return Path(spec)
-    if name not in BUILTIN_DBCS:
-        raise UserError(
-            f"dbc {spec!r}: unknown builtin (available: "
-            + ", ".join(BUILTIN_PREFIX + n for n in BUILTIN_DBCS)
-            + ")"
-        )
-    return builtin_dbc_path(name)
+    files = {name: builtin_dbc_path(name) for name in BUILTIN_DBCS}
+    return builtin_file(spec, files, "DBC", UserError) or Path(spec)
 
 
 def database_for(cfg: Config) -> Database:

@@ -1,10 +1,11 @@
 """A HIL comparison: one scenario, each controller in turn on the bus, results side by side.
 
 :func:`run_scenario` runs the vehicle node and the daemon once per controller (see
-:mod:`semiactive.hil.runner`), reads each daemon log back (:mod:`semiactive.hil.logread`) and
-returns a :class:`HilComparison`, whose table, JSON and plots are those of ``sim compare``
-(:mod:`semiactive.hil_sim.compare`) plus what only a bus run has: mode transitions, rejected
-frames by reason, the amplifier's fallbacks and the clocks' lateness.
+:mod:`semiactive.hil.inprocess`, :mod:`semiactive.hil.twoprocess`), reads each daemon log back
+(:mod:`semiactive.hil.logread`) and returns a :class:`HilComparison`, whose table, JSON and
+plots are those of ``sim compare`` (:mod:`semiactive.hil_sim.compare`) plus what only a bus
+run has: mode transitions, rejected frames by reason, the amplifier's fallbacks and the clocks'
+lateness.
 """
 
 from __future__ import annotations

@@ -7,6 +7,7 @@ import errno
 
 import can
 import pytest
+from test_daemon_run import _FlakyBus
 
 from semiactive.config import BusConfig
 from semiactive.daemon.bus import Backoff, BusOpenError, is_fatal, open_bus, parse_bus_override
@@ -58,22 +59,6 @@ class _Counters:
         self.frames_sent = self.send_failures = self.bus_failures = self.bus_reopens = 0
 
 
-class _DownAfter:
-    """A virtual bus whose sends fail with ENETDOWN after ``n`` frames (interface went down)."""
-
-    def __init__(self, real: can.BusABC, n: int) -> None:
-        self._real, self._left = real, n
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._left -= 1
-        if self._left < 0:
-            raise can.CanOperationError("Failed to transmit: Network is down", errno.ENETDOWN)
-        self._real.send(msg, timeout)
-
-    def __getattr__(self, name: str) -> object:
-        return getattr(self._real, name)
-
-
 def test_bus_link_sends_receives_fails_and_reopens() -> None:
     from semiactive.daemon.bus import BusLink
 
@@ -83,7 +68,7 @@ def test_bus_link_sends_receives_fails_and_reopens() -> None:
     def factory(c: BusConfig) -> can.BusABC:
         opened.append(1)
         real = can.Bus(c.channel, interface="virtual")
-        return _DownAfter(real, 2) if len(opened) == 1 else real  # type: ignore[return-value]
+        return _FlakyBus(real, fail_after=2) if len(opened) == 1 else real  # type: ignore[return-value]
 
     async def main() -> tuple[list[can.Message], list[can.Message], list[tuple[str, str]]]:
         received: list[can.Message] = []

@@ -173,7 +173,7 @@ def test_busload_cli_fd_and_limit(capsys: pytest.CaptureFixture[str]) -> None:
         (["dbc", "busload", "--bitrate", "0"], "--bitrate must be > 0"),
         (["dbc", "busload", "--fd", "--data-bitrate", "1000"], "--data-bitrate"),
         (["dbc", "busload", "--dbc", "/no/such.dbc"], "DBC file not found"),
-        (["dbc", "check", "--dbc", "builtin:nope"], "unknown builtin"),
+        (["dbc", "check", "--dbc", "builtin:nope"], "unknown built-in DBC"),
     ],
 )
 def test_cli_bad_input_is_a_clean_error(

@@ -19,50 +19,29 @@ ROOT = Path(__file__).resolve().parents[2]
 PKG = ROOT / "semiactive"
 BENCH = ROOT / "bench"
 
+BASE = {"config", "errors"}
+CLI = BASE | {"cli_args"}
+"""The base of a layer that has subcommands (the shared argparse number types)."""
+
 ALLOWED: dict[str, set[str]] = {
     # the base: the package (its version), typed settings and the error type
     "__init__": set(),
     "errors": set(),
     "config": {"errors"},
     "cli_args": set(),
-    "cli": {"config", "errors"},
+    "cli": BASE,
     "atomic": {"errors"},
     "standards": {"errors"},
     # control may use standards (docs/architecture.md; e.g. road models in an estimator)
-    "control": {"config", "errors", "standards"},
-    "firmware_interface": {"config", "errors"},
+    "control": BASE | {"standards"},
+    "firmware_interface": BASE,
     "recording": {"errors"},
     "damper_file": {"atomic", "config", "control"},
-    "hil_sim": {
-        "cli_args",
-        "config",
-        "control",
-        "damper_file",
-        "errors",
-        "firmware_interface",
-        "standards",
-    },
-    "daemon": {
-        "cli_args",
-        "config",
-        "control",
-        "damper_file",
-        "errors",
-        "firmware_interface",
-        "recording",
-    },
-    "calibration": {
-        "atomic",
-        "cli_args",
-        "config",
-        "control",
-        "damper_file",
-        "errors",
-        "firmware_interface",
-        "recording",
-    },
-    "analysis": {"cli_args", "config", "damper_file", "errors", "standards"},
-    "hil": {"cli_args", "config", "daemon", "errors", "firmware_interface", "hil_sim", "recording"},
+    "hil_sim": CLI | {"control", "damper_file", "firmware_interface", "standards"},
+    "daemon": CLI | {"control", "damper_file", "firmware_interface", "recording"},
+    "calibration": CLI | {"atomic", "control", "damper_file", "firmware_interface", "recording"},
+    "analysis": CLI | {"damper_file", "standards"},
+    "hil": CLI | {"daemon", "firmware_interface", "hil_sim", "recording"},
     "bench": {"config", "control", "daemon", "damper_file", "firmware_interface", "hil", "hil_sim"},
 }
 
