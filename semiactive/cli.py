@@ -25,6 +25,13 @@ COMMAND_MODULES: tuple[str, ...] = (
     "semiactive.firmware_interface.cli",  # dbc
 )
 
+# Layers above add subcommands to a lower layer's command: (module, command module) where the
+# command module's register() returned its subparsers action and the module's
+# extend(action) adds to it. The lower layer never imports the upper one.
+COMMAND_EXTENSIONS: tuple[tuple[str, str], ...] = (
+    ("semiactive.campaign.cli", "semiactive.hil_sim.cli"),  # sim campaign (and sim front)
+)
+
 Handler = Callable[[argparse.Namespace], int]
 
 
@@ -64,8 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("file", help="YAML config file, e.g. config/sts.yaml")
     chk.set_defaults(handler=_cmd_config_check)
 
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    actions = {name: importlib.import_module(name).register(sub) for name in COMMAND_MODULES}
+    for name, parent in COMMAND_EXTENSIONS:
+        importlib.import_module(name).extend(actions[parent])
     return parser
 
 

@@ -17,8 +17,10 @@ from semiactive.errors import UserError
 VEHICLES = ("quarter", "full")
 
 
-def register(sub: Any) -> None:
-    """Add ``sim`` and its subcommands to the top-level parser."""
+def register(sub: Any) -> Any:
+    """Add ``sim`` and its subcommands to the top-level parser; returns the ``sim``
+    subparsers action, so that layers above (campaign) add theirs without hil_sim importing
+    them."""
     sim = sub.add_parser(
         "sim",
         help="simulated vehicle: offline controller runs and comparisons",
@@ -27,6 +29,7 @@ def register(sub: Any) -> None:
     )
     sim_sub = sim.add_subparsers(dest="sim_command", metavar="ACTION", required=True)
     add_sim_commands(sim_sub)
+    return sim_sub
 
 
 def _common(p: argparse.ArgumentParser) -> None:

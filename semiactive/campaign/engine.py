@@ -1,0 +1,343 @@
+"""The campaign engine: runs as Dask tasks, results streamed into the Parquet table.
+
+Each run is one task ``execute(spec, task)`` (:mod:`.task`) submitted with the Dask key
+``semiactive-run-<spec.key()>``: the key is the content address of the run (its inputs and the
+package version), so a run already in the table is skipped and the same run is never computed
+twice. Runs are submitted in a bounded window (a few per worker thread) and consumed with
+``distributed.as_completed`` as they end, so neither the futures nor the results of a campaign
+of 10 000 runs are held by the client: each row goes to the :class:`~.store.StreamWriter` and is
+released.
+
+Failures:
+- a run that raises or returns non-finite metrics: a ``failed`` row, from the task itself;
+- a worker that dies (segfault, ``os._exit``, killed by the nanny for exceeding its memory
+  limit, ``distributed.worker.memory.terminate``): the scheduler reschedules its task on another
+  worker; a task that was running on ``allowed_failures + 1`` workers that died is marked bad by
+  the scheduler (``KilledWorker``) and becomes a ``failed`` row. On the embedded cluster the
+  engine sets ``distributed.scheduler.allowed-failures`` (default 2, i.e. 3 attempts) and
+  ``worker-saturation`` 1.0 (one task per worker thread at a time, so a task that kills its
+  worker does not make the innocent task queued behind it suspicious); on an external scheduler
+  its own configuration decides.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import shutil
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from semiactive import __version__
+from semiactive.campaign import store
+from semiactive.campaign.task import (
+    STATUS_OK,
+    Row,
+    Spec,
+    Task,
+    execute,
+    failed_row,
+    spec_columns,
+)
+from semiactive.errors import UserError
+
+DEFAULT_ALLOWED_FAILURES = 2
+"""Worker deaths a run may cause before it is marked failed (3 attempts in all)."""
+
+WINDOW_PER_THREAD = 4
+"""Runs in flight per worker thread: enough to keep workers busy, bounded for the client."""
+
+CONNECT_TIMEOUT_S = 10.0
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Summary:
+    """What a campaign run did (``--json``)."""
+
+    total: int = 0
+    """runs of the campaign (distinct keys)"""
+    skipped: int = 0
+    """already in the table (resumed)"""
+    ran: int = 0
+    ok: int = 0
+    failed: int = 0
+    killed_worker: int = 0
+    """failed because workers died running them"""
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
+    """sum of the runs' CPU time on the workers"""
+    workers: int = 0
+    scheduler: str = ""
+    out: str = ""
+    parts_written: int = 0
+    interrupted: bool = False
+    version: str = __version__
+    errors: list[str] = field(default_factory=list)
+    """the first few distinct error messages"""
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _worker_version() -> str:
+    # runs on each worker: the package version it imports
+    import semiactive
+
+    return semiactive.__version__
+
+
+@contextlib.contextmanager
+def open_client(
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    allowed_failures: int = DEFAULT_ALLOWED_FAILURES,
+) -> Iterator[Any]:
+    """A ``distributed.Client``: to ``scheduler``, or to a ``LocalCluster`` of ``workers``
+    processes of one thread each (default ``os.cpu_count()``) started here and closed after."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise UserError(f"cannot connect to the Dask scheduler {scheduler}: {exc}") from None
+        try:
+            _check_worker_versions(client, scheduler)
+            yield client
+        finally:
+            client.close()
+        return
+
+    n = workers or os.cpu_count() or 1
+    if n < 1:
+        raise UserError(f"--workers must be >= 1 (got {n})")
+    settings = {
+        "distributed.scheduler.allowed-failures": allowed_failures,
+        "distributed.scheduler.worker-saturation": 1.0,
+    }
+    with dask.config.set(settings), warnings.catch_warnings():
+        # the scheduler's HTTP endpoint falls back to a free port when 8787 is taken: fine
+        warnings.filterwarnings("ignore", message="Port 8787 is already in use")
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",  # the embedded cluster listens on loopback only
+            dashboard_address=None,  # several users on one machine: no fixed port
+            silence_logs=logging.CRITICAL,
+        )
+        try:
+            client = Client(cluster)
+            try:
+                yield client
+            finally:
+                client.close()
+        finally:
+            cluster.close()
+
+
+def _check_worker_versions(client: Any, address: str) -> None:
+    versions: dict[str, str] = client.run(_worker_version)
+    if not versions:
+        raise UserError(f"the Dask scheduler {address} has no workers: start `dask worker {address}`")
+    wrong = {w: v for w, v in versions.items() if v != __version__}
+    if wrong:
+        w, v = next(iter(wrong.items()))
+        raise UserError(
+            f"worker {w} runs semiactive {v}, this client {__version__}: install the same "
+            f"version on every worker ({len(wrong)} of {len(versions)} differ)"
+        )
+
+
+def _failure_of(exc: BaseException) -> tuple[str, bool]:
+    """(message, is_killed_worker) of a task that the scheduler gave up on."""
+    from distributed.scheduler import KilledWorker
+
+    if isinstance(exc, KilledWorker):
+        return (
+            f"KilledWorker: {exc.allowed_failures + 1} workers died while running this run "
+            "(crash, or the worker memory limit)",
+            True,
+        )
+    return f"{type(exc).__name__}: {exc}", False
+
+
+def _progress(total: int, enabled: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        disable=not enabled,
+        unit="run",
+        desc="campaign",
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+
+
+def stream_runs(
+    specs: Iterable[tuple[str, Spec]],
+    out: Path,
+    *,
+    client: Any,
+    total: int | None = None,
+    task: Task | None = None,
+    progress: bool = True,
+    retry_failed: bool = False,
+    window: int | None = None,
+    batch_rows: int = 100,
+    flush_s: float = 5.0,
+    on_row: Callable[[Row], None] | None = None,
+) -> Summary:
+    """Run every ``(job, spec)`` whose key is not in ``out`` yet on ``client``; rows to ``out``.
+
+    ``specs`` may be a generator (a campaign is expanded lazily); ``total`` is its length for
+    the progress bar. Keys already in the table are skipped (with ``retry_failed``, only the
+    ``ok`` ones). Returns the :class:`Summary`; a ``KeyboardInterrupt`` writes what has ended,
+    cancels the runs in flight and propagates.
+    """
+    from distributed import as_completed
+
+    t0 = time.monotonic()
+    done = store.done_keys(out, include_failed=not retry_failed)
+    nthreads = sum(client.nthreads().values())
+    summary = Summary(workers=len(client.nthreads()), scheduler=str(client.scheduler.address))
+    summary.out = str(out)
+    win = window or max(8, WINDOW_PER_THREAD * nthreads)
+    seen: set[str] = set()
+    in_flight: dict[str, tuple[str, Spec]] = {}
+    pending = as_completed()
+    it = iter(specs)
+
+    def submit_one() -> bool:
+        for job, spec in it:
+            k = spec.key()
+            if k in seen:
+                continue
+            seen.add(k)
+            summary.total += 1
+            if k in done:
+                summary.skipped += 1
+                bar.update(1)
+                continue
+            fut = client.submit(execute, spec, task, job, key=f"semiactive-run-{k}", pure=False)
+            in_flight[fut.key] = (job, spec)
+            pending.add(fut)
+            return True
+        return False
+
+    with _progress(total or 0, progress) as bar, store.StreamWriter(
+        out, batch_rows=batch_rows, flush_s=flush_s
+    ) as writer:
+        try:
+            while len(in_flight) < win and submit_one():
+                pass
+            for fut in pending:
+                job, spec = in_flight.pop(fut.key)
+                if fut.status == "error":
+                    msg, killed = _failure_of(fut.exception())
+                    row = failed_row(spec, msg, job)
+                    summary.killed_worker += killed
+                else:
+                    row = fut.result()
+                fut.release()
+                writer.add(row)
+                if on_row is not None:
+                    on_row(row)
+                summary.ran += 1
+                summary.cpu_s += float(row.get("cpu_s") or 0.0)
+                if row["status"] == STATUS_OK:
+                    summary.ok += 1
+                else:
+                    summary.failed += 1
+                    if len(summary.errors) < 5 and row["error"] not in summary.errors:
+                        summary.errors.append(row["error"])
+                bar.update(1)
+                bar.set_postfix(failed=summary.failed, refresh=False)
+                while len(in_flight) < win and submit_one():
+                    pass
+        except KeyboardInterrupt:
+            summary.interrupted = True
+            client.cancel(list(pending.futures))
+            raise
+        finally:
+            summary.wall_s = time.monotonic() - t0
+            writer.flush()
+            summary.parts_written = len(writer.parts_written)
+    return summary
+
+
+def run_specs(
+    specs: Sequence[Spec],
+    *,
+    out: Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    task: Task | None = None,
+    job: str = "",
+    allowed_failures: int = DEFAULT_ALLOWED_FAILURES,
+) -> list[Row]:
+    """Run ``specs`` through Dask and return one row per spec, in the order of ``specs``.
+
+    A row is the spec's fields, the metrics of ``task(spec)`` (default
+    ``semiactive.hil_sim.evaluate.evaluate``), ``status`` ``"ok"``/``"failed"`` and ``error``.
+    With ``out`` the rows are stored there too, and runs already there are not run again;
+    ``out=None`` uses a temporary store that is removed afterwards. ``scheduler`` is a Dask
+    scheduler address (``tcp://host:8786``); without it a ``LocalCluster`` of ``workers``
+    processes (default ``os.cpu_count()``) is started and closed.
+    """
+    tmp: str | None = None
+    if out is None:
+        tmp = tempfile.mkdtemp(prefix="semiactive-runs-")
+        root = Path(tmp)
+    else:
+        root = Path(out)
+    try:
+        with open_client(
+            workers=workers, scheduler=scheduler, allowed_failures=allowed_failures
+        ) as client:
+            stream_runs(
+                ((job, s) for s in specs),
+                root,
+                client=client,
+                total=len(specs),
+                task=task,
+                progress=progress,
+            )
+        return rows_for(root, specs)
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def rows_for(root: Path, specs: Sequence[Spec]) -> list[Row]:
+    """The stored rows of ``specs`` (in that order), without the columns that are null in the
+    row (a failed run has no metrics; another scenario's segments); spec fields always kept."""
+    if not specs:
+        return []
+    table = store.read_table(root)
+    keys = [s.key() for s in specs]
+    wanted = set(keys)
+    spec_cols = set(spec_columns(specs[0]))
+    by_key: dict[str, Row] = {}
+    for row in table.to_pylist():
+        if row["key"] in wanted:
+            by_key[row["key"]] = {
+                k: v for k, v in row.items() if v is not None or k in spec_cols
+            }
+    missing = [k for k in keys if k not in by_key]
+    if missing:
+        raise UserError(f"{root}: {len(missing)} of {len(keys)} runs have no row")
+    return [dict(by_key[k]) for k in keys]

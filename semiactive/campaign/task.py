@@ -1,0 +1,112 @@
+"""One run as a pure task: a spec in, one flat row out (what a Dask worker executes).
+
+The row is the spec's fields (perturbation fields prefixed ``perturbation_``), ``key`` (the
+spec's content hash), the task's metrics, ``status`` (``ok`` / ``failed``), ``error`` (empty when
+ok) and ``cpu_s`` (process CPU time of the task on its worker [s]). A run that raises, or returns
+a non-finite metric (the model blew up), is a ``failed`` row, never an exception: one bad run
+must not stop a campaign of thousands. This module imports neither Dask nor pyarrow, so a worker
+pays for them only once, through the engine.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Mapping
+from typing import Any, Protocol
+
+from semiactive import __version__
+
+Row = dict[str, Any]
+
+STATUS_OK = "ok"
+STATUS_FAILED = "failed"
+
+RESERVED = ("key", "job", "status", "error", "cpu_s", "version", "spec")
+"""Columns the engine owns; a metric of the same name is stored as ``metric_<name>``."""
+
+MAX_ERROR_CHARS = 2000
+"""A traceback-sized message at most: a table of 10 000 failures must stay small."""
+
+
+class Spec(Protocol):
+    """What the engine needs of a run (``semiactive.hil_sim.evaluate.RunSpec`` is one)."""
+
+    def key(self) -> str: ...
+
+    def to_dict(self) -> dict[str, Any]: ...
+
+
+Task = Callable[[Any], Mapping[str, Any]]
+
+
+def default_task(spec: Any) -> Mapping[str, Any]:
+    """``semiactive.hil_sim.evaluate.evaluate(spec)``, imported on the worker."""
+    from semiactive.hil_sim.evaluate import evaluate
+
+    return evaluate(spec)
+
+
+def spec_columns(spec: Spec) -> Row:
+    """The spec as flat columns: nested mappings become ``parent_child`` (``perturbation_latency``)."""
+    out: Row = {}
+    for name, value in spec.to_dict().items():
+        if isinstance(value, Mapping):
+            for sub, v in value.items():
+                out[f"{name}_{sub}"] = v
+        else:
+            out[name] = value
+    return out
+
+
+def base_row(spec: Spec, job: str = "") -> Row:
+    """The columns every row has, before the run: spec fields, key, job, version, spec JSON."""
+    row = spec_columns(spec)
+    row["key"] = spec.key()
+    row["job"] = job
+    row["version"] = __version__
+    # the canonical spec, so a row can be turned back into a RunSpec (RunSpec.from_dict)
+    row["spec"] = json.dumps(spec.to_dict(), sort_keys=True)
+    return row
+
+
+def failed_row(spec: Spec, error: str, job: str = "", cpu_s: float = 0.0) -> Row:
+    row = base_row(spec, job)
+    row.update(status=STATUS_FAILED, error=error[:MAX_ERROR_CHARS], cpu_s=cpu_s)
+    return row
+
+
+def _nonfinite(metrics: Mapping[str, Any]) -> list[str]:
+    return [
+        k
+        for k, v in metrics.items()
+        if isinstance(v, float | int) and not isinstance(v, bool) and not math.isfinite(v)
+    ]
+
+
+def execute(spec: Spec, task: Task | None = None, job: str = "") -> Row:
+    """Run ``task(spec)`` (default: ``evaluate``) and return its row; never raises on a bad run.
+
+    ``KeyboardInterrupt`` and ``SystemExit`` still propagate (they are not a run's failure).
+    """
+    fn = task or default_task
+    t0 = time.process_time()
+    try:
+        metrics = dict(fn(spec))
+    except Exception as exc:  # any failure of one run is data, not a crash of the campaign
+        return failed_row(spec, f"{type(exc).__name__}: {exc}", job, time.process_time() - t0)
+    cpu = time.process_time() - t0
+    row = base_row(spec, job)
+    for name, value in metrics.items():
+        row[f"metric_{name}" if name in RESERVED or name in row else name] = value
+    bad = _nonfinite(metrics)
+    if bad:
+        row.update(
+            status=STATUS_FAILED,
+            error="non-finite metrics (the run blew up?): " + ", ".join(sorted(bad)),
+        )
+    else:
+        row.update(status=STATUS_OK, error="")
+    row["cpu_s"] = cpu
+    return row
