@@ -76,8 +76,7 @@ def add_campaign_command(sim_sub: Any) -> None:
         type=count,
         default=None,
         metavar="N",
-        help="local cluster worker processes (default: the machine's cores; not with "
-        "--scheduler)",
+        help="local cluster worker processes (default: the machine's cores; not with --scheduler)",
     )
     r.add_argument(
         "--retry-failed",

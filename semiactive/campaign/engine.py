@@ -101,6 +101,7 @@ def open_client(
     workers: int | None = None,
     scheduler: str | None = None,
     allowed_failures: int = DEFAULT_ALLOWED_FAILURES,
+    connect_timeout_s: float = CONNECT_TIMEOUT_S,
 ) -> Iterator[Any]:
     """A ``distributed.Client``: to ``scheduler``, or to a ``LocalCluster`` of ``workers``
     processes of one thread each (default ``os.cpu_count()``) started here and closed after."""
@@ -109,7 +110,7 @@ def open_client(
 
     if scheduler is not None:
         try:
-            client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
+            client = Client(scheduler, timeout=f"{connect_timeout_s}s")
         except (OSError, TimeoutError, ValueError) as exc:
             raise UserError(f"cannot connect to the Dask scheduler {scheduler}: {exc}") from None
         try:
@@ -150,7 +151,9 @@ def open_client(
 def _check_worker_versions(client: Any, address: str) -> None:
     versions: dict[str, str] = client.run(_worker_version)
     if not versions:
-        raise UserError(f"the Dask scheduler {address} has no workers: start `dask worker {address}`")
+        raise UserError(
+            f"the Dask scheduler {address} has no workers: start `dask worker {address}`"
+        )
     wrong = {w: v for w, v in versions.items() if v != __version__}
     if wrong:
         w, v = next(iter(wrong.items()))
@@ -187,7 +190,7 @@ def _progress(total: int, enabled: bool) -> Any:
 
 
 def stream_runs(
-    specs: Iterable[tuple[str, Spec]],
+    specs: Iterable[tuple[str, str, Spec]],
     out: Path,
     *,
     client: Any,
@@ -200,7 +203,7 @@ def stream_runs(
     flush_s: float = 5.0,
     on_row: Callable[[Row], None] | None = None,
 ) -> Summary:
-    """Run every ``(job, spec)`` whose key is not in ``out`` yet on ``client``; rows to ``out``.
+    """Run every ``(job, job kind, spec)`` not yet in ``out`` on ``client``; rows to ``out``.
 
     ``specs`` may be a generator (a campaign is expanded lazily); ``total`` is its length for
     the progress bar. Keys already in the table are skipped (with ``retry_failed``, only the
@@ -216,12 +219,12 @@ def stream_runs(
     summary.out = str(out)
     win = window or max(8, WINDOW_PER_THREAD * nthreads)
     seen: set[str] = set()
-    in_flight: dict[str, tuple[str, Spec]] = {}
+    in_flight: dict[str, tuple[str, str, Spec]] = {}
     pending = as_completed()
     it = iter(specs)
 
     def submit_one() -> bool:
-        for job, spec in it:
+        for job, kind, spec in it:
             k = spec.key()
             if k in seen:
                 continue
@@ -231,23 +234,26 @@ def stream_runs(
                 summary.skipped += 1
                 bar.update(1)
                 continue
-            fut = client.submit(execute, spec, task, job, key=f"semiactive-run-{k}", pure=False)
-            in_flight[fut.key] = (job, spec)
+            fut = client.submit(
+                execute, spec, task, job, kind, key=f"semiactive-run-{k}", pure=False
+            )
+            in_flight[fut.key] = (job, kind, spec)
             pending.add(fut)
             return True
         return False
 
-    with _progress(total or 0, progress) as bar, store.StreamWriter(
-        out, batch_rows=batch_rows, flush_s=flush_s
-    ) as writer:
+    with (
+        _progress(total or 0, progress) as bar,
+        store.StreamWriter(out, batch_rows=batch_rows, flush_s=flush_s) as writer,
+    ):
         try:
             while len(in_flight) < win and submit_one():
                 pass
             for fut in pending:
-                job, spec = in_flight.pop(fut.key)
+                job, kind, spec = in_flight.pop(fut.key)
                 if fut.status == "error":
                     msg, killed = _failure_of(fut.exception())
-                    row = failed_row(spec, msg, job)
+                    row = failed_row(spec, msg, job, kind)
                     summary.killed_worker += killed
                 else:
                     row = fut.result()
@@ -287,6 +293,7 @@ def run_specs(
     progress: bool = True,
     task: Task | None = None,
     job: str = "",
+    job_kind: str = "simulate",
     allowed_failures: int = DEFAULT_ALLOWED_FAILURES,
 ) -> list[Row]:
     """Run ``specs`` through Dask and return one row per spec, in the order of ``specs``.
@@ -309,7 +316,7 @@ def run_specs(
             workers=workers, scheduler=scheduler, allowed_failures=allowed_failures
         ) as client:
             stream_runs(
-                ((job, s) for s in specs),
+                ((job, job_kind, s) for s in specs),
                 root,
                 client=client,
                 total=len(specs),
@@ -334,9 +341,7 @@ def rows_for(root: Path, specs: Sequence[Spec]) -> list[Row]:
     by_key: dict[str, Row] = {}
     for row in table.to_pylist():
         if row["key"] in wanted:
-            by_key[row["key"]] = {
-                k: v for k, v in row.items() if v is not None or k in spec_cols
-            }
+            by_key[row["key"]] = {k: v for k, v in row.items() if v is not None or k in spec_cols}
     missing = [k for k in keys if k not in by_key]
     if missing:
         raise UserError(f"{root}: {len(missing)} of {len(keys)} runs have no row")

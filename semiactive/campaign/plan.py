@@ -12,7 +12,6 @@ time divided by the number of worker processes.
 from __future__ import annotations
 
 import time
-from collections import Counter
 from dataclasses import dataclass, field
 from functools import cache
 from typing import Any
@@ -85,8 +84,8 @@ class Plan:
         }
 
 
-def _job_seconds(job: Any) -> tuple[int, Counter[str]]:
-    seconds: Counter[str] = Counter()
+def _job_seconds(job: Any) -> tuple[int, dict[str, float]]:
+    seconds: dict[str, float] = {}
     if isinstance(job, SimulateJob):
         runs = job.count()
         scenarios = axis_values(job.scenario)
@@ -94,11 +93,11 @@ def _job_seconds(job: Any) -> tuple[int, Counter[str]]:
         per_pair = runs // (len(scenarios) * len(vehicles))
         for sc in scenarios:
             for v in vehicles:
-                seconds[v] += per_pair * scenario_duration(sc)
+                seconds[v] = seconds.get(v, 0.0) + per_pair * scenario_duration(sc)
         return runs, seconds
     specs = front_job_specs(job)
     for s in specs:
-        seconds[s.vehicle] += scenario_duration(s.scenario)
+        seconds[s.vehicle] = seconds.get(s.vehicle, 0.0) + scenario_duration(s.scenario)
     return len(specs), seconds
 
 
@@ -136,9 +135,7 @@ def format_plan(p: Plan, workers: int) -> str:
         sim = ", ".join(f"{v} car {s:.0f} s simulated" for v, s in sorted(j.sim_seconds.items()))
         lines.append(f"  {j.name:20s} {j.kind:9s} {j.runs:7d} runs  {_hms(j.cpu_s):>10s}  ({sim})")
     speeds = ", ".join(f"{v} car {s:.0f}x real time" for v, s in sorted(p.speeds.items()))
-    lines.append(
-        f"wall time on {workers} worker processes about {_hms(p.cpu_s / max(workers, 1))}"
-    )
+    lines.append(f"wall time on {workers} worker processes about {_hms(p.cpu_s / max(workers, 1))}")
     lines.append(
         f"estimate: simulated time / speed measured now ({speeds}; adaptive controller, "
         f"{CALIBRATION_SECONDS:g} s class C road); per-run setup and Dask overhead not included"

@@ -300,13 +300,13 @@ class Campaign:
     def count(self) -> int:
         return sum(self.job_counts().values())
 
-    def runs(self) -> Iterator[tuple[str, Any]]:
-        """Every ``(job name, RunSpec)`` of the campaign, generated lazily (job by job)."""
+    def runs(self) -> Iterator[tuple[str, str, Any]]:
+        """Every ``(job name, job kind, RunSpec)`` of the campaign, lazily (job by job)."""
         for job in self.jobs:
             if isinstance(job, SimulateJob):
-                yield from ((job.name, s) for s in iter_simulate(job))
+                yield from ((job.name, job.kind, s) for s in iter_simulate(job))
             else:
-                yield from ((job.name, s) for s in front_job_specs(job))
+                yield from ((job.name, job.kind, s) for s in front_job_specs(job))
 
 
 def iter_simulate(job: SimulateJob) -> Iterator[Any]:
@@ -442,6 +442,7 @@ def _check_references(campaign: Campaign) -> None:
     """Scenarios load, configs load, damper variants and controller presets exist: checked
     here, before anything runs or is written, with the key path of the offending value."""
     from semiactive.config import load_config
+
     try:  # TRANSITIONAL until the damper variants land on main
         from semiactive.control.damper_model import DAMPER_VARIANTS
     except ImportError:

@@ -54,9 +54,7 @@ def done_keys(root: Path, *, include_failed: bool = True) -> set[str]:
     status: dict[str, str] = {}
     for part in part_files(root):
         t = _read_part(part, ["key", "status"])
-        for k, s in zip(
-            t.column("key").to_pylist(), t.column("status").to_pylist(), strict=True
-        ):
+        for k, s in zip(t.column("key").to_pylist(), t.column("status").to_pylist(), strict=True):
             status[k] = s
     if include_failed:
         return set(status)

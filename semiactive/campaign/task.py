@@ -23,7 +23,7 @@ Row = dict[str, Any]
 STATUS_OK = "ok"
 STATUS_FAILED = "failed"
 
-RESERVED = ("key", "job", "status", "error", "cpu_s", "version", "spec")
+RESERVED = ("key", "job", "job_kind", "status", "error", "cpu_s", "version", "spec")
 """Columns the engine owns; a metric of the same name is stored as ``metric_<name>``."""
 
 MAX_ERROR_CHARS = 2000
@@ -49,7 +49,8 @@ def default_task(spec: Any) -> Mapping[str, Any]:
 
 
 def spec_columns(spec: Spec) -> Row:
-    """The spec as flat columns: nested mappings become ``parent_child`` (``perturbation_latency``)."""
+    """The spec as flat columns: a nested mapping becomes ``parent_child`` columns
+    (``perturbation_latency``)."""
     out: Row = {}
     for name, value in spec.to_dict().items():
         if isinstance(value, Mapping):
@@ -60,19 +61,22 @@ def spec_columns(spec: Spec) -> Row:
     return out
 
 
-def base_row(spec: Spec, job: str = "") -> Row:
+def base_row(spec: Spec, job: str = "", job_kind: str = "simulate") -> Row:
     """The columns every row has, before the run: spec fields, key, job, version, spec JSON."""
     row = spec_columns(spec)
     row["key"] = spec.key()
     row["job"] = job
+    row["job_kind"] = job_kind
     row["version"] = __version__
     # the canonical spec, so a row can be turned back into a RunSpec (RunSpec.from_dict)
     row["spec"] = json.dumps(spec.to_dict(), sort_keys=True)
     return row
 
 
-def failed_row(spec: Spec, error: str, job: str = "", cpu_s: float = 0.0) -> Row:
-    row = base_row(spec, job)
+def failed_row(
+    spec: Spec, error: str, job: str = "", job_kind: str = "simulate", cpu_s: float = 0.0
+) -> Row:
+    row = base_row(spec, job, job_kind)
     row.update(status=STATUS_FAILED, error=error[:MAX_ERROR_CHARS], cpu_s=cpu_s)
     return row
 
@@ -85,7 +89,7 @@ def _nonfinite(metrics: Mapping[str, Any]) -> list[str]:
     ]
 
 
-def execute(spec: Spec, task: Task | None = None, job: str = "") -> Row:
+def execute(spec: Spec, task: Task | None = None, job: str = "", job_kind: str = "simulate") -> Row:
     """Run ``task(spec)`` (default: ``evaluate``) and return its row; never raises on a bad run.
 
     ``KeyboardInterrupt`` and ``SystemExit`` still propagate (they are not a run's failure).
@@ -95,9 +99,11 @@ def execute(spec: Spec, task: Task | None = None, job: str = "") -> Row:
     try:
         metrics = dict(fn(spec))
     except Exception as exc:  # any failure of one run is data, not a crash of the campaign
-        return failed_row(spec, f"{type(exc).__name__}: {exc}", job, time.process_time() - t0)
+        return failed_row(
+            spec, f"{type(exc).__name__}: {exc}", job, job_kind, time.process_time() - t0
+        )
     cpu = time.process_time() - t0
-    row = base_row(spec, job)
+    row = base_row(spec, job, job_kind)
     for name, value in metrics.items():
         row[f"metric_{name}" if name in RESERVED or name in row else name] = value
     bad = _nonfinite(metrics)

@@ -21,6 +21,9 @@ ALLOWED: dict[str, set[str]] = {
     "calibration": BASE
     | {"calibration", "control", "standards", "firmware_interface", "recording"},
     "analysis": BASE | {"analysis", "control", "standards"},
+    # the batch layer above the vehicle: Dask, pyarrow (nothing below imports it)
+    "campaign": BASE
+    | {"campaign", "hil_sim", "control", "standards", "firmware_interface", "recording"},
 }
 
 
