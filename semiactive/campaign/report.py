@@ -308,10 +308,8 @@ def write_plots(rep: Report, plot_dir: Path) -> list[Path]:
             ax.set_title(f"{jr.job}: {scenario}, {vehicle} car, damper {damper}")
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7)
-            path = (
-                plot_dir
-                / f"{_slug(jr.job)}-{_slug(Path(str(scenario)).stem)}-{vehicle}-{_slug(str(damper))}.png"
-            )
+            stem = f"{_slug(jr.job)}-{_slug(Path(str(scenario)).stem)}-{vehicle}"
+            path = plot_dir / f"{stem}-{_slug(str(damper))}.png"
             fig.tight_layout()
             try:
                 fig.savefig(path, dpi=110)

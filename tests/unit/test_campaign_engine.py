@@ -25,7 +25,7 @@ from semiactive.campaign.engine import open_client, run_specs, stream_runs
 from semiactive.campaign.task import execute
 from semiactive.cli import main
 from semiactive.errors import UserError
-from semiactive.hil_sim.evaluate import Perturbation, RunSpec
+from semiactive.hil_sim.evaluate import RunSpec
 
 # the test tasks below travel to the workers by value (the test module is not importable there)
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
@@ -191,9 +191,11 @@ def test_a_second_run_skips_everything(scheduler: str, tiny: Path, tmp_path: Pat
 
 
 def test_unreachable_scheduler_is_a_user_error(tiny: Path) -> None:
-    with pytest.raises(UserError, match="cannot connect to the Dask scheduler"):
-        with open_client(scheduler="tcp://127.0.0.1:1", connect_timeout_s=0.5):
-            pass
+    with (
+        pytest.raises(UserError, match="cannot connect to the Dask scheduler"),
+        open_client(scheduler="tcp://127.0.0.1:1", connect_timeout_s=0.5),
+    ):
+        pass
 
 
 CAMPAIGN = """
@@ -215,8 +217,7 @@ def test_cli_run_and_report_against_the_scheduler(
     camp.write_text(CAMPAIGN.format(scenario=tiny.name), encoding="utf-8")  # relative path
     out = tmp_path / "out"
     rc = main(
-        ["sim", "campaign", "run", str(camp), "--out", str(out)]
-        + ["--scheduler", scheduler, "--json"]
+        ["sim", "campaign", "run", str(camp), "--out", str(out), "--scheduler", scheduler, "--json"]
     )
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
