@@ -23,6 +23,7 @@ from __future__ import annotations
 import gc
 import sys
 from array import array
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
@@ -225,13 +226,23 @@ def simulate(
     sensor_config: SensorConfig | None = None,
     record_sensors: bool = False,
     progress: bool = False,
+    actuation_delay: int = 0,
+    plant_cfg: Config | None = None,
 ) -> SimResult:
     """Run ``cfg.controller`` (or ``controller`` kind) over ``scenario`` on the model.
 
     ``vehicle`` defaults to the scenario's; a quarter car simulates ``corner`` of the config.
     ``damper`` is the true damper of the plant (default: the analytic model behind the default
     map), ``damper_map`` the controller's map (default: the config's).
+
+    Perturbations the controller is not told about (robustness studies):
+    ``actuation_delay`` holds each cycle's current commands back by that many control periods
+    before the amplifier gets them (latency between sampling and actuation), and ``plant_cfg``
+    builds the plant from another vehicle (e.g. a heavier body) while the controller keeps
+    ``cfg``.
     """
+    if actuation_delay < 0:
+        raise ValueError(f"actuation_delay must be >= 0 cycles (got {actuation_delay})")
     kind: VehicleKind = vehicle or scenario.vehicle
     if controller is not None:
         cfg = with_controller(cfg, controller)
@@ -242,7 +253,7 @@ def simulate(
     nc = len(corners)
     dmap = damper_map if damper_map is not None else damper_map_for(cfg)
 
-    plant = build_plant(cfg, kind, corner, damper)
+    plant = build_plant(plant_cfg or cfg, kind, corner, damper)
     amp = SimAmplifier(cfg.amplifier, corners)
     suite = SensorSuite(
         sensor_config or SensorConfig(),
@@ -282,6 +293,8 @@ def simulate(
     record_body = body_rec.extend
     width = len(_RESULT_CHANNELS)
     span = width * nc
+    # commands in flight between the controller and the amplifier (latency perturbation)
+    in_flight: deque[list[float]] = deque()
     # The loop allocates and frees many small containers per cycle but makes no reference
     # cycles: the cyclic collector's passes would cost time and find nothing.
     gc_was_enabled = gc.isenabled()
@@ -306,7 +319,12 @@ def simulate(
             record_plant(plant.coil_current)
             record_body((plant.heave_accel, plant.roll_rate, plant.pitch_rate))
             # result_rec[-span::width]: this cycle's current command of each corner
-            step(dt, road[k + 1], drive(tk, result_rec[-span::width]), ax[k + 1], ay[k + 1])
+            command: Sequence[float] = result_rec[-span::width]
+            if actuation_delay:
+                in_flight.append(list(command))
+                # until the first command has arrived the amplifier holds it (settled start)
+                command = in_flight.popleft() if len(in_flight) > actuation_delay else in_flight[0]
+            step(dt, road[k + 1], drive(tk, command), ax[k + 1], ay[k + 1])
             if k % chunk == chunk - 1:
                 tick(chunk)
         tick(n % chunk)
