@@ -1,0 +1,407 @@
+"""One simulation run as a pure task: a :class:`RunSpec` in, a flat row of metrics out.
+
+This is the unit of work of the passive front (``semiactive sim front``) and of campaigns
+(``semiactive sim campaign``): everything that decides a run's outcome is in the spec
+(scenario, vehicle, true damper, controller preset and its setting, seed, perturbations), so
+a run can be executed anywhere (a worker process, another machine) and its result stored under
+the spec's hash (:meth:`RunSpec.key`).
+
+Controller presets (:data:`CONTROLLER_PRESETS`) name what a user can pick:
+
+* the passive settings of the front: ``constant_current`` (setting = current [A]) and
+  ``linear`` (setting = damping c [N s/m]: the MR damper emulating ``F = -c v`` through the
+  inverse map);
+* ``passive`` (the config's ``passive_current``, 2 A: the thesis's Table 5.1 baseline);
+* every other controller kind of :class:`~semiactive.config.ControllerConfig` under its own
+  name with the shipped settings, and ``adaptive_literal``: Eq 4.10/4.11 with both leads 0.
+
+Perturbations (:class:`Perturbation`) the controller is never told about: latency between
+sampling and actuation, sensor noise scale, IMU/travel sample rate, sprung mass scale of the
+plant, and the true damper's force relative to the controller's map.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field, fields, replace
+from itertools import pairwise
+from typing import Any, get_args
+
+import numpy as np
+
+from semiactive import __version__
+from semiactive.config import CORNERS, Config, ControllerConfig, builtin_config_path, load_config
+from semiactive.hil_sim.plant import DamperCharacteristic
+from semiactive.hil_sim.scenario import Scenario, load_scenario
+from semiactive.hil_sim.sensors import SensorConfig, StreamConfig
+from semiactive.hil_sim.simulate import SimResult, VehicleKind, simulate, with_controller
+
+Row = dict[str, float | str]
+
+VEHICLES: tuple[VehicleKind, ...] = ("quarter", "full")
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """What differs between the car the controller was designed for and the one it drives."""
+
+    latency: float = 0.0
+    """Delay between sampling and actuation [s], rounded to whole control periods."""
+    noise_scale: float = 1.0
+    """Factor on every sensor's noise rms (0 = noise-free, bias and quantization kept)."""
+    sensor_rate_hz: float | None = None
+    """IMU and travel sample rate [Hz]; None = the CAN matrix's 1 kHz."""
+    sprung_mass_scale: float = 1.0
+    """Factor on every corner's sprung mass (and the body inertias) of the plant only."""
+    map_scale: float = 1.0
+    """True damper force / the force of the controller's (nominal) map."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.latency) and self.latency >= 0.0):
+            raise ValueError(f"perturbation latency must be >= 0 s (got {self.latency})")
+        if not (math.isfinite(self.noise_scale) and self.noise_scale >= 0.0):
+            raise ValueError(f"perturbation noise_scale must be >= 0 (got {self.noise_scale})")
+        rate = self.sensor_rate_hz
+        if rate is not None and not (math.isfinite(rate) and rate > 0.0):
+            raise ValueError(f"perturbation sensor_rate_hz must be > 0 Hz (got {rate})")
+        for name in ("sprung_mass_scale", "map_scale"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"perturbation {name} must be > 0 (got {value})")
+
+    def is_nominal(self) -> bool:
+        return self == Perturbation()
+
+    def label(self) -> str:
+        """Short text of what differs from nominal (``nominal`` if nothing)."""
+        changed = [
+            f"{f.name}={getattr(self, f.name):g}"
+            for f in fields(self)
+            if getattr(self, f.name) != f.default
+        ]
+        return ",".join(changed) or "nominal"
+
+    def changes_plant(self) -> bool:
+        """True if the plant itself differs (a passive damper feels it too)."""
+        return self.sprung_mass_scale != 1.0 or self.map_scale != 1.0
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything that decides one simulation run (JSON-able, hashable)."""
+
+    scenario: str
+    """Scenario name in scenarios/ or a YAML path."""
+    vehicle: str
+    """``quarter`` or ``full``."""
+    damper: str
+    """True damper variant (``semiactive.control.damper_model``), or ``default``."""
+    controller: str
+    """Preset name (:data:`CONTROLLER_PRESETS`)."""
+    setting: float | None
+    """The preset's parameter (current [A], damping [N s/m]) or None."""
+    seed: int
+    """Seed of the road and the sensor noise (replaces the scenario's)."""
+    perturbation: Perturbation = field(default_factory=Perturbation)
+    config: str | None = None
+    """Vehicle/controller config path; None = the shipped config/sts.yaml."""
+    corner: str = "all"
+    """Corner whose metrics are reported; ``all`` pools the corners of a full car (RMS over
+    the corners' RMS values); a quarter car always simulates the config's fl corner unless a
+    corner is named."""
+
+    def __post_init__(self) -> None:
+        if self.vehicle not in VEHICLES:
+            raise ValueError(f"vehicle must be quarter or full (got {self.vehicle!r})")
+        if self.controller not in CONTROLLER_PRESETS:
+            raise ValueError(
+                f"unknown controller preset {self.controller!r}: expected one of "
+                + ", ".join(sorted(CONTROLLER_PRESETS))
+            )
+        if self.corner != "all" and self.corner not in CORNERS:
+            raise ValueError(f"corner must be all, fl, fr, rl or rr (got {self.corner!r})")
+        needs = _PRESET_SETTING.get(self.controller)
+        if needs is not None and self.setting is None:
+            raise ValueError(f"controller preset {self.controller!r} needs a setting ({needs})")
+        if self.setting is not None and not math.isfinite(self.setting):
+            raise ValueError(f"setting must be a finite number (got {self.setting})")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RunSpec:
+        d = dict(data)
+        pert = d.pop("perturbation", None) or {}
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"unknown run spec keys: {', '.join(unknown)}")
+        return cls(perturbation=Perturbation(**pert), **d)
+
+    def key(self) -> str:
+        """sha256 of the canonical JSON of the spec and the package version."""
+        text = json.dumps(
+            {"spec": self.to_dict(), "version": __version__}, sort_keys=True, default=str
+        )
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+# ---------------------------------------------------------------------------------------------
+# controller presets
+
+
+def _kind(kind: str) -> Callable[[Config, float | None], Config]:
+    def apply(cfg: Config, setting: float | None) -> Config:
+        return with_controller(cfg, kind)
+
+    return apply
+
+
+def _constant_current(cfg: Config, setting: float | None) -> Config:
+    return with_controller(cfg, "constant_current", constant_current=float(setting or 0.0))
+
+
+def _linear(cfg: Config, setting: float | None) -> Config:
+    return with_controller(cfg, "linear", linear_damping=float(setting or 0.0))
+
+
+def _adaptive_literal(cfg: Config, setting: float | None) -> Config:
+    adaptive = cfg.controller.adaptive.model_copy(
+        update={"handling_lead": 0.0, "velocity_lead": 0.0}
+    )
+    return with_controller(cfg, "adaptive", adaptive=adaptive)
+
+
+_CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerConfig.model_fields["kind"].annotation)
+
+CONTROLLER_PRESETS: dict[str, Callable[[Config, float | None], Config]] = {
+    **{k: _kind(k) for k in _CONTROLLER_KINDS if k not in ("current_schedule",)},
+    "constant_current": _constant_current,
+    "adaptive_literal": _adaptive_literal,
+}
+if "linear" in _CONTROLLER_KINDS:
+    CONTROLLER_PRESETS["linear"] = _linear
+
+_PRESET_SETTING: dict[str, str] = {
+    "constant_current": "coil current [A]",
+    "linear": "damping [N s/m]",
+}
+
+PASSIVE_PRESETS: tuple[str, ...] = ("constant_current", "linear")
+"""The presets that are passive dampers (the front's settings)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# building a run
+
+
+def load_spec_config(spec: RunSpec) -> Config:
+    return load_config(spec.config or builtin_config_path())
+
+
+def spec_scenario(spec: RunSpec) -> Scenario:
+    scenario = load_scenario(spec.scenario)
+    return scenario.model_copy(update={"seed": int(spec.seed)})
+
+
+class ScaledDamper:
+    """A true damper whose force is ``scale`` times another's (map error perturbation)."""
+
+    __slots__ = ("_force", "scale")
+
+    def __init__(self, damper: DamperCharacteristic, scale: float) -> None:
+        self._force = damper.force
+        self.scale = float(scale)
+
+    def force(self, rattle_velocity: float, current: float) -> float:
+        return self.scale * self._force(rattle_velocity, current)
+
+
+def _damper_pair(name: str, cfg: Config) -> tuple[DamperCharacteristic | None, Any]:
+    """(true damper, controller's map) of a variant; ``default`` = the config's map and the
+    simulator's default model."""
+    if name == "default":
+        return None, None
+    from semiactive.control import damper_model
+
+    variant = damper_model.damper_variant(name)  # type: ignore[attr-defined]  # lands with the variants
+    return variant.characteristic(), variant.nominal_map()
+
+
+def _scaled_vehicle(cfg: Config, scale: float) -> Config:
+    if scale == 1.0:
+        return cfg
+    v = cfg.vehicle
+    corners = {
+        name: c.model_copy(update={"sprung_mass": c.sprung_mass * scale})
+        for name, c in v.corners.items()
+    }
+    body = v.body.model_copy(
+        update={
+            "roll_inertia": v.body.roll_inertia * scale,
+            "pitch_inertia": v.body.pitch_inertia * scale,
+        }
+    )
+    vehicle = v.model_copy(update={"corners": corners, "body": body})
+    return cfg.model_copy(update={"vehicle": vehicle})
+
+
+def _sensor_config(p: Perturbation) -> SensorConfig:
+    base = SensorConfig()
+
+    def stream(s: StreamConfig, fast: bool) -> StreamConfig:
+        rate = p.sensor_rate_hz if (fast and p.sensor_rate_hz is not None) else s.rate_hz
+        return replace(s, rate_hz=rate, noise_rms=s.noise_rms * p.noise_scale)
+
+    return SensorConfig(
+        accel=stream(base.accel, True),
+        gyro=stream(base.gyro, True),
+        travel=stream(base.travel, True),
+        wheel_load=stream(base.wheel_load, False),
+        current=stream(base.current, False),
+    )
+
+
+def run_simulation(spec: RunSpec) -> SimResult:
+    """Simulate ``spec`` and return the time histories."""
+    cfg = load_spec_config(spec)
+    ctl_cfg = CONTROLLER_PRESETS[spec.controller](cfg, spec.setting)
+    scenario = spec_scenario(spec)
+    p = spec.perturbation
+    true_damper, dmap = _damper_pair(spec.damper, cfg)
+    if p.map_scale != 1.0:
+        if true_damper is None:
+            from semiactive.control.damper_model import MRDamperCharacteristic
+
+            true_damper = MRDamperCharacteristic()
+        true_damper = ScaledDamper(true_damper, p.map_scale)
+    delay = round(p.latency * ctl_cfg.controller.rate_hz)
+    corner = "fl" if spec.corner == "all" else spec.corner
+    return simulate(
+        ctl_cfg,
+        scenario,
+        spec.vehicle,  # type: ignore[arg-type]  # checked in RunSpec
+        corner=corner,
+        damper=true_damper,
+        damper_map=dmap,
+        sensor_config=_sensor_config(p),
+        actuation_delay=delay,
+        plant_cfg=_scaled_vehicle(cfg, p.sprung_mass_scale),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# metrics
+
+
+def segment_windows(scenario: Scenario) -> list[tuple[float, float]]:
+    """Time window [s] of each road segment, cut to the scenario's metrics window."""
+    start, end = scenario.metrics_window()
+    t = np.linspace(0.0, scenario.total_duration, max(2, round(scenario.total_duration * 1000)))
+    s = scenario.distance_at(t)
+    bounds = np.cumsum([0.0, *scenario.segment_lengths()])
+    out: list[tuple[float, float]] = []
+    for a, b in pairwise(bounds):
+        ta = float(np.interp(a, s, t))
+        tb = float(np.interp(b, s, t))
+        out.append((max(ta, start), min(tb, end)))
+    return out
+
+
+def _pooled(values: list[float], how: str) -> float:
+    if how == "max":
+        return max(values)
+    if how == "sum":
+        return float(sum(values))
+    return math.sqrt(sum(v * v for v in values) / len(values))
+
+
+_POOL = {
+    "accel_peak": "max",
+    "tire_force_peak": "max",
+    "travel_max": "max",
+    "end_stop_force_peak": "max",
+    "lift_off_time": "sum",
+    "end_stop_time": "sum",
+}
+
+
+def result_metrics(res: SimResult, corner: str, window: tuple[float, float]) -> dict[str, float]:
+    """Table 5.1 metrics over ``window`` [s], of one corner or pooled over all."""
+    from semiactive.hil_sim import metrics
+
+    dt = res.dt
+    i0, i1 = round(window[0] / dt), min(res.t.size, round(window[1] / dt) + 1)
+    names = res.corners if corner == "all" else (corner if res.vehicle == "full" else 0,)
+    per: list[dict[str, float]] = []
+    for c in names:
+        extra = {}
+        if "end_stop_force" in res.channels:
+            extra["end_stop_force"] = res.corner("end_stop_force", c)
+        m = metrics.corner_metrics(
+            res.corner("sprung_accel", c),
+            res.corner("tire_force", c),
+            res.corner("travel", c),
+            res.corner("in_contact", c) > 0.5,
+            res.fs,
+            i0,
+            i1,
+            **extra,
+        )
+        per.append(m.as_dict())
+    return {k: _pooled([p[k] for p in per], _POOL.get(k, "rms")) for k in per[0]}
+
+
+def evaluate(spec: RunSpec) -> Row:
+    """Run ``spec``; the row has the whole metrics window's figures and, for a road of several
+    segments, ``seg{k}_<metric>`` per segment. A run that blows up gives NaN metrics."""
+    res = run_simulation(spec)
+    scenario = spec_scenario(spec)
+    row: Row = {}
+    whole = result_metrics(res, spec.corner, scenario.metrics_window())
+    row.update(whole)
+    windows = segment_windows(scenario)
+    if len(windows) > 1:
+        for k, w in enumerate(windows):
+            if w[1] - w[0] < 0.5:  # a segment outside the metrics window (or too short)
+                continue
+            for name, value in result_metrics(res, spec.corner, w).items():
+                row[f"seg{k}_{name}"] = value
+    cmd = res.channels["current_command"]
+    row["current_mean"] = float(np.mean(cmd))
+    if spec.controller.startswith("adaptive"):
+        row["alpha_mean"] = float(np.mean(res.channels["alpha"]))
+    return row
+
+
+def run_row(spec: RunSpec) -> Row:
+    """``evaluate`` with the spec's fields and a status: what a campaign stores per run."""
+    row: Row = {"key": spec.key(), **_flat_spec(spec)}
+    try:
+        metrics_row = evaluate(spec)
+    except Exception as exc:  # a failing run is data, not the end of a campaign
+        row["status"] = "failed"
+        row["error"] = f"{type(exc).__name__}: {exc}"
+        return row
+    bad = [k for k, v in metrics_row.items() if isinstance(v, float) and not math.isfinite(v)]
+    row.update(metrics_row)
+    row["status"] = "failed" if bad else "ok"
+    row["error"] = f"non-finite metrics: {', '.join(bad)}" if bad else ""
+    return row
+
+
+def _flat_spec(spec: RunSpec) -> dict[str, float | str]:
+    d = spec.to_dict()
+    pert = d.pop("perturbation")
+    out: dict[str, float | str] = {}
+    for k, v in d.items():
+        out[k] = "" if v is None else v
+    out["setting"] = math.nan if spec.setting is None else float(spec.setting)
+    for k, v in pert.items():
+        out[f"p_{k}"] = math.nan if v is None else float(v)
+    out["perturbation"] = spec.perturbation.label()
+    return out
