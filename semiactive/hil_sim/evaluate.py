@@ -395,13 +395,24 @@ def run_row(spec: RunSpec) -> Row:
 
 
 def _flat_spec(spec: RunSpec) -> dict[str, float | str]:
-    d = spec.to_dict()
-    pert = d.pop("perturbation")
+    """The spec as flat columns (``perturbation_<field>``), the campaign table's layout."""
     out: dict[str, float | str] = {}
-    for k, v in d.items():
-        out[k] = "" if v is None else v
-    out["setting"] = math.nan if spec.setting is None else float(spec.setting)
-    for k, v in pert.items():
-        out[f"p_{k}"] = math.nan if v is None else float(v)
-    out["perturbation"] = spec.perturbation.label()
+    for k, v in spec.to_dict().items():
+        if isinstance(v, dict):
+            for sub, x in v.items():
+                out[f"{k}_{sub}"] = math.nan if x is None else x
+        else:
+            out[k] = "" if v is None else v
     return out
+
+
+def row_perturbation(row: Mapping[str, Any]) -> Perturbation:
+    """The :class:`Perturbation` of a flat row (``perturbation_<field>`` columns; missing or
+    null = nominal)."""
+    values: dict[str, Any] = {}
+    for f in fields(Perturbation):
+        v = row.get(f"perturbation_{f.name}")
+        if v is None or (isinstance(v, float) and math.isnan(v)):
+            continue
+        values[f.name] = float(v)
+    return Perturbation(**values)

@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from semiactive.hil_sim.evaluate import PASSIVE_PRESETS, Perturbation, RunSpec
+from semiactive.hil_sim.evaluate import PASSIVE_PRESETS, Perturbation, RunSpec, row_perturbation
 
 COMFORT = "accel_wk_rms"
 """Comfort metric (x axis): Wk-weighted RMS sprung acceleration [m/s^2]."""
@@ -249,7 +249,7 @@ def _metric(row: Mapping[str, Any], part: str, name: str) -> float:
 
 
 def _perturbation_label(row: Mapping[str, Any]) -> str:
-    return str(row.get("perturbation", "nominal"))
+    return row_perturbation(row).label()
 
 
 def parts_of(rows: Sequence[Mapping[str, Any]]) -> list[str]:
@@ -283,11 +283,7 @@ def analyse(
 
 
 def _passive_key(row: Mapping[str, Any]) -> str:
-    p = Perturbation(
-        sprung_mass_scale=float(row.get("p_sprung_mass_scale", 1.0)),
-        map_scale=float(row.get("p_map_scale", 1.0)),
-    )
-    return p.label()
+    return passive_perturbation(row_perturbation(row)).label()
 
 
 def _analyse_group(
@@ -487,7 +483,7 @@ def plot_front(report: FrontReport, path: Path) -> Path:
     ax.set_ylabel("RMS dynamic tire force [N]")
     ax.set_title(report.title, fontsize=9)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
