@@ -78,6 +78,11 @@ def add_sim_commands(sim_sub: Any) -> None:
         help="directory for the PNG plots (default ./sim-out)",
     )
     cmp.add_argument("--no-plots", action="store_true", help="do not write plots")
+    cmp.add_argument(
+        "--no-front",
+        action="store_true",
+        help="skip the distances to the passive front (58 more runs on the same road)",
+    )
     cmp.set_defaults(handler=_cmd_compare)
 
     run = sim_sub.add_parser(
@@ -115,16 +120,29 @@ def _show_progress(args: argparse.Namespace) -> bool:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from semiactive.hil_sim.compare import (
+        COMPARE_CONTROLLERS,
         comparison_json,
+        format_front_distances,
         format_table,
+        front_report,
         run_comparison,
         write_plots,
     )
+    from semiactive.hil_sim.front import front_json
 
     cfg, scenario = _load(args)
+    progress = _show_progress(args)
     cmp = run_comparison(
-        cfg, scenario, args.vehicle, corner=args.corner, progress=_show_progress(args)
+        cfg,
+        scenario,
+        args.vehicle,
+        controllers=COMPARE_CONTROLLERS,
+        corner=args.corner,
+        progress=progress,
     )
+    report = None
+    if not args.no_front:
+        report = front_report(cmp, args.scenario, args.config, progress=progress)
     plots: list[Path] = []
     if not args.no_plots:
         try:
@@ -134,9 +152,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.json:
         data = comparison_json(cmp)
         data["plots"] = [str(p) for p in plots]
+        if report is not None:
+            data["front"] = front_json([report])[0]
         print(json.dumps(data, indent=2))
     else:
         print(format_table(cmp))
+        if report is not None:
+            print(format_front_distances(report))
         for p in plots:
             print(f"wrote {p}")
     return 0

@@ -3,7 +3,9 @@ adaptive on the same road, summarised like Table 5.1 and plotted like Fig 4.9 / 
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,12 +15,16 @@ import numpy as np
 
 from semiactive.config import Config
 from semiactive.hil_sim import metrics
+from semiactive.hil_sim.front import FrontReport
 from semiactive.hil_sim.scenario import BumpSegment, Iso8608Segment, Scenario
 from semiactive.hil_sim.sensors import SensorConfig
 from semiactive.hil_sim.simulate import SimResult, VehicleKind, simulate
 
 CONTROLLERS: tuple[str, ...] = ("passive", "skyhook", "groundhook", "adaptive")
 """Compared controllers; passive is the constant ``controller.passive_current`` (2 A)."""
+COMPARE_CONTROLLERS: tuple[str, ...] = (*CONTROLLERS, "adaptive_literal")
+"""What ``sim compare`` shows: the thesis's set and the literal Eq 4.10/4.11 (no leads)
+beside the shipped adaptive law (presets of ``semiactive.hil_sim.evaluate.CONTROLLER_PRESETS``)."""
 
 _ROWS: tuple[tuple[str, str, float, bool], ...] = (
     # (metric attribute, label, display scale, show % change)
@@ -70,17 +76,22 @@ def run_comparison(
     progress: bool = False,
     on_done: Callable[[str, SimResult], None] | None = None,
 ) -> Comparison:
-    """Simulate every controller on the same road (same seed, same sensor noise)."""
+    """Simulate every controller (a preset name of ``evaluate.CONTROLLER_PRESETS``) on the same
+    road (same seed, same sensor noise)."""
+    from semiactive.hil_sim.evaluate import CONTROLLER_PRESETS
+
     if "passive" not in controllers:
         raise ValueError("the comparison needs 'passive' as its baseline")
+    unknown = [c for c in controllers if c not in CONTROLLER_PRESETS]
+    if unknown:
+        raise ValueError(f"unknown controller {', '.join(unknown)}")
     kind: VehicleKind = vehicle or scenario.vehicle
     results: dict[str, SimResult] = {}
     for name in controllers:
         results[name] = simulate(
-            cfg,
+            CONTROLLER_PRESETS[name](cfg, None),
             scenario,
             kind,
-            controller=name,
             corner=corner,
             sensor_config=sensor_config,
             progress=progress,
@@ -147,6 +158,74 @@ def comparison_json(cmp: Comparison) -> dict[str, Any]:
             entry["corners"] = {c: res.metrics(c).as_dict() for c in res.corners}
         out["controllers"][name] = entry
     return out
+
+
+def front_report(
+    cmp: Comparison,
+    scenario_ref: str,
+    config_ref: str | None,
+    *,
+    progress: bool = False,
+) -> FrontReport:
+    """The passive front on the comparison's own road and noise (the scenario's seed) and each
+    compared controller's distance to it (``sim front`` does the same over many seeds)."""
+    from semiactive.hil_sim import front
+    from semiactive.hil_sim.evaluate import run_row
+
+    controllers = [c for c in cmp.results if c != "passive"] + ["passive"]
+    specs = front.front_specs(
+        scenario_ref,
+        cmp.vehicle,
+        "default",
+        [cmp.scenario.seed],
+        controllers,
+        config=config_ref,
+    )
+    specs = [dataclasses.replace(s, corner=cmp.corner) for s in specs]
+    tick = _bar(len(specs), progress)
+    rows = []
+    for s in specs:
+        rows.append(run_row(s))
+        tick()
+    (report,) = front.analyse(rows, parts=[""])
+    return report
+
+
+def _bar(total: int, enabled: bool) -> Callable[[], None]:
+    if not enabled:
+        return lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc="passive front", unit="run", file=sys.stderr, leave=False)
+
+    def tick() -> None:
+        bar.update(1)
+        if bar.n >= total:
+            bar.close()
+
+    return tick
+
+
+def format_front_distances(report: FrontReport) -> str:
+    """Lines for the comparison table: each controller's distance to the passive front."""
+    lines = [
+        "",
+        f"distance to the passive front on this road (seed {report.seeds[0]}; constant "
+        f"currents 0-4.2 A in 0.1 A steps and linear emulations 500-8000 N s/m; best passive "
+        f"for comfort {report.best_passive.get('comfort', '-')}, for tire force "
+        f"{report.best_passive.get('handling', '-')}); + = beyond the front:",
+    ]
+    for name, d in report.controllers.items():
+        flag = (
+            " (outside the front's range)"
+            if d.comfort_gain_at_end or d.handling_gain_at_end
+            else ""
+        )
+        lines.append(
+            f"  {name:18s} comfort at equal tire force {d.comfort_gain.mean:+7.1f} %, "
+            f"tire force at equal comfort {d.handling_gain.mean:+7.1f} %{flag}"
+        )
+    return "\n".join(lines)
 
 
 def write_plots(cmp: Comparison, out_dir: Path) -> list[Path]:

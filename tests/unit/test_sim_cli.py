@@ -46,16 +46,35 @@ def test_compare_json_and_plots(
     )
     assert rc == 0
     data = json.loads(capsys.readouterr().out)
-    assert set(data["controllers"]) == {"passive", "skyhook", "groundhook", "adaptive"}
+    assert set(data["controllers"]) == {
+        "passive",
+        "skyhook",
+        "groundhook",
+        "adaptive",
+        "adaptive_literal",
+    }
     assert data["controllers"]["skyhook"]["percent_change"]["accel_rms"] < 0
     assert all(Path(p).is_file() and Path(p).suffix == ".png" for p in data["plots"])
     assert [Path(p).name for p in data["plots"]] == ["tiny-quarter-fig4.10.png"]
+    fr = data["front"]
+    assert fr["seeds"] == [data_seed(scenario)]
+    assert set(fr["controllers"]) == {
+        "passive",
+        "skyhook",
+        "groundhook",
+        "adaptive",
+        "adaptive_literal",
+    }
+    # the thesis's 2 A baseline is a passive setting: on or behind the front, never beyond it
+    assert fr["controllers"]["passive"]["comfort_gain"]["mean"] <= 1e-9
+    assert fr["controllers"]["passive"]["handling_gain"]["mean"] <= 1e-9
 
 
 def test_compare_table(scenario: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["sim", "compare", "--scenario", str(scenario), "--no-plots"]) == 0
     text = capsys.readouterr().out
     assert "RMS sprung accel [m/s^2]" in text and "% change" in text
+    assert "distance to the passive front" in text
     assert "passive = constant 2 A" in text
 
 
@@ -100,3 +119,9 @@ def test_errors_are_clean_and_write_nothing(
     with pytest.raises(SystemExit) as exc:
         main(["sim", "compare", "--scenario", "bump", "--vehicle", "bus"])
     assert exc.value.code == 2
+
+
+def data_seed(path: Path) -> int:
+    import yaml
+
+    return int(yaml.safe_load(path.read_text()).get("seed", 0))
