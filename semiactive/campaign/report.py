@@ -48,8 +48,8 @@ class JobReport:
     """group columns that vary within the job (the table's key columns)"""
     groups: list[Group]
     errors: dict[str, int] = field(default_factory=dict)
-    front: Any = None
-    """the lead's FrontReport for a front job"""
+    front: list[Any] | None = None
+    """a front job's FrontReports (semiactive.hil_sim.front.analyse)"""
     front_text: str = ""
     plots: list[Path] = field(default_factory=list)
 
@@ -158,9 +158,12 @@ def _front_analysis(jr: JobReport, rows: list[dict[str, Any]], plot_dir: Path | 
     jr.front = front.analyse(ok)
     jr.front_text = front.format_front(jr.front)
     if plot_dir is not None:
-        path = plot_dir / f"{_slug(jr.job)}-front.png"
-        front.plot_front(jr.front, path)
-        jr.plots.append(path)
+        for fr in jr.front:
+            path = plot_dir / f"{_slug(jr.job)}-{front.plot_name(fr)}"
+            try:
+                jr.plots.append(front.plot_front(fr, path))
+            except OSError as exc:
+                raise UserError(f"{path}: cannot write plot: {exc}") from None
 
 
 def _fmt(v: float) -> str:
@@ -217,10 +220,10 @@ def _json_value(v: Any) -> Any:
     return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
-def _front_json(report: Any) -> Any:
+def _front_json(reports: list[Any]) -> Any:
     from semiactive.hil_sim import front
 
-    return front.front_json(report)
+    return front.front_json(reports)
 
 
 def report_json(rep: Report) -> dict[str, Any]:

@@ -16,7 +16,7 @@ Example::
         kind: simulate
         scenario: [rough, bump]        # names in scenarios/, or paths (relative to this file)
         vehicle: quarter
-        damper: [thesis, first]
+        damper: [default, thesis]      # default: the config's map; or a damper variant
         controller:
           - adaptive                                        # a preset without a setting
           - {preset: constant_current, setting: {start: 0.5, stop: 2.0, step: 0.5}}  # [A]
@@ -30,8 +30,8 @@ Example::
         kind: front
         scenario: rough
         vehicle: quarter
-        damper: thesis
-        seeds: 6
+        damper: default
+        seeds: 6                       # seeds 1..6 (or a list / range)
 """
 
 from __future__ import annotations
@@ -202,7 +202,7 @@ class SimulateJob(_Strict):
         Annotated[list[VehicleKind], Tag("<list>")] | Annotated[VehicleKind, Tag("<value>")],
         Discriminator(_shape),
     ] = "quarter"
-    damper: StrAxis = "thesis"
+    damper: StrAxis = "default"
     controller: Annotated[
         Annotated[list[ControllerItem], Tag("<list>")]
         | Annotated[ControllerAxis, Tag("<range>")]
@@ -212,7 +212,9 @@ class SimulateJob(_Strict):
     seed: IntAxis = 1
     perturbation: PerturbationAxes = Field(default_factory=PerturbationAxes)
     config: str | None = Field(None, description="vehicle config (default: the shipped one)")
-    corner: Literal["fl", "fr", "rl", "rr"] = "fl"
+    corner: Literal["all", "fl", "fr", "rl", "rr"] = Field(
+        "all", description="corner reported; all = pooled over a full car's corners"
+    )
 
     @model_validator(mode="after")
     def _non_empty(self) -> SimulateJob:
@@ -245,20 +247,39 @@ class SimulateJob(_Strict):
 
 
 class FrontJob(_Strict):
-    """The passive front of one scenario, vehicle and damper (``sim front``), as runs."""
+    """The passive front of one scenario, vehicle and damper (what ``sim front`` runs): every
+    constant current and linear damping, and the controllers, on the same seeds."""
 
     kind: Literal["front"]
     name: str = Field(min_length=1)
     scenario: str
     vehicle: VehicleKind = "quarter"
-    damper: str = "thesis"
-    seeds: int = Field(6, ge=1, description="road/noise seeds")
-    config: str | None = None
-    corner: Literal["fl", "fr", "rl", "rr"] = "fl"
-    options: dict[str, Any] = Field(
-        default_factory=dict,
-        description="more keyword arguments of semiactive.hil_sim.front.front_specs",
+    damper: str = "default"
+    seeds: IntAxis = Field(
+        6, description="a number N (seeds 1..N) or a list / range of road/noise seeds"
     )
+    controllers: list[str] | None = Field(
+        None, description="controller presets (default: the front's DEFAULT_CONTROLLERS)"
+    )
+    currents: FloatAxis | None = Field(None, description="constant currents [A] (default 0-4.2)")
+    dampings: FloatAxis | None = Field(
+        None, description="linear-damper emulations [N s/m] (default 500-8000)"
+    )
+    perturbation: dict[str, Any] = Field(
+        default_factory=dict, description="one Perturbation (fields as in simulate jobs)"
+    )
+    config: str | None = None
+
+    @model_validator(mode="after")
+    def _seeds(self) -> FrontJob:
+        if isinstance(self.seeds, int) and self.seeds < 1:
+            raise ValueError("seeds: a number of seeds must be >= 1")
+        return self
+
+    def seed_values(self) -> list[int]:
+        if isinstance(self.seeds, int):
+            return list(range(1, self.seeds + 1))
+        return [int(v) for v in axis_values(self.seeds)]
 
 
 Job = Annotated[SimulateJob | FrontJob, Field(discriminator="kind")]
@@ -336,18 +357,20 @@ def iter_simulate(job: SimulateJob) -> Iterator[Any]:
 
 
 def front_job_specs(job: FrontJob) -> list[Any]:
-    from semiactive.hil_sim.front import front_specs
+    """The runs of a ``front`` job (:func:`semiactive.hil_sim.front.front_specs`)."""
+    from semiactive.hil_sim import front
+    from semiactive.hil_sim.evaluate import Perturbation
 
-    return list(
-        front_specs(
-            scenario=job.scenario,
-            vehicle=job.vehicle,
-            damper=job.damper,
-            seeds=job.seeds,
-            config=job.config,
-            corner=job.corner,
-            **job.options,
-        )
+    return front.front_specs(
+        job.scenario,
+        job.vehicle,
+        job.damper,
+        job.seed_values(),
+        job.controllers if job.controllers is not None else front.DEFAULT_CONTROLLERS,
+        currents=axis_values(job.currents) if job.currents is not None else front.DEFAULT_CURRENTS,
+        dampings=axis_values(job.dampings) if job.dampings is not None else front.DEFAULT_DAMPINGS,
+        perturbation=Perturbation(**job.perturbation),
+        config=job.config,
     )
 
 
@@ -438,22 +461,28 @@ def load_campaign(path: str | Path) -> Campaign:
     return parse_campaign(load_yaml(p), source=str(p), base=p.resolve().parent)
 
 
-def _check_references(campaign: Campaign) -> None:
-    """Scenarios load, configs load, damper variants and controller presets exist: checked
-    here, before anything runs or is written, with the key path of the offending value."""
-    from semiactive.config import load_config
+def _known_dampers() -> list[str]:
+    from semiactive.control import damper_model
 
-    try:  # TRANSITIONAL until the damper variants land on main
-        from semiactive.control.damper_model import DAMPER_VARIANTS
-    except ImportError:
-        DAMPER_VARIANTS = {"thesis": None, "first": None}
-    from semiactive.hil_sim.evaluate import CONTROLLER_PRESETS
+    # DAMPER_VARIANTS lands with the damper variants (evaluate.py reads it the same way)
+    variants: dict[str, Any] = getattr(damper_model, "DAMPER_VARIANTS", {})
+    return ["default", *variants]
+
+
+def _check_references(campaign: Campaign) -> None:
+    """Scenarios and configs load, damper variants exist, every controller entry makes a valid
+    RunSpec (preset known, a setting where it needs one), a front job's runs can be built:
+    checked here, before anything runs or is written, with the key path of the value."""
+    from semiactive.config import load_config
+    from semiactive.hil_sim.evaluate import RunSpec
     from semiactive.hil_sim.scenario import load_scenario
 
     src = campaign.source
+    dampers = _known_dampers()
     for k, job in enumerate(campaign.jobs):
         where = f"{src}: jobs.{k}"
-        for i, sc in enumerate(axis_values(job.scenario)):
+        scenarios = axis_values(job.scenario)
+        for i, sc in enumerate(scenarios):
             try:
                 load_scenario(sc)
             except ConfigError as exc:
@@ -465,18 +494,23 @@ def _check_references(campaign: Campaign) -> None:
             except ConfigError as exc:
                 raise ConfigError(f"{where}.config: {exc}") from None
         for i, d in enumerate(axis_values(job.damper)):
-            if d not in DAMPER_VARIANTS:
+            if d not in dampers:
                 at = "damper" if isinstance(job.damper, str) else f"damper.{i}"
                 raise ConfigError(
-                    f"{where}.{at}: unknown damper variant {d!r} "
-                    f"(known: {', '.join(DAMPER_VARIANTS)})"
+                    f"{where}.{at}: unknown damper variant {d!r} (known: {', '.join(dampers)})"
                 )
         if isinstance(job, SimulateJob):
-            for i, c in enumerate(axis_values(job.controller)):
-                preset = c if isinstance(c, str) else c.preset
-                if preset not in CONTROLLER_PRESETS:
-                    at = "controller" if not isinstance(job.controller, list) else f"controller.{i}"
-                    raise ConfigError(
-                        f"{where}.{at}: unknown controller preset {preset!r} (known: "
-                        f"{', '.join(CONTROLLER_PRESETS)})"
-                    )
+            entries = axis_values(job.controller)
+            for i, c in enumerate(entries):
+                ctl = ControllerAxis(preset=c) if isinstance(c, str) else c
+                at = f"controller.{i}" if isinstance(job.controller, list) else "controller"
+                for setting in axis_values(ctl.setting):
+                    try:
+                        RunSpec(scenarios[0], "quarter", "default", ctl.preset, setting, 0)
+                    except ValueError as exc:
+                        raise ConfigError(f"{where}.{at}: {exc}") from None
+        else:
+            try:
+                front_job_specs(job)
+            except (ValueError, TypeError) as exc:
+                raise ConfigError(f"{where}: {exc}") from None

@@ -76,7 +76,7 @@ def _specs(scenario: Path, n: int) -> list[RunSpec]:
         RunSpec(
             scenario=str(scenario),
             vehicle="quarter",
-            damper="thesis",
+            damper="default",
             controller="constant_current",
             setting=0.5 + 0.25 * k,
             seed=k,
@@ -158,7 +158,7 @@ def test_failing_runs_are_rows_and_do_not_stop_the_campaign(
     scheduler: str, tiny: Path, tmp_path: Path
 ) -> None:
     specs = _specs(tiny, 2) + [
-        RunSpec(str(tiny), "quarter", "thesis", "constant_current", 1.0, seed)
+        RunSpec(str(tiny), "quarter", "default", "constant_current", 1.0, seed)
         for seed in (13, 14, 15, 16)
     ]
     rows = run_specs(
@@ -245,3 +245,38 @@ def test_cli_rejects_workers_with_a_scheduler(tiny: Path, tmp_path: Path) -> Non
     argv = ["sim", "campaign", "run", str(camp), "--out", str(out), "--workers", "2"]
     assert main([*argv, "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert not out.exists()
+
+
+FRONT = """
+name: f
+jobs:
+  - name: tiny-front
+    kind: front
+    scenario: {scenario}
+    seeds: 2
+    controllers: [adaptive]
+    currents: [0.5, 1.5]
+    dampings: [1500]
+"""
+
+
+def test_front_job_runs_and_reports_through_the_front_analysis(
+    scheduler: str, tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    camp = tmp_path / "f.yaml"
+    camp.write_text(FRONT.format(scenario=tiny), encoding="utf-8")
+    assert main(["sim", "campaign", "plan", str(camp), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["runs"] == 2 * (2 + 1 + 1)
+    out = tmp_path / "out"
+    argv = ["sim", "campaign", "run", str(camp), "--out", str(out), "--scheduler", scheduler]
+    assert main([*argv, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["ok"] == 8
+    plots = tmp_path / "plots"
+    assert main(["sim", "campaign", "report", str(out), "--json", "--out", str(plots)]) == 0
+    (job,) = json.loads(capsys.readouterr().out)["jobs"]
+    assert job["kind"] == "front"
+    (fr,) = job["front"]  # one scenario x vehicle x damper
+    assert fr["seeds"] == [1, 2]
+    assert any("front" in Path(p).name or p.endswith(".png") for p in job["plots"])
+    assert main(["sim", "campaign", "report", str(out)]) == 0
+    assert "job tiny-front (front): 8 runs, 8 ok, 0 failed" in capsys.readouterr().out

@@ -19,7 +19,7 @@ jobs:
   - name: grid
     kind: simulate
     scenario: [bump, rough]
-    damper: thesis
+    damper: default
     controller:
       - adaptive
       - {preset: constant_current, setting: {start: 0.5, stop: 2.0, step: 0.5}}

@@ -19,7 +19,7 @@ from semiactive.hil_sim.evaluate import RunSpec
 
 
 def _spec(controller: str, setting: float | None, seed: int) -> RunSpec:
-    return RunSpec("bump", "quarter", "thesis", controller, setting, seed)
+    return RunSpec("bump", "quarter", "default", controller, setting, seed)
 
 
 def _row(
