@@ -23,6 +23,7 @@ Failures:
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import logging
 import os
 import shutil
@@ -42,7 +43,7 @@ from semiactive.campaign.task import (
     Row,
     Spec,
     Task,
-    execute,
+    execute_chunk,
     failed_row,
     spec_columns,
 )
@@ -52,7 +53,26 @@ DEFAULT_ALLOWED_FAILURES = 2
 """Worker deaths a run may cause before it is marked failed (3 attempts in all)."""
 
 WINDOW_PER_THREAD = 4
-"""Runs in flight per worker thread: enough to keep workers busy, bounded for the client."""
+"""Tasks in flight per worker thread: enough to keep workers busy, bounded for the client."""
+
+MAX_CHUNK = 16
+"""Most runs in one Dask task (see :func:`chunk_size`)."""
+
+CHUNKS_PER_THREAD = 8
+"""At least this many tasks per worker thread, so the end of a campaign stays balanced."""
+
+
+def chunk_size(total: int | None, nthreads: int) -> int:
+    """Runs per Dask task: 1 for small campaigns, up to :data:`MAX_CHUNK` for large ones.
+
+    Dask costs a few ms of CPU per task (the scheduler's transitions, messages, pickling), 5 %
+    or more of a 10 s quarter-car run (~85 ms); runs grouped by ``total / (8 * threads)``, at
+    most 16, bring it under 1 % while every thread still gets at least 8 tasks.
+    """
+    if not total:
+        return 1
+    return max(1, min(MAX_CHUNK, total // (CHUNKS_PER_THREAD * max(nthreads, 1))))
+
 
 CONNECT_TIMEOUT_S = 10.0
 
@@ -102,6 +122,7 @@ def open_client(
     scheduler: str | None = None,
     allowed_failures: int = DEFAULT_ALLOWED_FAILURES,
     connect_timeout_s: float = CONNECT_TIMEOUT_S,
+    worker_saturation: float = 1.0,
 ) -> Iterator[Any]:
     """A ``distributed.Client``: to ``scheduler``, or to a ``LocalCluster`` of ``workers``
     processes of one thread each (default ``os.cpu_count()``) started here and closed after."""
@@ -125,7 +146,7 @@ def open_client(
         raise UserError(f"--workers must be >= 1 (got {n})")
     settings = {
         "distributed.scheduler.allowed-failures": allowed_failures,
-        "distributed.scheduler.worker-saturation": 1.0,
+        "distributed.scheduler.worker-saturation": worker_saturation,
     }
     with dask.config.set(settings), warnings.catch_warnings():
         # the scheduler's HTTP endpoint falls back to a free port when 8787 is taken: fine
@@ -202,12 +223,14 @@ def stream_runs(
     batch_rows: int = 100,
     flush_s: float = 5.0,
     on_row: Callable[[Row], None] | None = None,
+    chunk: int | None = None,
 ) -> Summary:
     """Run every ``(job, job kind, spec)`` not yet in ``out`` on ``client``; rows to ``out``.
 
     ``specs`` may be a generator (a campaign is expanded lazily); ``total`` is its length for
-    the progress bar. Keys already in the table are skipped (with ``retry_failed``, only the
-    ``ok`` ones). Returns the :class:`Summary`; a ``KeyboardInterrupt`` writes what has ended,
+    the progress bar and the chunk size (runs per Dask task: :func:`chunk_size`, or
+    ``chunk``). Keys already in the table are skipped (with ``retry_failed``, only the ``ok``
+    ones). Returns the :class:`Summary`; a ``KeyboardInterrupt`` writes what has ended,
     cancels the runs in flight and propagates.
     """
     from distributed import as_completed
@@ -219,12 +242,23 @@ def stream_runs(
     summary.out = str(out)
     win = window or max(8, WINDOW_PER_THREAD * nthreads)
     seen: set[str] = set()
-    in_flight: dict[str, tuple[str, str, Spec]] = {}
+    in_flight: dict[str, list[tuple[str, str, Spec]]] = {}
     pending = as_completed()
     it = iter(specs)
 
+    size = chunk or chunk_size(total, nthreads)
+    singles: list[tuple[str, str, Spec]] = []
+    """runs of a chunk that lost its workers, resubmitted one per task"""
+
     def submit_one() -> bool:
-        for job, kind, spec in it:
+        items: list[tuple[str, str, Spec]] = []
+        if singles:
+            items.append(singles.pop())
+        while len(items) < size and not singles:
+            nxt = next(it, None)
+            if nxt is None:
+                break
+            job, kind, spec = nxt
             k = spec.key()
             if k in seen:
                 continue
@@ -234,13 +268,29 @@ def stream_runs(
                 summary.skipped += 1
                 bar.update(1)
                 continue
-            fut = client.submit(
-                execute, spec, task, job, kind, key=f"semiactive-run-{k}", pure=False
-            )
-            in_flight[fut.key] = (job, kind, spec)
-            pending.add(fut)
-            return True
-        return False
+            items.append((job, kind, spec))
+        if not items:
+            return False
+        # content-addressed: the key of a one-run task is the run's; a chunk's, its runs'
+        keys = [s.key() for _, _, s in items]
+        name = keys[0] if len(keys) == 1 else hashlib.sha256("".join(keys).encode()).hexdigest()
+        fut = client.submit(execute_chunk, items, task, key=f"semiactive-run-{name}", pure=False)
+        in_flight[fut.key] = items
+        pending.add(fut)
+        return True
+
+    def _record(row: Row) -> None:
+        writer.add(row)
+        if on_row is not None:
+            on_row(row)
+        summary.ran += 1
+        summary.cpu_s += float(row.get("cpu_s") or 0.0)
+        if row["status"] == STATUS_OK:
+            summary.ok += 1
+        else:
+            summary.failed += 1
+            if len(summary.errors) < 5 and row["error"] not in summary.errors:
+                summary.errors.append(row["error"])
 
     with (
         _progress(total or 0, progress) as bar,
@@ -249,27 +299,40 @@ def stream_runs(
         try:
             while len(in_flight) < win and submit_one():
                 pass
-            for fut in pending:
-                job, kind, spec = in_flight.pop(fut.key)
-                if fut.status == "error":
-                    msg, killed = _failure_of(fut.exception())
-                    row = failed_row(spec, msg, job, kind)
-                    summary.killed_worker += killed
-                else:
-                    row = fut.result()
-                fut.release()
-                writer.add(row)
-                if on_row is not None:
-                    on_row(row)
-                summary.ran += 1
-                summary.cpu_s += float(row.get("cpu_s") or 0.0)
-                if row["status"] == STATUS_OK:
-                    summary.ok += 1
-                else:
-                    summary.failed += 1
-                    if len(summary.errors) < 5 and row["error"] not in summary.errors:
-                        summary.errors.append(row["error"])
-                bar.update(1)
+            # the runs that ended since the last look, their results gathered in one request
+            for batch in pending.batches():
+                ready = [f for f in batch if f.status == "finished"]
+                # a result can be lost with its worker before we fetch it: the scheduler
+                # recomputes it, and the future comes back through as_completed
+                for f in batch:
+                    if f.status not in ("finished", "error"):
+                        pending.add(f)
+                try:
+                    results = dict(zip([f.key for f in ready], client.gather(ready), strict=True))
+                except Exception:  # one of them was lost meanwhile: look at each again later
+                    pending.update(ready)
+                    results = {}
+                for fut in batch:
+                    if fut.status not in ("finished", "error") or (
+                        fut.status == "finished" and fut.key not in results
+                    ):
+                        continue
+                    items = in_flight.pop(fut.key)
+                    if fut.key in results:
+                        for row in results[fut.key]:
+                            _record(row)
+                        bar.update(len(items))
+                    elif len(items) > 1:
+                        # a chunk whose workers died: its runs again one by one, so that only
+                        # the run that kills workers is given up
+                        singles.extend(items)
+                    else:  # the scheduler gave the run up (KilledWorker)
+                        msg, killed = _failure_of(fut.exception())
+                        job, kind, spec = items[0]
+                        _record(failed_row(spec, msg, job, kind))
+                        summary.killed_worker += killed
+                        bar.update(1)
+                    fut.release()
                 bar.set_postfix(failed=summary.failed, refresh=False)
                 while len(in_flight) < win and submit_one():
                     pass

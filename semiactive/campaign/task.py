@@ -116,3 +116,12 @@ def execute(spec: Spec, task: Task | None = None, job: str = "", job_kind: str =
         row.update(status=STATUS_OK, error="")
     row["cpu_s"] = cpu
     return row
+
+
+def execute_chunk(items: list[tuple[str, str, Spec]], task: Task | None = None) -> list[Row]:
+    """Several runs in one Dask task (``(job, job kind, spec)`` each), one row per run.
+
+    Each run is still the same pure ``execute(spec)``; grouping them only spreads Dask's fixed
+    cost per task (scheduling, messages, serialisation: a few ms of CPU here) over the runs.
+    """
+    return [execute(spec, task, job, kind) for job, kind, spec in items]

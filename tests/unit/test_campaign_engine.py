@@ -165,7 +165,7 @@ def test_failing_runs_are_rows_and_do_not_stop_the_campaign(
         specs, out=tmp_path / "out", scheduler=scheduler, progress=False, task=_fake_metrics
     )
     by_seed = {r["seed"]: r for r in rows}
-    assert by_seed[0]["status"] == by_seed[1]["status"] == "ok"
+    assert by_seed[0]["status"] == by_seed[1]["status"] == "ok", [(r["seed"], r["error"]) for r in rows]
     assert by_seed[13]["status"] == "failed"
     assert by_seed[13]["error"] == "RuntimeError: road file corrupt"
     assert by_seed[14]["status"] == "failed"
@@ -280,3 +280,25 @@ def test_front_job_runs_and_reports_through_the_front_analysis(
     assert any("front" in Path(p).name or p.endswith(".png") for p in job["plots"])
     assert main(["sim", "campaign", "report", str(out)]) == 0
     assert "job tiny-front (front): 8 runs, 8 ok, 0 failed" in capsys.readouterr().out
+
+
+def test_a_chunk_that_kills_workers_is_split_and_only_the_killer_fails(
+    scheduler: str, tiny: Path, tmp_path: Path
+) -> None:
+    specs = [
+        RunSpec(str(tiny), "quarter", "default", "constant_current", 1.0, seed)
+        for seed in (1, 15, 2, 3, 4, 5)
+    ]
+    with open_client(scheduler=scheduler) as client:
+        summary = stream_runs(
+            (("j", "simulate", s) for s in specs),
+            tmp_path / "out",
+            client=client,
+            progress=False,
+            task=_fake_metrics,
+            chunk=3,  # seeds 1, 15, 2 share a task with the killer
+        )
+    assert (summary.ok, summary.failed, summary.killed_worker) == (5, 1, 1)
+    rows = {r["seed"]: r for r in store.read_table(tmp_path / "out").to_pylist()}
+    assert rows[15]["error"].startswith("KilledWorker")
+    assert rows[1]["accel_rms"] == 1.0 and rows[2]["accel_rms"] == 2.0
