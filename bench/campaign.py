@@ -16,14 +16,15 @@ In one benchmark run, on the same RunSpecs (quarter car, a --duration s class C 
               the real size at once) through the engine and the streaming writer: the growth of
               the client's resident memory against the 200 MB budget of issue 12.
 
-Throughput ratio = serial wall / cluster wall (target >= 1.7x on 2 workers). Client memory is
+Throughput ratio = serial wall / cluster wall (target >= 1.7x on 2 workers), the best of
+--repeats alternating rounds of each. Client memory is
 the peak RSS of this process (which also hosts the LocalCluster's scheduler) during the run,
 sampled every 20 ms, minus its RSS at the start of that run. Identical = every metric of every
 run equal bit for bit between serial, cluster and resumed. The machine is shared: the load
 average before and after is printed, since other users' work lowers the ratio.
 
     .venv/bin/python bench/campaign.py [--json] [--runs N] [--large N] [--workers N]
-        [--duration S] [--strict]
+        [--duration S] [--repeats N] [--strict]
 
 ``--strict`` exits 1 when a target is missed (default: report only).
 """
@@ -207,18 +208,26 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     t10 = min(_cpu_of(lambda s=s: execute(s)) for s in ten)
 
     execute(specs[0])  # warm: the serial loop must not pay the imports the workers pay once
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    serial_rows = [execute(s, None, "bench", "simulate") for s in specs]
-    serial_wall = time.perf_counter() - t0
-    serial_cpu = time.process_time() - c0
-    serial = _metrics_by_key(serial_rows)
+
+    def serial_loop() -> tuple[list[dict[str, Any]], float, float]:
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        rows = [execute(s, None, "bench", "simulate") for s in specs]
+        return rows, time.perf_counter() - t0, time.process_time() - c0
 
     t0 = time.perf_counter()
     with open_client(workers=args.workers) as client:
         startup = time.perf_counter() - t0
         client.run(lambda: execute(specs[0]))  # each worker imports the simulator once
-        clus = _timed_stream(client, specs, tmp / "cluster")
+        # serial and cluster alternately, the best of --repeats each: the machine is shared
+        # and its load drifts; both see the same drift
+        serial_runs, cluster_runs = [], []
+        for k in range(args.repeats):
+            serial_runs.append(serial_loop())
+            cluster_runs.append(_timed_stream(client, specs, tmp / f"cluster{k}"))
+        serial_rows, serial_wall, serial_cpu = min(serial_runs, key=lambda r: r[1])
+        serial = _metrics_by_key(serial_rows)
+        clus = min(cluster_runs, key=lambda t: t.wall_s)
         half = len(specs) // 2
         first = _timed_stream(client, specs[:half], tmp / "resumed").summary
         second = _timed_stream(client, specs, tmp / "resumed").summary
@@ -232,7 +241,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         )
         large = _timed_stream(client, large_specs, tmp / "large", task=_synthetic, total=args.large)
         workers = len(client.nthreads())
-    cluster = _stored(tmp / "cluster")
+    cluster = _stored(tmp / "cluster0")
     resumed = _stored(tmp / "resumed")
 
     def per_run_ms(t: Timed) -> float:
@@ -296,6 +305,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--large", type=int, default=10_000, help="runs of the large campaign")
     ap.add_argument("--workers", type=int, default=2, help="LocalCluster workers (default 2)")
     ap.add_argument("--duration", type=float, default=5.0, help="simulated time of a short run [s]")
+    ap.add_argument(
+        "--repeats", type=int, default=2, help="serial/cluster rounds, best of each (default 2)"
+    )
     ap.add_argument("--strict", action="store_true", help="exit 1 when a target is missed")
     args = ap.parse_args(argv)
     r = run(args)

@@ -177,3 +177,12 @@ def test_the_campaign_command_is_under_sim(capsys: pytest.CaptureFixture[str]) -
     with pytest.raises(SystemExit):
         main(["sim", "campaign", "--help"])
     assert "plan" in capsys.readouterr().out
+
+
+def test_the_shipped_example_campaign_is_valid(repo_root: Path) -> None:
+    c = load_campaign(repo_root / "campaigns" / "robustness.yaml")
+    counts = c.job_counts()
+    # perturbed: 4 controllers x 6 seeds x 2 x 2 x 2; mass-and-map: 6 settings x 6 seeds x 3 x 3
+    assert counts["perturbed"] == 4 * 6 * 8
+    assert counts["mass-and-map"] == 6 * 6 * 9
+    assert counts["front-rough"] > 6 * 43  # every current and damping on each seed
