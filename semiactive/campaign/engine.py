@@ -76,6 +76,9 @@ def chunk_size(total: int | None, nthreads: int) -> int:
 
 CONNECT_TIMEOUT_S = 10.0
 
+NO_WORKERS_TIMEOUT_S = 120.0
+"""A campaign waiting this long on a cluster without workers stops with an error (rows kept)."""
+
 log = logging.getLogger(__name__)
 
 
@@ -210,6 +213,27 @@ def _progress(total: int, enabled: bool) -> Any:
     )
 
 
+def _batches(pending: Any, client: Any) -> Iterator[list[Any]]:
+    """``pending.batches()``, but a cluster that has had no worker for
+    :data:`NO_WORKERS_TIMEOUT_S` (all died, or were stopped) is an error, not a wait forever."""
+    last_seen = time.monotonic()
+    while not pending.is_empty():
+        batch = pending.next_batch(block=False)
+        if batch:
+            last_seen = time.monotonic()
+            yield batch
+            continue
+        time.sleep(0.01)
+        if time.monotonic() - last_seen > 5.0:
+            if client.scheduler_info().get("workers"):
+                last_seen = time.monotonic() - 5.0 + 1.0  # look again in a second
+            elif time.monotonic() - last_seen > NO_WORKERS_TIMEOUT_S:
+                raise UserError(
+                    f"the Dask cluster has had no workers for {NO_WORKERS_TIMEOUT_S:.0f} s; "
+                    "the runs that ended are written, run again to resume"
+                )
+
+
 def stream_runs(
     specs: Iterable[tuple[str, str, Spec]],
     out: Path,
@@ -300,7 +324,7 @@ def stream_runs(
             while len(in_flight) < win and submit_one():
                 pass
             # the runs that ended since the last look, their results gathered in one request
-            for batch in pending.batches():
+            for batch in _batches(pending, client):
                 ready = [f for f in batch if f.status == "finished"]
                 # a result can be lost with its worker before we fetch it: the scheduler
                 # recomputes it, and the future comes back through as_completed

@@ -42,8 +42,7 @@ road:
 METRICS = ("accel_rms", "accel_wk_rms", "tire_force_rms")
 
 
-@pytest.fixture(scope="module")
-def scheduler() -> Iterator[str]:
+def _cluster() -> LocalCluster:
     # what a user's cluster would be configured with: a run that kills 2 workers is given up
     with dask.config.set(
         {
@@ -58,6 +57,23 @@ def scheduler() -> Iterator[str]:
             host="127.0.0.1",
             dashboard_address=None,
         )
+    return cluster
+
+
+@pytest.fixture(scope="module")
+def scheduler() -> Iterator[str]:
+    cluster = _cluster()
+    try:
+        yield str(cluster.scheduler_address)
+    finally:
+        cluster.close()
+
+
+@pytest.fixture
+def fresh_scheduler() -> Iterator[str]:
+    """A cluster of its own for the tests that kill workers (their restarts must not depend on
+    what earlier tests left on the shared one)."""
+    cluster = _cluster()
     try:
         yield str(cluster.scheduler_address)
     finally:
@@ -155,8 +171,9 @@ def test_resume_after_an_interrupted_campaign(scheduler: str, tiny: Path, tmp_pa
 
 
 def test_failing_runs_are_rows_and_do_not_stop_the_campaign(
-    scheduler: str, tiny: Path, tmp_path: Path
+    fresh_scheduler: str, tiny: Path, tmp_path: Path
 ) -> None:
+    scheduler = fresh_scheduler
     specs = _specs(tiny, 2) + [
         RunSpec(str(tiny), "quarter", "default", "constant_current", 1.0, seed)
         for seed in (13, 14, 15, 16)
@@ -165,7 +182,7 @@ def test_failing_runs_are_rows_and_do_not_stop_the_campaign(
         specs, out=tmp_path / "out", scheduler=scheduler, progress=False, task=_fake_metrics
     )
     by_seed = {r["seed"]: r for r in rows}
-    assert by_seed[0]["status"] == by_seed[1]["status"] == "ok", [(r["seed"], r["error"]) for r in rows]
+    assert by_seed[0]["status"] == by_seed[1]["status"] == "ok", [r["error"] for r in rows]
     assert by_seed[13]["status"] == "failed"
     assert by_seed[13]["error"] == "RuntimeError: road file corrupt"
     assert by_seed[14]["status"] == "failed"
@@ -283,8 +300,9 @@ def test_front_job_runs_and_reports_through_the_front_analysis(
 
 
 def test_a_chunk_that_kills_workers_is_split_and_only_the_killer_fails(
-    scheduler: str, tiny: Path, tmp_path: Path
+    fresh_scheduler: str, tiny: Path, tmp_path: Path
 ) -> None:
+    scheduler = fresh_scheduler
     specs = [
         RunSpec(str(tiny), "quarter", "default", "constant_current", 1.0, seed)
         for seed in (1, 15, 2, 3, 4, 5)
