@@ -320,3 +320,31 @@ def test_a_chunk_that_kills_workers_is_split_and_only_the_killer_fails(
     rows = {r["seed"]: r for r in store.read_table(tmp_path / "out").to_pylist()}
     assert rows[15]["error"].startswith("KilledWorker")
     assert rows[1]["accel_rms"] == 1.0 and rows[2]["accel_rms"] == 2.0
+
+
+def _fails_first(spec: Any) -> Mapping[str, Any]:
+    marker = Path(spec.scenario).with_suffix(f".failed-{spec.seed}")
+    if not marker.exists():
+        marker.write_text("x")
+        raise OSError("disk full")
+    return {"accel_rms": float(spec.seed)}
+
+
+def test_retry_failed_runs_only_the_failed_ones_again(
+    scheduler: str, tiny: Path, tmp_path: Path
+) -> None:
+    specs = _specs(tiny, 3)
+    out = tmp_path / "out"
+    (tiny.with_suffix(".failed-0")).write_text("x")  # seed 0 succeeds at once
+    with open_client(scheduler=scheduler) as client:
+        items = [("j", "simulate", s) for s in specs]
+        first = stream_runs(items, out, client=client, progress=False, task=_fails_first)
+        assert (first.ok, first.failed) == (1, 2)
+        again = stream_runs(items, out, client=client, progress=False, task=_fails_first)
+        assert (again.skipped, again.ran) == (3, 0)  # a plain re-run skips failed rows too
+        retry = stream_runs(
+            items, out, client=client, progress=False, task=_fails_first, retry_failed=True
+        )
+    assert (retry.skipped, retry.ran, retry.ok) == (1, 2, 2)
+    table = store.read_table(out)  # the new rows supersede the failed ones
+    assert table.num_rows == 3 and set(table.column("status").to_pylist()) == {"ok"}
