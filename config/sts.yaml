@@ -23,6 +23,7 @@ controller:
   ground_damping: 4000      # N s/m, Eq 2.31 (~0.45 of the wheel critical damping)
   onoff_min_damping: 300    # N s/m, Eq 2.30/2.33
   onoff_max_damping: 4000
+  linear_damping: 2500      # N s/m, kind linear: F = -c v through the inverse map
   estimator:
     highpass_hz: 0.5        # before the integrator (section 4.3)
     lowpass_hz: 30.0        # before the differentiators

@@ -159,6 +159,7 @@ class ControllerConfig(_Strict):
         "rakheja_sankar",
         "rakheja_sankar_onoff",
         "adaptive",
+        "linear",
     ] = "adaptive"
     rate_hz: Positive = Field(1000.0, description="control cycle rate [Hz]")
     trigger: Literal["timer", "imu", "sync"] = "timer"
@@ -169,6 +170,9 @@ class ControllerConfig(_Strict):
     ground_damping: Positive = Field(2500.0, description="d_gnd of Eq 2.31 [N s/m]")
     onoff_min_damping: NonNegative = Field(300.0, description="d_min of Eq 2.30/2.33 [N s/m]")
     onoff_max_damping: Positive = Field(4000.0, description="d_max of Eq 2.30/2.33 [N s/m]")
+    linear_damping: Positive = Field(
+        2500.0, description="c of the linear-damper emulation 'linear', F = -c v [N s/m]"
+    )
     adaptive: AdaptiveConfig = Field(default_factory=AdaptiveConfig)
     estimator: EstimatorConfig = Field(default_factory=EstimatorConfig)
 

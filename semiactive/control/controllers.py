@@ -17,6 +17,7 @@ groundhook             ``d_gnd zu'`` if ``zu' (zs'-zu') <= 0`` else 0           
 rakheja_sankar         ``kp (zs-zu)`` if ``(zs-zu)(zs'-zu') <= 0`` else 0          Eq 2.32
 rakheja_sankar_onoff   ``-d (zs'-zu')``, d = d_max if ``(zs-zu)(zs'-zu') <= 0`` else d_min Eq 2.33
 adaptive               ``kp (zs-zu) - alpha mu zu''``, passivity-clipped           Eq 4.10/4.11
+linear                 ``-linear_damping (zs'-zu')`` (a passive linear damper)      sec 4.2
 =====================  =========================================================  ==========
 
 The adaptive law is the handling law Eq 4.8 (``-mu zu'' + kp (zs-zu)``) at alpha = 1 and R-S
@@ -277,6 +278,28 @@ class RakhejaSankarOnOff(ForceController):
         return passive_clip(f, state.rattle_velocity)
 
 
+def linear_force(state: CornerState, damping: float) -> float:
+    """Linear viscous damper ``-c (zs' - zu')`` [N] (the passive optimum of section 4.2)."""
+    return -damping * state.rattle_velocity
+
+
+class Linear(ForceController):
+    """Emulation of a linear damper of ``damping`` [N s/m] by the MR damper: the force goes
+    through the inverse map like every force law, so where the map cannot reach ``-c v`` the
+    current saturates (0 A or ``i_max``)."""
+
+    __slots__ = ("damping",)
+
+    def __init__(self, damping: float) -> None:
+        super().__init__("linear")
+        if not damping > 0.0:
+            raise ValueError(f"linear_damping must be > 0 N s/m (got {damping})")
+        self.damping = float(damping)
+
+    def force(self, state: CornerState, t: float) -> float:
+        return passive_clip(linear_force(state, self.damping), state.rattle_velocity)
+
+
 class Adaptive(ForceController):
     """Eq 4.10/4.11 with alpha from section 4.4.1; ``alpha_f``, ``alpha_s``, ``alpha`` hold the
     values used in the last step (for logging).
@@ -369,6 +392,8 @@ def make_controller(cfg: ControllerConfig, corner: CornerConfig, dt: float) -> A
         return RakhejaSankar(corner.spring_stiffness)
     if kind == "rakheja_sankar_onoff":
         return RakhejaSankarOnOff(cfg.onoff_min_damping, cfg.onoff_max_damping)
+    if kind == "linear":
+        return Linear(cfg.linear_damping)
     if kind == "adaptive":
         adaptation = AlphaAdaptation(cfg.adaptive, corner.static_tire_force, dt)
         return Adaptive(

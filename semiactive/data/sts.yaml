@@ -1,1 +1,70 @@
-../../config/sts.yaml
+# Cadillac STS, front-left corner of thesis Table 4.1 used at all four corners.
+# Coordinates (ISO 8855): x forward, y left, from the sprung-mass centre of gravity [m].
+# With equal corner masses the CoG sits midway between the axles (wheelbase 2.956 m, track 1.58 m).
+vehicle:
+  name: cadillac-sts-table-4.1
+  corners:
+    fl: {sprung_mass: 493, unsprung_mass: 62, spring_stiffness: 35600, tire_stiffness: 277000, x: 1.478, y: 0.79}
+    fr: {sprung_mass: 493, unsprung_mass: 62, spring_stiffness: 35600, tire_stiffness: 277000, x: 1.478, y: -0.79}
+    rl: {sprung_mass: 493, unsprung_mass: 62, spring_stiffness: 35600, tire_stiffness: 277000, x: -1.478, y: 0.79}
+    rr: {sprung_mass: 493, unsprung_mass: 62, spring_stiffness: 35600, tire_stiffness: 277000, x: -1.478, y: -0.79}
+  body:
+    roll_inertia: 850       # kg m^2
+    pitch_inertia: 3600     # kg m^2
+    cog_height: 0.55        # m
+  damper_map: builtin:default
+
+controller:
+  kind: adaptive
+  rate_hz: 1000
+  trigger: timer
+  passive_current: 2.0      # A, the thesis's "passive" run (section 5.4)
+  sky_damping: 2500         # N s/m, Eq 2.29
+  ground_damping: 4000      # N s/m, Eq 2.31 (~0.45 of the wheel critical damping)
+  onoff_min_damping: 300    # N s/m, Eq 2.30/2.33
+  onoff_max_damping: 4000
+  linear_damping: 2500      # N s/m, kind linear: F = -c v through the inverse map
+  estimator:
+    highpass_hz: 0.5        # before the integrator (section 4.3)
+    lowpass_hz: 30.0        # before the differentiators
+  adaptive:                 # section 4.4.1
+    fast_threshold: 0.8
+    fast_full: 1.0
+    tau_f: 0.05
+    rms_window: 0.5         # s (docs/control.md: faster detection of a rougher road)
+    slow_target: 0.1666667
+    slow_gain: 5.0
+    handling_lead: 0.04     # s, zu'' prediction of the handling term (docs/control.md)
+    velocity_lead: 0.04     # s, rattle velocity prediction for the inverse map
+
+amplifier:
+  max_current: 4.2
+  command_timeout: 0.02
+  fallback_duty: 0.476      # 2.0 A at gain 4.2 A per unit duty
+  coil_time_constant: 0.010
+
+safety:
+  failsafe_current: 2.0
+  stale_cycles: 3
+  valid_after: 3
+  invalid_after: 3
+  counter_max_step: 3
+
+bus:
+  interface: socketcan
+  channel: can0
+  bitrate: 1000000
+  fd: false
+
+logging:
+  directory: /var/log/semiactive
+  rotate_bytes: 268435456
+  rotate_seconds: 3600
+  queue_size: 100000
+
+realtime:
+  sched_fifo_priority: 40   # systemd unit: LimitRTPRIO=40, CPUSchedulingPriority=40
+  gc_freeze: true
+  lock_memory: true
+
+dbc: builtin:semiactive

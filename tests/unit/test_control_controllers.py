@@ -34,6 +34,7 @@ FORCE_KINDS = [
     "rakheja_sankar",
     "rakheja_sankar_onoff",
     "adaptive",
+    "linear",
 ]
 
 
@@ -98,6 +99,24 @@ def test_rakheja_sankar_eq_2_32_and_onoff_eq_2_33() -> None:
     )
     assert onoff.command(_state(travel=0.01, rv=-0.1), 0).force == pytest.approx(400.0)
     assert onoff.command(_state(travel=0.01, rv=0.1), 0).force == pytest.approx(-30.0)
+
+
+def test_linear_damper_emulation() -> None:
+    ctl = make_controller(_cfg("linear", linear_damping=2000.0), CORNER, DT)
+    assert ctl.command(_state(vs=0.3, rv=0.1), 0).force == pytest.approx(-200.0)
+    assert ctl.command(_state(vs=-5.0, rv=-0.25), 0).force == pytest.approx(500.0)
+    assert ctl.command(_state(rv=0.0), 0).force == 0.0
+    with pytest.raises(ValueError, match="linear_damping"):
+        from semiactive.control.controllers import Linear
+
+        Linear(0.0)
+
+
+def test_linear_config_rejects_bad_damping() -> None:
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError):
+        ControllerConfig(kind="linear", linear_damping=-1.0)
 
 
 FINITE = st.floats(-1e4, 1e4, allow_nan=False, allow_infinity=False)
@@ -213,7 +232,7 @@ def test_velocity_lead_is_the_map_velocity_of_the_adaptive_law_only() -> None:
     s = CornerState(0.0, 0.01, 0.2, 0.3, -5.0, -0.1, 1.0, 0.0)
     assert _adaptive(velocity_lead=0.04).map_velocity(s) == pytest.approx(0.3 - 0.04 * 5.0)
     assert _adaptive(velocity_lead=0.0).map_velocity(s) == 0.3
-    for kind in FORCE_KINDS[:-1]:
+    for kind in [k for k in FORCE_KINDS if k != "adaptive"]:
         ctl = make_controller(_cfg(kind), CORNER, DT)
         assert isinstance(ctl, ForceController)
         assert ctl.map_velocity(s) == 0.3
