@@ -1,7 +1,9 @@
 """Time one full control cycle: ``VehicleController.step`` (4 corners: estimator, adaptive
 controller with alpha adaptation, inverse damper map) on realistic inputs.
 
-    .venv/bin/python bench/control_step.py [--calls N] [--kind KIND] [--json]
+    .venv/bin/python bench/control_step.py [--calls N] [--kind KIND] [--estimator E] [--json]
+
+``--estimator fig45|kalman`` picks ``estimator.kind`` (default fig45).
 
 Prints median, p90, p99 and max [us] per call (target: median <= 50 us); ``--json`` prints the
 same figures as one JSON object. The inputs (heave, roll/pitch rates, four travels) are
@@ -46,9 +48,11 @@ def _inputs(n: int, dt: float) -> list[tuple[float, float, float, list[float], f
     return out
 
 
-def run(calls: int, kind: str) -> dict[str, float | int | str]:
+def run(calls: int, kind: str, estimator: str = "fig45") -> dict[str, float | int | str]:
     base = load_config(builtin_config_path())
-    cfg = base.model_copy(update={"controller": ControllerConfig(kind=kind)})  # type: ignore[arg-type]
+    est = base.controller.estimator.model_copy(update={"kind": estimator})
+    ctl = ControllerConfig(kind=kind, estimator=est)  # type: ignore[arg-type]
+    cfg = base.model_copy(update={"controller": ctl})
     vc = VehicleController(cfg, default_damper_map())
     inputs = _inputs(calls, vc.dt)
     step = vc.step
@@ -74,6 +78,7 @@ def run(calls: int, kind: str) -> dict[str, float | int | str]:
     return {
         "benchmark": "VehicleController.step",
         "controller": kind,
+        "estimator": estimator,
         "calls": calls,
         "median_us": round(statistics.median(us), 2),
         "p90_us": round(pct(0.90), 2),
@@ -90,15 +95,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--kind", default="adaptive", help="controller kind of ControllerConfig (default adaptive)"
     )
+    parser.add_argument(
+        "--estimator", default="fig45", choices=("fig45", "kalman"), help="estimator.kind"
+    )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = parser.parse_args(argv)
     if args.calls < 100:
         parser.error("--calls must be at least 100")
-    res = run(args.calls, args.kind)
+    res = run(args.calls, args.kind, args.estimator)
     if args.json:
         print(json.dumps(res))
     else:
-        head = f"{res['benchmark']} ({res['controller']}, {res['calls']} calls"
+        head = f"{res['benchmark']} ({res['controller']}, {res['estimator']}, {res['calls']} calls"
         print(f"{head}, Python {res['python']})")
         print(f"{'median':>8} {'p90':>8} {'p99':>8} {'max':>8}   [us per call]")
         print(" ".join(f"{res[k]:8.2f}" for k in ("median_us", "p90_us", "p99_us", "max_us")))

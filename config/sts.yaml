@@ -25,6 +25,7 @@ controller:
   onoff_max_damping: 4000
   linear_damping: 2500      # N s/m, kind linear: F = -c v through the inverse map
   estimator:
+    kind: fig45             # fig45 (section 4.3 filters) | kalman (docs/control.md)
     highpass_hz: 0.5        # before the integrator (section 4.3)
     lowpass_hz: 30.0        # before the differentiators
   adaptive:                 # section 4.4.1

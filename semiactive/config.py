@@ -110,10 +110,45 @@ class VehicleConfig(_Strict):
 
 
 class EstimatorConfig(_Strict):
-    """Filter corners of the thesis Fig 4.5 estimator."""
+    """State estimator: the thesis Fig 4.5 filters (``fig45``) or a steady-state Kalman filter
+    on the corner model (``kalman``, docs/control.md "Kalman estimator")."""
 
+    kind: Literal["fig45", "kalman"] = Field(
+        "fig45", description="fig45 = HP/LP filters of Fig 4.5; kalman = corner-model filter"
+    )
     highpass_hz: Positive = Field(0.5, description="high-pass before integrating acceleration")
     lowpass_hz: Positive = Field(30.0, description="low-pass before differentiating travel")
+    road_class: Literal["A", "B", "C", "D", "E", "F", "G", "H"] = Field(
+        "C", description="kalman: ISO 8608 class of the road-velocity process noise (Eq 2.27)"
+    )
+    road_speed: Positive = Field(
+        15.0, description="kalman: vehicle speed of the road-velocity process noise [m/s]"
+    )
+    accel_noise_rms: NonNegative = Field(
+        0.05, description="kalman: accelerometer noise rms [m/s^2] (sensor spec)"
+    )
+    accel_resolution: NonNegative = Field(
+        0.002, description="kalman: accelerometer resolution [m/s^2] (DBC scale)"
+    )
+    travel_noise_rms: NonNegative = Field(
+        1e-4, description="kalman: travel sensor noise rms [m] (sensor spec)"
+    )
+    travel_resolution: NonNegative = Field(
+        1e-4, description="kalman: travel sensor resolution [m] (DBC scale)"
+    )
+    force_error_fraction: Positive = Field(
+        1.0,
+        description="kalman: damper-force model error (random walk) reached within one "
+        "wheel-hop period, as a fraction of the static wheel load",
+    )
+
+    @model_validator(mode="after")
+    def _some_measurement_noise(self) -> EstimatorConfig:
+        if self.accel_noise_rms + self.accel_resolution <= 0.0:
+            raise ValueError("accel_noise_rms and accel_resolution cannot both be 0")
+        if self.travel_noise_rms + self.travel_resolution <= 0.0:
+            raise ValueError("travel_noise_rms and travel_resolution cannot both be 0")
+        return self
 
 
 class AdaptiveConfig(_Strict):

@@ -27,6 +27,7 @@ from semiactive.control.estimator import (
     Position,
     corner_accelerations,
 )
+from semiactive.control.kalman import KalmanEstimator
 
 NAN = math.nan
 
@@ -53,6 +54,7 @@ class CornerPipeline:
 
     __slots__ = (
         "_adaptive",
+        "_commanded",
         "_force_law",
         "_map_velocity",
         "controller",
@@ -68,10 +70,21 @@ class CornerPipeline:
         controller_cfg: ControllerConfig,
         damper_map: DamperMap,
         dt: float,
+        coil_time_constant: float = 0.010,
     ) -> None:
+        """``coil_time_constant`` [s] is the amplifier's (``amplifier.coil_time_constant``):
+        the ``kalman`` estimator predicts the coil current from the commands with it."""
         self.corner = corner
         self.dt = float(dt)
-        self.estimator = CornerEstimator(corner, controller_cfg.estimator, dt)
+        est_cfg = controller_cfg.estimator
+        self.estimator: CornerEstimator | KalmanEstimator
+        self._commanded = None
+        if est_cfg.kind == "kalman":
+            kf = KalmanEstimator(corner, est_cfg, dt, coil_time_constant)
+            self.estimator = kf
+            self._commanded = kf.commanded
+        else:
+            self.estimator = CornerEstimator(corner, est_cfg, dt)
         self.controller: AnyController = make_controller(controller_cfg, corner, dt)
         self.dmap = damper_map
         ctl = self.controller
@@ -115,6 +128,9 @@ class CornerPipeline:
                 current = 0.0
             elif current > dmap.i_max:
                 current = dmap.i_max
+        commanded = self._commanded
+        if commanded is not None:
+            commanded(current, dmap)
         a = self._adaptive
         if a is not None:
             return CornerResult(state, a.alpha_f, a.alpha_s, a.alpha, force, current)
@@ -136,7 +152,8 @@ class VehicleController:
         self.dt = float(dt) if dt is not None else 1.0 / cfg.controller.rate_hz
         self.corners = cfg.vehicle.corner_list()
         self.pipelines = [
-            CornerPipeline(c, cfg.controller, damper_map, self.dt) for c in self.corners
+            CornerPipeline(c, cfg.controller, damper_map, self.dt, cfg.amplifier.coil_time_constant)
+            for c in self.corners
         ]
         self._positions = [Position(float(c.x), float(c.y)) for c in self.corners]
         self._rates = BodyRateDifferentiator(cfg.controller.estimator.lowpass_hz, self.dt)

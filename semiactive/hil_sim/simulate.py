@@ -261,7 +261,9 @@ def simulate(
     log = _SensorRecorder(nc) if record_sensors else None
 
     if kind == "quarter":
-        pipe = CornerPipeline(cfg.vehicle.corner(corner), cfg.controller, dmap, dt)
+        pipe = CornerPipeline(
+            cfg.vehicle.corner(corner), cfg.controller, dmap, dt, cfg.amplifier.coil_time_constant
+        )
 
         def control(tk: float) -> list[CornerResult]:
             return [pipe.step(suite.heave_accel, suite.travel[0], tk)]
