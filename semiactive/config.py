@@ -171,6 +171,18 @@ class AdaptiveConfig(_Strict):
         "force demand is turned into a current [s] (coil lag + estimator delay); 0 = none",
     )
 
+    loop: Literal["literal", "solved"] = Field(
+        "literal",
+        description="literal = Eq 4.10 with the estimated zu''; solved = Eq 4.10 with its "
+        "algebraic loop mu zu'' = kp q - Fd + Ftire solved for Fd: "
+        "kp q - alpha/(1-alpha) Ftire(t + horizon) (docs/control.md)",
+    )
+    tire_horizon: NonNegative = Field(
+        0.0,
+        description="solved loop: prediction horizon of the tire force [s], "
+        "Ftire + horizon d/dt Ftire with d/dt Ftire = -kt zu' (0 = none)",
+    )
+
     @model_validator(mode="after")
     def _ordered(self) -> AdaptiveConfig:
         if self.fast_full <= self.fast_threshold:
@@ -207,6 +219,11 @@ class ControllerConfig(_Strict):
     onoff_max_damping: Positive = Field(4000.0, description="d_max of Eq 2.30/2.33 [N s/m]")
     linear_damping: Positive = Field(
         2500.0, description="c of the linear-damper emulation 'linear', F = -c v [N s/m]"
+    )
+    coil_compensation: Literal["none", "inverse"] = Field(
+        "none",
+        description="force laws: 'inverse' commands the current through the exact inverse of "
+        "the first-order coil lag (amplifier.coil_time_constant), docs/control.md",
     )
     adaptive: AdaptiveConfig = Field(default_factory=AdaptiveConfig)
     estimator: EstimatorConfig = Field(default_factory=EstimatorConfig)

@@ -34,6 +34,10 @@ evaluated at the predicted rattle velocity ``v + T_v d/dt v`` (``velocity_lead``
 :meth:`ForceController.map_velocity`). A first-order prediction advances a sinusoid of angular
 frequency w by ``atan(w T)``, so cancelling a delay d needs ``T ~ tan(w d) / w`` (~40 ms for
 18 ms at 11 Hz), more than d itself. The passivity check keeps the measured rattle velocity.
+Measured with the lag-free Kalman estimator and the exact coil inverse (docs/control.md), the
+handling lead acts mainly as wheel damping (``mu T_h w_u^2 zu'``, a groundhook term) rather
+than as a delay compensation. ``AdaptiveConfig.loop = "solved"`` is Eq 4.10 with the loop
+``mu zu'' = kp q - Fd + Ftire`` solved for Fd: ``kp q - alpha/(1-alpha) Ftire``.
 """
 
 from __future__ import annotations
@@ -311,6 +315,7 @@ class Adaptive(ForceController):
     """
 
     __slots__ = (
+        "_kt_horizon",
         "_lead_gain",
         "_prev_unsprung_accel",
         "adaptation",
@@ -320,6 +325,7 @@ class Adaptive(ForceController):
         "handling_lead",
         "kp",
         "mu",
+        "solved",
         "velocity_lead",
     )
 
@@ -331,8 +337,13 @@ class Adaptive(ForceController):
         *,
         handling_lead: float = 0.0,
         velocity_lead: float = 0.0,
+        solved: bool = False,
+        tire_stiffness: float = 0.0,
+        tire_horizon: float = 0.0,
     ) -> None:
         super().__init__("adaptive")
+        self.solved = bool(solved)
+        self._kt_horizon = float(tire_stiffness) * float(tire_horizon)
         if not (handling_lead >= 0.0 and velocity_lead >= 0.0):
             raise ValueError("handling_lead and velocity_lead must be >= 0 s")
         self.adaptation = adaptation
@@ -363,8 +374,23 @@ class Adaptive(ForceController):
     def force(self, state: CornerState, t: float) -> float:
         self.alpha_f, self.alpha_s, alpha = self.adaptation.update(state.tire_force)
         self.alpha = alpha
+        if self.solved:
+            return self._solved_force(state, alpha)
         au = self.predicted_unsprung_accel(state.unsprung_accel)
         return passive_clip(self.kp * state.travel - alpha * self.mu * au, state.rattle_velocity)
+
+    def _solved_force(self, state: CornerState, alpha: float) -> float:
+        """Eq 4.10 with the plant's ``mu zu'' = kp q - Fd + Ftire`` substituted and solved for
+        ``Fd``: ``Fd = kp q - alpha/(1 - alpha) Ftire``, the tire force predicted over
+        ``tire_horizon`` with the model (``d/dt Ftire = -kt zu'``, the road velocity being
+        zero-mean white noise, Eq 2.27). At alpha = 1 the gain is unbounded: the damper then
+        pushes the tire force towards 0 as hard as passivity and the map allow."""
+        ftire = state.tire_force - self._kt_horizon * state.unsprung_velocity
+        if alpha >= 1.0:
+            demand = -math.copysign(1e9, ftire) if ftire != 0.0 else 0.0
+        else:
+            demand = -alpha / (1.0 - alpha) * ftire
+        return passive_clip(self.kp * state.travel + demand, state.rattle_velocity)
 
     def map_velocity(self, state: CornerState) -> float:
         return state.rattle_velocity + self.velocity_lead * state.rattle_accel
@@ -402,5 +428,8 @@ def make_controller(cfg: ControllerConfig, corner: CornerConfig, dt: float) -> A
             corner.unsprung_mass,
             handling_lead=cfg.adaptive.handling_lead,
             velocity_lead=cfg.adaptive.velocity_lead,
+            solved=cfg.adaptive.loop == "solved",
+            tire_stiffness=corner.tire_stiffness,
+            tire_horizon=cfg.adaptive.tire_horizon,
         )
     raise ValueError(f"unknown controller kind {kind!r}")

@@ -49,11 +49,25 @@ class CornerResult:
     """Coil current command [A], always in ``[0, damper_map.i_max]``, never nan."""
 
 
+def coil_inverse(target: float, coil: float, gain: float, i_max: float) -> float:
+    """Command [A] that brings a first-order coil from ``coil`` to ``target`` in one cycle.
+
+    The coil follows ``i+ = i + g (u - i)`` with ``g = 1 - exp(-dt/tau)`` (zero-order hold,
+    exact); solving for ``u`` gives ``u = i + (target - i) / g``. Clipped to ``[0, i_max]``
+    like the amplifier, so a large step is driven at the limit for as many cycles as it takes
+    (the fastest the hardware can do).
+    """
+    u = coil + (target - coil) / gain
+    return 0.0 if not u > 0.0 else (i_max if u > i_max else u)
+
+
 class CornerPipeline:
     """Estimator -> controller -> inverse map for one corner (sampled every ``dt`` s)."""
 
     __slots__ = (
         "_adaptive",
+        "_coil",
+        "_coil_gain",
         "_commanded",
         "_force_law",
         "_map_velocity",
@@ -85,6 +99,12 @@ class CornerPipeline:
             self._commanded = kf.commanded
         else:
             self.estimator = CornerEstimator(corner, est_cfg, dt)
+        # exact inverse of the coil lag (docs/control.md, "Delay compensation"): the coil
+        # moves by g = 1 - exp(-dt/tau) of the way to the command per cycle
+        self._coil_gain = 0.0
+        self._coil = 0.0
+        if controller_cfg.coil_compensation == "inverse" and coil_time_constant > 0.0:
+            self._coil_gain = -math.expm1(-self.dt / coil_time_constant)
         self.controller: AnyController = make_controller(controller_cfg, corner, dt)
         self.dmap = damper_map
         ctl = self.controller
@@ -103,6 +123,7 @@ class CornerPipeline:
 
     def reset(self) -> None:
         """Forget filter and adaptation states (as after construction)."""
+        self._coil = 0.0
         self.estimator.reset()
         self.controller.reset()
 
@@ -121,6 +142,10 @@ class CornerPipeline:
             map_velocity = self._map_velocity
             v = state.rattle_velocity if map_velocity is None else map_velocity(state)
             current = dmap.current_for(v, force)
+            g = self._coil_gain
+            if g > 0.0:
+                current = coil_inverse(current, self._coil, g, dmap.i_max)
+                self._coil += g * (current - self._coil)
         else:
             force = NAN
             current = self.controller.command(state, t).current

@@ -24,6 +24,7 @@ controller:
   onoff_min_damping: 300    # N s/m, Eq 2.30/2.33
   onoff_max_damping: 4000
   linear_damping: 2500      # N s/m, kind linear: F = -c v through the inverse map
+  coil_compensation: none   # none | inverse (exact inverse of the coil lag, docs/control.md)
   estimator:
     kind: fig45             # fig45 (section 4.3 filters) | kalman (docs/control.md)
     highpass_hz: 0.5        # before the integrator (section 4.3)
@@ -37,6 +38,7 @@ controller:
     slow_gain: 5.0
     handling_lead: 0.04     # s, zu'' prediction of the handling term (docs/control.md)
     velocity_lead: 0.04     # s, rattle velocity prediction for the inverse map
+    loop: literal           # literal Eq 4.10 | solved (algebraic loop solved, docs/control.md)
 
 amplifier:
   max_current: 4.2

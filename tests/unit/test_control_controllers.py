@@ -294,3 +294,94 @@ def test_schedule_without_repeat_holds_the_last_step() -> None:
 def test_force_controllers_share_the_base() -> None:
     for kind in FORCE_KINDS:
         assert isinstance(make_controller(_cfg(kind), CORNER, DT), ForceController)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    rv=FINITE,
+    travel=st.floats(-0.2, 0.2),
+    au=FINITE,
+    tire=st.floats(-2e4, 2e4),
+    steps=st.integers(1, 40),
+)
+def test_literal_adaptive_is_exactly_eq_4_10_4_11(
+    rv: float, travel: float, au: float, tire: float, steps: int
+) -> None:
+    """Both leads 0: the force is kp (zs - zu) - alpha mu zu'' (Eq 4.10, alpha of Eq 4.11
+    from the adaptation), passivity-clipped, mapped at the estimated rattle velocity."""
+    from semiactive.control.adaptation import AlphaAdaptation
+    from semiactive.control.controllers import adaptive_force
+
+    ctl = _adaptive(handling_lead=0.0, velocity_lead=0.0)
+    ref = AlphaAdaptation(AdaptiveConfig(), CORNER.static_tire_force, DT)
+    for k in range(steps):
+        s = _state(rv=rv, travel=travel, au=au * (-1) ** k, tire=tire)
+        f = ctl.command(s, 0.0).force
+        _, _, alpha = ref.update(tire)
+        assert ctl.alpha == alpha
+        kp, mu = CORNER.spring_stiffness, CORNER.unsprung_mass
+        assert f == adaptive_force(s, kp, mu, alpha)
+        assert ctl.map_velocity(s) == s.rattle_velocity
+
+
+def test_solved_loop_satisfies_eq_4_10_with_the_plant_relation() -> None:
+    """loop: solved gives the Fd for which Eq 4.10 holds with mu zu'' = kp q - Fd + Ftire."""
+    ctl = make_controller(
+        _cfg("adaptive", adaptive=AdaptiveConfig(handling_lead=0, velocity_lead=0, loop="solved")),
+        CORNER,
+        DT,
+    )
+    assert isinstance(ctl, Adaptive)
+    kp, mu = CORNER.spring_stiffness, CORNER.unsprung_mass
+    fstat = CORNER.static_tire_force
+    for _ in range(30):
+        ctl.command(_state(tire=0.9 * fstat), 0.0)
+    for travel, tire, rv in [(0.01, 300.0, -0.2), (-0.02, -500.0, 0.3), (0.01, -800.0, -0.1)]:
+        s = _state(rv=rv, travel=travel, tire=tire)
+        f = ctl.command(s, 0.0).force
+        a = ctl.alpha
+        assert 0.0 < a < 1.0
+        unclipped = kp * travel - a / (1 - a) * tire
+        assert f == pytest.approx(passive_clip(unclipped, rv))
+        if f != 0.0:
+            zu_acc = (kp * travel - f + tire) / mu
+            assert f == pytest.approx(kp * travel - a * mu * zu_acc)
+    _saturate(ctl)  # alpha = 1: push the tire force to 0 as hard as allowed
+    f = ctl.command(_state(rv=-0.1, travel=0.0, tire=200.0), 0.0).force
+    assert f < -1e6 or f == 0.0
+    f = ctl.command(_state(rv=-0.1, travel=0.0, tire=-200.0), 0.0).force
+    assert f > 1e6
+
+
+def test_coil_inverse_reaches_the_target_in_one_cycle_or_drives_at_the_limit() -> None:
+    from semiactive.control.pipeline import coil_inverse
+
+    g = -math.expm1(-DT / 0.01)
+    for coil, target in [(0.0, 0.1), (1.0, 1.05), (2.0, 1.97)]:
+        u = coil_inverse(target, coil, g, 4.2)
+        assert coil + g * (u - coil) == pytest.approx(target)
+    assert coil_inverse(4.0, 0.0, g, 4.2) == 4.2
+    assert coil_inverse(0.0, 3.0, g, 4.2) == 0.0
+    assert coil_inverse(math.nan, 1.0, g, 4.2) == 0.0
+
+
+def test_pipeline_coil_compensation_makes_the_coil_follow_the_map_current() -> None:
+    """With coil_compensation inverse the simulated first-order coil reaches the current the
+    inverse map asks for within one cycle whenever the step is within the amplifier's range."""
+    from semiactive.control.damper_map import default_damper_map
+    from semiactive.control.pipeline import CornerPipeline
+
+    dmap = default_damper_map()
+    tau = 0.01
+    g = -math.expm1(-DT / tau)
+    cfg = ControllerConfig(kind="linear", linear_damping=2000.0, coil_compensation="inverse")
+    plain = CornerPipeline(CORNER, cfg.model_copy(update={"coil_compensation": "none"}), dmap, DT)
+    comp = CornerPipeline(CORNER, cfg, dmap, DT, coil_time_constant=tau)
+    coil = 0.0
+    for k in range(200):
+        travel = 0.01 * math.sin(2 * math.pi * 2.0 * k * DT)
+        want = plain.step(0.0, travel, k * DT).current
+        u = comp.step(0.0, travel, k * DT).current
+        coil += g * (u - coil)
+        if k > 20:
+            assert coil == pytest.approx(want, abs=1e-9) or u in (0.0, dmap.i_max)
