@@ -60,6 +60,19 @@ VARIANTS: dict[str, dict[str, Any]] = {
         "coil_compensation": "inverse",
     },
     "adaptive solved, fig45": {"adaptive": {**LITERAL, "loop": "solved"}},
+    "skyhook": {"kind": "skyhook"},
+    "groundhook": {"kind": "groundhook"},
+    "skyhook_groundhook": {"kind": "skyhook_groundhook"},
+    "skyhook_groundhook, kalman": {"kind": "skyhook_groundhook", "estimator": KALMAN},
+    "skyhook_add": {"kind": "skyhook_add"},
+    "skyhook_add, kalman": {"kind": "skyhook_add", "estimator": KALMAN},
+    "lqr, fig45": {"kind": "lqr"},
+    "lqr, kalman": {"kind": "lqr", "estimator": KALMAN},
+    "lqr, kalman, coil inverse": {
+        "kind": "lqr",
+        "estimator": KALMAN,
+        "coil_compensation": "inverse",
+    },
 }
 
 

@@ -207,6 +207,9 @@ class ControllerConfig(_Strict):
         "rakheja_sankar_onoff",
         "adaptive",
         "linear",
+        "skyhook_groundhook",
+        "skyhook_add",
+        "lqr",
     ] = "adaptive"
     rate_hz: Positive = Field(1000.0, description="control cycle rate [Hz]")
     trigger: Literal["timer", "imu", "sync"] = "timer"
@@ -220,6 +223,25 @@ class ControllerConfig(_Strict):
     linear_damping: Positive = Field(
         2500.0, description="c of the linear-damper emulation 'linear', F = -c v [N s/m]"
     )
+    hybrid_weight: Annotated[float, Field(ge=0, le=1)] = Field(
+        0.5,
+        description="skyhook_groundhook: weight of skyhook (1) against groundhook (0); the "
+        "gains are sky_damping and ground_damping",
+    )
+    add_crossover_hz: Positive = Field(
+        3.5,
+        description="skyhook_add: crossover frequency [Hz] between skyhook (below) and ADD "
+        "(above); default the log-midpoint of the body and wheel modes",
+    )
+    lqr_accel_weight: NonNegative = Field(
+        1.0, description="lqr: weight of zs''^2 [1/(m/s^2)^2] (comfort)"
+    )
+    lqr_tire_weight: NonNegative = Field(
+        1.0 / 300.0**2, description="lqr: weight of Ftire^2 [1/N^2] (road holding)"
+    )
+    lqr_travel_weight: NonNegative = Field(
+        1.0 / 0.03**2, description="lqr: weight of (zs - zu)^2 [1/m^2] (travel)"
+    )
     coil_compensation: Literal["none", "inverse"] = Field(
         "none",
         description="force laws: 'inverse' commands the current through the exact inverse of "
@@ -227,6 +249,12 @@ class ControllerConfig(_Strict):
     )
     adaptive: AdaptiveConfig = Field(default_factory=AdaptiveConfig)
     estimator: EstimatorConfig = Field(default_factory=EstimatorConfig)
+
+    @model_validator(mode="after")
+    def _lqr_weights(self) -> ControllerConfig:
+        if self.kind == "lqr" and self.lqr_accel_weight <= 0.0:
+            raise ValueError("lqr_accel_weight must be > 0 (it makes the force weight positive)")
+        return self
 
     @model_validator(mode="after")
     def _schedule_present(self) -> ControllerConfig:

@@ -18,6 +18,10 @@ rakheja_sankar         ``kp (zs-zu)`` if ``(zs-zu)(zs'-zu') <= 0`` else 0       
 rakheja_sankar_onoff   ``-d (zs'-zu')``, d = d_max if ``(zs-zu)(zs'-zu') <= 0`` else d_min Eq 2.33
 adaptive               ``kp (zs-zu) - alpha mu zu''``, passivity-clipped           Eq 4.10/4.11
 linear                 ``-linear_damping (zs'-zu')`` (a passive linear damper)      sec 4.2
+skyhook_groundhook     ``w F_sky + (1-w) F_gnd`` (hybrid, Ahmadian)                  Eq 2.29/2.31
+skyhook_add            1-sensor mixed skyhook-ADD (Savaresi & Spelta): d_max where
+                       ``zs''^2 <= (2 pi f_c)^2 zs'^2`` else d_min                     -
+lqr                    clipped-optimal: ``-K x`` of the quarter-car LQR, clipped       -
 =====================  =========================================================  ==========
 
 The adaptive law is the handling law Eq 4.8 (``-mu zu'' + kp (zs-zu)``) at alpha = 1 and R-S
@@ -282,6 +286,56 @@ class RakhejaSankarOnOff(ForceController):
         return passive_clip(f, state.rattle_velocity)
 
 
+def skyhook_groundhook_force(
+    state: CornerState, weight: float, d_sky: float, d_gnd: float
+) -> float:
+    """Hybrid skyhook-groundhook: ``w F_sky(d_sky) + (1 - w) F_gnd(d_gnd)`` (Eq 2.29/2.31), each
+    part passivity-clipped, so the sum is passive too."""
+    return weight * skyhook_force(state, d_sky) + (1.0 - weight) * groundhook_force(state, d_gnd)
+
+
+def skyhook_add_force(state: CornerState, crossover: float, d_min: float, d_max: float) -> float:
+    """Savaresi & Spelta's mixed skyhook-ADD in its 1-sensor form: damping ``d_max`` while the
+    body motion is dominated by frequencies below the crossover ``crossover`` [rad/s]
+    (``zs''^2 <= crossover^2 zs'^2``: skyhook region), ``d_min`` above (ADD region, where the
+    acceleration-driven damper keeps the damper soft); passive by construction."""
+    a = state.sprung_accel
+    v = state.sprung_velocity
+    d = d_max if a * a <= crossover * crossover * v * v else d_min
+    return -d * state.rattle_velocity
+
+
+def lqr_gain(corner: CornerConfig, accel_w: float, tire_w: float, travel_w: float) -> list[float]:
+    """State feedback ``Fd = -K x``, ``x = [zs - zu, zs', zu - zr, zu']``, minimising
+    ``int accel_w zs''^2 + tire_w Ftire^2 + travel_w (zs - zu)^2 dt`` on the linear quarter car
+    (Eq 4.1/4.2) with the damper force as an active input (continuous ARE with the cross term of
+    ``zs'' = (-kp q + Fd)/ms``)."""
+    import numpy as np
+    from scipy.linalg import solve_continuous_are
+
+    ms, mu = float(corner.sprung_mass), float(corner.unsprung_mass)
+    kp, kt = float(corner.spring_stiffness), float(corner.tire_stiffness)
+    a = np.array(
+        [
+            [0.0, 1.0, 0.0, -1.0],
+            [-kp / ms, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+            [kp / mu, 0.0, -kt / mu, 0.0],
+        ]
+    )
+    b = np.array([[0.0], [1.0 / ms], [0.0], [-1.0 / mu]])
+    # performance outputs z = Cz x + Dz u: zs'', Ftire = -kt d, travel
+    cz = np.array([[-kp / ms, 0.0, 0.0, 0.0], [0.0, 0.0, -kt, 0.0], [1.0, 0.0, 0.0, 0.0]])
+    dz = np.array([[1.0 / ms], [0.0], [0.0]])
+    w = np.diag([accel_w, tire_w, travel_w])
+    q = cz.T @ w @ cz
+    n = cz.T @ w @ dz
+    r = dz.T @ w @ dz
+    p = solve_continuous_are(a, b, q, r, s=n)
+    k = np.linalg.solve(r, b.T @ p + n.T)
+    return [float(v) for v in k.ravel()]
+
+
 def linear_force(state: CornerState, damping: float) -> float:
     """Linear viscous damper ``-c (zs' - zu')`` [N] (the passive optimum of section 4.2)."""
     return -damping * state.rattle_velocity
@@ -302,6 +356,56 @@ class Linear(ForceController):
 
     def force(self, state: CornerState, t: float) -> float:
         return passive_clip(linear_force(state, self.damping), state.rattle_velocity)
+
+
+class SkyhookGroundhook(ForceController):
+    __slots__ = ("d_gnd", "d_sky", "weight")
+
+    def __init__(self, weight: float, d_sky: float, d_gnd: float) -> None:
+        super().__init__("skyhook_groundhook")
+        if not 0.0 <= weight <= 1.0:
+            raise ValueError(f"hybrid weight must be in [0, 1] (got {weight})")
+        self.weight, self.d_sky, self.d_gnd = float(weight), float(d_sky), float(d_gnd)
+
+    def force(self, state: CornerState, t: float) -> float:
+        f = skyhook_groundhook_force(state, self.weight, self.d_sky, self.d_gnd)
+        return passive_clip(f, state.rattle_velocity)
+
+
+class SkyhookADD(ForceController):
+    __slots__ = ("crossover", "d_max", "d_min")
+
+    def __init__(self, crossover_hz: float, d_min: float, d_max: float) -> None:
+        super().__init__("skyhook_add")
+        if not crossover_hz > 0.0:
+            raise ValueError(f"crossover frequency must be > 0 Hz (got {crossover_hz})")
+        self.crossover = 2.0 * math.pi * float(crossover_hz)
+        self.d_min, self.d_max = float(d_min), float(d_max)
+
+    def force(self, state: CornerState, t: float) -> float:
+        f = skyhook_add_force(state, self.crossover, self.d_min, self.d_max)
+        return passive_clip(f, state.rattle_velocity)
+
+
+class ClippedLQR(ForceController):
+    """Clipped-optimal control: the LQR force of :func:`lqr_gain` on the estimated state
+    (travel, ``zs'``, tire deflection ``-Ftire/kt``, ``zu'``), set to 0 where it would be
+    active (Fd v > 0), the semi-active damper's best approximation of it."""
+
+    __slots__ = ("gain", "kt")
+
+    def __init__(self, corner: CornerConfig, accel_w: float, tire_w: float, travel_w: float):
+        super().__init__("lqr")
+        self.gain = lqr_gain(corner, accel_w, tire_w, travel_w)
+        self.kt = float(corner.tire_stiffness)
+
+    def force(self, state: CornerState, t: float) -> float:
+        k0, k1, k2, k3 = self.gain
+        d = -state.tire_force / self.kt
+        f = -(
+            k0 * state.travel + k1 * state.sprung_velocity + k2 * d + k3 * state.unsprung_velocity
+        )
+        return passive_clip(f, state.rattle_velocity)
 
 
 class Adaptive(ForceController):
@@ -420,6 +524,12 @@ def make_controller(cfg: ControllerConfig, corner: CornerConfig, dt: float) -> A
         return RakhejaSankarOnOff(cfg.onoff_min_damping, cfg.onoff_max_damping)
     if kind == "linear":
         return Linear(cfg.linear_damping)
+    if kind == "skyhook_groundhook":
+        return SkyhookGroundhook(cfg.hybrid_weight, cfg.sky_damping, cfg.ground_damping)
+    if kind == "skyhook_add":
+        return SkyhookADD(cfg.add_crossover_hz, cfg.onoff_min_damping, cfg.onoff_max_damping)
+    if kind == "lqr":
+        return ClippedLQR(corner, cfg.lqr_accel_weight, cfg.lqr_tire_weight, cfg.lqr_travel_weight)
     if kind == "adaptive":
         adaptation = AlphaAdaptation(cfg.adaptive, corner.static_tire_force, dt)
         return Adaptive(

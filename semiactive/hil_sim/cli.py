@@ -92,7 +92,8 @@ def add_sim_commands(sim_sub: Any) -> None:
         default=None,
         metavar="KIND",
         help="passive, constant_current, skyhook, skyhook_onoff, groundhook, rakheja_sankar, "
-        "rakheja_sankar_onoff, adaptive, linear (default: the config's)",
+        "rakheja_sankar_onoff, adaptive, linear, skyhook_groundhook, skyhook_add, lqr "
+        "(default: the config's)",
     )
     run.set_defaults(handler=_cmd_run)
 

@@ -35,6 +35,9 @@ FORCE_KINDS = [
     "rakheja_sankar_onoff",
     "adaptive",
     "linear",
+    "skyhook_groundhook",
+    "skyhook_add",
+    "lqr",
 ]
 
 
@@ -385,3 +388,105 @@ def test_pipeline_coil_compensation_makes_the_coil_follow_the_map_current() -> N
         coil += g * (u - coil)
         if k > 20:
             assert coil == pytest.approx(want, abs=1e-9) or u in (0.0, dmap.i_max)
+
+
+BASELINES = ["skyhook_groundhook", "skyhook_add", "lqr", "linear"]
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    kind=st.sampled_from(BASELINES),
+    acc=FINITE,
+    vs=FINITE,
+    rv=FINITE,
+    vu=FINITE,
+    travel=st.floats(-1.0, 1.0),
+    tire=st.floats(-2e4, 2e4),
+)
+def test_baselines_are_passive_at_every_step(
+    kind: str, acc: float, vs: float, rv: float, vu: float, travel: float, tire: float
+) -> None:
+    """Fd * v <= 0 for any estimated state (also an inconsistent one: zu' != zs' - v)."""
+    ctl = make_controller(_cfg(kind), CORNER, DT)
+    s = CornerState(acc, travel, vs, rv, 0.0, vu, 0.0, tire)
+    f = ctl.command(s, 0.0).force
+    assert f * rv <= 0.0
+    assert math.isfinite(f)
+
+
+def test_skyhook_groundhook_hybrid_blends_eq_2_29_and_2_31() -> None:
+    from semiactive.control.controllers import groundhook_force, skyhook_force
+
+    states = [_state(vs=0.3, rv=0.1), _state(vs=-0.2, rv=0.3), _state(vs=0.1, rv=-0.4)]
+    for w in (0.0, 0.3, 1.0):
+        ctl = make_controller(
+            _cfg("skyhook_groundhook", hybrid_weight=w, sky_damping=2000, ground_damping=5000),
+            CORNER,
+            DT,
+        )
+        for s in states:
+            want = w * skyhook_force(s, 2000.0) + (1 - w) * groundhook_force(s, 5000.0)
+            assert ctl.command(s, 0.0).force == pytest.approx(want)
+    with pytest.raises(ValueError):
+        ControllerConfig(kind="skyhook_groundhook", hybrid_weight=1.5)
+
+
+def test_skyhook_add_switches_at_the_crossover_frequency() -> None:
+    ctl = make_controller(
+        _cfg("skyhook_add", add_crossover_hz=2.0, onoff_min_damping=300, onoff_max_damping=4000),
+        CORNER,
+        DT,
+    )
+    wc = 2 * math.pi * 2.0
+    # a body sinusoid below the crossover (|a| = w |v| < wc |v|): skyhook region, d_max
+    low = CornerState(0.9 * wc * 0.1, 0.0, 0.1, 0.2, 0.0, -0.1, 0.0, 0.0)
+    high = CornerState(1.1 * wc * 0.1, 0.0, 0.1, 0.2, 0.0, -0.1, 0.0, 0.0)
+    assert ctl.command(low, 0.0).force == pytest.approx(-4000 * 0.2)
+    assert ctl.command(high, 0.0).force == pytest.approx(-300 * 0.2)
+
+
+def test_lqr_gain_is_optimal_for_its_cost_on_the_linear_quarter_car() -> None:
+    """K from the Riccati equation: the closed loop is stable and the H2 cost under white road
+    velocity is lower than with any gain perturbed by +-10 % in one component."""
+    import numpy as np
+    from scipy.linalg import solve_continuous_lyapunov
+
+    from semiactive.control.controllers import lqr_gain
+
+    ms, mu, kp, kt = 493.0, 62.0, 35600.0, 277000.0
+    wa, wt, wq = 1.0, 1.0 / 300.0**2, 1.0 / 0.03**2
+    k0 = np.array(lqr_gain(CORNER, wa, wt, wq))
+    a = np.array(
+        [[0, 1, 0, -1], [-kp / ms, 0, 0, 0], [0, 0, 0, 1], [kp / mu, 0, -kt / mu, 0]], float
+    )
+    b = np.array([0, 1 / ms, 0, -1 / mu])
+    g = np.array([[0.0], [0.0], [-1.0], [0.0]])
+
+    def cost(k: np.ndarray) -> float:
+        acl = a - np.outer(b, k)
+        assert max(np.linalg.eigvals(acl).real) < 0.0
+        x = solve_continuous_lyapunov(acl, -g @ g.T)
+        # z = [zs'', Ftire, q] with u = -k x
+        cz = np.array([[-kp / ms, 0, 0, 0], [0, 0, -kt, 0], [1, 0, 0, 0]], float)
+        cz[0] -= k / ms
+        w = np.diag([wa, wt, wq])
+        return float(np.trace(cz @ x @ cz.T @ w))
+
+    j0 = cost(k0)
+    for i in range(4):
+        for f in (0.9, 1.1):
+            k = k0.copy()
+            k[i] *= f
+            assert cost(k) > j0
+
+    # more weight on the tire force lowers its closed-loop variance
+    def tire_var(k: np.ndarray) -> float:
+        x = solve_continuous_lyapunov(a - np.outer(b, k), -g @ g.T)
+        return float(x[2, 2])
+
+    k_road = np.array(lqr_gain(CORNER, wa, 10 * wt, wq))
+    assert tire_var(k_road) < tire_var(k0)
+    ctl = make_controller(_cfg("lqr"), CORNER, DT)
+    assert isinstance(ctl, ForceController)
+    with pytest.raises(ValueError, match="lqr_accel_weight"):
+        ControllerConfig(kind="lqr", lqr_accel_weight=0.0)
