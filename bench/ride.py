@@ -86,9 +86,9 @@ def all_specs(args: argparse.Namespace) -> list[RunSpec]:
         for vehicle in args.vehicles:
             for scenario in SCENARIOS:
                 specs += front.front_specs(scenario, vehicle, damper, seeds, controllers())
-                if vehicle not in args.robust_vehicles:
-                    continue
                 for _, p in ROBUSTNESS:
+                    if p.changes_plant() and vehicle not in args.robust_vehicles:
+                        continue  # a front of its own per perturbed car: CPU, see --help
                     if p.changes_plant():
                         specs += front.front_specs(
                             scenario, vehicle, damper, seeds, [SUBJECT], perturbation=p
@@ -168,8 +168,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, default=6, help="road/noise seeds (default 6)")
     p.add_argument("--dampers", default=",".join(variants), help="damper variants (default all)")
     p.add_argument("--vehicles", default="quarter,full")
-    p.add_argument("--robust-vehicles", default="quarter,full",
-                   help="vehicles of the robustness runs (default both)")  # fmt: skip
+    p.add_argument("--robust-vehicles", default="quarter",
+                   help="vehicles whose mass/map perturbations get their own front (default "
+                   "quarter; each is a whole front more); latency, noise and sensor-rate "
+                   "perturbations run on every vehicle")  # fmt: skip
     p.add_argument("--workers", type=int, default=None, help="Dask worker processes")
     p.add_argument("--store", type=Path, default=Path("bench-out/ride-store"),
                    help="campaign table of the runs (resumes)")  # fmt: skip
@@ -180,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     args.robust_vehicles = [v for v in args.robust_vehicles.split(",") if v]
     specs = all_specs(args)
     t0 = time.monotonic()
-    rows = run_specs(specs, out=args.store, workers=args.workers, progress=not args.json)
+    progress = not args.json and sys.stderr.isatty()
+    rows = run_specs(specs, out=args.store, workers=args.workers, progress=progress)
     wall = time.monotonic() - t0
     failed = [r for r in rows if r.get("status") != "ok"]
     reports = front.analyse(rows)
