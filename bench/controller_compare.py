@@ -66,8 +66,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "skyhook_groundhook, kalman": {"kind": "skyhook_groundhook", "estimator": KALMAN},
     "skyhook_add": {"kind": "skyhook_add"},
     "skyhook_add, kalman": {"kind": "skyhook_add", "estimator": KALMAN},
-    "lqr, fig45": {"kind": "lqr"},
-    "lqr, kalman": {"kind": "lqr", "estimator": KALMAN},
+    "lqr, kalman": {"kind": "lqr"},  # lqr always runs on the Kalman estimator
     "lqr, kalman, coil inverse": {
         "kind": "lqr",
         "estimator": KALMAN,

@@ -1,7 +1,7 @@
 """Estimator error against the simulated truth: fig45 (Fig 4.5 filters) vs kalman.
 
     .venv/bin/python bench/estimator_error.py [--scenario rough] [--controller adaptive]
-        [--seeds 1 2 3] [--ideal] [--json]
+        [--seeds 1 2 3] [--ideal] [--vehicle quarter|full] [--json]
 
 Runs ``semiactive.hil_sim.simulate`` (quarter car, shipped config, default sensors unless
 ``--ideal``) once per estimator and seed, and prints over the class C half of the rough road
@@ -26,12 +26,14 @@ from semiactive.hil_sim.simulate import simulate, with_controller
 BAND_HZ = 25.0
 
 
-def errors(scenario: str, controller: str, kind: str, seed: int, ideal: bool) -> dict[str, float]:
+def errors(
+    scenario: str, controller: str, kind: str, seed: int, ideal: bool, vehicle: str = "quarter"
+) -> dict[str, float]:
     base = load_config(builtin_config_path())
     est = base.controller.estimator.model_copy(update={"kind": kind})
     cfg = with_controller(base, controller, estimator=est)
     sc = load_scenario(scenario).model_copy(update={"seed": seed})
-    res = simulate(cfg, sc, "quarter", sensor_config=SensorConfig.ideal() if ideal else None)
+    res = simulate(cfg, sc, vehicle, sensor_config=SensorConfig.ideal() if ideal else None)  # type: ignore[arg-type]
     i0 = round((20.0 if sc.name == "rough" else sc.metrics_window()[0]) / res.dt)
     true_all = res.corner("tire_force")
     est_all = res.corner("tire_force_estimate")
@@ -60,16 +62,17 @@ def main() -> None:
     ap.add_argument("--controller", default="adaptive")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1])
     ap.add_argument("--ideal", action="store_true", help="ideal sensors (no noise, bias)")
+    ap.add_argument("--vehicle", default="quarter", choices=("quarter", "full"))
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     out: dict[str, list[dict[str, float]]] = {}
     for kind in ("fig45", "kalman"):
-        out[kind] = [errors(a.scenario, a.controller, kind, s, a.ideal) for s in a.seeds]
+        out[kind] = [errors(a.scenario, a.controller, kind, s, a.ideal, a.vehicle) for s in a.seeds]
     if a.json:
         print(json.dumps(out, indent=1))
         return
     print(
-        f"{a.scenario}, {a.controller}, quarter car, seeds {a.seeds}, "
+        f"{a.scenario}, {a.controller}, {a.vehicle} car (fl), seeds {a.seeds}, "
         f"{'ideal' if a.ideal else 'default'} sensors"
     )
     print(

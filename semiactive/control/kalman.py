@@ -6,15 +6,19 @@ Model (thesis Eq 4.1/4.2, tire in contact, gravity removed, states from the stat
     q'   = zs' - zu'
     zs'' = (-kp q + Fd + fe) / ms
     d'   = zu' - zr'                                     zr' = K w (Eq 2.27, white)
-    zu'' = ( kp q - Fd - fe - kt d) / mu
-    fe'  = w_f                                           (damper-force model error, random walk)
+    zu'' = ( kp q - Fd - kt d) / mu
+    fe'  = w_f                                           (unexplained sprung force, random walk)
 
 ``Fd`` is a known input: the controller's damper map evaluated at the estimated rattle velocity
 and the estimated coil current, i.e. the previously commanded currents through the known
 first-order coil lag (``amplifier.coil_time_constant``, discretised exactly like the coil).
-``fe`` absorbs what the map gets wrong (hysteresis, a map off by some per cent, the velocity
-change within a cycle). Measurements: the corner's sprung acceleration
-``(-kp q + Fd + fe)/ms`` and the travel ``q``.
+``fe`` is the force on the corner's sprung mass that the corner model does not explain: in the
+full car the other corners act on it through heave, pitch and roll (the quarter-car ``ms`` is
+not the corner's effective mass), and the map's force is computed at an estimated velocity.
+It acts on the sprung side only: the wheel's equation ``mu zu'' = kp q - Fd - kt d`` holds at
+every corner of any body (measured in docs/control.md: letting ``fe`` act on the wheel too is
+2 points better on the quarter car and 21 points worse on the full car). Measurements: the
+corner's sprung acceleration ``(-kp q + Fd + fe)/ms`` and the travel ``q``.
 
 Noise covariances (docs/control.md, "Kalman estimator"; none tuned on ride results):
 
@@ -95,7 +99,7 @@ def continuous_model(
             [0.0, 1.0, 0.0, -1.0, 0.0],
             [-kp / ms, 0.0, 0.0, 0.0, 1.0 / ms],
             [0.0, 0.0, 0.0, 1.0, 0.0],
-            [kp / mu, 0.0, -kt / mu, 0.0, -1.0 / mu],
+            [kp / mu, 0.0, -kt / mu, 0.0, 0.0],
             [0.0, 0.0, 0.0, 0.0, 0.0],
         ]
     )
@@ -193,7 +197,7 @@ class KalmanEstimator:
     """``update(zs'', q) -> CornerState`` then ``commanded(i, damper_map)`` once per cycle.
 
     Same outputs as :class:`~semiactive.control.estimator.CornerEstimator`, from the model
-    states: ``rattle_velocity = zs' - zu'``, ``unsprung_accel = (kp q - Fd - fe - kt d)/mu``,
+    states: ``rattle_velocity = zs' - zu'``, ``unsprung_accel = (kp q - Fd - kt d)/mu``,
     ``rattle_accel = zs'' - zu''`` of the model, ``tire_force = -kt d`` (Eq 4.3, dynamic part,
     + = extra compression). ``sprung_accel`` is the measured input, as in Fig 4.5.
 
@@ -273,9 +277,10 @@ class KalmanEstimator:
         """Correct the prediction with the sprung acceleration [m/s^2] and travel [m]."""
         xp = self._xp
         if xp is None:
-            xp = [travel, 0.0, 0.0, 0.0, 0.0]
-            # at rest with this travel: the springs balance, so the model accel is zero
-            xp[4] = float(self.corner.spring_stiffness) * travel - self._force
+            # at rest with this travel: the spring force is balanced by fe on the body and
+            # by the tire on the wheel, so both model accelerations are zero
+            spring = float(self.corner.spring_stiffness) * travel - self._force
+            xp = [travel, 0.0, spring / float(self.corner.tire_stiffness), 0.0, spring]
         _a, _b, k, ms, mu, kp, kt = self._coef
         q, vs, d, vu, fe = xp
         fd = self._force
@@ -287,9 +292,8 @@ class KalmanEstimator:
         vu += k[6] * e_acc + k[7] * e_tr
         fe += k[8] * e_acc + k[9] * e_tr
         self._x = [q, vs, d, vu, fe]
-        f = fd + fe
-        accel_s = (f - kp * q) / ms
-        accel_u = (kp * q - f - kt * d) / mu
+        accel_s = (fd + fe - kp * q) / ms
+        accel_u = (kp * q - fd - kt * d) / mu
         rv = vs - vu
         return CornerState(sprung_accel, q, vs, rv, accel_s - accel_u, vu, accel_u, -kt * d)
 

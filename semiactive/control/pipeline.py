@@ -93,7 +93,9 @@ class CornerPipeline:
         est_cfg = controller_cfg.estimator
         self.estimator: CornerEstimator | KalmanEstimator
         self._commanded = None
-        if est_cfg.kind == "kalman":
+        # the clipped-optimal LQR feeds back the model's states: it always runs on the Kalman
+        # filter of that model (docs/control.md, "Baselines")
+        if est_cfg.kind == "kalman" or controller_cfg.kind == "lqr":
             kf = KalmanEstimator(corner, est_cfg, dt, coil_time_constant)
             self.estimator = kf
             self._commanded = kf.commanded

@@ -111,7 +111,9 @@ def test_rest_start_has_no_transient_and_zero_stays_zero() -> None:
         s = kf.update(0.0, 0.004)
         kf.commanded(2.0, dmap)
         assert s.travel == pytest.approx(0.004, abs=1e-9)
-        assert abs(s.rattle_velocity) < 1e-9 and abs(s.tire_force) < 1e-6
+        assert abs(s.rattle_velocity) < 1e-9
+        # the spring force at that travel rests on the tire (fe balances it on the body)
+        assert s.tire_force == pytest.approx(-35600 * 0.004, abs=1e-6)
     kf.reset()
     s = kf.update(0.0, 0.0)
     assert (s.travel, s.sprung_velocity, s.tire_force) == (0.0, 0.0, 0.0)
@@ -175,8 +177,9 @@ def test_pipeline_uses_the_kalman_estimator_and_tells_it_the_commands() -> None:
 
 
 def test_closed_loop_tire_force_estimate_beats_the_fig45_filters() -> None:
-    """Class C road, 6 s, passive 2 A, default sensors: the Kalman estimate of the dynamic tire
-    force has a smaller error and no phase lag (correlation) in the band the damper acts in."""
+    """Class C road, 6 s, the adaptive law, default sensors: the Kalman estimate of the dynamic
+    tire force has a smaller error and no phase lag (correlation) in the band the damper acts
+    in (docs/control.md: 34 % against 59 % over 20 s)."""
     from scipy.signal import butter, sosfiltfilt
 
     from semiactive.hil_sim.scenario import parse_scenario
@@ -195,12 +198,19 @@ def test_closed_loop_tire_force_estimate_beats_the_fig45_filters() -> None:
     out = {}
     for kind in ("fig45", "kalman"):
         est = base.controller.estimator.model_copy(update={"kind": kind})
-        res = simulate(with_controller(base, "passive", estimator=est), sc, "quarter")
+        res = simulate(with_controller(base, "adaptive", estimator=est), sc, "quarter")
         lt = sosfiltfilt(sos, res.corner("tire_force"))[1000:]
         le = sosfiltfilt(sos, res.corner("tire_force_estimate"))[1000:]
         out[kind] = (
             float(np.sqrt(np.mean((le - lt) ** 2) / np.mean(lt**2))),
             float(np.corrcoef(le, lt)[0, 1]),
         )
-    assert out["kalman"][0] < 0.35 < out["fig45"][0]
-    assert out["kalman"][1] > 0.95 > out["fig45"][1]
+    assert out["kalman"][0] < 0.45 < out["fig45"][0]
+    assert out["kalman"][1] > 0.93 > out["fig45"][1]
+
+
+def test_lqr_always_runs_on_the_kalman_estimator() -> None:
+    from semiactive.config import ControllerConfig
+
+    p = CornerPipeline(CORNER, ControllerConfig(kind="lqr"), default_damper_map(), DT)
+    assert isinstance(p.estimator, KalmanEstimator)
