@@ -12,21 +12,32 @@ A smooth Bingham-like characteristic shaped after thesis Fig 5.4/5.5 (section 5.
 ``v`` is the rattle velocity d/dt(zs - zu) [m/s] (+ = extension/rebound) and ``i`` the coil
 current [A]. The force opposes the velocity (``Fd * v <= 0``, zero at ``v = 0``), is strictly
 increasing in ``|Fd|`` with current (``Fy`` and ``c`` both rise), has a higher force/velocity
-ratio at low speed (the tanh "yield"), and is weaker in compression (``v < 0``) than in rebound by
-``compression_ratio``.
+ratio at low speed (the tanh "yield"), and in compression (``v < 0``) is ``compression_ratio``
+of the rebound force at the same ``|v|``.
 
-``g`` is S-shaped for ``p > 1``: the yield stress of an MR fluid grows faster than linearly with
-the field at low field and saturates with the magnetic circuit, which is how the thesis's damper
-behaves: at 1 m/s about 1 kN at 1.26 A and 3 kN at 3.36 A (Fig 5.4), curves at 2.52, 3.36 and
-4.2 A bunched (Fig 5.5). The defaults (``p = 4``, ``i_sat = 1.6 A``) give at 1 m/s rebound
-0.37, 1.22, 2.06, 2.53, 2.79, 2.93 and 3.07 kN at 0, 1.26, 1.68, 2, 2.52, 3.36 and 4.2 A: the
-2 A "passive" setting of section 5.4 is a firm one (91 % of the yield span). The first default
-(``p = 1``, ``i_sat = 3 A``: 1.49 kN at 1.26 A, 2 A at 65 % of the span) put 2 A next to the
-tire-force optimum of the Table 4.1 quarter car, so no semi-active law could show the Table 5.1
-margins against it; docs/control.md has the measurements.
+Named variants (:data:`DAMPER_VARIANTS`, :func:`damper_variant`); docs/hil_sim.md has the
+derivation point by point:
+
+* ``thesis`` (default): re-derived from section 5.3 only. At 1 m/s 0.95 kN at 1.26 A (Fig
+  5.4a, force axis +-1 kN), 2.6 kN at 3.36 A (Fig 5.4b, axis +-3 kN), 3.0 kN at 4.2 A and
+  1.5 m/s (Fig 5.5, axis +-3 kN), symmetric (the thesis gives no rebound/compression
+  difference). Those three anchors fix ``p = 2.8``, ``i_sat = 2.0 A``: the force rises faster
+  than linearly from 1.26 to 3.36 A and flattens towards 4.2 A, so the Fig 5.5 curves at
+  2.52, 3.36 and 4.2 A lie within 0.45 kN of each other at 1 m/s.
+* ``thesis_asym``: the same current dependence with compression at 0.85 of rebound, scaled so
+  that the mean of the two sides meets the same anchors (the uncertainty the thesis leaves).
+* ``first``: the project's first model (``p = 1``, ``i_sat = 3 A``, compression 0.85), kept for
+  comparison; it does **not** fit the thesis ranges (1.49 kN at 1.26 A and 1 m/s, 3.55 kN at
+  4.2 A and 1.5 m/s). A saturating-from-0-A (concave) current dependence cannot meet Fig 5.4a
+  and 5.4b together.
+
+The model shipped before the ``thesis`` variant (``p = 4``, ``i_sat = 1.6 A``, 2 A at 91 % of
+the yield span) is not kept: it does not fit Fig 5.4a/5.5 either (1.22 kN at 1.26 A and 1 m/s,
+3.55 kN at 4.2 A and 1.5 m/s in rebound).
 
 ``python -m semiactive.control.damper_model`` regenerates ``semiactive/data/default_damper.yaml``
-(see :func:`default_damper_yaml`); a unit test checks the shipped file equals that output.
+(the nominal map of :data:`DEFAULT_DAMPER_VARIANT`, see :func:`default_damper_yaml`); a unit
+test checks the shipped file equals that output.
 """
 
 from __future__ import annotations
@@ -35,7 +46,9 @@ import argparse
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from itertools import pairwise
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -49,27 +62,34 @@ from semiactive.control.damper_map import (
 FloatArray = npt.NDArray[np.float64]
 
 
+class DamperCharacteristicLike(Protocol):
+    """Anything with ``force(rattle_velocity [m/s], current [A]) -> Fd [N]`` (thesis sign)."""
+
+    def force(self, rattle_velocity: float, current: float) -> float: ...
+
+
 @dataclass(frozen=True, slots=True)
 class MRDamperParameters:
-    """Parameters of :class:`MRDamperCharacteristic` (SI units)."""
+    """Parameters of :class:`MRDamperCharacteristic` (SI units); the defaults are the ``thesis``
+    variant (docs/hil_sim.md, "MR damper from thesis 5.3")."""
 
     yield_force_0: float = 120.0
     """Yield-like force at 0 A [N]."""
-    yield_force_span: float = 2000.0
+    yield_force_span: float = 1980.0
     """Extra yield force at ``reference_current`` [N]."""
-    saturation_current: float = 1.6
+    saturation_current: float = 2.0
     """Current scale of the magnetic saturation of the yield force [A]."""
-    saturation_exponent: float = 4.0
+    saturation_exponent: float = 2.8
     """Shape ``p`` of the yield force's current dependence (1 = saturating from 0 A, > 1 = S)."""
     reference_current: float = 4.2
     """Current at which the yield span is reached (the amplifier limit) [A]."""
     viscous_0: float = 250.0
     """Viscous coefficient at 0 A [N s/m]."""
-    viscous_span: float = 700.0
+    viscous_span: float = 350.0
     """Extra viscous coefficient at ``reference_current`` [N s/m]."""
     v0: float = 0.08
     """Velocity scale of the tanh yield transition [m/s]."""
-    compression_ratio: float = 0.85
+    compression_ratio: float = 1.0
     """Compression (v < 0) force relative to rebound at the same |v| (0 < r <= 1)."""
 
     def __post_init__(self) -> None:
@@ -174,7 +194,11 @@ def map_from_model(
 
 
 def default_damper_yaml(params: MRDamperParameters | None = None) -> str:
-    """The exact text of ``semiactive/data/default_damper.yaml`` (deterministic)."""
+    """The exact text of ``semiactive/data/default_damper.yaml`` (deterministic).
+
+    ``params=None`` is the nominal map of :data:`DEFAULT_DAMPER_VARIANT`."""
+    if params is None:
+        params = damper_variant(DEFAULT_DAMPER_VARIANT).params
     model = MRDamperCharacteristic(params)
     dmap = map_from_model(model, default_velocity_grid(), default_current_grid())
     provenance = {
@@ -190,6 +214,192 @@ def default_damper_yaml(params: MRDamperParameters | None = None) -> str:
         "velocity_range": [float(dmap.velocity_grid[0]), float(dmap.velocity_grid[-1])],
     }
     return damper_map_to_yaml(dmap, provenance=provenance, fit_quality=fit_quality, warnings=[])
+
+
+# --- named variants ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class DamperVariant:
+    """A named damper: the plant's true characteristic and the controller's nominal map."""
+
+    name: str
+    description: str
+    params: MRDamperParameters
+    fits_thesis: bool
+    """Whether it meets every entry of :data:`THESIS_RANGES` (checked by a unit test)."""
+
+    def characteristic(self) -> MRDamperCharacteristic:
+        """A new instance of the true damper (``.force(v, i)``, ``.force_array``)."""
+        return MRDamperCharacteristic(self.params)
+
+    def nominal_map(self) -> DamperMap:
+        """The controller's map: the characteristic tabulated on the default grids (like
+        ``builtin:default``, forces rounded to 0.001 N)."""
+        dmap = map_from_model(
+            self.characteristic(), default_velocity_grid(), default_current_grid()
+        )
+        dmap.source = f"variant:{self.name}"
+        return dmap
+
+
+_THESIS = MRDamperParameters()
+_ASYM_RATIO = 0.85
+# both sides' mean equals the symmetric thesis force: rebound x 2 / (1 + r), compression x r of it
+_ASYM_SCALE = 2.0 / (1.0 + _ASYM_RATIO)
+
+DAMPER_VARIANTS: dict[str, DamperVariant] = {
+    v.name: v
+    for v in (
+        DamperVariant(
+            "thesis",
+            "re-derived from thesis 5.3 (Fig 5.4/5.5): 0.95 kN at 1.26 A and 2.6 kN at 3.36 A "
+            "at 1 m/s, 3.0 kN at 4.2 A and 1.5 m/s, symmetric; p = 2.8, i_sat = 2.0 A",
+            _THESIS,
+            True,
+        ),
+        DamperVariant(
+            "thesis_asym",
+            "the thesis variant with compression at 0.85 of rebound, mean of both sides on "
+            "the same anchors (rebound 1.03 / 2.81 / 3.24 kN)",
+            MRDamperParameters(
+                yield_force_0=_THESIS.yield_force_0 * _ASYM_SCALE,
+                yield_force_span=_THESIS.yield_force_span * _ASYM_SCALE,
+                saturation_current=_THESIS.saturation_current,
+                saturation_exponent=_THESIS.saturation_exponent,
+                viscous_0=_THESIS.viscous_0 * _ASYM_SCALE,
+                viscous_span=_THESIS.viscous_span * _ASYM_SCALE,
+                v0=_THESIS.v0,
+                compression_ratio=_ASYM_RATIO,
+            ),
+            True,
+        ),
+        DamperVariant(
+            "first",
+            "the project's first model: p = 1, i_sat = 3 A (saturating from 0 A), yield span "
+            "2 kN, viscous 250-950 N s/m, compression 0.85; above Fig 5.4a/5.5 (1.49 kN at "
+            "1.26 A and 1 m/s)",
+            MRDamperParameters(
+                yield_force_span=2000.0,
+                saturation_current=3.0,
+                saturation_exponent=1.0,
+                viscous_span=700.0,
+                compression_ratio=0.85,
+            ),
+            False,
+        ),
+    )
+}
+DEFAULT_DAMPER_VARIANT = "thesis"
+
+
+def damper_variant(name: str) -> DamperVariant:
+    """The variant called ``name``; ValueError naming the known ones otherwise."""
+    try:
+        return DAMPER_VARIANTS[name]
+    except KeyError:
+        known = ", ".join(DAMPER_VARIANTS)
+        raise ValueError(f"unknown damper variant {name!r} (known: {known})") from None
+
+
+# --- what thesis section 5.3 says, as checkable ranges -------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class ThesisRange:
+    """One statement of thesis 5.3 as a force range at one current, both signs of ``v``.
+
+    ``|Fd(+-velocity, current)| >= low`` and ``|Fd(v, current)| <= high`` for every
+    ``|v| <= velocity`` (the figure's axis bounds what was measured up to that speed)."""
+
+    source: str
+    statement: str
+    current: float
+    """[A]"""
+    velocity: float
+    """[m/s]"""
+    low: float
+    """[N]"""
+    high: float
+    """[N]"""
+
+
+THESIS_RANGES: tuple[ThesisRange, ...] = (
+    ThesisRange(
+        "Fig 5.4a",
+        "1.26 A: force axis +-1000 N for velocities up to +-1 m/s (about 1 kN)",
+        1.26,
+        1.0,
+        700.0,
+        1100.0,
+    ),
+    ThesisRange(
+        "Fig 5.4b",
+        "3.36 A: force axis +-3000 N for velocities up to +-1 m/s (between 2 and 3 kN)",
+        3.36,
+        1.0,
+        2200.0,
+        3200.0,
+    ),
+    ThesisRange(
+        "Fig 5.5",
+        "4.2 A (top curve): about +-3 kN at +-1.5 m/s, the force axis +-3000 N",
+        4.2,
+        1.5,
+        2700.0,
+        3300.0,
+    ),
+)
+FIG_5_5_CURRENTS: tuple[float, ...] = (0.0, 1.68, 2.52, 3.36, 4.2)
+"""The currents of the five curves of thesis Fig 5.5 [A]."""
+
+
+def thesis_misfits(damper: DamperCharacteristicLike) -> list[str]:
+    """Every way ``damper`` (any ``.force(v, i)``) departs from thesis 5.3; [] if it fits.
+
+    Checks :data:`THESIS_RANGES` and the qualitative statements: the force opposes the
+    velocity; it grows with current at every speed (Fig 5.5 curves and the 1.26 A of Fig
+    5.4a in order); the 0 A curve is the lowest and clearly apart (at most half the 1.68 A
+    force at 1 m/s); the force/velocity ratio is higher at low speed (0.1 m/s against 1 m/s)
+    for each Fig 5.5 curve.
+    """
+    out: list[str] = []
+    speeds = [k * 0.01 for k in range(1, 151)]
+    for r in THESIS_RANGES:
+        for sign in (1.0, -1.0):
+            lo = abs(damper.force(sign * r.velocity, r.current))
+            hi = max(abs(damper.force(sign * v, r.current)) for v in speeds if v <= r.velocity)
+            side = "rebound" if sign > 0 else "compression"
+            if lo < r.low:
+                out.append(
+                    f"{r.source}: {side} {lo:.0f} N at {r.velocity:g} m/s, {r.current:g} A "
+                    f"< {r.low:.0f} N ({r.statement})"
+                )
+            if hi > r.high:
+                out.append(
+                    f"{r.source}: {side} up to {hi:.0f} N at {r.current:g} A, |v| <= "
+                    f"{r.velocity:g} m/s > {r.high:.0f} N ({r.statement})"
+                )
+    currents = sorted({*FIG_5_5_CURRENTS, 1.26})
+    for v in (-1.5, -1.0, -0.3, -0.05, 0.05, 0.3, 1.0, 1.5):
+        forces = [damper.force(v, i) for i in currents]
+        if any(f * v >= 0.0 for f in forces):
+            out.append(f"passivity: Fd * v >= 0 at {v:g} m/s")
+        mags = [abs(f) for f in forces]
+        if any(b <= a for a, b in pairwise(mags)):
+            out.append(f"Fig 5.5: |Fd| not increasing with current at {v:g} m/s")
+        if mags[0] > 0.5 * abs(damper.force(v, 1.68)) and abs(v) >= 1.0:
+            out.append(f"Fig 5.5: 0 A curve not apart from 1.68 A at {v:g} m/s")
+    for i in FIG_5_5_CURRENTS:
+        for sign in (1.0, -1.0):
+            low = abs(damper.force(sign * 0.1, i)) / 0.1
+            high = abs(damper.force(sign * 1.0, i)) / 1.0
+            if not low > high:
+                out.append(
+                    f"section 5.3: |Fd|/|v| at 0.1 m/s ({low:.0f} N s/m) not above 1 m/s "
+                    f"({high:.0f} N s/m) at {i:g} A"
+                )
+    return out
 
 
 def write_default_damper_map(path: Path = BUILTIN_DEFAULT_PATH) -> Path:

@@ -32,7 +32,7 @@ import numpy.typing as npt
 
 from semiactive.config import CORNERS, Config, ScheduleStep
 from semiactive.control.damper_map import DamperMap, load_damper_map
-from semiactive.control.damper_model import MRDamperCharacteristic
+from semiactive.control.damper_model import DEFAULT_DAMPER_VARIANT, damper_variant
 from semiactive.control.pipeline import CornerPipeline, CornerResult, VehicleController
 from semiactive.hil_sim.amplifier import SimAmplifier
 from semiactive.hil_sim.plant import DamperCharacteristic, FullCar, QuarterCar
@@ -203,8 +203,11 @@ def build_plant(
     corner: str = "fl",
     damper: DamperCharacteristic | None = None,
 ) -> QuarterCar | FullCar:
-    """The plant for ``vehicle`` with the true damper (default :class:`MRDamperCharacteristic`)."""
-    true_damper: DamperCharacteristic = damper if damper is not None else MRDamperCharacteristic()
+    """The plant for ``vehicle`` with the true damper (default: the characteristic of
+    :data:`~semiactive.control.damper_model.DEFAULT_DAMPER_VARIANT`)."""
+    true_damper: DamperCharacteristic = (
+        damper if damper is not None else damper_variant(DEFAULT_DAMPER_VARIANT).characteristic()
+    )
     amp = cfg.amplifier
     if vehicle == "quarter":
         return QuarterCar(

@@ -34,15 +34,19 @@ MODEL = MRDamperCharacteristic()
 
 
 def test_model_looks_like_thesis_fig_5_5() -> None:
+    # the default parameters are the "thesis" variant (test_control_damper_variants.py)
     assert 200 < -MODEL.force(1.0, 0.0) < 600
-    assert 2500 < -MODEL.force(1.0, 4.2) < 3500
+    assert 2700 <= -MODEL.force(1.5, 4.2) <= 3300
     # opposes the velocity, zero at rest
     assert MODEL.force(0.0, 2.0) == 0.0
     assert MODEL.force(-0.5, 2.0) > 0.0 > MODEL.force(0.5, 2.0)
     # force/velocity ratio higher at low speed (not a linear damper)
     assert -MODEL.force(0.05, 2.0) / 0.05 > -MODEL.force(1.0, 2.0) / 1.0
-    # rebound stronger than compression
-    assert -MODEL.force(0.5, 2.0) > MODEL.force(-0.5, 2.0)
+    # symmetric: the thesis gives no rebound/compression difference
+    assert -MODEL.force(0.5, 2.0) == pytest.approx(MODEL.force(-0.5, 2.0), rel=1e-12)
+    # compression_ratio < 1 makes rebound the stronger side
+    asym = MRDamperCharacteristic(MRDamperParameters(compression_ratio=0.85))
+    assert -asym.force(0.5, 2.0) > asym.force(-0.5, 2.0) > 0.0
 
 
 def test_model_strictly_increasing_in_current_and_vectorised() -> None:
