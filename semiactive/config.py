@@ -61,6 +61,29 @@ class CornerConfig(_Strict):
     tire_stiffness: Positive = Field(description="tire stiffness kt [N/m]")
     x: float = Field(description="longitudinal position of the corner from the CoG [m], + forward")
     y: float = Field(description="lateral position of the corner from the CoG [m], + left")
+    # End stops (not in the thesis): typical passenger-car wheel travel, ~200 mm in all, about
+    # 80 mm of it in compression to the jounce bumper and 100 mm in extension to the rebound
+    # stop, from the static ride height (docs/hil_sim.md, "End stops").
+    bump_stop_compression: Positive = Field(
+        0.080,
+        description="free travel in compression from static equilibrium before the jounce "
+        "bumper touches [m] (contact while zs - zu < -this)",
+    )
+    bump_stop_extension: Positive = Field(
+        0.100,
+        description="free travel in extension from static equilibrium before the rebound stop "
+        "engages [m] (contact while zs - zu > this)",
+    )
+    bump_stop_stiffness: Positive = Field(
+        50_000.0,
+        description="initial stiffness k of both stops [N/m]; the stop force at a deflection d "
+        "beyond the free travel is k d (1 + (d / bump_stop_progression)^2)",
+    )
+    bump_stop_progression: Positive = Field(
+        0.020,
+        description="deflection at which the stop's secant stiffness has doubled [m] (the "
+        "progression of an elastomer bumper)",
+    )
 
     @property
     def static_tire_force(self) -> float:

@@ -29,6 +29,8 @@ _ROWS: tuple[tuple[str, str, float, bool], ...] = (
     ("lift_off_time", "time tire off the ground [s]", 1.0, False),
     ("travel_rms", "RMS travel [mm]", 1000.0, False),
     ("travel_max", "max |travel| [mm]", 1000.0, False),
+    ("end_stop_time", "time on the end stops [s]", 1.0, False),
+    ("end_stop_force_peak", "peak |end-stop force| [N]", 1.0, False),
 )
 
 

@@ -3,7 +3,8 @@
 Comfort: RMS and ISO 2631-1 Wk-weighted RMS of the sprung-mass acceleration (the weighting is
 :mod:`semiactive.standards.iso2631`, the project's one implementation) and its Welch PSD (Fig
 4.9a). Handling: RMS and peak of the dynamic tire force and the time the tire is off the ground
-(Fig 4.10b). Suspension: travel RMS and maximum. Running RMS (Fig 4.9b/c) over a sliding window.
+(Fig 4.10b). Suspension: travel RMS and maximum, time on the end stops and their peak force.
+Running RMS (Fig 4.9b/c) over a sliding window.
 All inputs are 1-D numpy arrays sampled at ``fs`` [Hz].
 """
 
@@ -69,6 +70,12 @@ def lift_off_time(in_contact: npt.ArrayLike, fs: float) -> float:
     return float(np.count_nonzero(~c)) / fs
 
 
+def end_stop_time(end_stop_force: npt.ArrayLike, fs: float) -> float:
+    """Time [s] with an end stop in contact (non-zero end-stop force)."""
+    f = np.asarray(end_stop_force, dtype=float)
+    return float(np.count_nonzero(np.abs(f) > 0.0)) / fs
+
+
 @dataclass(frozen=True)
 class CornerMetrics:
     """Table 5.1 figures for one corner over one window."""
@@ -88,6 +95,10 @@ class CornerMetrics:
     """RMS suspension travel [m]."""
     travel_max: float
     """Largest |travel| [m]."""
+    end_stop_time: float = 0.0
+    """Time with an end stop (bump or rebound stop) in contact [s]."""
+    end_stop_force_peak: float = 0.0
+    """Peak |end-stop force| [N] (0 without contact; nan when not recorded, e.g. a log)."""
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -101,8 +112,12 @@ def corner_metrics(
     fs: float,
     start: int = 0,
     stop: int | None = None,
+    *,
+    end_stop_force: npt.ArrayLike | None = None,
 ) -> CornerMetrics:
     """Metrics of one corner over samples ``start:stop``.
+
+    ``end_stop_force`` [N] (0 while free) gives the contact time and peak; ``None`` = no stops.
 
     The Wk filter runs over the whole record (from rest at the beginning of the run) and only
     its output inside the window is used, so the window start does not restart its transient.
@@ -114,6 +129,12 @@ def corner_metrics(
         raise ValueError(f"empty metrics window [{start}:{stop}] of {a.size} samples")
     ft = np.asarray(tire_force, dtype=float)[sl]
     tr = np.asarray(travel, dtype=float)[sl]
+    if end_stop_force is None:
+        stop_time = stop_peak = 0.0
+    else:
+        fe = np.asarray(end_stop_force, dtype=float)[sl]
+        stop_time = end_stop_time(fe, fs)
+        stop_peak = peak(fe)
     return CornerMetrics(
         accel_rms=rms(a[sl]),
         accel_wk_rms=rms(w[sl]),
@@ -123,6 +144,8 @@ def corner_metrics(
         lift_off_time=lift_off_time(np.asarray(in_contact)[sl], fs),
         travel_rms=rms(tr),
         travel_max=peak(tr),
+        end_stop_time=stop_time,
+        end_stop_force_peak=stop_peak,
     )
 
 

@@ -11,7 +11,12 @@ amplifier drives into each coil [A]; the coil current follows them through a fir
 a step the plant's public attributes hold the true outputs at the end of the step (sensors read
 them): ``heave_accel``, ``roll_rate``, ``pitch_rate``, and per corner ``corner_accel``,
 ``travel``, ``rattle_velocity``, ``tire_force`` (dynamic), ``in_contact``, ``damper_force``,
-``coil_current``.
+``end_stop_force``, ``coil_current``.
+
+End stops (bump stops): beyond a free travel from static equilibrium in compression
+(``CornerConfig.bump_stop_compression``) and in extension (``bump_stop_extension``) a
+progressive elastic stop acts between body and wheel, in parallel with the spring and damper
+(:func:`end_stop_force`); inside the free travel the plant is the thesis's linear one.
 
 Coordinates are the static equilibrium (every coordinate zero at rest, gravity cancelled by the
 static preloads), signs as docs/architecture.md: ``travel = zs - zu``, ``Fd`` acts on the sprung
@@ -93,6 +98,37 @@ class CoilLag:
         return cur
 
 
+def end_stop_force(
+    travel: float, compression: float, extension: float, stiffness: float, progression: float
+) -> float:
+    """Force of the end stops on the sprung mass [N] at ``travel = zs - zu`` [m] (sign as Fd).
+
+    ``d`` = deflection beyond the free travel (``travel < -compression``: the jounce bumper
+    pushes the body up, > 0; ``travel > extension``: the rebound stop pulls it down, < 0);
+    ``|F| = stiffness d (1 + (d / progression)^2)``, the progressive curve of an elastomer
+    stop (stiffness [N/m], progression [m]); 0 inside the free travel. Elastic only: the
+    stop's own hysteresis is not modelled.
+    """
+    if travel < -compression:
+        d = -compression - travel
+        r = d / progression
+        return stiffness * d * (1.0 + r * r)
+    if travel > extension:
+        d = travel - extension
+        r = d / progression
+        return -stiffness * d * (1.0 + r * r)
+    return 0.0
+
+
+def _stop_params(corner: CornerConfig) -> tuple[float, float, float, float]:
+    return (
+        corner.bump_stop_compression,
+        corner.bump_stop_extension,
+        corner.bump_stop_stiffness,
+        corner.bump_stop_progression,
+    )
+
+
 def _check_substeps(substeps: int, method: str) -> None:
     if substeps < 1:
         raise ValueError(f"substeps must be >= 1 (got {substeps})")
@@ -103,8 +139,9 @@ def _check_substeps(substeps: int, method: str) -> None:
 class QuarterCar:
     """Two-mass quarter car of Eq 4.1-4.2 with a tire that can lift off (Fig 4.4).
 
-    ``ms zs'' = -kp (zs - zu) + Fd``;  ``mu zu'' = kp (zs - zu) - Fd + Ftire``,
-    ``Ftire = max(-kt (zu - zr), -Fstat)``, ``Fd = damper.force(zs' - zu', i_coil)``.
+    ``ms zs'' = -kp (zs - zu) + Fd + Fes``;  ``mu zu'' = kp (zs - zu) - Fd - Fes + Ftire``,
+    ``Ftire = max(-kt (zu - zr), -Fstat)``, ``Fd = damper.force(zs' - zu', i_coil)``,
+    ``Fes = end_stop_force(zs - zu, ...)`` (0 inside the free travel).
     """
 
     n_corners = 1
@@ -128,6 +165,9 @@ class QuarterCar:
         self.kp = corner.spring_stiffness
         self.kt = corner.tire_stiffness
         self.static_tire_force = [corner.static_tire_force]
+        self._stop_lo = -corner.bump_stop_compression
+        self._stop_hi = corner.bump_stop_extension
+        self._stop = _stop_params(corner)
         self.coil = CoilLag(1, coil_time_constant, max_current)
         self.zs = self.vs = self.zu = self.vu = 0.0
         self._zr = 0.0
@@ -141,6 +181,7 @@ class QuarterCar:
         self.tire_force = [0.0]
         self.in_contact = [True]
         self.damper_force = [0.0]
+        self.end_stop_force = [0.0]
         self.coil_current = self.coil.current
 
     def set_state(self, zs: float, vs: float, zu: float, vu: float, zr: float = 0.0) -> None:
@@ -152,14 +193,19 @@ class QuarterCar:
     def _accels(
         self, zs: float, vs: float, zu: float, vu: float, zr: float, i: float
     ) -> tuple[float, float, float, float]:
-        """(zs'', zu'', Fd, Ftire) at one state; also stores Fd and Ftire as outputs."""
+        """(zs'', zu'', Fd, Ftire) at one state; also stores Fd, Ftire and Fes as outputs."""
         fd = self.damper.force(vs - vu, i)
         ft = -self.kt * (zu - zr)
         fstat = self.static_tire_force[0]
         if ft < -fstat:
             ft = -fstat
-        fs = fd - self.kp * (zs - zu)
+        tr = zs - zu
+        fe = 0.0
+        if tr < self._stop_lo or tr > self._stop_hi:
+            fe = end_stop_force(tr, *self._stop)
+        fs = fd + fe - self.kp * tr
         self.damper_force[0] = fd
+        self.end_stop_force[0] = fe
         self.tire_force[0] = ft
         return fs / self.ms, (ft - fs) / self.mu, fd, ft
 
@@ -223,7 +269,7 @@ class FullCar:
 
     Corner i at (x_i, y_i) from the CoG moves by ``zs_i = z + y_i phi - x_i theta`` (Eq 5.1 in
     ISO 8855; theta > 0 is nose down, phi > 0 lifts the left side). With the suspension force
-    on the body ``Fs_i = -kp_i (zs_i - zu_i) + Fd_i``::
+    on the body ``Fs_i = -kp_i (zs_i - zu_i) + Fd_i + Fes_i`` (``Fes``: :func:`end_stop_force`)::
 
         M z''        = sum Fs_i                       M = sum of the corner sprung masses
         Iyy theta''  = sum -x_i Fs_i - M a_x h        a_x > 0 accelerating: squat, nose up
@@ -281,8 +327,10 @@ class FullCar:
         self.tire_force = [0.0] * 4
         self.in_contact = [True] * 4
         self.damper_force = [0.0] * 4
+        self.end_stop_force = [0.0] * 4
         self.coil_current = self.coil.current
         self._au = [0.0] * 4
+        self._stops = [_stop_params(c) for c in corners]
         # per-corner constants of the hot loop: x, y, kp, kt, -Fstat, 1/mu, damper force
         self._corner_consts = [
             (c.x, c.y, c.spring_stiffness, c.tire_stiffness, -c.static_tire_force,
@@ -334,12 +382,19 @@ class FullCar:
         # predicted body velocities for the velocity-dependent (damper) forces
         pz, pth, pph = vz + h * az, vth + h * ath, vph + h * aph
         zu, vu, au, fd_out, ft_out = self.zu, self.vu, self._au, self.damper_force, self.tire_force
+        fe_out, stops = self.end_stop_force, self._stops
         fsum = my = mx = 0.0
         for k, (xk, yk, kp, kt, fstat, inv_mu, force) in enumerate(self._corner_consts):
             v, a = vu[k], au[k]
             zuk = zu[k] + (h * v + hh * a)
             fd = force(pz + yk * pph - xk * pth - (v + h * a), cur[k])
-            fs = fd - kp * (z + yk * ph - xk * th - zuk)
+            tr = z + yk * ph - xk * th - zuk
+            stop = stops[k]
+            fe = 0.0
+            if tr < -stop[0] or tr > stop[1]:
+                fe = end_stop_force(tr, *stop)
+            fe_out[k] = fe
+            fs = fd + fe - kp * tr
             ft = kt * (zr[k] - zuk)
             if ft < fstat:  # lift-off: the contact cannot pull
                 ft = fstat

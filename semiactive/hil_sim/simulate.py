@@ -54,6 +54,7 @@ CORNER_CHANNELS: tuple[str, ...] = (
     "in_contact",  # 1.0 while the tire touches the road
     "damper_force",  # true damper force [N]
     "coil_current",  # true coil current [A]
+    "end_stop_force",  # true end-stop (bump stop) force on the sprung mass [N], 0 when free
     "current_command",  # controller output [A]
     "force_demand",  # controller force demand [N] (nan for current controllers)
     "alpha",
@@ -69,8 +70,8 @@ BODY_CHANNELS: tuple[str, ...] = (
     "long_accel",
     "lat_accel",
 )
-_PLANT_CHANNELS = CORNER_CHANNELS[:7]  # copied from the plant each cycle, in this order
-_RESULT_CHANNELS = CORNER_CHANNELS[7:13]  # from the CornerResult of each cycle
+_PLANT_CHANNELS = CORNER_CHANNELS[:8]  # copied from the plant each cycle, in this order
+_RESULT_CHANNELS = CORNER_CHANNELS[8:14]  # from the CornerResult of each cycle
 
 
 @dataclass
@@ -126,6 +127,7 @@ class SimResult:
         from semiactive.hil_sim import metrics
 
         i0, i1 = self.window_slice()
+        stop = self.channels.get("end_stop_force")
         return metrics.corner_metrics(
             self.corner("sprung_accel", corner),
             self.corner("tire_force", corner),
@@ -134,6 +136,7 @@ class SimResult:
             self.fs,
             i0,
             i1,
+            end_stop_force=None if stop is None else stop[:, self.corner_index(corner)],
         )
 
 
@@ -307,6 +310,7 @@ def simulate(
             record_plant(plant.in_contact)
             record_plant(plant.damper_force)
             record_plant(plant.coil_current)
+            record_plant(plant.end_stop_force)
             record_body((plant.heave_accel, plant.roll_rate, plant.pitch_rate))
             # result_rec[-span::width]: this cycle's current command of each corner
             step(dt, road[k + 1], drive(tk, result_rec[-span::width]), ax[k + 1], ay[k + 1])
