@@ -125,9 +125,9 @@ def test_skyhook_is_more_comfortable_and_worse_on_tire_force(
 
 GROUNDHOOK_ROUGH = pytest.mark.xfail(
     strict=True,
-    reason="on the rough road the firm 2 A passive baseline (2.5 kN at 1 m/s) is stiffer than "
-    "groundhook on average (groundhook is clipped to 0 A about half of the time), so groundhook "
-    "is better on BOTH comfort and tire force there, at every gain from 2.5 to 20 kN s/m; see "
+    reason="on the rough road the 2 A passive baseline (1.79 kN at 1 m/s on the thesis damper) "
+    "is firmer than groundhook on average (groundhook is clipped to 0 A about half of the "
+    "time), so groundhook is better on BOTH comfort (-18 %) and tire force (-4 %) there; see "
     "docs/control.md, 'What is and is not shown'",
 )
 
@@ -141,13 +141,26 @@ def test_groundhook_is_better_on_tire_force_and_worse_on_comfort(
     assert cmp.change("groundhook", "accel_rms") > 0
 
 
-@pytest.mark.parametrize("scenario", ["rough", "bump"])
+ADAPTIVE_ROUGH_MARGIN = pytest.mark.xfail(
+    strict=True,
+    reason="on the thesis damper (2 A a medium setting, 61 % of the force range) the adaptive "
+    "law is only 2.3 % below 2 A on RMS tire force over the rough road (937 vs 959 N), not the "
+    "Table 5.1 -10 % (it was -11 % against the earlier, firmer 'p = 4' damper)",
+)
+
+
+@pytest.mark.parametrize("scenario", [pytest.param("rough", marks=ADAPTIVE_ROUGH_MARGIN), "bump"])
 def test_adaptive_beats_passive_on_both_by_the_thesis_margins(
     comparisons: dict, scenario: str
 ) -> None:
     cmp = comparisons[scenario]
     assert cmp.change("adaptive", "accel_rms") <= -6.0
     assert cmp.change("adaptive", "tire_force_rms") <= -10.0
+
+
+@pytest.mark.parametrize("scenario", ["rough", "bump"])
+def test_adaptive_is_not_worse_than_passive_on_tire_force(comparisons: dict, scenario: str) -> None:
+    assert comparisons[scenario].change("adaptive", "tire_force_rms") < 0.0
 
 
 @pytest.mark.parametrize("scenario", ["rough", "bump"])
