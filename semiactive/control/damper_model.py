@@ -159,6 +159,54 @@ class MRDamperCharacteristic:
         return np.asarray(-k * (fy * t + c * v), dtype=float)
 
 
+class HystereticMRDamper:
+    """MR damper with force-velocity hysteresis; its backbone is an :class:`MRDamperCharacteristic`.
+
+    The yield term's ``tanh(v / v0)`` becomes a state ``z`` that follows it over the relative
+    displacement (a Dahl / Bouc-Wen-type, rate-independent pre-yield)::
+
+        Fd = -k(v) (Fy(i) z + c(i) v),     dz/dx = (tanh(v / v0) - z) / x_h,  dx = |v| dt
+
+    At a constant velocity ``z -> tanh(v / v0)`` and the force is the backbone's exactly; after
+    a reversal the yield force follows the new direction only over ``x_h`` of stroke, so the
+    force-velocity curve is a loop (energy dissipated per cycle > 0). It is *not* passive at
+    every instant: just after a reversal the pre-yield force still has its old sign (the
+    fluid's stored elastic energy), as measured MR loops do.
+
+    Stateful: ``force(v, i)`` reads the state (the plant may call it several times per step),
+    :meth:`advance` moves it once per plant step. One instance per corner.
+    """
+
+    __slots__ = ("_b", "_x_h", "z")
+
+    def __init__(self, backbone: MRDamperCharacteristic, hysteresis_displacement: float) -> None:
+        if not hysteresis_displacement > 0.0:
+            raise ValueError("hysteresis_displacement must be > 0 m")
+        self._b = backbone
+        self._x_h = hysteresis_displacement
+        self.z = 0.0  # yield state in [-1, 1]: tanh(v / v0) at steady state
+
+    @property
+    def backbone(self) -> MRDamperCharacteristic:
+        return self._b
+
+    def force(self, rattle_velocity: float, current: float) -> float:
+        """Damper force [N] at ``rattle_velocity`` [m/s], ``current`` [A] and the present state."""
+        b = self._b
+        i = current if current > 0.0 else 0.0
+        fy = b._fy0 + b._fys * (1.0 - math.exp(-((i / b._isat) ** b._pow))) * b._norm
+        c = b._c0 + b._cs * i
+        k = 1.0 - b._comp * (1.0 - math.tanh(rattle_velocity / b._v0))
+        return -k * (fy * self.z + c * rattle_velocity)
+
+    def advance(self, dt: float, rattle_velocity: float, current: float) -> None:
+        """Move the state over a step of ``dt`` [s] at ``rattle_velocity`` [m/s] (exact for a
+        constant velocity over the step, so stable at any step)."""
+        target = math.tanh(rattle_velocity / self._b._v0)
+        g = math.exp(-abs(rattle_velocity) * dt / self._x_h)
+        self.z = target + (self.z - target) * g
+
+
 def default_velocity_grid() -> list[float]:
     """Velocity grid of the default map [m/s]: 0.01 m/s steps to 0.2, then 0.05 to 1.5.
 
@@ -227,23 +275,33 @@ class DamperVariant:
     description: str
     params: MRDamperParameters
     fits_thesis: bool
-    """Whether it meets every entry of :data:`THESIS_RANGES` (checked by a unit test)."""
+    """Whether its backbone meets every entry of :data:`THESIS_RANGES` (a unit test checks)."""
+    hysteresis_displacement: float | None = None
+    """``x_h`` [m] of :class:`HystereticMRDamper`; None = no hysteresis."""
 
-    def characteristic(self) -> MRDamperCharacteristic:
-        """A new instance of the true damper (``.force(v, i)``, ``.force_array``)."""
+    def backbone(self) -> MRDamperCharacteristic:
+        """The steady (constant-velocity) characteristic: the map's source."""
         return MRDamperCharacteristic(self.params)
 
+    def characteristic(self) -> MRDamperCharacteristic | HystereticMRDamper:
+        """A new instance of the true damper (``.force(v, i)``); a hysteretic one is stateful
+        (``.advance(dt, v, i)``, called by the plants once per step)."""
+        if self.hysteresis_displacement is None:
+            return MRDamperCharacteristic(self.params)
+        return HystereticMRDamper(self.backbone(), self.hysteresis_displacement)
+
     def nominal_map(self) -> DamperMap:
-        """The controller's map: the characteristic tabulated on the default grids (like
+        """The controller's map: the backbone tabulated on the default grids (like
         ``builtin:default``, forces rounded to 0.001 N)."""
-        dmap = map_from_model(
-            self.characteristic(), default_velocity_grid(), default_current_grid()
-        )
+        dmap = map_from_model(self.backbone(), default_velocity_grid(), default_current_grid())
         dmap.source = f"variant:{self.name}"
         return dmap
 
 
 _THESIS = MRDamperParameters()
+HYSTERESIS_DISPLACEMENT = 0.001
+"""x_h [m] of ``thesis_hysteretic``: the order of the pre-yield stroke of published MR-damper
+loops; the thesis fits its curves through peak values and shows no loop."""
 _ASYM_RATIO = 0.85
 # both sides' mean equals the symmetric thesis force: rebound x 2 / (1 + r), compression x r of it
 _ASYM_SCALE = 2.0 / (1.0 + _ASYM_RATIO)
@@ -287,6 +345,14 @@ DAMPER_VARIANTS: dict[str, DamperVariant] = {
                 compression_ratio=0.85,
             ),
             False,
+        ),
+        DamperVariant(
+            "thesis_hysteretic",
+            "the thesis variant as backbone with Dahl/Bouc-Wen-type force-velocity hysteresis: "
+            "the yield force follows a reversal over 1 mm of stroke (not a thesis figure)",
+            _THESIS,
+            True,
+            hysteresis_displacement=HYSTERESIS_DISPLACEMENT,
         ),
     )
 }

@@ -34,8 +34,9 @@ is stable up to h*lambda = 2).
 
 from __future__ import annotations
 
+import copy
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
@@ -45,9 +46,17 @@ Method = Literal["verlet", "rk4"]
 
 
 class DamperCharacteristic(Protocol):
-    """The true damper: ``force(rattle_velocity [m/s], current [A]) -> Fd [N]`` (thesis sign)."""
+    """The true damper: ``force(rattle_velocity [m/s], current [A]) -> Fd [N]`` (thesis sign).
+
+    A stateful damper (hysteresis) also has ``advance(dt, rattle_velocity, current)``: the
+    plants call it once per step after integrating (``force`` only reads the state)."""
 
     def force(self, rattle_velocity: float, current: float) -> float: ...
+
+
+def _advancer(damper: DamperCharacteristic) -> Callable[[float, float, float], None] | None:
+    advance = getattr(damper, "advance", None)
+    return advance if callable(advance) else None
 
 
 @dataclass(frozen=True, slots=True)
@@ -158,6 +167,7 @@ class QuarterCar:
         _check_substeps(substeps, method)
         self.corner = corner
         self.damper = damper
+        self._advance = _advancer(damper)
         self.substeps = substeps
         self.method: Method = method
         self.ms = corner.sprung_mass
@@ -254,6 +264,8 @@ class QuarterCar:
             a_s, a_u, _, _ = acc(zs, vs, zu, vu, zr_end, i)
         self.zs, self.vs, self.zu, self.vu, self._as, self._au = zs, vs, zu, vu, a_s, a_u
         self._zr = zr_end
+        if self._advance is not None:
+            self._advance(dt, vs - vu, i)
         self._outputs(zr_end)
 
     def _outputs(self, zr: float) -> None:
@@ -294,9 +306,18 @@ class FullCar:
         _check_substeps(substeps, method)
         corners = vehicle.corner_list()
         self.vehicle = vehicle
-        self.dampers = list(dampers) if isinstance(dampers, Sequence) else [dampers] * len(corners)
+        if isinstance(dampers, Sequence):
+            self.dampers = list(dampers)
+        elif _advancer(dampers) is not None:  # stateful: each corner its own state
+            self.dampers = [dampers] + [copy.deepcopy(dampers) for _ in corners[1:]]
+        else:
+            self.dampers = [dampers] * len(corners)
         if len(self.dampers) != 4:
             raise ValueError("a full car needs four damper characteristics (fl, fr, rl, rr)")
+        self._advances = [_advancer(d) for d in self.dampers]
+        stateful = [id(d) for d, a in zip(self.dampers, self._advances, strict=True) if a]
+        if len(set(stateful)) < len(stateful):
+            raise ValueError("a stateful damper cannot be shared by two corners")
         self.substeps = substeps
         self.method: Method = method
         self.x = [c.x for c in corners]
@@ -446,6 +467,7 @@ class FullCar:
         self._substep(h, zr_end, cur, long_accel, lat_accel)
         self._zr = zr_end
         self._outputs()
+        self._advance_dampers(dt, cur)
 
     def _get(self) -> list[float]:
         return [self.z, self.vz, self.theta, self.vtheta, self.phi, self.vphi, *self.zu, *self.vu]
@@ -495,6 +517,12 @@ class FullCar:
         self._zr = [float(r) for r in road_inputs]
         self._substep(0.0, self._zr, cur, ax, ay)
         self._outputs()
+        self._advance_dampers(dt, cur)
+
+    def _advance_dampers(self, dt: float, cur: Sequence[float]) -> None:
+        for k, advance in enumerate(self._advances):
+            if advance is not None:
+                advance(dt, self.rattle_velocity[k], cur[k])
 
     def _outputs(self) -> None:
         z, th, ph, vz, vth, vph = self.z, self.theta, self.phi, self.vz, self.vtheta, self.vphi

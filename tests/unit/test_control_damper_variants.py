@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -11,6 +13,7 @@ from semiactive.control.damper_model import (
     DEFAULT_DAMPER_VARIANT,
     FIG_5_5_CURRENTS,
     THESIS_RANGES,
+    HystereticMRDamper,
     MRDamperCharacteristic,
     MRDamperParameters,
     ThesisRange,
@@ -56,12 +59,12 @@ def test_interface_and_default() -> None:
 
 @pytest.mark.parametrize("name", FITTING)
 def test_fitting_variants_meet_every_thesis_statement(name: str) -> None:
-    assert thesis_misfits(damper_variant(name).characteristic()) == []
+    assert thesis_misfits(damper_variant(name).backbone()) == []
 
 
 @pytest.mark.parametrize(("name", "v", "i", "rebound", "compression"), DOCUMENTED)
 def test_documented_forces(name: str, v: float, i: float, rebound: int, compression: int) -> None:
-    d = damper_variant(name).characteristic()
+    d = damper_variant(name).backbone()
     assert -d.force(v, i) == pytest.approx(rebound, abs=0.5)
     assert d.force(-v, i) == pytest.approx(compression, abs=0.5)
 
@@ -84,7 +87,7 @@ def test_each_range_is_checked(r: ThesisRange) -> None:
 
 def test_non_fitting_variants_say_so() -> None:
     for name, v in DAMPER_VARIANTS.items():
-        misfits = thesis_misfits(v.characteristic())
+        misfits = thesis_misfits(v.backbone())
         assert (misfits == []) == v.fits_thesis, (name, misfits)
     first = thesis_misfits(damper_variant("first").characteristic())
     assert any(m.startswith("Fig 5.4a") for m in first)
@@ -118,7 +121,7 @@ def test_qualitative_checks_catch_a_linear_or_active_damper() -> None:
 
 @pytest.mark.parametrize("name", list(DAMPER_VARIANTS))
 def test_passive_and_monotone_in_current(name: str) -> None:
-    d = damper_variant(name).characteristic()
+    d = damper_variant(name).backbone()
     v = np.linspace(-1.5, 1.5, 121)
     i = np.linspace(0.0, 4.2, 85)
     table = d.force_array(v[None, :], i[:, None])
@@ -134,7 +137,7 @@ def test_passive_and_monotone_in_current(name: str) -> None:
 @pytest.mark.parametrize("name", list(DAMPER_VARIANTS))
 def test_nominal_map_is_the_tabulated_characteristic(name: str) -> None:
     var = damper_variant(name)
-    d, dmap = var.characteristic(), var.nominal_map()
+    d, dmap = var.backbone(), var.nominal_map()
     assert list(dmap.velocity_grid) == default_velocity_grid()
     assert list(dmap.current_grid) == default_current_grid()
     for k, cur in enumerate(dmap.current_grid):
@@ -149,3 +152,63 @@ def test_builtin_default_is_the_default_variant() -> None:
     assert np.array_equal(a.current_grid, b.current_grid)
     assert np.array_equal(a.force_table, b.force_table)
     assert a.provenance["parameters"]["saturation_exponent"] == 2.8
+
+
+# --- the hysteretic variant ---------------------------------------------------------------
+
+
+def _cycle(d: HystereticMRDamper, amplitude: float, freq: float, current: float) -> np.ndarray:
+    """(v, F) over the third cycle of x = A sin(w t), stepping the state at 0.1 ms."""
+    dt, w = 1e-4, 2 * math.pi * freq
+    n = round(1.0 / freq / dt)
+    rows = []
+    for k in range(3 * n):
+        v = amplitude * w * math.cos(w * k * dt)
+        if k >= 2 * n:
+            rows.append((v, d.force(v, current)))
+        d.advance(dt, v, current)
+    return np.array(rows)
+
+
+def test_hysteretic_variant_is_stateful_and_its_map_is_the_backbone() -> None:
+    var = damper_variant("thesis_hysteretic")
+    a, b = var.characteristic(), var.characteristic()
+    assert isinstance(a, HystereticMRDamper) and a is not b
+    a.advance(0.01, 0.5, 2.0)
+    assert a.z != b.z  # no shared state
+    thesis = damper_variant("thesis")
+    assert np.array_equal(var.nominal_map().force_table, thesis.nominal_map().force_table)
+    assert var.fits_thesis and thesis_misfits(var.backbone()) == []
+    with pytest.raises(ValueError, match="hysteresis_displacement"):
+        HystereticMRDamper(var.backbone(), 0.0)
+
+
+@pytest.mark.parametrize("v", [-1.2, -0.3, 0.05, 0.4, 1.5])
+@pytest.mark.parametrize("current", [0.0, 1.26, 4.2])
+def test_hysteretic_force_reaches_the_backbone_at_constant_velocity(
+    v: float, current: float
+) -> None:
+    var = damper_variant("thesis_hysteretic")
+    d = var.characteristic()
+    assert isinstance(d, HystereticMRDamper)
+    stroke = 0.0
+    while stroke < 0.02:  # 20 x_h of stroke
+        d.advance(1e-3, v, current)
+        stroke += abs(v) * 1e-3
+    assert d.force(v, current) == pytest.approx(var.backbone().force(v, current), rel=1e-8)
+
+
+@pytest.mark.parametrize(("amplitude", "freq"), [(0.02, 1.5), (0.004, 11.0)])
+def test_hysteretic_loop_has_area_and_dissipates(amplitude: float, freq: float) -> None:
+    d = damper_variant("thesis_hysteretic").characteristic()
+    assert isinstance(d, HystereticMRDamper)
+    vf = _cycle(d, amplitude, freq, 2.0)
+    v, f = vf[:, 0], vf[:, 1]
+    area = 0.5 * abs(np.sum(v * np.roll(f, -1) - np.roll(v, -1) * f))  # shoelace, N m/s
+    assert area > 0.05 * np.ptp(v) * np.ptp(f)  # a loop, not a curve
+    dt = 1e-4
+    assert np.sum(f * v) * dt < 0.0  # net energy taken out of the motion per cycle
+    # the backbone traced on the same motion has no loop
+    bb = damper_variant("thesis").backbone()
+    fb = np.array([bb.force(x, 2.0) for x in v])
+    assert 0.5 * abs(np.sum(v * np.roll(fb, -1) - np.roll(v, -1) * fb)) < 1e-6 * area

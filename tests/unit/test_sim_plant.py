@@ -230,3 +230,24 @@ def test_bad_construction_arguments() -> None:
     cfg = load_config("config/sts.yaml")
     with pytest.raises(ValueError, match="four damper"):
         FullCar(cfg.vehicle, [LinearDamper(1.0)] * 3)
+
+
+def test_stateful_damper_is_advanced_once_per_step_and_never_shared() -> None:
+    from semiactive.control.damper_model import HystereticMRDamper, damper_variant
+
+    var = damper_variant("thesis_hysteretic")
+    q = QuarterCar(TABLE_2_1, var.characteristic(), coil_time_constant=0.0)
+    q.set_state(0.0, 0.3, 0.0, 0.0)
+    q.step(DT, [0.0], [2.0])
+    d = q.damper
+    assert isinstance(d, HystereticMRDamper) and d.z > 0.0  # moved towards tanh(v / v0) > 0
+    cfg = load_config("config/sts.yaml")
+    car = FullCar(cfg.vehicle, var.characteristic())
+    assert len({id(x) for x in car.dampers}) == 4  # one state per corner
+    car.set_state((0.0, 0.2, 0.0, 0.0, 0.0, 0.0), [0.0] * 4)
+    car.step(DT, [0.0] * 4, [2.0] * 4)
+    zs = [x.z for x in car.dampers]  # type: ignore[attr-defined]
+    assert all(z > 0.0 for z in zs) and zs[0] == pytest.approx(zs[3])
+    shared = var.characteristic()
+    with pytest.raises(ValueError, match="cannot be shared"):
+        FullCar(cfg.vehicle, [shared, shared, var.characteristic(), var.characteristic()])
