@@ -26,6 +26,8 @@ derivation point by point:
   2.52, 3.36 and 4.2 A lie within 0.45 kN of each other at 1 m/s.
 * ``thesis_asym``: the same current dependence with compression at 0.85 of rebound, scaled so
   that the mean of the two sides meets the same anchors (the uncertainty the thesis leaves).
+* ``thesis_hysteretic``: the ``thesis`` curve as the backbone of a stateful
+  :class:`HystereticMRDamper` (force-velocity loop; its nominal map is the backbone's).
 * ``first``: the project's first model (``p = 1``, ``i_sat = 3 A``, compression 0.85), kept for
   comparison; it does **not** fit the thesis ranges (1.49 kN at 1.26 A and 1 m/s, 3.55 kN at
   4.2 A and 1.5 m/s). A saturating-from-0-A (concave) current dependence cannot meet Fig 5.4a
