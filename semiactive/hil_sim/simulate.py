@@ -33,7 +33,7 @@ import numpy.typing as npt
 
 from semiactive.config import CORNERS, Config, ScheduleStep
 from semiactive.control.damper_map import DamperMap, load_damper_map
-from semiactive.control.damper_model import MRDamperCharacteristic
+from semiactive.control.damper_model import DEFAULT_DAMPER_VARIANT, damper_variant
 from semiactive.control.pipeline import CornerPipeline, CornerResult, VehicleController
 from semiactive.hil_sim.amplifier import SimAmplifier
 from semiactive.hil_sim.plant import DamperCharacteristic, FullCar, QuarterCar
@@ -55,6 +55,7 @@ CORNER_CHANNELS: tuple[str, ...] = (
     "in_contact",  # 1.0 while the tire touches the road
     "damper_force",  # true damper force [N]
     "coil_current",  # true coil current [A]
+    "end_stop_force",  # true end-stop (bump stop) force on the sprung mass [N], 0 when free
     "current_command",  # controller output [A]
     "force_demand",  # controller force demand [N] (nan for current controllers)
     "alpha",
@@ -70,8 +71,8 @@ BODY_CHANNELS: tuple[str, ...] = (
     "long_accel",
     "lat_accel",
 )
-_PLANT_CHANNELS = CORNER_CHANNELS[:7]  # copied from the plant each cycle, in this order
-_RESULT_CHANNELS = CORNER_CHANNELS[7:13]  # from the CornerResult of each cycle
+_PLANT_CHANNELS = CORNER_CHANNELS[:8]  # copied from the plant each cycle, in this order
+_RESULT_CHANNELS = CORNER_CHANNELS[8:14]  # from the CornerResult of each cycle
 
 
 @dataclass
@@ -127,6 +128,7 @@ class SimResult:
         from semiactive.hil_sim import metrics
 
         i0, i1 = self.window_slice()
+        stop = self.channels.get("end_stop_force")
         return metrics.corner_metrics(
             self.corner("sprung_accel", corner),
             self.corner("tire_force", corner),
@@ -135,6 +137,7 @@ class SimResult:
             self.fs,
             i0,
             i1,
+            end_stop_force=None if stop is None else stop[:, self.corner_index(corner)],
         )
 
 
@@ -204,8 +207,11 @@ def build_plant(
     corner: str = "fl",
     damper: DamperCharacteristic | None = None,
 ) -> QuarterCar | FullCar:
-    """The plant for ``vehicle`` with the true damper (default :class:`MRDamperCharacteristic`)."""
-    true_damper: DamperCharacteristic = damper if damper is not None else MRDamperCharacteristic()
+    """The plant for ``vehicle`` with the true damper (default: the characteristic of
+    :data:`~semiactive.control.damper_model.DEFAULT_DAMPER_VARIANT`)."""
+    true_damper: DamperCharacteristic = (
+        damper if damper is not None else damper_variant(DEFAULT_DAMPER_VARIANT).characteristic()
+    )
     amp = cfg.amplifier
     if vehicle == "quarter":
         return QuarterCar(
@@ -317,6 +323,7 @@ def simulate(
             record_plant(plant.in_contact)
             record_plant(plant.damper_force)
             record_plant(plant.coil_current)
+            record_plant(plant.end_stop_force)
             record_body((plant.heave_accel, plant.roll_rate, plant.pitch_rate))
             # result_rec[-span::width]: this cycle's current command of each corner
             command: Sequence[float] = result_rec[-span::width]
