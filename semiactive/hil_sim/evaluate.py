@@ -209,13 +209,15 @@ def spec_scenario(spec: RunSpec) -> Scenario:
 
 
 class ScaledDamper:
-    """A true damper whose force is ``scale`` times another's (map error perturbation)."""
-
-    __slots__ = ("_force", "scale")
+    """A true damper whose force is ``scale`` times another's (map error perturbation); a
+    stateful (hysteretic) damper keeps advancing its own state."""
 
     def __init__(self, damper: DamperCharacteristic, scale: float) -> None:
         self._force = damper.force
         self.scale = float(scale)
+        advance = getattr(damper, "advance", None)
+        if callable(advance):
+            self.advance = advance
 
     def force(self, rattle_velocity: float, current: float) -> float:
         return self.scale * self._force(rattle_velocity, current)
@@ -228,7 +230,7 @@ def _damper_pair(name: str, cfg: Config) -> tuple[DamperCharacteristic | None, A
         return None, None
     from semiactive.control import damper_model
 
-    variant = damper_model.damper_variant(name)  # type: ignore[attr-defined]  # lands with the variants
+    variant = damper_model.damper_variant(name)
     return variant.characteristic(), variant.nominal_map()
 
 
