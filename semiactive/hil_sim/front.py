@@ -231,7 +231,7 @@ class FrontReport:
     def title(self) -> str:
         part = f", {self.part}" if self.part else ""
         return (
-            f"{self.scenario} / {self.vehicle} car / damper {self.damper} / "
+            f"{scenario_label(self.scenario)} / {self.vehicle} car / damper {self.damper} / "
             f"{self.perturbation}{part}"
         )
 
@@ -495,6 +495,12 @@ def plot_name(report: FrontReport) -> str:
     """File name of a report's plot (no directory)."""
     pert = "" if report.perturbation == "nominal" else "-" + report.perturbation.replace(",", "-")
     part = f"-{report.part}" if report.part else ""
-    return f"front-{report.scenario}-{report.vehicle}-{report.damper}{pert}{part}.png".replace(
-        "/", "_"
+    return (
+        f"front-{scenario_label(report.scenario)}-{report.vehicle}-{report.damper}{pert}{part}.png"
     )
+
+
+def scenario_label(scenario: str) -> str:
+    """A scenario name as given, or a scenario file's stem."""
+    p = Path(scenario)
+    return p.stem if p.suffix in (".yaml", ".yml") else scenario
