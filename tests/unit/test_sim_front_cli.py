@@ -10,7 +10,6 @@ import yaml
 
 from semiactive.cli import main
 
-
 BUMP = {"kind": "bump", "height": 0.06, "bump_length": 1.5, "at": 1.0, "length": 8.0}
 
 
@@ -24,17 +23,7 @@ def tiny(tmp_path: Path) -> Path:
                 "speed": 10.0,
                 "duration": 0.6,
                 "seed": 3,
-                "road": {
-                    "segments": [
-                        {
-                            "kind": "bump",
-                            "height": 0.06,
-                            "bump_length": 1.5,
-                            "at": 1.0,
-                            "length": 8.0,
-                        }
-                    ]
-                },  # fmt: skip
+                "road": {"segments": [BUMP]},
             }
         )
     )
