@@ -1,7 +1,7 @@
 """Controller variants side by side on the quarter car (rough and bump, several seeds).
 
     .venv/bin/python bench/controller_compare.py [--seeds 1 2 3] [--scenarios rough bump]
-        [--variants NAME ...] [--json]
+        [--variants NAME ...] [--damper VARIANT] [--json]
 
 Every variant is the shipped config (config/sts.yaml) with a few controller fields changed
 (see VARIANTS); each runs ``semiactive.hil_sim.simulate`` on the quarter car with default
@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from semiactive.config import Config, builtin_config_path, load_config
+from semiactive.control.damper_model import DEFAULT_DAMPER_VARIANT, damper_variant
 from semiactive.hil_sim.scenario import load_scenario
 from semiactive.hil_sim.simulate import simulate
 
@@ -86,10 +87,14 @@ def variant_config(base: Config, changes: dict[str, Any]) -> Config:
     return base.model_copy(update={"controller": ctl.model_copy(update=update)})
 
 
-def run(name: str, scenario: str, seed: int) -> dict[str, float]:
+def run(
+    name: str, scenario: str, seed: int, damper: str = DEFAULT_DAMPER_VARIANT
+) -> dict[str, float]:
     cfg = variant_config(load_config(builtin_config_path()), VARIANTS[name])
     sc = load_scenario(scenario).model_copy(update={"seed": seed})
-    m = simulate(cfg, sc, "quarter").metrics()
+    dv = damper_variant(damper)
+    res = simulate(cfg, sc, "quarter", damper=dv.characteristic(), damper_map=dv.nominal_map())
+    m = res.metrics()
     return {
         "accel_rms": m.accel_rms,
         "accel_wk_rms": m.accel_wk_rms,
@@ -103,12 +108,13 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--scenarios", nargs="+", default=["rough", "bump"])
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--damper", default=DEFAULT_DAMPER_VARIANT, help="damper variant (plant+map)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     rows = []
     for sc in a.scenarios:
         for name in a.variants:
-            runs = [run(name, sc, s) for s in a.seeds]
+            runs = [run(name, sc, s, a.damper) for s in a.seeds]
             row: dict[str, Any] = {"scenario": sc, "variant": name}
             for key in runs[0]:
                 vals = [r[key] for r in runs]
@@ -118,7 +124,7 @@ def main() -> None:
     if a.json:
         print(json.dumps(rows, indent=1))
         return
-    print(f"quarter car, seeds {a.seeds}, mean over seeds")
+    print(f"quarter car, damper {a.damper}, seeds {a.seeds}, mean over seeds")
     print(
         "| scenario | variant | accel RMS | Wk accel RMS | tire force RMS [N] | max travel [mm] |"
     )
