@@ -87,7 +87,8 @@ def all_specs(args: argparse.Namespace) -> list[RunSpec]:
             for scenario in SCENARIOS:
                 specs += front.front_specs(scenario, vehicle, damper, seeds, controllers())
                 for _, p in ROBUSTNESS:
-                    if p.changes_plant() and vehicle not in args.robust_vehicles:
+                    own_front = vehicle in args.robust_vehicles and damper in args.robust_dampers
+                    if p.changes_plant() and not own_front:
                         continue  # a front of its own per perturbed car: CPU, see --help
                     if p.changes_plant():
                         specs += front.front_specs(
@@ -162,16 +163,21 @@ def format_table(rows: list[Check], seeds: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    variants = sorted(getattr(damper_model, "DAMPER_VARIANTS", {}) or {"default": None})
+    fitting = [k for k, v in damper_model.DAMPER_VARIANTS.items() if v.fits_thesis]
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument("--seeds", type=int, default=6, help="road/noise seeds (default 6)")
-    p.add_argument("--dampers", default=",".join(variants), help="damper variants (default all)")
+    p.add_argument("--dampers", default=",".join(fitting),
+                   help="damper variants (default: every variant that fits thesis 5.3: "
+                   f"{', '.join(fitting)})")  # fmt: skip
     p.add_argument("--vehicles", default="quarter,full")
     p.add_argument("--robust-vehicles", default="quarter",
                    help="vehicles whose mass/map perturbations get their own front (default "
                    "quarter; each is a whole front more); latency, noise and sensor-rate "
                    "perturbations run on every vehicle")  # fmt: skip
+    p.add_argument("--robust-dampers", default=damper_model.DEFAULT_DAMPER_VARIANT,
+                   help="damper variants whose mass/map perturbations get their own front "
+                   "(default: the default variant)")  # fmt: skip
     p.add_argument("--workers", type=int, default=None, help="Dask worker processes")
     p.add_argument("--store", type=Path, default=Path("bench-out/ride-store"),
                    help="campaign table of the runs (resumes)")  # fmt: skip
@@ -180,6 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     args.dampers = [d for d in args.dampers.split(",") if d]
     args.vehicles = [v for v in args.vehicles.split(",") if v]
     args.robust_vehicles = [v for v in args.robust_vehicles.split(",") if v]
+    args.robust_dampers = [v for v in args.robust_dampers.split(",") if v]
     specs = all_specs(args)
     t0 = time.monotonic()
     progress = not args.json and sys.stderr.isatty()
