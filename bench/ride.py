@@ -74,7 +74,7 @@ class Check:
 
 
 def controllers() -> list[str]:
-    names = ["adaptive", "adaptive_literal", "skyhook", "groundhook"]
+    names = ["adaptive", "adaptive_literal", "adaptive_kalman", "skyhook", "groundhook"]
     names += [k for k in ("skyhook_groundhook", "skyhook_add", "lqr") if k in CONTROLLER_PRESETS]
     return names
 

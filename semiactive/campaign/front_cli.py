@@ -201,7 +201,9 @@ def specs_from_args(args: argparse.Namespace) -> list[Any]:
 def default_controllers(presets: Any) -> list[str]:
     from semiactive.hil_sim.front import DEFAULT_CONTROLLERS
 
-    extra = [k for k in ("skyhook_groundhook", "skyhook_add", "lqr") if k in presets]
+    extra = [
+        k for k in ("adaptive_kalman", "skyhook_groundhook", "skyhook_add", "lqr") if k in presets
+    ]
     return [*DEFAULT_CONTROLLERS, *extra]
 
 

@@ -13,7 +13,9 @@ Controller presets (:data:`CONTROLLER_PRESETS`) name what a user can pick:
   inverse map);
 * ``passive`` (the config's ``passive_current``, 2 A: the thesis's Table 5.1 baseline);
 * every other controller kind of :class:`~semiactive.config.ControllerConfig` under its own
-  name with the shipped settings, and ``adaptive_literal``: Eq 4.10/4.11 with both leads 0.
+  name with the shipped settings, ``adaptive_literal`` (Eq 4.10/4.11 with both leads 0) and
+  ``adaptive_kalman`` (Eq 4.10/4.11 on the Kalman estimator with the coil lag inverted, no
+  leads: the derived alternative to the empirical leads).
 
 Perturbations (:class:`Perturbation`) the controller is never told about: latency between
 sampling and actuation, sensor noise scale, IMU/travel sample rate, sprung mass scale of the
@@ -176,12 +178,24 @@ def _adaptive_literal(cfg: Config, setting: float | None) -> Config:
     return with_controller(cfg, "adaptive", adaptive=adaptive)
 
 
+def _adaptive_kalman(cfg: Config, setting: float | None) -> Config:
+    """Eq 4.10/4.11 on the Kalman states with the coil lag inverted instead of the empirical
+    leads (docs/control.md, "Derived compensation with the Kalman states")."""
+    ctl = cfg.controller
+    adaptive = ctl.adaptive.model_copy(update={"handling_lead": 0.0, "velocity_lead": 0.0})
+    estimator = ctl.estimator.model_copy(update={"kind": "kalman"})
+    return with_controller(
+        cfg, "adaptive", adaptive=adaptive, estimator=estimator, coil_compensation="inverse"
+    )
+
+
 _CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerConfig.model_fields["kind"].annotation)
 
 CONTROLLER_PRESETS: dict[str, Callable[[Config, float | None], Config]] = {
     **{k: _kind(k) for k in _CONTROLLER_KINDS if k not in ("current_schedule",)},
     "constant_current": _constant_current,
     "adaptive_literal": _adaptive_literal,
+    "adaptive_kalman": _adaptive_kalman,
 }
 if "linear" in _CONTROLLER_KINDS:
     CONTROLLER_PRESETS["linear"] = _linear
