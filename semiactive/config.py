@@ -61,6 +61,29 @@ class CornerConfig(_Strict):
     tire_stiffness: Positive = Field(description="tire stiffness kt [N/m]")
     x: float = Field(description="longitudinal position of the corner from the CoG [m], + forward")
     y: float = Field(description="lateral position of the corner from the CoG [m], + left")
+    # End stops (not in the thesis): typical passenger-car wheel travel, ~200 mm in all, about
+    # 80 mm of it in compression to the jounce bumper and 100 mm in extension to the rebound
+    # stop, from the static ride height (docs/hil_sim.md, "End stops").
+    bump_stop_compression: Positive = Field(
+        0.080,
+        description="free travel in compression from static equilibrium before the jounce "
+        "bumper touches [m] (contact while zs - zu < -this)",
+    )
+    bump_stop_extension: Positive = Field(
+        0.100,
+        description="free travel in extension from static equilibrium before the rebound stop "
+        "engages [m] (contact while zs - zu > this)",
+    )
+    bump_stop_stiffness: Positive = Field(
+        50_000.0,
+        description="initial stiffness k of both stops [N/m]; the stop force at a deflection d "
+        "beyond the free travel is k d (1 + (d / bump_stop_progression)^2)",
+    )
+    bump_stop_progression: Positive = Field(
+        0.020,
+        description="deflection at which the stop's secant stiffness has doubled [m] (the "
+        "progression of an elastomer bumper)",
+    )
 
     @property
     def static_tire_force(self) -> float:
@@ -110,10 +133,45 @@ class VehicleConfig(_Strict):
 
 
 class EstimatorConfig(_Strict):
-    """Filter corners of the thesis Fig 4.5 estimator."""
+    """State estimator: the thesis Fig 4.5 filters (``fig45``) or a steady-state Kalman filter
+    on the corner model (``kalman``, docs/control.md "Kalman estimator")."""
 
+    kind: Literal["fig45", "kalman"] = Field(
+        "fig45", description="fig45 = HP/LP filters of Fig 4.5; kalman = corner-model filter"
+    )
     highpass_hz: Positive = Field(0.5, description="high-pass before integrating acceleration")
     lowpass_hz: Positive = Field(30.0, description="low-pass before differentiating travel")
+    road_class: Literal["A", "B", "C", "D", "E", "F", "G", "H"] = Field(
+        "C", description="kalman: ISO 8608 class of the road-velocity process noise (Eq 2.27)"
+    )
+    road_speed: Positive = Field(
+        15.0, description="kalman: vehicle speed of the road-velocity process noise [m/s]"
+    )
+    accel_noise_rms: NonNegative = Field(
+        0.05, description="kalman: accelerometer noise rms [m/s^2] (sensor spec)"
+    )
+    accel_resolution: NonNegative = Field(
+        0.002, description="kalman: accelerometer resolution [m/s^2] (DBC scale)"
+    )
+    travel_noise_rms: NonNegative = Field(
+        1e-4, description="kalman: travel sensor noise rms [m] (sensor spec)"
+    )
+    travel_resolution: NonNegative = Field(
+        1e-4, description="kalman: travel sensor resolution [m] (DBC scale)"
+    )
+    force_error_fraction: Positive = Field(
+        1.0,
+        description="kalman: damper-force model error (random walk) reached within one "
+        "wheel-hop period, as a fraction of the static wheel load",
+    )
+
+    @model_validator(mode="after")
+    def _some_measurement_noise(self) -> EstimatorConfig:
+        if self.accel_noise_rms + self.accel_resolution <= 0.0:
+            raise ValueError("accel_noise_rms and accel_resolution cannot both be 0")
+        if self.travel_noise_rms + self.travel_resolution <= 0.0:
+            raise ValueError("travel_noise_rms and travel_resolution cannot both be 0")
+        return self
 
 
 class AdaptiveConfig(_Strict):
@@ -134,6 +192,18 @@ class AdaptiveConfig(_Strict):
         0.04,
         description="prediction horizon of the rattle velocity at which the adaptive law's "
         "force demand is turned into a current [s] (coil lag + estimator delay); 0 = none",
+    )
+
+    loop: Literal["literal", "solved"] = Field(
+        "literal",
+        description="literal = Eq 4.10 with the estimated zu''; solved = Eq 4.10 with its "
+        "algebraic loop mu zu'' = kp q - Fd + Ftire solved for Fd: "
+        "kp q - alpha/(1-alpha) Ftire(t + horizon) (docs/control.md)",
+    )
+    tire_horizon: NonNegative = Field(
+        0.0,
+        description="solved loop: prediction horizon of the tire force [s], "
+        "Ftire + horizon d/dt Ftire with d/dt Ftire = -kt zu' (0 = none)",
     )
 
     @model_validator(mode="after")
@@ -160,6 +230,9 @@ class ControllerConfig(_Strict):
         "rakheja_sankar_onoff",
         "adaptive",
         "linear",
+        "skyhook_groundhook",
+        "skyhook_add",
+        "lqr",
     ] = "adaptive"
     rate_hz: Positive = Field(1000.0, description="control cycle rate [Hz]")
     trigger: Literal["timer", "imu", "sync"] = "timer"
@@ -173,8 +246,38 @@ class ControllerConfig(_Strict):
     linear_damping: Positive = Field(
         2500.0, description="c of the linear-damper emulation 'linear', F = -c v [N s/m]"
     )
+    hybrid_weight: Annotated[float, Field(ge=0, le=1)] = Field(
+        0.5,
+        description="skyhook_groundhook: weight of skyhook (1) against groundhook (0); the "
+        "gains are sky_damping and ground_damping",
+    )
+    add_crossover_hz: Positive = Field(
+        3.5,
+        description="skyhook_add: crossover frequency [Hz] between skyhook (below) and ADD "
+        "(above); default the log-midpoint of the body and wheel modes",
+    )
+    lqr_accel_weight: NonNegative = Field(
+        1.0, description="lqr: weight of zs''^2 [1/(m/s^2)^2] (comfort)"
+    )
+    lqr_tire_weight: NonNegative = Field(
+        1.0 / 300.0**2, description="lqr: weight of Ftire^2 [1/N^2] (road holding)"
+    )
+    lqr_travel_weight: NonNegative = Field(
+        1.0 / 0.03**2, description="lqr: weight of (zs - zu)^2 [1/m^2] (travel)"
+    )
+    coil_compensation: Literal["none", "inverse"] = Field(
+        "none",
+        description="force laws: 'inverse' commands the current through the exact inverse of "
+        "the first-order coil lag (amplifier.coil_time_constant), docs/control.md",
+    )
     adaptive: AdaptiveConfig = Field(default_factory=AdaptiveConfig)
     estimator: EstimatorConfig = Field(default_factory=EstimatorConfig)
+
+    @model_validator(mode="after")
+    def _lqr_weights(self) -> ControllerConfig:
+        if self.kind == "lqr" and self.lqr_accel_weight <= 0.0:
+            raise ValueError("lqr_accel_weight must be > 0 (it makes the force weight positive)")
+        return self
 
     @model_validator(mode="after")
     def _schedule_present(self) -> ControllerConfig:
