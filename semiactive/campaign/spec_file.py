@@ -462,11 +462,10 @@ def load_campaign(path: str | Path) -> Campaign:
 
 
 def _known_dampers() -> list[str]:
-    from semiactive.control import damper_model
+    from semiactive.control.damper_model import DAMPER_VARIANTS
 
-    # DAMPER_VARIANTS lands with the damper variants (evaluate.py reads it the same way)
-    variants: dict[str, Any] = getattr(damper_model, "DAMPER_VARIANTS", {})
-    return ["default", *variants]
+    # default: the config's map and the simulator's default model (evaluate's meaning)
+    return ["default", *DAMPER_VARIANTS]
 
 
 def _check_references(campaign: Campaign) -> None:

@@ -19,7 +19,7 @@ jobs:
   - name: grid
     kind: simulate
     scenario: [bump, rough]
-    damper: default
+    damper: [default, thesis]
     controller:
       - adaptive
       - {preset: constant_current, setting: {start: 0.5, stop: 2.0, step: 0.5}}
@@ -38,10 +38,11 @@ def _write(tmp_path: Path, text: str, name: str = "c.yaml") -> Path:
 
 def test_the_cartesian_product(tmp_path: Path) -> None:
     c = load_campaign(_write(tmp_path, GOOD))
-    # 2 scenarios x (1 + 4 controller settings) x 3 seeds x 2 latencies x 2 rates
-    assert c.count() == 2 * 5 * 3 * 2 * 2 == 120
+    # 2 scenarios x 2 dampers x (1 + 4 controller settings) x 3 seeds x 2 latencies x 2 rates
+    assert c.count() == 2 * 2 * 5 * 3 * 2 * 2 == 240
     runs = list(c.runs())
-    assert len(runs) == 120 and len({s.key() for _, _, s in runs}) == 120
+    assert len(runs) == 240 and len({s.key() for _, _, s in runs}) == 240
+    assert {s.damper for _, _, s in runs} == {"default", "thesis"}
     job, kind, first = runs[0]
     assert (job, kind) == ("grid", "simulate")
     assert (first.scenario, first.controller, first.setting, first.seed) == (
