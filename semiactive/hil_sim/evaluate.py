@@ -348,27 +348,8 @@ _POOL = {
 
 def result_metrics(res: SimResult, corner: str, window: tuple[float, float]) -> dict[str, float]:
     """Table 5.1 metrics over ``window`` [s], of one corner or pooled over all."""
-    from semiactive.hil_sim import metrics
-
-    dt = res.dt
-    i0, i1 = round(window[0] / dt), min(res.t.size, round(window[1] / dt) + 1)
     names = res.corners if corner == "all" else (corner if res.vehicle == "full" else 0,)
-    per: list[dict[str, float]] = []
-    for c in names:
-        extra = {}
-        if "end_stop_force" in res.channels:
-            extra["end_stop_force"] = res.corner("end_stop_force", c)
-        m = metrics.corner_metrics(
-            res.corner("sprung_accel", c),
-            res.corner("tire_force", c),
-            res.corner("travel", c),
-            res.corner("in_contact", c) > 0.5,
-            res.fs,
-            i0,
-            i1,
-            **extra,
-        )
-        per.append(m.as_dict())
+    per = [res.metrics(c, window).as_dict() for c in names]
     return {k: _pooled([p[k] for p in per], _POOL.get(k, "rms")) for k in per[0]}
 
 

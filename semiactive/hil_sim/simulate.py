@@ -119,15 +119,19 @@ class SimResult:
         """One corner's channel ``name`` as a 1-D array."""
         return self.channels[name][:, self.corner_index(corner)]
 
-    def window_slice(self) -> tuple[int, int]:
-        start, end = self.window
+    def window_slice(self, window: tuple[float, float] | None = None) -> tuple[int, int]:
+        """Sample range of ``window`` [s] (default: the scenario's metrics window)."""
+        start, end = window if window is not None else self.window
         return round(start / self.dt), min(self.t.size, round(end / self.dt) + 1)
 
-    def metrics(self, corner: str | int = 0) -> metrics.CornerMetrics:
-        """Table 5.1 figures of one corner over the scenario's metrics window."""
+    def metrics(
+        self, corner: str | int = 0, window: tuple[float, float] | None = None
+    ) -> metrics.CornerMetrics:
+        """Table 5.1 figures of one corner over ``window`` [s] (default: the scenario's
+        metrics window)."""
         from semiactive.hil_sim import metrics
 
-        i0, i1 = self.window_slice()
+        i0, i1 = self.window_slice(window)
         stop = self.channels.get("end_stop_force")
         return metrics.corner_metrics(
             self.corner("sprung_accel", corner),
