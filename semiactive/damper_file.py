@@ -30,8 +30,10 @@ from semiactive.atomic import write_text_atomic
 from semiactive.config import BUILTIN_PREFIX, Config, builtin_file, read_text
 from semiactive.control.damper_map import DamperMap, DamperMapError
 from semiactive.control.damper_model import (
+    DEFAULT_DAMPER_VARIANT,
     MRDamperCharacteristic,
     MRDamperParameters,
+    damper_variant,
     default_current_grid,
     default_velocity_grid,
     map_from_model,
@@ -234,7 +236,11 @@ def default_damper_map() -> DamperMap:
 
 
 def default_damper_yaml(params: MRDamperParameters | None = None) -> str:
-    """The exact text of ``semiactive/data/default_damper.yaml`` (deterministic)."""
+    """The exact text of ``semiactive/data/default_damper.yaml`` (deterministic).
+
+    ``params=None`` is the nominal map of :data:`DEFAULT_DAMPER_VARIANT`."""
+    if params is None:
+        params = damper_variant(DEFAULT_DAMPER_VARIANT).params
     model = MRDamperCharacteristic(params)
     dmap = map_from_model(model, default_velocity_grid(), default_current_grid())
     provenance = {

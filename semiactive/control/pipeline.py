@@ -27,6 +27,7 @@ from semiactive.control.estimator import (
     Position,
     corner_accelerations,
 )
+from semiactive.control.kalman import KalmanEstimator
 
 NAN = math.nan
 
@@ -48,11 +49,26 @@ class CornerResult:
     """Coil current command [A], always in ``[0, damper_map.i_max]``, never nan."""
 
 
+def coil_inverse(target: float, coil: float, gain: float, i_max: float) -> float:
+    """Command [A] that brings a first-order coil from ``coil`` to ``target`` in one cycle.
+
+    The coil follows ``i+ = i + g (u - i)`` with ``g = 1 - exp(-dt/tau)`` (zero-order hold,
+    exact); solving for ``u`` gives ``u = i + (target - i) / g``. Clipped to ``[0, i_max]``
+    like the amplifier, so a large step is driven at the limit for as many cycles as it takes
+    (the fastest the hardware can do).
+    """
+    u = coil + (target - coil) / gain
+    return 0.0 if not u > 0.0 else (i_max if u > i_max else u)
+
+
 class CornerPipeline:
     """Estimator -> controller -> inverse map for one corner (sampled every ``dt`` s)."""
 
     __slots__ = (
         "_adaptive",
+        "_coil",
+        "_coil_gain",
+        "_commanded",
         "_force_law",
         "_map_velocity",
         "controller",
@@ -68,10 +84,29 @@ class CornerPipeline:
         controller_cfg: ControllerConfig,
         damper_map: DamperMap,
         dt: float,
+        coil_time_constant: float = 0.010,
     ) -> None:
+        """``coil_time_constant`` [s] is the amplifier's (``amplifier.coil_time_constant``):
+        the ``kalman`` estimator predicts the coil current from the commands with it."""
         self.corner = corner
         self.dt = float(dt)
-        self.estimator = CornerEstimator(corner, controller_cfg.estimator, dt)
+        est_cfg = controller_cfg.estimator
+        self.estimator: CornerEstimator | KalmanEstimator
+        self._commanded = None
+        # the clipped-optimal LQR feeds back the model's states: it always runs on the Kalman
+        # filter of that model (docs/control.md, "Baselines")
+        if est_cfg.kind == "kalman" or controller_cfg.kind == "lqr":
+            kf = KalmanEstimator(corner, est_cfg, dt, coil_time_constant)
+            self.estimator = kf
+            self._commanded = kf.commanded
+        else:
+            self.estimator = CornerEstimator(corner, est_cfg, dt)
+        # exact inverse of the coil lag (docs/control.md, "Delay compensation"): the coil
+        # moves by g = 1 - exp(-dt/tau) of the way to the command per cycle
+        self._coil_gain = 0.0
+        self._coil = 0.0
+        if controller_cfg.coil_compensation == "inverse" and coil_time_constant > 0.0:
+            self._coil_gain = -math.expm1(-self.dt / coil_time_constant)
         self.controller: AnyController = make_controller(controller_cfg, corner, dt)
         self.dmap = damper_map
         ctl = self.controller
@@ -90,6 +125,7 @@ class CornerPipeline:
 
     def reset(self) -> None:
         """Forget filter and adaptation states (as after construction)."""
+        self._coil = 0.0
         self.estimator.reset()
         self.controller.reset()
 
@@ -108,6 +144,10 @@ class CornerPipeline:
             map_velocity = self._map_velocity
             v = state.rattle_velocity if map_velocity is None else map_velocity(state)
             current = dmap.current_for(v, force)
+            g = self._coil_gain
+            if g > 0.0:
+                current = coil_inverse(current, self._coil, g, dmap.i_max)
+                self._coil += g * (current - self._coil)
         else:
             force = NAN
             current = self.controller.command(state, t).current
@@ -115,6 +155,9 @@ class CornerPipeline:
                 current = 0.0
             elif current > dmap.i_max:
                 current = dmap.i_max
+        commanded = self._commanded
+        if commanded is not None:
+            commanded(current, dmap)
         a = self._adaptive
         if a is not None:
             return CornerResult(state, a.alpha_f, a.alpha_s, a.alpha, force, current)
@@ -136,7 +179,8 @@ class VehicleController:
         self.dt = float(dt) if dt is not None else 1.0 / cfg.controller.rate_hz
         self.corners = cfg.vehicle.corner_list()
         self.pipelines = [
-            CornerPipeline(c, cfg.controller, damper_map, self.dt) for c in self.corners
+            CornerPipeline(c, cfg.controller, damper_map, self.dt, cfg.amplifier.coil_time_constant)
+            for c in self.corners
         ]
         self._positions = [Position(float(c.x), float(c.y)) for c in self.corners]
         self._rates = BodyRateDifferentiator(cfg.controller.estimator.lowpass_hz, self.dt)

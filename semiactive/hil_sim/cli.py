@@ -17,8 +17,10 @@ from semiactive.errors import UserError
 VEHICLES = ("quarter", "full")
 
 
-def register(sub: Any) -> None:
-    """Add ``sim`` and its subcommands to the top-level parser."""
+def register(sub: Any) -> Any:
+    """Add ``sim`` and its subcommands to the top-level parser; returns the ``sim``
+    subparsers action, so that layers above (campaign) add theirs without hil_sim importing
+    them."""
     sim = sub.add_parser(
         "sim",
         help="simulated vehicle: offline controller runs and comparisons",
@@ -27,6 +29,7 @@ def register(sub: Any) -> None:
     )
     sim_sub = sim.add_subparsers(dest="sim_command", metavar="ACTION", required=True)
     add_sim_commands(sim_sub)
+    return sim_sub
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -78,6 +81,11 @@ def add_sim_commands(sim_sub: Any) -> None:
         help="directory for the PNG plots (default ./sim-out)",
     )
     cmp.add_argument("--no-plots", action="store_true", help="do not write plots")
+    cmp.add_argument(
+        "--no-front",
+        action="store_true",
+        help="skip the distances to the passive front (58 more runs on the same road)",
+    )
     cmp.set_defaults(handler=_cmd_compare)
 
     run = sim_sub.add_parser(
@@ -92,7 +100,8 @@ def add_sim_commands(sim_sub: Any) -> None:
         default=None,
         metavar="KIND",
         help="passive, constant_current, skyhook, skyhook_onoff, groundhook, rakheja_sankar, "
-        "rakheja_sankar_onoff, adaptive (default: the config's)",
+        "rakheja_sankar_onoff, adaptive, linear, skyhook_groundhook, skyhook_add, lqr "
+        "(default: the config's)",
     )
     run.set_defaults(handler=_cmd_run)
 
@@ -115,16 +124,29 @@ def _show_progress(args: argparse.Namespace) -> bool:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from semiactive.hil_sim.compare import (
+        COMPARE_CONTROLLERS,
         comparison_json,
+        format_front_distances,
         format_table,
+        front_report,
         run_comparison,
         write_plots,
     )
+    from semiactive.hil_sim.front import front_json
 
     cfg, scenario = _load(args)
+    progress = _show_progress(args)
     cmp = run_comparison(
-        cfg, scenario, args.vehicle, corner=args.corner, progress=_show_progress(args)
+        cfg,
+        scenario,
+        args.vehicle,
+        controllers=COMPARE_CONTROLLERS,
+        corner=args.corner,
+        progress=progress,
     )
+    report = None
+    if not args.no_front:
+        report = front_report(cmp, args.scenario, args.config, progress=progress)
     plots: list[Path] = []
     if not args.no_plots:
         try:
@@ -134,9 +156,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.json:
         data = comparison_json(cmp)
         data["plots"] = [str(p) for p in plots]
+        if report is not None:
+            data["front"] = front_json([report])[0]
         print(json.dumps(data, indent=2))
     else:
         print(format_table(cmp))
+        if report is not None:
+            print(format_front_distances(report))
         for p in plots:
             print(f"wrote {p}")
     return 0

@@ -23,6 +23,7 @@ from __future__ import annotations
 import gc
 import sys
 from array import array
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
@@ -32,7 +33,7 @@ import numpy.typing as npt
 
 from semiactive.config import CORNERS, Config, ScheduleStep
 from semiactive.control.damper_map import DamperMap
-from semiactive.control.damper_model import MRDamperCharacteristic
+from semiactive.control.damper_model import DEFAULT_DAMPER_VARIANT, damper_variant
 from semiactive.control.pipeline import CornerPipeline, CornerResult, VehicleController
 from semiactive.damper_file import damper_map_for
 from semiactive.hil_sim.amplifier import SimAmplifier
@@ -55,6 +56,7 @@ CORNER_CHANNELS: tuple[str, ...] = (
     "in_contact",  # 1.0 while the tire touches the road
     "damper_force",  # true damper force [N]
     "coil_current",  # true coil current [A]
+    "end_stop_force",  # true end-stop (bump stop) force on the sprung mass [N], 0 when free
     "current_command",  # controller output [A]
     "force_demand",  # controller force demand [N] (nan for current controllers)
     "alpha",
@@ -70,8 +72,8 @@ BODY_CHANNELS: tuple[str, ...] = (
     "long_accel",
     "lat_accel",
 )
-_PLANT_CHANNELS = CORNER_CHANNELS[:7]  # copied from the plant each cycle, in this order
-_RESULT_CHANNELS = CORNER_CHANNELS[7:13]  # from the CornerResult of each cycle
+_PLANT_CHANNELS = CORNER_CHANNELS[:8]  # copied from the plant each cycle, in this order
+_RESULT_CHANNELS = CORNER_CHANNELS[8:14]  # from the CornerResult of each cycle
 
 
 @dataclass
@@ -118,15 +120,20 @@ class SimResult:
         """One corner's channel ``name`` as a 1-D array."""
         return self.channels[name][:, self.corner_index(corner)]
 
-    def window_slice(self) -> tuple[int, int]:
-        start, end = self.window
+    def window_slice(self, window: tuple[float, float] | None = None) -> tuple[int, int]:
+        """Sample range of ``window`` [s] (default: the scenario's metrics window)."""
+        start, end = window if window is not None else self.window
         return round(start / self.dt), min(self.t.size, round(end / self.dt) + 1)
 
-    def metrics(self, corner: str | int = 0) -> metrics.CornerMetrics:
-        """Table 5.1 figures of one corner over the scenario's metrics window."""
+    def metrics(
+        self, corner: str | int = 0, window: tuple[float, float] | None = None
+    ) -> metrics.CornerMetrics:
+        """Table 5.1 figures of one corner over ``window`` [s] (default: the scenario's
+        metrics window)."""
         from semiactive.hil_sim import metrics
 
-        i0, i1 = self.window_slice()
+        i0, i1 = self.window_slice(window)
+        stop = self.channels.get("end_stop_force")
         return metrics.corner_metrics(
             self.corner("sprung_accel", corner),
             self.corner("tire_force", corner),
@@ -135,6 +142,7 @@ class SimResult:
             self.fs,
             i0,
             i1,
+            end_stop_force=None if stop is None else stop[:, self.corner_index(corner)],
         )
 
 
@@ -198,8 +206,11 @@ def build_plant(
     corner: str = "fl",
     damper: DamperCharacteristic | None = None,
 ) -> QuarterCar | FullCar:
-    """The plant for ``vehicle`` with the true damper (default :class:`MRDamperCharacteristic`)."""
-    true_damper: DamperCharacteristic = damper if damper is not None else MRDamperCharacteristic()
+    """The plant for ``vehicle`` with the true damper (default: the characteristic of
+    :data:`~semiactive.control.damper_model.DEFAULT_DAMPER_VARIANT`)."""
+    true_damper: DamperCharacteristic = (
+        damper if damper is not None else damper_variant(DEFAULT_DAMPER_VARIANT).characteristic()
+    )
     amp = cfg.amplifier
     if vehicle == "quarter":
         return QuarterCar(
@@ -220,13 +231,23 @@ def simulate(
     sensor_config: SensorConfig | None = None,
     record_sensors: bool = False,
     progress: bool = False,
+    actuation_delay: int = 0,
+    plant_cfg: Config | None = None,
 ) -> SimResult:
     """Run ``cfg.controller`` (or ``controller`` kind) over ``scenario`` on the model.
 
     ``vehicle`` defaults to the scenario's; a quarter car simulates ``corner`` of the config.
     ``damper`` is the true damper of the plant (default: the analytic model behind the default
     map), ``damper_map`` the controller's map (default: the config's).
+
+    Perturbations the controller is not told about (robustness studies):
+    ``actuation_delay`` holds each cycle's current commands back by that many control periods
+    before the amplifier gets them (latency between sampling and actuation), and ``plant_cfg``
+    builds the plant from another vehicle (e.g. a heavier body) while the controller keeps
+    ``cfg``.
     """
+    if actuation_delay < 0:
+        raise ValueError(f"actuation_delay must be >= 0 cycles (got {actuation_delay})")
     kind: VehicleKind = vehicle or scenario.vehicle
     if controller is not None:
         cfg = with_controller(cfg, controller)
@@ -237,7 +258,7 @@ def simulate(
     nc = len(corners)
     dmap = damper_map if damper_map is not None else damper_map_for(cfg)
 
-    plant = build_plant(cfg, kind, corner, damper)
+    plant = build_plant(plant_cfg or cfg, kind, corner, damper)
     amp = SimAmplifier(cfg.amplifier, corners)
     suite = SensorSuite(
         sensor_config or SensorConfig(),
@@ -256,7 +277,9 @@ def simulate(
     log = _SensorRecorder(nc) if record_sensors else None
 
     if kind == "quarter":
-        pipe = CornerPipeline(cfg.vehicle.corner(corner), cfg.controller, dmap, dt)
+        pipe = CornerPipeline(
+            cfg.vehicle.corner(corner), cfg.controller, dmap, dt, cfg.amplifier.coil_time_constant
+        )
 
         def control(tk: float) -> list[CornerResult]:
             return [pipe.step(suite.heave_accel, suite.travel[0], tk)]
@@ -277,6 +300,8 @@ def simulate(
     record_body = body_rec.extend
     width = len(_RESULT_CHANNELS)
     span = width * nc
+    # commands in flight between the controller and the amplifier (latency perturbation)
+    in_flight: deque[list[float]] = deque()
     # The loop allocates and frees many small containers per cycle but makes no reference
     # cycles: the cyclic collector's passes would cost time and find nothing.
     gc_was_enabled = gc.isenabled()
@@ -299,9 +324,15 @@ def simulate(
             record_plant(plant.in_contact)
             record_plant(plant.damper_force)
             record_plant(plant.coil_current)
+            record_plant(plant.end_stop_force)
             record_body((plant.heave_accel, plant.roll_rate, plant.pitch_rate))
             # result_rec[-span::width]: this cycle's current command of each corner
-            step(dt, road[k + 1], drive(tk, result_rec[-span::width]), ax[k + 1], ay[k + 1])
+            command: Sequence[float] = result_rec[-span::width]
+            if actuation_delay:
+                in_flight.append(list(command))
+                # until the first command has arrived the amplifier holds it (settled start)
+                command = in_flight.popleft() if len(in_flight) > actuation_delay else in_flight[0]
+            step(dt, road[k + 1], drive(tk, command), ax[k + 1], ay[k + 1])
             if k % chunk == chunk - 1:
                 tick(chunk)
         tick(n % chunk)

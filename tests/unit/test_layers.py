@@ -42,11 +42,22 @@ ALLOWED: dict[str, set[str]] = {
     "calibration": CLI | {"atomic", "control", "damper_file", "firmware_interface", "recording"},
     "analysis": CLI | {"damper_file", "standards"},
     "hil": CLI | {"daemon", "firmware_interface", "hil_sim", "recording"},
-    "bench": {"config", "control", "daemon", "damper_file", "firmware_interface", "hil", "hil_sim"},
+    # the batch layer above the vehicle: Dask, pyarrow (nothing below imports it)
+    "campaign": CLI | {"control", "hil_sim"},
+    "bench": {
+        "campaign",
+        "config",
+        "control",
+        "daemon",
+        "damper_file",
+        "firmware_interface",
+        "hil",
+        "hil_sim",
+    },
 }
 
 # Edges ALLOWED keeps although no module uses them today (a rule of docs/architecture.md).
-KEPT_UNUSED: set[tuple[str, str]] = {("control", "standards")}
+KEPT_UNUSED: set[tuple[str, str]] = set()
 
 CONTROL_FORBIDDEN = frozenset(
     {"asyncio", "time", "socket", "can", "os", "tempfile", "threading", "subprocess", "yaml"}
