@@ -283,6 +283,7 @@ def _progress_factory(enabled: bool) -> Any:
 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
+    from semiactive.calibration.atomic import atomic_path
     from semiactive.calibration.calibrate import FitOptions, calibrate
     from semiactive.calibration.fit import FitSettings
     from semiactive.config import load_config
@@ -327,13 +328,16 @@ def _cmd_fit(args: argparse.Namespace) -> int:
             + "\n  - ".join(result.problems)
             + "\n(--force writes the map anyway and records these as warnings)"
         )
-    save_damper_map(
-        result.dmap,
-        output,
-        provenance=result.provenance,
-        fit_quality=result.fit_quality,
-        warnings=result.warnings,
-    )
+    # save_damper_map checks the map by loading it back; atomic_path gives the file the mode of
+    # the one it replaces (0644 when new), so the service user can still read it after a refit
+    with atomic_path(output) as tmp:
+        save_damper_map(
+            result.dmap,
+            tmp,
+            provenance=result.provenance,
+            fit_quality=result.fit_quality,
+            warnings=result.warnings,
+        )
     if args.json:
         _print_json(summary)
     else:

@@ -68,6 +68,8 @@ def fitted(tmp_path_factory: pytest.TempPathFactory) -> Fitted:
 
 def test_fitted_map_matches_the_true_damper(fitted: Fitted) -> None:
     assert fitted.summary["ok"] and fitted.summary["written"]
+    # readable by the daemon's DynamicUser service, which reloads it on SIGHUP (not mkstemp's 0600)
+    assert fitted.out.stat().st_mode & 0o777 == 0o644
     dmap = load_damper_map(fitted.out)
     assert dmap.current_grid.tolist() == pytest.approx([c for c, _ in PLAN], abs=0.02)
     true = MRDamperCharacteristic()
