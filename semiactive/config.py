@@ -230,6 +230,11 @@ class LoggingConfig(_Strict):
     rotate_bytes: Annotated[int, Field(gt=0)] = 256 * 1024 * 1024
     rotate_seconds: Positive = 3600.0
     queue_size: Annotated[int, Field(gt=0)] = 100_000
+    close_timeout: Positive = Field(
+        2.0,
+        description="s the writer may spend on the queued backlog at stop; what is still queued "
+        "then is dropped and counted, so stop stays well inside systemd's TimeoutStopSec",
+    )
     enabled: bool = True
 
 

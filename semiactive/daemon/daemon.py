@@ -84,6 +84,9 @@ class RunSummary:
     log_files: list[str] = field(default_factory=list)
     log_records: int = 0
     log_dropped: int = 0
+    log_dropped_at_close: int = 0
+    """Of ``log_dropped``: still queued when ``logging.close_timeout`` ran out at stop."""
+    log_close_seconds: float | None = None
     log_failed: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
@@ -104,6 +107,16 @@ class RunSummary:
             f"rejected={self.frames_rejected}, send failures {self.send_failures}, "
             f"bus reopens {self.bus_reopens}, final mode {self.mode}; "
             f"log: {logs} ({self.log_records} records, {self.log_dropped} dropped"
+            + (
+                f" ({self.log_dropped_at_close} of them queued at stop)"
+                if self.log_dropped_at_close
+                else ""
+            )
+            + (
+                f", closed in {self.log_close_seconds:.2f} s"
+                if self.log_close_seconds is not None
+                else ""
+            )
             + (f", FAILED: {self.log_failed}" if self.log_failed else "")
             + ")"
         )
@@ -130,6 +143,15 @@ def load_all(cfg: Config) -> Loaded:
     dbc_spec = cfg.resolve_ref(cfg.dbc)
     db = load_database(dbc_spec, _config_dir(cfg))
     return Loaded(cfg, dmap, db, str(map_spec), str(dbc_spec))
+
+
+def describe_map(dmap: Any) -> str:
+    """One line naming a damper map by source and grids (reload messages, the journal)."""
+    i, v = dmap.current_grid, dmap.velocity_grid
+    return (
+        f"{dmap.source}, {len(i)} currents {float(i[0]):g}..{float(i[-1]):g} A, "
+        f"{len(v)} velocities {float(v[0]):g}..{float(v[-1]):g} m/s"
+    )
 
 
 def _config_dir(cfg: Config) -> Path | None:
@@ -211,6 +233,7 @@ class Daemon:
         self._receive_errors_logged = 0
         self._tasks: list[asyncio.Task[Any]] = []
         self.status_period_cycles = max(1, round(self.io.status_period_s * self.rate_hz))
+        self._map_text = describe_map(self.loaded.damper_map)
 
     # ---- clock ----------------------------------------------------------------------------
 
@@ -484,14 +507,15 @@ class Daemon:
             self.summary.reloads_refused += 1
             self._event(
                 "reload",
-                f"calibration reload refused, keeping {self.loaded.map_source}: {exc}",
+                f"calibration reload refused, keeping the map in use ({self._map_text}): {exc}",
                 logging.ERROR,
                 ok=False,
             )
             return False
         self.controller.set_damper_map(dmap)
+        self._map_text = describe_map(dmap)
         self.summary.reloads += 1
-        self._event("reload", f"calibration reloaded from {spec}", ok=True)
+        self._event("reload", f"calibration reloaded: {self._map_text}", ok=True)
         return True
 
     # ---- run ------------------------------------------------------------------------------
@@ -666,8 +690,20 @@ class Daemon:
         self._close_bus()
         self._fill_summary()
         if self.runlog is not None:
-            self.runlog.close()
+            rl = self.runlog
+            rl.close()
             self._fill_summary()
+            # after close: the journal gets it even though the log file no longer can
+            log.log(
+                logging.WARNING if rl.dropped_at_close else logging.INFO,
+                "log closed in %.2f s: %d records written, %d dropped (%d still queued at stop "
+                "after logging.close_timeout %g s)",
+                rl.close_seconds or 0.0,
+                rl.written,
+                rl.dropped,
+                rl.dropped_at_close,
+                self.cfg.logging.close_timeout,
+            )
 
     def _fill_summary(self) -> None:
         s = self.summary
@@ -679,6 +715,8 @@ class Daemon:
             s.log_files = [str(p) for p in self.runlog.files]
             s.log_records = self.runlog.written
             s.log_dropped = self.runlog.dropped
+            s.log_dropped_at_close = self.runlog.dropped_at_close
+            s.log_close_seconds = self.runlog.close_seconds
             s.log_failed = self.runlog.failed
 
 

@@ -6,10 +6,18 @@ counted (:attr:`RunLog.dropped`), so logging can never delay a cycle. The writer
 (:class:`~semiactive.config.LoggingConfig`): one run gives ``<run>-0001.mcap``,
 ``<run>-0002.mcap``, ... in the log directory. Any write error (ENOSPC, EIO, a vanished
 directory) stops logging with one clear message; control goes on.
+
+Closing is bounded: the writer gets ``LoggingConfig.close_timeout`` seconds for the backlog
+still queued at stop, then drops the rest (counted in :attr:`RunLog.dropped_at_close`) and
+finishes the file. Why: on a slow CPU the real-time cycle thread keeps the (lower-priority)
+writer from running, the backlog grows to ``queue_size`` records, and writing all of it took
+longer than systemd's ``TimeoutStopSec=10s``: the daemon was SIGKILLed mid-close and the file
+lost its summary. A complete file with a counted, reported loss is better than a killed one.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import queue
@@ -26,12 +34,18 @@ log = logging.getLogger("semiactive.daemon")
 
 _STOP = object()
 
+_POLL_S = 0.1
+"""How often an idle writer looks whether close() has given up on the sentinel."""
+_FINISH_TIMEOUT_S = 5.0
+"""close(): how long, beyond the backlog budget, finishing the file (footer) may take."""
+
 
 class RunLog:
     """Queue + writer thread + rotation around :class:`~semiactive.recording.McapRecorder`.
 
-    ``frame``/``cycle``/``event`` are safe from any thread and never block. ``close()`` drains
-    the queue, finishes the current file and joins the thread.
+    ``frame``/``cycle``/``event`` are safe from any thread and never block. ``close()`` writes
+    the queued backlog for at most ``cfg.close_timeout`` seconds, drops (and counts) what is left,
+    finishes the current file and joins the thread.
     """
 
     def __init__(
@@ -48,6 +62,11 @@ class RunLog:
         self.files: list[Path] = []
         self._dropped_queue = 0  # counted by producers
         self._dropped_writer = 0  # counted by the writer thread (after a failure)
+        self.dropped_at_close = 0
+        """Records still queued when the close budget ran out: dropped, not written."""
+        self.close_seconds: float | None = None
+        """How long close() took (writing the backlog, finishing the file) [s]."""
+        self._drain_deadline: float | None = None  # monotonic; set by close()
         self.written = 0
         self.failed: str | None = None
         self.frames_logged = 0
@@ -130,7 +149,16 @@ class RunLog:
 
     def _run(self) -> None:
         while True:
-            item = self._queue.get()
+            deadline = self._drain_deadline
+            if deadline is not None and time.monotonic() >= deadline:
+                self._discard_backlog()
+                break
+            try:
+                item = self._queue.get(timeout=_POLL_S)
+            except queue.Empty:
+                if self._drain_deadline is not None:
+                    break  # closed and empty: the sentinel did not fit into the full queue
+                continue
             if item is _STOP:
                 break
             if self.failed is not None:
@@ -142,6 +170,18 @@ class RunLog:
             except Exception as exc:  # ENOSPC, EIO, ...: stop logging, never stop control
                 self._fail(exc)
         self._finish()
+
+    def _discard_backlog(self) -> None:
+        """The close budget is spent: count what is still queued as dropped, write none of it."""
+        n = 0
+        while True:
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                break
+            if item is not _STOP:
+                n += 1
+        self.dropped_at_close += n
 
     def _fail(self, exc: BaseException) -> None:
         why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
@@ -161,26 +201,39 @@ class RunLog:
             except Exception as exc:
                 self._fail(exc)
 
-    def close(self, timeout: float = 10.0) -> None:
-        """Write everything queued, finish the file(s), join the writer thread (idempotent)."""
+    def close(self, timeout: float | None = None) -> None:
+        """Write the backlog for at most ``timeout`` s (default ``cfg.close_timeout``), drop and
+        count the rest, finish the file(s) and join the writer thread (idempotent)."""
         if self._closed:
             return
-        self._closed = True
+        self._closed = True  # producers drop (and count) from here on
+        start = time.monotonic()
+        budget = self.cfg.close_timeout if timeout is None else timeout
         if self._thread is None:
             if self._recorder is not None:
                 self._recorder.close()
+            self.close_seconds = time.monotonic() - start
             return
-        # The sentinel must get in even when the queue is full: block briefly for it.
-        try:
-            self._queue.put(_STOP, timeout=timeout)
-        except queue.Full:
-            log.error("log writer stuck: %d records not written", self._queue.qsize())
-        self._thread.join(timeout)
+        self._drain_deadline = start + budget
+        # when the queue is full the writer stops at the deadline or once it is empty instead
+        with contextlib.suppress(queue.Full):
+            self._queue.put_nowait(_STOP)
+        self._thread.join(budget + _FINISH_TIMEOUT_S)
+        if self._thread.is_alive():
+            left = self._queue.qsize()
+            self.dropped_at_close += left
+            log.error(
+                "log writer stuck finishing %s: %d queued records not written",
+                self._recorder.path if self._recorder is not None else self.directory,
+                left,
+            )
+        self.close_seconds = time.monotonic() - start
 
     @property
     def dropped(self) -> int:
-        """Records not written: queue full, after a write failure, or after close()."""
-        return self._dropped_queue + self._dropped_writer
+        """Records not written: queue full, after a write failure, after close(), or still
+        queued when the close budget ran out (:attr:`dropped_at_close`)."""
+        return self._dropped_queue + self._dropped_writer + self.dropped_at_close
 
     def set_fifo_priority(self, priority: int) -> str:
         """Run the writer thread SCHED_FIFO at ``priority``; returns the outcome for the log.
@@ -203,5 +256,7 @@ class RunLog:
             "files": [str(p) for p in self.files],
             "written": self.written,
             "dropped": self.dropped,
+            "dropped_at_close": self.dropped_at_close,
+            "close_seconds": self.close_seconds,
             "failed": self.failed,
         }

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -124,3 +125,69 @@ def test_writer_thread_priority_outcome_is_reported(
     log.close()
     # It addressed the writer thread itself, not the process.
     assert log._thread is not None and seen == [(log._thread.native_id, os.SCHED_FIFO)]
+
+
+def test_close_bounds_the_backlog_and_counts_what_it_drops(tmp_path: Path) -> None:
+    # A writer that manages ~1000 records/s (a slow CPU) with 20 000 queued at stop: close()
+    # must return after ~close_timeout, with a complete file and the rest counted as dropped.
+    cfg = LoggingConfig(directory=str(tmp_path), queue_size=50_000, close_timeout=0.3)
+    log = RunLog(cfg, {}, run_name="run")
+    gate = threading.Event()
+    original = log._write
+
+    def slow_write(item: tuple[Any, ...]) -> None:
+        gate.wait(10)
+        time.sleep(0.001)
+        original(item)
+
+    log._write = slow_write  # type: ignore[method-assign]
+    log.start()
+    n = 20_000
+    for i in range(n):
+        log.frame("rx", _msg(i))
+    gate.set()
+    t0 = time.monotonic()
+    log.close()
+    took = time.monotonic() - t0
+    assert took < 0.3 + 1.0, took
+    assert log.close_seconds is not None and log.close_seconds == pytest.approx(took, abs=0.05)
+    written = len(list(read_frames(log.files[0])))  # a complete file, footer and all
+    assert 0 < written < n
+    assert log.dropped_at_close > 0
+    assert written + log.dropped == n and log.dropped == log.dropped_at_close
+    assert log.stats()["dropped_at_close"] == log.dropped_at_close
+
+
+def test_close_with_a_full_queue_still_finishes(tmp_path: Path) -> None:
+    # the sentinel does not fit into a full queue: the writer stops at the deadline anyway
+    cfg = LoggingConfig(directory=str(tmp_path), queue_size=100, close_timeout=0.2)
+    log = RunLog(cfg, {}, run_name="run")
+    gate = threading.Event()
+    original = log._write
+
+    def slow_write(item: tuple[Any, ...]) -> None:
+        gate.wait(10)
+        time.sleep(0.01)
+        original(item)
+
+    log._write = slow_write  # type: ignore[method-assign]
+    log.start()
+    for i in range(300):
+        log.frame("rx", _msg(i))
+    assert log._queue.full()
+    gate.set()
+    t0 = time.monotonic()
+    log.close()
+    assert time.monotonic() - t0 < 1.5
+    written = len(list(read_frames(log.files[0])))
+    assert written + log.dropped == 300 and log.dropped_at_close > 0
+
+
+def test_close_writes_a_small_backlog_completely(tmp_path: Path) -> None:
+    log = RunLog(LoggingConfig(directory=str(tmp_path)), {}, run_name="run")
+    log.start()
+    for i in range(2000):
+        log.frame("rx", _msg(i))
+    log.close()
+    assert len(list(read_frames(log.files[0]))) == 2000
+    assert (log.dropped, log.dropped_at_close) == (0, 0)

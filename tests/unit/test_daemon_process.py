@@ -162,7 +162,7 @@ def test_sighup_with_a_broken_calibration_keeps_the_old_map(
     code, err = finish(proc, signal.SIGTERM)
     assert code == 0, err
     assert "calibration reload refused" in err and str(cal) in err
-    assert f"keeping {cal}" in err
+    assert f"keeping the map in use ({cal}, " in err
     [reload] = [e for e in read_events(the_log(tmp_path)) if e["kind"] == "reload"]
     assert reload["ok"] is False
 
