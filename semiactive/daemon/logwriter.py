@@ -8,8 +8,8 @@ counted (:attr:`RunLog.dropped`), so logging can never delay a cycle. The writer
 directory) stops logging with one clear message; control goes on.
 
 Closing is bounded: the writer gets ``LoggingConfig.close_timeout`` seconds for the backlog
-still queued at stop, then drops the rest (counted in :attr:`RunLog.dropped_at_close`) and
-finishes the file. Why: on a slow CPU the real-time cycle thread keeps the (lower-priority)
+still queued at stop, then drops the frames and cycles left (counted in
+:attr:`RunLog.dropped_at_close`; the events among them are still written) and finishes the file. Why: on a slow CPU the real-time cycle thread keeps the (lower-priority)
 writer from running, the backlog grows to ``queue_size`` records, and writing all of it took
 longer than systemd's ``TimeoutStopSec=10s``: the daemon was SIGKILLed mid-close and the file
 lost its summary. A complete file with a counted, reported loss is better than a killed one.
@@ -172,16 +172,39 @@ class RunLog:
         self._finish()
 
     def _discard_backlog(self) -> None:
-        """The close budget is spent: count what is still queued as dropped, write none of it."""
+        """The close budget is spent: drop the queued frames and cycles (counted), but still write
+        the events among them (few, and the newest say how the run ended: stop, failsafe), then
+        one ``log`` event with the count."""
         n = 0
         while True:
             try:
                 item = self._queue.get_nowait()
             except queue.Empty:
                 break
-            if item is not _STOP:
-                n += 1
+            if item is _STOP:
+                continue
+            if item[0] == "event" and self.failed is None:
+                try:
+                    self._write(item)
+                except Exception as exc:
+                    self._fail(exc)
+                continue
+            n += 1
         self.dropped_at_close += n
+        if self.failed is None and self._recorder is not None:
+            try:
+                self._write(
+                    (
+                        "event",
+                        "log",
+                        f"{n} frame and cycle records still queued at stop were dropped "
+                        f"(logging.close_timeout {self.cfg.close_timeout:g} s)",
+                        time.time_ns(),
+                        {"dropped_at_close": n},
+                    )
+                )
+            except Exception as exc:
+                self._fail(exc)
 
     def _fail(self, exc: BaseException) -> None:
         why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)

@@ -145,6 +145,7 @@ def test_close_bounds_the_backlog_and_counts_what_it_drops(tmp_path: Path) -> No
     n = 20_000
     for i in range(n):
         log.frame("rx", _msg(i))
+    log.event("stop", "failsafe command sent")  # queued last: still written
     gate.set()
     t0 = time.monotonic()
     log.close()
@@ -156,6 +157,9 @@ def test_close_bounds_the_backlog_and_counts_what_it_drops(tmp_path: Path) -> No
     assert log.dropped_at_close > 0
     assert written + log.dropped == n and log.dropped == log.dropped_at_close
     assert log.stats()["dropped_at_close"] == log.dropped_at_close
+    events = list(read_events(log.files[0]))
+    assert [e["kind"] for e in events] == ["stop", "log"]
+    assert events[1]["dropped_at_close"] == log.dropped_at_close
 
 
 def test_close_with_a_full_queue_still_finishes(tmp_path: Path) -> None:
