@@ -104,6 +104,13 @@ def test_unit_has_the_service_contract() -> None:
     assert svc["LogsDirectory"] == svc["StateDirectory"] == "semiactive"
     device = "sys-subsystem-net-devices-can0.device"
     assert unit["BindsTo"] == device and device in unit["After"].split()
+    # enabled, it is wanted by the device too: started again when can0 comes back
+    wanted_by = [
+        ln.split("=", 1)[1].strip()
+        for ln in UNIT.read_text().splitlines()
+        if ln.startswith("WantedBy=")
+    ]
+    assert wanted_by == ["multi-user.target", device]
 
 
 def test_network_file_brings_can0_up_at_1_mbit_with_busoff_restart() -> None:
