@@ -56,6 +56,36 @@ _SEND_FAILURES_PER_SECOND_FOR_REOPEN = 0.1
 STATS_INTERVAL_S = 60.0
 """How often the running daemon logs its cycle/lateness statistics."""
 
+OVERLOAD_WINDOW_S = 5.0
+"""Timer trigger: how often the share of missed deadlines is checked."""
+OVERLOAD_MISSED_SHARE = 0.1
+"""More missed deadlines than this share of a window: the rate is not sustained (warning)."""
+
+
+def overload_message(
+    rate_hz: float, cycles: int, missed: int, window_s: float, fifo: bool
+) -> str | None:
+    """The warning for a window with ``cycles`` run and ``missed`` deadlines, or None if fine.
+
+    Why it matters beyond the control itself: a SCHED_FIFO loop that cannot keep its rate runs
+    cycle after cycle and leaves every SCHED_OTHER process (systemd, journald, systemctl) only
+    the kernel's real-time throttling share (50 ms/s by default), so even ``systemctl reload``
+    or ``stop`` takes seconds (measured in docs/daemon.md, "Under systemd").
+    """
+    total = cycles + missed
+    if total == 0 or missed <= OVERLOAD_MISSED_SHARE * total:
+        return None
+    text = (
+        f"cannot sustain {rate_hz:g} Hz: {100.0 * missed / total:.0f} % of the deadlines of the "
+        f"last {window_s:g} s missed ({cycles} cycles run)"
+    )
+    if fifo:
+        text += (
+            "; at SCHED_FIFO this starves every other process (systemd included) down to the "
+            "kernel's real-time throttling share"
+        )
+    return text
+
 
 @dataclass
 class RunSummary:
@@ -623,6 +653,7 @@ class Daemon:
             self._event(
                 "tick", text, logging.INFO if self._ticker.kind == "timerfd" else logging.WARNING
             )
+            self._tasks.append(loop.create_task(self._overload_watch()))
             return
         self.summary.tick_source = self.trigger
         self._event("tick", f"cycles triggered by each valid {self.trigger.upper()} frame")
@@ -651,6 +682,29 @@ class Daemon:
                 last = self.summary.cycles
                 self.notifier.notify("WATCHDOG=1")
             await asyncio.sleep(interval)
+
+    async def _overload_watch(self) -> None:
+        """Timer trigger: warn (journal, /events) while the rate is not sustained, once a minute."""
+        prev_cycles, prev_missed = self.summary.cycles, self.summary.missed_deadlines
+        warned_at: float | None = None
+        while True:
+            await asyncio.sleep(OVERLOAD_WINDOW_S)
+            s = self.summary
+            text = overload_message(
+                self.rate_hz,
+                s.cycles - prev_cycles,
+                s.missed_deadlines - prev_missed,
+                OVERLOAD_WINDOW_S,
+                _is_fifo(),
+            )
+            prev_cycles, prev_missed = s.cycles, s.missed_deadlines
+            if text is None:
+                warned_at = None
+                continue
+            now = time.monotonic()
+            if warned_at is None or now - warned_at >= STATS_INTERVAL_S:
+                warned_at = now
+                self._event("overload", text, logging.WARNING)
 
     async def _periodic_stats(self) -> None:
         """Every STATS_INTERVAL_S: cycles, missed deadlines, lateness, log drops (journal+MCAP)."""

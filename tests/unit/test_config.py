@@ -80,6 +80,18 @@ def test_non_positive_mass_or_stiffness(
     assert err.count("\n") == 1  # one problem, one line
 
 
+@pytest.mark.parametrize("value", [0, -1.5])
+def test_non_positive_log_close_timeout(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], value: float
+) -> None:
+    data = _sts()
+    data["logging"]["close_timeout"] = value
+    rc, err = _check(tmp_path, data, capsys)
+    assert rc == 2
+    assert f"logging.close_timeout: Input should be greater than 0 (got {value})" in err
+    assert err.count("\n") == 1
+
+
 def test_missing_corner(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     data = _sts()
     del data["vehicle"]["corners"]["rr"]

@@ -482,3 +482,16 @@ def test_a_failing_control_step_still_sends_the_failsafe_command(cfg: Config) ->
 
     summary = run(main())
     assert summary.cycles == 40 and summary.cycle_errors == 10
+
+
+def test_overload_message_only_when_the_rate_is_not_sustained() -> None:
+    from semiactive.daemon.daemon import overload_message
+
+    assert overload_message(1000, 5000, 0, 5.0, fifo=True) is None
+    assert overload_message(1000, 4600, 400, 5.0, fifo=True) is None  # 8 %: jitter, not overload
+    assert overload_message(1000, 0, 0, 5.0, fifo=False) is None
+    text = overload_message(1000, 2000, 3000, 5.0, fifo=True)
+    assert text is not None and text.startswith("cannot sustain 1000 Hz: 60 % of the deadlines")
+    assert "SCHED_FIFO" in text
+    other = overload_message(1000, 2000, 3000, 5.0, fifo=False)
+    assert other is not None and "SCHED_FIFO" not in other
