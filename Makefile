@@ -6,8 +6,18 @@ STAMP  := $(VENV)/.installed
 # Runner for the vcan tier where the host kernel has no SocketCAN, e.g.
 #   make test-vcan VCAN_RUNNER=../shared/tools/vcan-vm/run
 VCAN_RUNNER ?=
+# Runner for the systemd tier where this host's PID 1 is not systemd or it has no SocketCAN:
+#   make test-systemd SYSTEMD_RUNNER=../shared/tools/vcan-vm/run   (booted with VCAN_VM_INIT=systemd)
+SYSTEMD_RUNNER ?=
+# The service's install comes from wheels built here from this checkout (the guest is offline).
+# In the guest, the venv (`/usr/bin/python3 -m venv` + pip install, as the README says) is made
+# here on the host beforehand: pip's byte-compiling alone takes minutes under emulation.
+# SYSTEMD_FULL_INSTALL=1 makes the tier do that step in the guest too (slower).
+WHEELHOUSE := $(CURDIR)/systemd-out/wheelhouse
+SYSTEMD_VENV := $(CURDIR)/systemd-out/venv
+SYSTEMD_FULL_INSTALL ?=
 
-.PHONY: demo test lint typecheck unit test-vcan soak bench clean venv
+.PHONY: demo test lint typecheck unit test-vcan test-systemd soak bench clean venv
 
 venv: $(STAMP)
 
@@ -32,7 +42,7 @@ typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
 unit: $(STAMP)
-	$(PY) -m pytest -m "not vcan and not slow" -q
+	$(PY) -m pytest -m "not vcan and not slow and not systemd" -q
 
 test: lint typecheck unit
 
@@ -43,6 +53,27 @@ test-vcan: $(STAMP)
 	  $(PY) -m pytest -m vcan tests/hil -q; \
 	fi
 
+# The service under real systemd (tests/systemd): installs the wheel, unit, networkd file and
+# config as the README says and checks start, watchdog, reload, crash, can0 loss, stop.
+# can-utils and udev come from Debian on this host (the guest runs the host's binaries).
+test-systemd: $(STAMP)
+	@for p in can-utils udev; do dpkg -s $$p >/dev/null 2>&1 || need="$$need $$p"; done; \
+	if [ -n "$$need" ]; then echo "installing$$need"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$need >/dev/null) \
+	  || echo "warning: could not install$$need; the tier will say what is missing"; fi
+	rm -f $(WHEELHOUSE)/semiactive-*.whl
+	$(PY) -m pip wheel -q -w $(WHEELHOUSE) .
+	test -f systemd-out/calibration-run.mcap || $(PY) tests/systemd/calibration_log.py systemd-out/calibration-run.mcap
+	@if [ -n "$(SYSTEMD_RUNNER)" ]; then \
+	  pre=""; if [ -z "$(SYSTEMD_FULL_INSTALL)" ]; then \
+	    rm -rf $(SYSTEMD_VENV) && /usr/bin/python3 -m venv $(SYSTEMD_VENV) && \
+	    $(SYSTEMD_VENV)/bin/pip install -q --no-index --find-links $(WHEELHOUSE) semiactive && \
+	    pre="SEMIACTIVE_SYSTEMD_VENV=$(SYSTEMD_VENV)"; fi; \
+	  VCAN_VM_INIT=systemd $(SYSTEMD_RUNNER) "$$pre SEMIACTIVE_WHEELHOUSE=$(WHEELHOUSE) $(PY) -m pytest -m systemd tests/systemd -q -p no:cacheprovider"; \
+	else \
+	  SEMIACTIVE_WHEELHOUSE=$(WHEELHOUSE) $(PY) -m pytest -m systemd tests/systemd -q; \
+	fi
+
 soak: $(STAMP)
 	$(PY) -m pytest -m slow tests/hil -q -s
 
@@ -50,4 +81,4 @@ bench: $(STAMP)
 	for b in bench/*.py; do $(PY) $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) demo-out .mypy_cache .pytest_cache .ruff_cache
+	rm -rf $(VENV) demo-out systemd-out .mypy_cache .pytest_cache .ruff_cache
