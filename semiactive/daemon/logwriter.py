@@ -9,8 +9,9 @@ directory) stops logging with one clear message; control goes on.
 
 Closing is bounded: the writer gets ``LoggingConfig.close_timeout`` seconds for the backlog
 still queued at stop, then drops the frames and cycles left (counted in
-:attr:`RunLog.dropped_at_close`; the events among them are still written) and finishes the file. Why: on a slow CPU the real-time cycle thread keeps the (lower-priority)
-writer from running, the backlog grows to ``queue_size`` records, and writing all of it took
+:attr:`RunLog.dropped_at_close`; the events among them are still written) and finishes the
+file. Why: on a slow CPU the real-time cycle thread keeps the (lower-priority) writer from
+running, the backlog grows to ``queue_size`` records, and writing all of it took
 longer than systemd's ``TimeoutStopSec=10s``: the daemon was SIGKILLed mid-close and the file
 lost its summary. A complete file with a counted, reported loss is better than a killed one.
 """
