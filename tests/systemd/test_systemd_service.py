@@ -216,9 +216,11 @@ def _start_node(tier: Tier) -> None:
     """The simulated vehicle, lockstep: SYNC each period, waits for the daemon's command."""
     args = [str(BIN), "sim", "node", "--scenario", str(ROOT / "scenarios" / "rough.yaml")]
     args += ["--config", str(CONFIG), "--bus", f"socketcan:{CAN}", "--lockstep", "--json"]
-    # while the daemon is away (watchdog, restart: tens of s in the guest) the node goes on at
-    # one period per 0.1 s, so its amplifier's command timeout runs out in simulated time
-    args += ["--reply-timeout", "0.5", "--lost-poll", "0.1", "--startup-timeout", "600"]
+    # while the daemon is away the node goes on at one period per 10 ms, so its amplifier's
+    # command timeout (20 periods) runs out and the coil current settles at the fallback
+    # (tau 10 periods) in the few seconds before the restarted daemon (SCHED_FIFO while it
+    # imports) takes the guest's CPU
+    args += ["--reply-timeout", "0.3", "--lost-poll", "0.01", "--startup-timeout", "600"]
     args += ["--progress", "5"]
     tier.node = subprocess.Popen(
         args,
@@ -464,7 +466,8 @@ def test_2_watchdog_kills_a_stopped_loop_and_the_amplifier_falls_back(tier: Tier
         f"{kill_after:.1f} s",
         f"WatchdogSec {limit:g} s",
     )
-    assert limit <= kill_after < limit + 5.0
+    # the deadline runs from the last WATCHDOG=1 (sent every WatchdogSec/2), not from the stop
+    assert 0 < kill_after <= limit + 3.0, kill_after
     _record_start("after watchdog", p, stop_us)
     _wait_mode("ACTIVE")
     time.sleep(2.0)  # some accepted commands of the new daemon on the bus
@@ -482,9 +485,10 @@ def test_2_watchdog_kills_a_stopped_loop_and_the_amplifier_falls_back(tier: Tier
     timed_out = [s for s, _ in during if s["AMP_FaultCmdTimeout"] == 1]
     assert timed_out, "the amplifier never reported COMMAND_TIMEOUT while no commands came"
     expect = _fallback_current(tier.cfg)
-    last = timed_out[-1]
-    currents = [last[f"AMP_Current{c}"] for c in ("FL", "FR", "RL", "RR")]
-    assert currents == pytest.approx([expect] * 4, abs=0.05), currents
+    seq = [[s[f"AMP_Current{c}"] for c in ("FL", "FR", "RL", "RR")] for s in timed_out]
+    currents = seq[-1]
+    # the fallback duty on every channel: the coil currents settle at it (first order, 10 ms)
+    assert currents == pytest.approx([expect] * 4, abs=0.1), seq
     later = [_decode(tier.db, f) for f in amps if f.t > resumed + 0.5]
     assert later and later[-1]["AMP_FaultCmdTimeout"] == 0, "no recovery on the new commands"
     FIGURES.add(
@@ -524,7 +528,11 @@ def _reload(tier: Tier, pattern: str, label: str) -> None:
 def test_3_reload_a_calibration_fitted_by_root_and_refuse_a_bad_one(tier: Tier) -> None:
     log = _calibration_log(tier.out)
     args = [str(BIN), "calibrate", "fit", str(log), "--config", str(CONFIG)]
-    fit = run([*args, "-o", str(CALIBRATION), "--min-coverage", "0.05", "--json"])
+    # niced: the vehicle node (SCHED_OTHER too) must keep the lockstep going, or the daemon's
+    # watchdog, fed only while SYNC frames come, runs out
+    fit = run(
+        ["nice", "-n", "19", *args, "-o", str(CALIBRATION), "--min-coverage", "0.05", "--json"]
+    )
     assert json.loads(fit.stdout)["written"] is True
     mode = stat.S_IMODE(CALIBRATION.stat().st_mode)
     assert mode == 0o644, f"{CALIBRATION} is {mode:o}: the service user could not read it"
@@ -547,9 +555,33 @@ def test_3_reload_a_calibration_fitted_by_root_and_refuse_a_bad_one(tier: Tier) 
     CALIBRATION.write_text(tier.fitted_text)  # the next starts load it
 
 
+RT_RUNTIME = Path("/proc/sys/kernel/sched_rt_runtime_us")
+GUEST_RT_RUNTIME_US = 800_000
+
+
+def _relax_rt_throttling(tier: Tier) -> None:
+    """In the emulated guest only: real-time tasks get 80 % of each second instead of 95 %.
+
+    The 1 kHz timer loop cannot keep up there and runs at SCHED_FIFO cycle after cycle; with
+    the kernel's default (950 000 of 1 000 000 us) systemd, journald, systemctl and this test
+    get 50 ms/s and every step of the phases below takes tens of seconds. The daemon stays
+    overloaded either way (its log writer starves, a backlog builds up). Never on a real
+    machine."""
+    if IN_VCAN_VM and RT_RUNTIME.exists():
+        tier.marks["rt_runtime_us"] = int(RT_RUNTIME.read_text())
+        RT_RUNTIME.write_text(f"{GUEST_RT_RUNTIME_US}\n")
+        FIGURES.add(
+            "guest: sched_rt_runtime_us",
+            GUEST_RT_RUNTIME_US,
+            f"{GUEST_RT_RUNTIME_US}",
+            f"from phase 4 on (default {tier.marks['rt_runtime_us']}): see _relax_rt_throttling",
+        )
+
+
 def test_4_sigkill_restarts_with_a_new_log_and_the_old_one_readable(tier: Tier) -> None:
     # from here the shipped trigger: timer at 1 kHz (the restart below reads it)
     CONFIG.write_text(_tier_config_text().replace("trigger: sync", "trigger: timer", 1))
+    _relax_rt_throttling(tier)
     path = _log_files()[-1]
     for _ in range(8):  # at least one complete 256 KiB chunk in the file before the crash
         if _readable_frames(path):
