@@ -176,12 +176,14 @@ class RunLog:
         """The close budget is spent: drop the queued frames and cycles (counted), but still write
         the events among them (few, and the newest say how the run ended: stop, failsafe), then
         one ``log`` event with the count."""
+        # take the whole backlog at once: get_nowait() per item (lock, notify) cost seconds for
+        # 30 000 records on the emulated guest's CPU
+        with self._queue.mutex:
+            backlog = list(self._queue.queue)
+            self._queue.queue.clear()
+            self._queue.not_full.notify_all()
         n = 0
-        while True:
-            try:
-                item = self._queue.get_nowait()
-            except queue.Empty:
-                break
+        for item in backlog:
             if item is _STOP:
                 continue
             if item[0] == "event" and self.failed is None:

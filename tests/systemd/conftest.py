@@ -4,6 +4,7 @@ systemd is not PID 1 or no vcan device can be created; prints its figures at the
 from __future__ import annotations
 
 import json
+import time
 from typing import Any
 
 import pytest
@@ -21,7 +22,18 @@ def systemd_host() -> None:
         )
 
 
+_T0 = time.monotonic()
+
+
 def pytest_terminal_summary(terminalreporter: Any) -> None:
+    if FIGURES.rows:
+        wall = time.monotonic() - _T0
+        FIGURES.add(
+            "tier wall time",
+            round(wall, 1),
+            f"{wall:.0f} s",
+            "pytest session, guest boot not included",
+        )
     table = FIGURES.table()
     if not table:
         return

@@ -556,11 +556,11 @@ def test_3_reload_a_calibration_fitted_by_root_and_refuse_a_bad_one(tier: Tier) 
 
 
 RT_RUNTIME = Path("/proc/sys/kernel/sched_rt_runtime_us")
-GUEST_RT_RUNTIME_US = 800_000
+GUEST_RT_RUNTIME_US = 500_000
 
 
 def _relax_rt_throttling(tier: Tier) -> None:
-    """In the emulated guest only: real-time tasks get 80 % of each second instead of 95 %.
+    """In the emulated guest only: real-time tasks get 50 % of each second instead of 95 %.
 
     The 1 kHz timer loop cannot keep up there and runs at SCHED_FIFO cycle after cycle; with
     the kernel's default (950 000 of 1 000 000 us) systemd, journald, systemctl and this test
@@ -658,6 +658,7 @@ def _stop_figures(tier: Tier, request_us: int, label: str) -> float:
     assert p["ExecMainCode"] == "1" and p["ExecMainStatus"] == "0", p  # exited, status 0
     took = (int(p["ExecMainExitTimestampMonotonic"]) - request_us) / 1e6
     timeout = parse_usec(p["TimeoutStopUSec"])
+    tier.journal.refresh()
     sigterm = tier.journal.find(r"SIGTERM received", request_us)
     note = f"request -> exit (TimeoutStopSec {timeout:g} s)"
     if sigterm is not None:
