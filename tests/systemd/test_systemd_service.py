@@ -528,11 +528,7 @@ def _reload(tier: Tier, pattern: str, label: str) -> None:
 def test_3_reload_a_calibration_fitted_by_root_and_refuse_a_bad_one(tier: Tier) -> None:
     log = _calibration_log(tier.out)
     args = [str(BIN), "calibrate", "fit", str(log), "--config", str(CONFIG)]
-    # niced: the vehicle node (SCHED_OTHER too) must keep the lockstep going, or the daemon's
-    # watchdog, fed only while SYNC frames come, runs out
-    fit = run(
-        ["nice", "-n", "19", *args, "-o", str(CALIBRATION), "--min-coverage", "0.05", "--json"]
-    )
+    fit = run([*args, "-o", str(CALIBRATION), "--min-coverage", "0.05", "--json"])
     assert json.loads(fit.stdout)["written"] is True
     mode = stat.S_IMODE(CALIBRATION.stat().st_mode)
     assert mode == 0o644, f"{CALIBRATION} is {mode:o}: the service user could not read it"
