@@ -528,7 +528,23 @@ def _reload(tier: Tier, pattern: str, label: str) -> None:
 def test_3_reload_a_calibration_fitted_by_root_and_refuse_a_bad_one(tier: Tier) -> None:
     log = _calibration_log(tier.out)
     args = [str(BIN), "calibrate", "fit", str(log), "--config", str(CONFIG)]
-    fit = run([*args, "-o", str(CALIBRATION), "--min-coverage", "0.05", "--json"])
+    before_fit = show_int("NRestarts")
+    # nice 3: the lockstep node (SCHED_OTHER too) keeps most of the one emulated CPU, else the
+    # daemon's watchdog, fed only while SYNC frames come, can run out during the fit
+    fit = run(
+        ["nice", "-n", "3", *args, "-o", str(CALIBRATION), "--min-coverage", "0.05", "--json"],
+        timeout=900,
+    )
+    extra = show_int("NRestarts") - before_fit
+    if extra:  # reported, not hidden: a test-environment artefact (node starved), not a bug
+        FIGURES.add(
+            "reload: watchdog restarts during the fit",
+            extra,
+            str(extra),
+            "the lockstep node starved by the CPU-bound fit on the guest's one CPU",
+        )
+        _wait_running(tier, 0, "after a restart during the fit")
+        _wait_mode("ACTIVE")
     assert json.loads(fit.stdout)["written"] is True
     mode = stat.S_IMODE(CALIBRATION.stat().st_mode)
     assert mode == 0o644, f"{CALIBRATION} is {mode:o}: the service user could not read it"
@@ -585,11 +601,12 @@ def test_4_sigkill_restarts_with_a_new_log_and_the_old_one_readable(tier: Tier) 
         _flood(3000)
         time.sleep(1.0)
     before = _log_files()
+    restarts = show_int("NRestarts")
     kill_rt, kill_us = time.time(), mono_us()
     run(["systemctl", "kill", "-s", "SIGKILL", UNIT])
     _stop_node(tier)  # the vehicle node is not needed with the timer trigger
     p = _wait_running(tier, kill_us, "after SIGKILL")
-    assert p["NRestarts"] == "2"
+    assert int(p["NRestarts"]) == restarts + 1
     tier.journal.wait(r"status=9/KILL", kill_us, 60)
     tier.journal.wait(r"Failed with result 'signal'", kill_us, 60)
     _record_start("after SIGKILL (timer 1 kHz)", p, kill_us)
@@ -666,6 +683,7 @@ def _stop_figures(tier: Tier, request_us: int, label: str) -> float:
 
 def test_6_can0_gone_stops_the_unit_and_back_starts_it(tier: Tier) -> None:
     time.sleep(5.0)  # a backlog builds up: the cycle thread starves the log writer here
+    restarts = show_int("NRestarts")
     request = mono_us()
     run(["ip", "link", "del", CAN])
 
@@ -678,7 +696,7 @@ def test_6_can0_gone_stops_the_unit_and_back_starts_it(tier: Tier) -> None:
     assert tier.journal.find(r"SIGTERM received", request), "BindsTo did not stop the daemon"
     _stop_figures(tier, request, "can0 deleted (BindsTo)")
     _close_figures(tier, request, "can0 deleted")
-    assert show("NRestarts")["NRestarts"] == "2"  # a clean stop, not a failure
+    assert show_int("NRestarts") == restarts  # a clean stop, not a failure: no restart
     request = mono_us()
     run(["ip", "link", "add", "dev", CAN, "type", "vcan"])
     wait_for("networkd bringing the new can0 up", _can0_up, 120)
