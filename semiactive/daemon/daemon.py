@@ -70,6 +70,36 @@ log = logging.getLogger("semiactive.daemon")
 STATS_INTERVAL_S = 60.0
 """How often the running daemon logs its cycle/lateness statistics."""
 
+OVERLOAD_WINDOW_S = 5.0
+"""Timer trigger: how often the share of missed deadlines is checked."""
+OVERLOAD_MISSED_SHARE = 0.1
+"""More missed deadlines than this share of a window: the rate is not sustained (warning)."""
+
+
+def overload_message(
+    rate_hz: float, cycles: int, missed: int, window_s: float, fifo: bool
+) -> str | None:
+    """The warning for a window with ``cycles`` run and ``missed`` deadlines, or None if fine.
+
+    Why it matters beyond the control itself: a SCHED_FIFO loop that cannot keep its rate runs
+    cycle after cycle and leaves every SCHED_OTHER process (systemd, journald, systemctl) only
+    the kernel's real-time throttling share (50 ms/s by default), so even ``systemctl reload``
+    or ``stop`` takes seconds (measured in docs/daemon.md, "Under systemd").
+    """
+    total = cycles + missed
+    if total == 0 or missed <= OVERLOAD_MISSED_SHARE * total:
+        return None
+    text = (
+        f"cannot sustain {rate_hz:g} Hz: {100.0 * missed / total:.0f} % of the deadlines of the "
+        f"last {window_s:g} s missed ({cycles} cycles run)"
+    )
+    if fifo:
+        text += (
+            "; at SCHED_FIFO this starves every other process (systemd included) down to the "
+            "kernel's real-time throttling share"
+        )
+    return text
+
 
 @dataclass
 class RunSummary:
@@ -98,6 +128,9 @@ class RunSummary:
     log_files: list[str] = field(default_factory=list)
     log_records: int = 0
     log_dropped: int = 0
+    log_dropped_at_close: int = 0
+    """Of ``log_dropped``: still queued when ``logging.close_timeout`` ran out at stop."""
+    log_close_seconds: float | None = None
     log_failed: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
@@ -118,6 +151,16 @@ class RunSummary:
             f"rejected={self.frames_rejected}, send failures {self.send_failures}, "
             f"bus reopens {self.bus_reopens}, final mode {self.mode}; "
             f"log: {logs} ({self.log_records} records, {self.log_dropped} dropped"
+            + (
+                f" ({self.log_dropped_at_close} of them queued at stop)"
+                if self.log_dropped_at_close
+                else ""
+            )
+            + (
+                f", closed in {self.log_close_seconds:.2f} s"
+                if self.log_close_seconds is not None
+                else ""
+            )
             + (f", FAILED: {self.log_failed}" if self.log_failed else "")
             + ")"
         )
@@ -145,6 +188,15 @@ def load_all(cfg: Config) -> Loaded:
         database_for(cfg),
         cfg.resolve_ref(cfg.vehicle.damper_map),
         cfg.resolve_ref(cfg.dbc),
+    )
+
+
+def describe_map(dmap: Any) -> str:
+    """One line naming a damper map by source and grids (reload messages, the journal)."""
+    i, v = dmap.current_grid, dmap.velocity_grid
+    return (
+        f"{dmap.source}, {len(i)} currents {float(i[0]):g}..{float(i[-1]):g} A, "
+        f"{len(v)} velocities {float(v[0]):g}..{float(v[-1]):g} m/s"
     )
 
 
@@ -202,6 +254,7 @@ class Daemon:
         self._receive_errors_logged = 0
         self._tasks: list[asyncio.Task[Any]] = []
         self.status_period_cycles = max(1, round(self.io.status_period_s * self.rate_hz))
+        self._map_text = describe_map(self.loaded.damper_map)
 
     # ---- clock ----------------------------------------------------------------------------
 
@@ -367,7 +420,6 @@ class Daemon:
         """Reload the damper map named in the config; a bad file is refused, the old map stays."""
         from semiactive.damper_file import damper_map_for
 
-        spec = self.cfg.resolve_ref(self.cfg.vehicle.damper_map)
         loop = asyncio.get_running_loop()
         try:
             # Parsing and validating happen off the loop; the swap is one assignment between
@@ -377,14 +429,15 @@ class Daemon:
             self.summary.reloads_refused += 1
             self._event(
                 "reload",
-                f"calibration reload refused, keeping {self.loaded.map_source}: {exc}",
+                f"calibration reload refused, keeping the map in use ({self._map_text}): {exc}",
                 logging.ERROR,
                 ok=False,
             )
             return False
         self.controller.set_damper_map(dmap)
+        self._map_text = describe_map(dmap)
         self.summary.reloads += 1
-        self._event("reload", f"calibration reloaded from {spec}", ok=True)
+        self._event("reload", f"calibration reloaded: {self._map_text}", ok=True)
         return True
 
     # ---- run ------------------------------------------------------------------------------
@@ -490,6 +543,7 @@ class Daemon:
             self._event(
                 "tick", text, logging.INFO if self._ticker.kind == "timerfd" else logging.WARNING
             )
+            self._tasks.append(loop.create_task(self._overload_watch()))
             return
         self.summary.tick_source = self.trigger
         self._event("tick", f"cycles triggered by each valid {self.trigger.upper()} frame")
@@ -518,6 +572,29 @@ class Daemon:
                 last = self.summary.cycles
                 self.notifier.notify("WATCHDOG=1")
             await asyncio.sleep(interval)
+
+    async def _overload_watch(self) -> None:
+        """Timer trigger: warn (journal, /events) while the rate is not sustained, once a minute."""
+        prev_cycles, prev_missed = self.summary.cycles, self.summary.missed_deadlines
+        warned_at: float | None = None
+        while True:
+            await asyncio.sleep(OVERLOAD_WINDOW_S)
+            s = self.summary
+            text = overload_message(
+                self.rate_hz,
+                s.cycles - prev_cycles,
+                s.missed_deadlines - prev_missed,
+                OVERLOAD_WINDOW_S,
+                _is_fifo(),
+            )
+            prev_cycles, prev_missed = s.cycles, s.missed_deadlines
+            if text is None:
+                warned_at = None
+                continue
+            now = time.monotonic()
+            if warned_at is None or now - warned_at >= STATS_INTERVAL_S:
+                warned_at = now
+                self._event("overload", text, logging.WARNING)
 
     async def _periodic_stats(self) -> None:
         """Every STATS_INTERVAL_S: cycles, missed deadlines, lateness, log drops (journal+MCAP)."""
@@ -556,8 +633,20 @@ class Daemon:
         self.link.close()
         self._fill_summary()
         if self.runlog is not None:
-            self.runlog.close()
+            rl = self.runlog
+            rl.close()
             self._fill_summary()
+            # after close: the journal gets it even though the log file no longer can
+            log.log(
+                logging.WARNING if rl.dropped_at_close else logging.INFO,
+                "log closed in %.2f s: %d records written, %d dropped (%d still queued at stop "
+                "after logging.close_timeout %g s)",
+                rl.close_seconds or 0.0,
+                rl.written,
+                rl.dropped,
+                rl.dropped_at_close,
+                self.cfg.logging.close_timeout,
+            )
 
     def _fill_summary(self) -> None:
         s = self.summary
@@ -569,6 +658,8 @@ class Daemon:
             s.log_files = [str(p) for p in self.runlog.files]
             s.log_records = self.runlog.written
             s.log_dropped = self.runlog.dropped
+            s.log_dropped_at_close = self.runlog.dropped_at_close
+            s.log_close_seconds = self.runlog.close_seconds
             s.log_failed = self.runlog.failed
 
 

@@ -72,3 +72,15 @@ def test_bad_targets_are_one_line_errors(tmp_path: Path) -> None:
         write_text_atomic(tmp_path / "nowhere" / "x.yaml", "")
     with pytest.raises(OutputError, match="is a directory"):
         write_text_atomic(tmp_path, "")
+
+
+def test_a_body_that_replaces_the_temp_file_still_gets_the_mode(tmp_path: Path) -> None:
+    # calibrate fit writes through save_damper_map, which itself renames a 0600 file onto tmp
+    target = tmp_path / "damper.yaml"
+    with atomic.atomic_path(target) as tmp:
+        other = tmp_path / "other"
+        other.write_text("x\n")
+        other.chmod(0o600)
+        os.replace(other, tmp)
+    assert stat.S_IMODE(target.stat().st_mode) == NEW_FILE_MODE
+    assert target.read_text() == "x\n"
