@@ -602,8 +602,9 @@ def test_4_sigkill_restarts_with_a_new_log_and_the_old_one_readable(tier: Tier) 
         time.sleep(1.0)
     before = _log_files()
     restarts = show_int("NRestarts")
-    kill_rt, kill_us = time.time(), mono_us()
+    kill_us = mono_us()
     run(["systemctl", "kill", "-s", "SIGKILL", UNIT])
+    kill_rt = time.time()  # after the kill has landed: no frame can be logged later
     _stop_node(tier)  # the vehicle node is not needed with the timer trigger
     p = _wait_running(tier, kill_us, "after SIGKILL")
     assert int(p["NRestarts"]) == restarts + 1
