@@ -344,6 +344,30 @@ class LoggingConfig(_Strict):
         "then is dropped and counted, so stop stays well inside systemd's TimeoutStopSec",
     )
     enabled: bool = True
+    # Retention (issue 14 item 9): ~2 GB per hour of driving, so without it the disk fills.
+    # Applied at start and at each rotation; only files named like the daemon's own
+    # (semiactive-YYYYmmddTHHMMSSZ-NNNN.mcap) that no process holds open are deleted, oldest
+    # first (docs/daemon.md "Files on the vehicle").
+    retention_max_bytes: Annotated[int, Field(gt=0)] | None = Field(
+        32 * 1024**3,
+        description="bytes all the daemon's log files in the directory may take together "
+        "(the open ones count, only closed ones are deleted); null = no size limit",
+    )
+    retention_max_age_seconds: Positive | None = Field(
+        30 * 86400.0,
+        description="closed log files last modified longer ago than this are deleted [s]; "
+        "null = no age limit",
+    )
+
+    @model_validator(mode="after")
+    def _retention_keeps_a_whole_file(self) -> LoggingConfig:
+        # a budget below one file would delete each file the moment it is closed
+        if self.retention_max_bytes is not None and self.retention_max_bytes < self.rotate_bytes:
+            raise ValueError(
+                f"retention_max_bytes ({self.retention_max_bytes}) is smaller than rotate_bytes "
+                f"({self.rotate_bytes}): the log directory could not keep one whole file"
+            )
+        return self
 
 
 class RealtimeConfig(_Strict):

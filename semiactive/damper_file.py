@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from semiactive.atomic import write_text_atomic
-from semiactive.config import BUILTIN_PREFIX, Config, builtin_file, read_text
+from semiactive.config import BUILTIN_PREFIX, Config, builtin_file
 from semiactive.control.damper_map import DamperMap, DamperMapError
 from semiactive.control.damper_model import (
     DEFAULT_DAMPER_VARIANT,
@@ -38,6 +38,7 @@ from semiactive.control.damper_model import (
     default_velocity_grid,
     map_from_model,
 )
+from semiactive.fileio import read_regular_text
 
 FORMAT_NAME = "semiactive-damper-map"
 FORMAT_VERSION = 1
@@ -213,7 +214,9 @@ def load_damper_map(path: str | Path) -> DamperMap:
 
 
 def _load_file(p: Path) -> DamperMap:
-    text = read_text(p, "a damper map YAML file", DamperMapError)
+    # regular files only, opened without blocking: a FIFO at the map's path must not hang a
+    # SIGHUP reload (and with it the daemon's stop), issue 14 item 11
+    text = read_regular_text(p, "a damper map YAML file", DamperMapError)
     return parse_damper_map(_safe_load(text, str(p)), str(p))
 
 

@@ -51,6 +51,7 @@ from semiactive.daemon import frames_io
 from semiactive.daemon.bus import SEND_FAILURES_PER_SECOND_FOR_REOPEN, BusFactory, BusLink
 from semiactive.daemon.health import HealthMonitor, Transition
 from semiactive.daemon.logwriter import RunLog
+from semiactive.daemon.offloop import OffLoopBusy, OffLoopRunner, OffLoopTimeout
 from semiactive.daemon.ratekeeper import (
     LatenessHistogram,
     Ratekeeper,
@@ -70,6 +71,9 @@ log = logging.getLogger("semiactive.daemon")
 STATS_INTERVAL_S = 60.0
 """How often the running daemon logs its cycle/lateness statistics."""
 
+RELOAD_TIMEOUT_S = 5.0
+"""A SIGHUP reload that has not read and checked the map by then is refused [s]. A map of a
+few hundred kB loads in well under 0.1 s; a read that takes seconds is a hung file system."""
 OVERLOAD_WINDOW_S = 5.0
 """Timer trigger: how often the share of missed deadlines is checked."""
 OVERLOAD_MISSED_SHARE = 0.1
@@ -255,6 +259,7 @@ class Daemon:
         self._tasks: list[asyncio.Task[Any]] = []
         self.status_period_cycles = max(1, round(self.io.status_period_s * self.rate_hz))
         self._map_text = describe_map(self.loaded.damper_map)
+        self._reloader = OffLoopRunner("calibration reload")
 
     # ---- clock ----------------------------------------------------------------------------
 
@@ -417,15 +422,19 @@ class Daemon:
     # ---- calibration reload ---------------------------------------------------------------
 
     async def reload_calibration(self) -> bool:
-        """Reload the damper map named in the config; a bad file is refused, the old map stays."""
+        """Reload the damper map named in the config; a bad file is refused, the old map stays.
+
+        The file is read in a daemon thread (:class:`~.offloop.OffLoopRunner`) with a limit of
+        :data:`RELOAD_TIMEOUT_S`, only if it is a regular file (a FIFO or device is refused
+        without blocking), and nothing on the way out waits for that thread (issue 14 item 11).
+        """
         from semiactive.damper_file import damper_map_for
 
-        loop = asyncio.get_running_loop()
         try:
             # Parsing and validating happen off the loop; the swap is one assignment between
             # two cycles, so a cycle never sees half a map.
-            dmap = await loop.run_in_executor(None, damper_map_for, self.cfg)
-        except UserError as exc:
+            dmap = await self._reloader.run(lambda: damper_map_for(self.cfg), RELOAD_TIMEOUT_S)
+        except (UserError, OffLoopTimeout, OffLoopBusy) as exc:
             self.summary.reloads_refused += 1
             self._event(
                 "reload",

@@ -7,6 +7,13 @@ counted (:attr:`RunLog.dropped`), so logging can never delay a cycle. The writer
 ``<run>-0002.mcap``, ... in the log directory. Any write error (ENOSPC, EIO, a vanished
 directory) stops logging with one clear message; control goes on.
 
+Files on the vehicle (issue 14 items 8, 9; docs/daemon.md): each file is created with
+``O_EXCL`` (never over an existing file; two daemons started in the same second get different
+run names, ``<run>_2``), is held under an ``flock`` while it is written (so another daemon's
+retention knows it is open), and after each rotation the retention policy
+(``LoggingConfig.retention_*``) deletes the oldest closed files of ours beyond the byte budget or
+age, one ``retention`` event per file.
+
 Closing is bounded: the writer gets ``LoggingConfig.close_timeout`` seconds for the backlog
 still queued at stop, then drops the frames and cycles left (counted in
 :attr:`RunLog.dropped_at_close`; the events among them are still written) and finishes the
@@ -19,12 +26,16 @@ lost its summary. A complete file with a counted, reported loss is better than a
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import logging
 import os
 import queue
+import re
+import stat
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -39,6 +50,115 @@ _POLL_S = 0.1
 """How often an idle writer looks whether close() has given up on the sentinel."""
 _FINISH_TIMEOUT_S = 5.0
 """close(): how long, beyond the backlog budget, finishing the file (footer) may take."""
+
+RUN_PREFIX = "semiactive"
+LOG_NAME_RE = re.compile(rf"^{RUN_PREFIX}-\d{{8}}T\d{{6}}Z(?:_\d+)?-\d{{4,}}\.mcap$")
+"""The names the daemon gives its files (``semiactive-20261215T033859Z-0001.mcap``, ``..._2-..``
+after a name collision): retention deletes nothing else."""
+LOG_FILE_MODE = 0o644
+"""Mode a log file is created with (before the umask; the unit's ``UMask=0027`` makes it 0640)."""
+_MAX_NAME_TRIES = 1000
+
+
+def default_run_name(wall_time_s: float) -> str:
+    """``semiactive-YYYYmmddTHHMMSSZ`` for a wall-clock time [s since the epoch, UTC]."""
+    return datetime.fromtimestamp(wall_time_s, UTC).strftime(f"{RUN_PREFIX}-%Y%m%dT%H%M%SZ")
+
+
+@dataclass(frozen=True)
+class Deletion:
+    """One file removed by the retention policy."""
+
+    path: Path
+    size_bytes: int
+    age_s: float
+    reason: str  # "age" or "size"
+
+
+def _is_locked(path: Path) -> bool | None:
+    """True if some process holds our ``flock`` on ``path`` (a log being written), False if
+    not, None if it cannot be opened (vanished, not readable)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    except OSError:
+        return None
+    finally:
+        os.close(fd)  # releases the probe's lock with it
+    return False
+
+
+def apply_retention(
+    directory: Path,
+    *,
+    max_bytes: int | None,
+    max_age_s: float | None,
+    now_s: float,
+    keep: frozenset[Path] = frozenset(),
+    no_age: frozenset[Path] = frozenset(),
+) -> tuple[list[Deletion], list[str]]:
+    """Delete the oldest closed daemon log files in ``directory`` until those left are within
+    ``max_bytes`` in all and none is older than ``max_age_s`` (mtime against ``now_s``, wall
+    clock [s]). Returns (what was deleted, problems met).
+
+    Never touches: names not matching :data:`LOG_NAME_RE`, anything but regular files (no
+    symlinks followed), ``keep`` (the caller's open file), and files another process holds its
+    ``flock`` on (another daemon's open log). These still count towards ``max_bytes``.
+    ``no_age``: files only the byte budget may delete, never their age (the running daemon's
+    own earlier parts: a wall clock that jumps, e.g. from 1970 to today when an RTC-less
+    vehicle PC gets NTP, would make them look decades old).
+    """
+    candidates: list[tuple[float, str, Path, int]] = []
+    total = 0
+    problems: list[str] = []
+    try:
+        entries = list(os.scandir(directory))
+    except OSError as exc:
+        return [], [f"{directory}: cannot list: {exc.strerror or exc}"]
+    for entry in entries:
+        if not LOG_NAME_RE.match(entry.name):
+            continue
+        try:
+            st = entry.stat(follow_symlinks=False)
+        except OSError:
+            continue  # vanished meanwhile
+        if not stat.S_ISREG(st.st_mode):
+            continue
+        total += st.st_size
+        path = Path(entry.path)
+        if path in keep:
+            continue
+        candidates.append((st.st_mtime, entry.name, path, st.st_size))
+    candidates.sort()  # oldest first (name breaks ties: parts of one run in order)
+    deleted: list[Deletion] = []
+    for mtime, _, path, size in candidates:
+        age = now_s - mtime
+        if max_age_s is not None and age > max_age_s and path not in no_age:
+            reason = "age"
+        elif max_bytes is not None and total > max_bytes:
+            reason = "size"
+        else:
+            continue  # younger than the limit and within the budget: the rest is newer still
+        locked = _is_locked(path)
+        if locked is None:
+            continue
+        if locked:
+            continue  # being written by another daemon
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            continue
+        except OSError as exc:
+            problems.append(f"cannot delete {path}: {exc.strerror or exc}")
+            continue
+        total -= size
+        deleted.append(Deletion(path, size, age, reason))
+    return deleted, problems
 
 
 class RunLog:
@@ -55,12 +175,19 @@ class RunLog:
         metadata: Mapping[str, str],
         directory: Path | None = None,
         run_name: str | None = None,
+        wall_clock: Callable[[], float] = time.time,
     ) -> None:
         self.cfg = cfg
         self.directory = Path(directory if directory is not None else cfg.directory)
-        self.run_name = run_name or datetime.now(UTC).strftime("semiactive-%Y%m%dT%H%M%SZ")
+        self._wall_clock = wall_clock
+        self.base_run_name = run_name or default_run_name(wall_clock())
+        self.run_name = self.base_run_name
+        """The name of this run's files; ``<base>_N`` when ``<base>`` was taken (issue 14.8)."""
         self.metadata = dict(metadata)
         self.files: list[Path] = []
+        self.deleted: list[Deletion] = []
+        """Files the retention policy deleted (this run's and older ones)."""
+        self._lock_fd: int | None = None  # flock on the open file: "in use" for retention
         self._dropped_queue = 0  # counted by producers
         self._dropped_writer = 0  # counted by the writer thread (after a failure)
         self.dropped_at_close = 0
@@ -104,7 +231,8 @@ class RunLog:
     # ---- writer thread --------------------------------------------------------------------
 
     def start(self) -> None:
-        """Create the directory and first file (raising a clear error), then start the thread."""
+        """Create the directory and first file (raising a clear error), apply the retention
+        policy, then start the thread."""
         from semiactive.errors import UserError
 
         try:
@@ -114,17 +242,126 @@ class RunLog:
             raise UserError(
                 f"cannot write logs to {self.directory}: {exc.strerror or exc}"
             ) from None
+        try:
+            self._retention()
+        except Exception as exc:  # writing its events failed: the log is unusable, control goes on
+            self._fail(exc)
         self._thread = threading.Thread(target=self._run, name="semiactive-log", daemon=True)
         self._thread.start()
+
+    def _run_name_taken(self, name: str) -> bool:
+        """Another run's files use ``name`` (a part of it may be gone already: the retention
+        deletes oldest first, so look for any part)."""
+        prefix = f"{name}-"
+        try:
+            return any(
+                e.startswith(prefix) and e.endswith(".mcap") and e[len(prefix) : -5].isdigit()
+                for e in os.listdir(self.directory)
+            )
+        except OSError:
+            return False  # the exclusive create below reports the real problem
+
+    def _reserve(self, part: int) -> Path:
+        """Create this run's file number ``part`` exclusively and lock it; on a name collision
+        (another daemon, an older run of the same second after a clock reset) the run takes
+        the next free name ``<base>_N``. Never opens an existing file."""
+        if part == 1 and self._run_name_taken(self.run_name):
+            self._next_run_name()
+        for _ in range(_MAX_NAME_TRIES):
+            path = self.directory / f"{self.run_name}-{part:04d}.mcap"
+            try:
+                fd = os.open(
+                    path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, LOG_FILE_MODE
+                )
+            except FileExistsError:
+                self._next_run_name()
+                continue
+            # no flock on this file system: then retention can only spare our own open file
+            with contextlib.suppress(OSError):
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            self._lock_fd = fd
+            return path
+        raise OSError(f"no free log file name after {_MAX_NAME_TRIES} tries ({path})")
+
+    def _next_run_name(self) -> None:
+        n = 2
+        if self.run_name != self.base_run_name:
+            n = int(self.run_name.rsplit("_", 1)[1]) + 1
+        while self._run_name_taken(f"{self.base_run_name}_{n}"):
+            n += 1
+        old, self.run_name = self.run_name, f"{self.base_run_name}_{n}"
+        log.warning(
+            "log name %s is taken in %s: this run's files are %s-*",
+            old,
+            self.directory,
+            self.run_name,
+        )
+
+    def _release_lock(self) -> None:
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
 
     def _open_next(self) -> None:
         from semiactive.recording import McapRecorder
 
-        path = self.directory / f"{self.run_name}-{len(self.files) + 1:04d}.mcap"
-        meta = {**self.metadata, "run": self.run_name, "part": str(len(self.files) + 1)}
-        self._recorder = McapRecorder(path, meta)
+        part = len(self.files) + 1
+        path = self._reserve(part)
+        meta = {**self.metadata, "run": self.run_name, "part": str(part)}
+        try:
+            # reopens the empty file reserved above (ours: created by us, locked by us)
+            self._recorder = McapRecorder(path, meta)
+        except BaseException:
+            self._release_lock()
+            path.unlink(missing_ok=True)
+            raise
         self._opened_at = time.monotonic()
         self.files.append(path)
+
+    def _retention(self) -> None:
+        """Apply ``cfg.retention_*``: delete the oldest closed files of ours, one event each."""
+        cfg = self.cfg
+        if cfg.retention_max_bytes is None and cfg.retention_max_age_seconds is None:
+            return
+        keep = frozenset(self.files[-1:])
+        deleted, problems = apply_retention(
+            self.directory,
+            max_bytes=cfg.retention_max_bytes,
+            max_age_s=cfg.retention_max_age_seconds,
+            now_s=self._wall_clock(),
+            keep=keep,
+            no_age=frozenset(self.files),
+        )
+        self.deleted.extend(deleted)
+        for d in deleted:
+            limit = (
+                f"older than logging.retention_max_age_seconds {cfg.retention_max_age_seconds:g}"
+                if d.reason == "age"
+                else f"over logging.retention_max_bytes {cfg.retention_max_bytes}"
+            )
+            text = (
+                f"log retention deleted {d.path} ({d.size_bytes} bytes, "
+                f"{d.age_s / 3600:.1f} h old): {limit}"
+            )
+            log.info("%s", text)
+            self._write(
+                (
+                    "event",
+                    "retention",
+                    text,
+                    time.time_ns(),
+                    {"path": str(d.path), "bytes": d.size_bytes, "reason": d.reason},
+                )
+            )
+        for problem in problems:
+            log.warning("log retention: %s", problem)
+            self._write(("event", "retention", f"log retention: {problem}", time.time_ns(), {}))
+
+    def _close_recorder(self) -> None:
+        try:
+            self._recorder.close()
+        finally:
+            self._release_lock()
 
     def _rotate_if_due(self) -> None:
         rec = self._recorder
@@ -132,9 +369,10 @@ class RunLog:
             rec.bytes_written >= self.cfg.rotate_bytes
             or time.monotonic() - self._opened_at >= self.cfg.rotate_seconds
         ):
-            rec.close()
+            self._close_recorder()
             log.info("log file %s closed (%d bytes), rotating", rec.path, rec.path.stat().st_size)
             self._open_next()
+            self._retention()
 
     def _write(self, item: tuple[Any, ...]) -> None:
         rec = self._recorder
@@ -216,14 +454,14 @@ class RunLog:
         log.error("logging stopped: cannot write %s; control continues without a log", self.failed)
         try:
             if self._recorder is not None:
-                self._recorder.close()
+                self._close_recorder()
         except Exception:  # the file is already broken; closing is best effort
             pass
 
     def _finish(self) -> None:
         if self.failed is None and self._recorder is not None:
             try:
-                self._recorder.close()
+                self._close_recorder()
             except Exception as exc:
                 self._fail(exc)
 
@@ -237,7 +475,7 @@ class RunLog:
         budget = self.cfg.close_timeout if timeout is None else timeout
         if self._thread is None:
             if self._recorder is not None:
-                self._recorder.close()
+                self._close_recorder()
             self.close_seconds = time.monotonic() - start
             return
         self._drain_deadline = start + budget
@@ -285,4 +523,5 @@ class RunLog:
             "dropped_at_close": self.dropped_at_close,
             "close_seconds": self.close_seconds,
             "failed": self.failed,
+            "deleted_by_retention": [str(d.path) for d in self.deleted],
         }

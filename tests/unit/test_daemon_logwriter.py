@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
+import stat
 import threading
 import time
 from pathlib import Path
@@ -12,7 +14,7 @@ import can
 import pytest
 
 from semiactive.config import LoggingConfig
-from semiactive.daemon.logwriter import RunLog
+from semiactive.daemon.logwriter import RunLog, apply_retention
 from semiactive.errors import UserError
 from semiactive.recording import read_cycles, read_events, read_frames, read_metadata
 
@@ -195,3 +197,250 @@ def test_close_writes_a_small_backlog_completely(tmp_path: Path) -> None:
     log.close()
     assert len(list(read_frames(log.files[0]))) == 2000
     assert (log.dropped, log.dropped_at_close) == (0, 0)
+
+
+# ---- names: exclusive create, never overwrite (issue 14 item 8) ----------------------------
+
+T_SAME_SECOND = 1_797_300_000.25
+"""A fixed wall-clock time [s since the epoch]: two daemons started in the same second."""
+
+
+def _fill(log: RunLog, tag: int, n: int) -> None:
+    for i in range(n):
+        log.frame("tx", can.Message(arbitration_id=0x200 + tag, data=bytes([tag] * 8)), i)
+        log.cycle({"cycle": i, "tag": tag}, i)
+    log.event("stop", f"run {tag} stopping", n)
+
+
+def test_two_runs_in_the_same_second_get_two_files_and_keep_every_record(tmp_path: Path) -> None:
+    cfg = LoggingConfig(directory=str(tmp_path))
+    a = RunLog(cfg, {"daemon": "a"}, wall_clock=lambda: T_SAME_SECOND)
+    b = RunLog(cfg, {"daemon": "b"}, wall_clock=lambda: T_SAME_SECOND + 0.5)
+    a.start()
+    b.start()  # both open at the same time, like two daemons started together
+    _fill(a, 1, 3000)
+    _fill(b, 2, 2000)
+    a.close()
+    b.close()
+    [fa], [fb] = a.files, b.files
+    assert fa != fb
+    assert fa.name == "semiactive-20261215T020000Z-0001.mcap"
+    assert fb.name == "semiactive-20261215T020000Z_2-0001.mcap"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([fa.name, fb.name])
+    for log, path, tag, n in ((a, fa, 1, 3000), (b, fb, 2, 2000)):
+        frames = list(read_frames(path))  # complete, summary and all
+        assert len(frames) == n and {f.data for f in frames} == {bytes([tag] * 8)}
+        assert [c["tag"] for c in read_cycles(path)] == [tag] * n
+        assert [e["message"] for e in read_events(path)] == [f"run {tag} stopping"]
+        assert read_metadata(path)["run"] == path.name.removesuffix("-0001.mcap")
+        assert log.dropped == 0
+
+
+def test_a_given_run_name_that_is_taken_gets_a_suffix(tmp_path: Path) -> None:
+    cfg = LoggingConfig(directory=str(tmp_path))
+    a, b = RunLog(cfg, {}, run_name="run"), RunLog(cfg, {}, run_name="run")
+    a.start()
+    b.start()
+    _fill(a, 1, 500)
+    _fill(b, 2, 700)
+    a.close()
+    b.close()
+    assert [p.name for p in a.files + b.files] == ["run-0001.mcap", "run_2-0001.mcap"]
+    assert len(list(read_frames(a.files[0]))) == 500
+    assert len(list(read_frames(b.files[0]))) == 700
+
+
+def test_rotation_never_overwrites_a_file_that_appeared_meanwhile(tmp_path: Path) -> None:
+    cfg = LoggingConfig(directory=str(tmp_path), rotate_bytes=20_000)
+    log = RunLog(cfg, {}, run_name="run")
+    log.start()
+    foreign = tmp_path / "run-0002.mcap"
+    foreign.write_bytes(b"another daemon's part 2")  # created after our start
+    for i in range(4000):
+        log.frame("rx", _msg(i))
+    log.close()
+    assert foreign.read_bytes() == b"another daemon's part 2"
+    assert [p.name for p in log.files[:2]] == ["run-0001.mcap", "run_2-0002.mcap"]
+    assert sum(len(list(read_frames(p))) for p in log.files) == 4000
+    assert read_metadata(log.files[1])["run"] == "run_2"
+
+
+def test_a_stale_part_of_an_older_run_with_the_same_name_is_left_alone(tmp_path: Path) -> None:
+    # a vehicle PC without RTC may restart at the same time; retention removed part 1
+    stale = tmp_path / "semiactive-20261215T020000Z-0002.mcap"
+    stale.write_bytes(b"old part 2")
+    log = RunLog(LoggingConfig(directory=str(tmp_path)), {}, wall_clock=lambda: T_SAME_SECOND)
+    log.start()
+    log.close()
+    assert log.files[0].name == "semiactive-20261215T020000Z_2-0001.mcap"
+    assert stale.read_bytes() == b"old part 2"
+
+
+def test_log_files_are_created_0644_under_umask_022(tmp_path: Path) -> None:
+    old = os.umask(0o022)
+    try:
+        log = RunLog(LoggingConfig(directory=str(tmp_path)), {}, run_name="run")
+        log.start()
+        log.close()
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(log.files[0].stat().st_mode) == 0o644
+
+
+# ---- retention (issue 14 item 9) ---------------------------------------------------------
+
+NOW = time.time()
+"""The fake wall clock of the retention tests: the real time when the tests start, so the files
+a run writes now have mtimes that agree with it; the old files get mtimes before it."""
+HOUR = 3600.0
+
+
+def _old_log(directory: Path, name: str, size: int, age_s: float) -> Path:
+    p = directory / name
+    p.write_bytes(b"\0" * size)
+    os.utime(p, (NOW - age_s, NOW - age_s))
+    return p
+
+
+def _name(k: int) -> str:
+    return f"semiactive-20261201T{k:02d}0000Z-0001.mcap"
+
+
+def test_retention_deletes_the_oldest_closed_files_until_within_the_budget(
+    tmp_path: Path,
+) -> None:
+    files = [_old_log(tmp_path, _name(k), 1000, (10 - k) * HOUR) for k in range(10)]
+    deleted, problems = apply_retention(tmp_path, max_bytes=4500, max_age_s=None, now_s=NOW)
+    assert problems == []
+    assert [d.path for d in deleted] == files[:6]  # oldest first
+    assert all(d.reason == "size" and d.size_bytes == 1000 for d in deleted)
+    assert sorted(tmp_path.iterdir()) == files[6:]
+
+
+def test_retention_by_age(tmp_path: Path) -> None:
+    old = _old_log(tmp_path, _name(1), 10, 40 * 24 * HOUR)
+    young = _old_log(tmp_path, _name(2), 10, 2 * 24 * HOUR)
+    deleted, _ = apply_retention(tmp_path, max_bytes=None, max_age_s=30 * 24 * HOUR, now_s=NOW)
+    assert [(d.path, d.reason) for d in deleted] == [(old, "age")]
+    assert deleted[0].age_s == pytest.approx(40 * 24 * HOUR)
+    assert young.exists()
+
+
+def test_retention_never_touches_open_foreign_or_non_regular_files(tmp_path: Path) -> None:
+    ours_open = _old_log(tmp_path, _name(1), 1000, 50 * HOUR)
+    other_daemons = _old_log(tmp_path, _name(2), 1000, 49 * HOUR)
+    foreign = [
+        _old_log(tmp_path, name, 1000, 48 * HOUR)
+        for name in ("drive-0001.mcap", "semiactive-notes.mcap", "semiactive-20261201T000000Z.txt")
+    ]
+    target = _old_log(tmp_path, "target.mcap", 1000, 48 * HOUR)
+    link = tmp_path / _name(3)
+    link.symlink_to(target)
+    fifo = tmp_path / _name(4)
+    os.mkfifo(fifo)
+    closed = _old_log(tmp_path, _name(5), 1000, 47 * HOUR)
+    fd = os.open(other_daemons, os.O_RDONLY)
+    fcntl.flock(fd, fcntl.LOCK_EX)  # what another running daemon holds on its open file
+    try:
+        deleted, _ = apply_retention(
+            tmp_path, max_bytes=1, max_age_s=HOUR, now_s=NOW, keep=frozenset({ours_open})
+        )
+    finally:
+        os.close(fd)
+    assert [d.path for d in deleted] == [closed]
+    for p in (ours_open, other_daemons, *foreign, target, link, fifo):
+        assert os.path.lexists(p), p
+
+
+def test_a_run_applies_retention_at_start_with_an_event_per_deletion(tmp_path: Path) -> None:
+    olds = [_old_log(tmp_path, _name(k), 30_000, (10 - k) * HOUR) for k in range(4)]
+    cfg = LoggingConfig(directory=str(tmp_path), rotate_bytes=20_000, retention_max_bytes=70_000)
+    log = RunLog(cfg, {}, wall_clock=lambda: NOW)
+    log.start()
+    log.close()
+    # 4 x 30 000 B of old logs and our new file, budget 70 000 B: the two oldest go
+    assert [d.path for d in log.deleted] == olds[:2]
+    assert [p.exists() for p in olds] == [False, False, True, True]
+    events = [e for e in read_events(log.files[0]) if e["kind"] == "retention"]
+    assert [Path(e["path"]) for e in events] == olds[:2]
+    assert [e["reason"] for e in events] == ["size", "size"]
+    assert "over logging.retention_max_bytes 70000" in events[0]["message"]
+
+
+def test_rotation_applies_retention_and_never_deletes_the_open_file(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    olds = [_old_log(tmp_path, _name(k), 30_000, (10 - k) * HOUR) for k in range(4)]
+    foreign = _old_log(tmp_path, "keep-me.mcap", 30_000, 100 * HOUR)
+    cfg = LoggingConfig(directory=str(tmp_path), rotate_bytes=20_000, retention_max_bytes=200_000)
+    log = RunLog(cfg, {}, wall_clock=lambda: NOW)
+    with caplog.at_level("INFO", logger="semiactive.daemon"):
+        log.start()
+        for i in range(30_000):  # ~75 kB per part (rotate_bytes + the last chunk)
+            log.frame("rx", _msg(i))
+        log.close()
+    assert len(log.files) >= 6
+    assert not any(p.exists() for p in olds)
+    assert [d.path for d in log.deleted][:4] == olds  # the old ones first, oldest first
+    assert foreign.read_bytes() == b"\0" * 30_000
+    assert log.files[-1].exists() and log.files[-2].exists()  # the newest are kept
+    ours = [p for p in tmp_path.iterdir() if p.name.startswith("semiactive-")]
+    # the budget holds after the last rotation (the closed files); the open one grew since
+    assert sum(p.stat().st_size for p in ours if p != log.files[-1]) <= 200_000
+    journal = [r.getMessage() for r in caplog.records if "log retention deleted" in r.getMessage()]
+    assert len(journal) == len(log.deleted) and len(set(journal)) == len(journal)
+    # each deletion's event is in the file open at the time; those files still there hold them
+    logged = {
+        Path(e["path"])
+        for p in log.files
+        if p.exists()
+        for e in read_events(p)
+        if e["kind"] == "retention"
+    }
+    assert logged and logged <= {d.path for d in log.deleted}
+    assert log.stats()["deleted_by_retention"] == [str(d.path) for d in log.deleted]
+
+
+def test_retention_settings_are_checked(tmp_path: Path) -> None:
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match="could not keep one whole file"):
+        LoggingConfig(rotate_bytes=1000, retention_max_bytes=999)
+    unlimited = LoggingConfig(retention_max_bytes=None, retention_max_age_seconds=None)
+    _old_log(tmp_path, _name(1), 10, 1e6 * HOUR)
+    log = RunLog(unlimited.model_copy(update={"directory": str(tmp_path)}), {})
+    log.start()
+    log.close()
+    assert log.deleted == [] and (tmp_path / _name(1)).exists()
+
+
+def test_a_clock_jump_does_not_age_out_the_running_daemons_own_files(tmp_path: Path) -> None:
+    # an RTC-less PC: the run starts at 1970 + a bit, then NTP sets the clock to today
+    clock = [86_400.0]
+    cfg = LoggingConfig(directory=str(tmp_path), rotate_bytes=20_000)
+    log = RunLog(cfg, {}, wall_clock=lambda: clock[0])
+    log.start()
+    for i in range(8000):
+        log.frame("rx", _msg(i))
+        if i == 1000:
+            clock[0] = NOW + 40 * 24 * HOUR  # every file now looks older than 30 days
+    log.close()
+    assert len(log.files) >= 3 and log.deleted == []
+    assert all(p.exists() for p in log.files)
+
+
+def test_a_config_with_a_retention_budget_below_one_file_is_refused(
+    tmp_path: Path, sts_config_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import yaml
+
+    from semiactive.cli import main
+
+    data = yaml.safe_load(sts_config_path.read_text())
+    data["logging"]["retention_max_bytes"] = 1000
+    bad = tmp_path / "vehicle.yaml"
+    bad.write_text(yaml.safe_dump(data))
+    assert main(["config", "check", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0
+    assert "retention_max_bytes (1000) is smaller than rotate_bytes (268435456)" in err
