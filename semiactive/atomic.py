@@ -11,6 +11,13 @@ Two details matter on the vehicle (issue 14 item 6, issue 16 item 4):
   file it replaces, or :data:`NEW_FILE_MODE` (0644) when there was none.
 * durability: the file is fsynced before the rename and its directory after it, so a power cut
   right after a write leaves either the old or the new file, never an empty one.
+
+And an output never replaces an input (issue 14 item 7: ``calibrate fit in.mcap -o in.mcap
+--force`` replaced the recording with YAML): :func:`refuse_overwriting_inputs` checks a
+command's outputs against its inputs before any work (same file by device and inode, so also
+through symlinks and hard links), and while :func:`protect_inputs` is active (``semiactive``'s
+``main`` wraps every command in it) :func:`atomic_path` refuses to write over any of them,
+which covers the files a command writes into an output directory too.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ import contextlib
 import os
 import stat
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from semiactive.errors import UserError
@@ -30,6 +37,77 @@ NEW_FILE_MODE = 0o644
 
 class OutputError(UserError):
     """An output file cannot be written (missing directory, permissions, ...)."""
+
+
+class OutputIsInputError(OutputError):
+    """An output names a file the command reads."""
+
+
+_protected: dict[tuple[int, int], Path] = {}
+"""(st_dev, st_ino) -> the input path as given, while :func:`protect_inputs` is active."""
+
+
+def _identity(path: Path) -> tuple[int, int] | None:
+    try:
+        st = path.stat()  # follows symlinks: a link to an input is that input
+    except (OSError, ValueError):
+        return None
+    if stat.S_ISDIR(st.st_mode):
+        return None  # a directory input (a results directory) may also receive outputs
+    return (st.st_dev, st.st_ino)
+
+
+def input_paths(values: Iterable[object]) -> list[Path]:
+    """The file paths among command-line values (str, Path or lists of them); ``builtin:``
+    references, ``-`` and None are no files."""
+    out: list[Path] = []
+    for v in values:
+        if v is None:
+            continue
+        if isinstance(v, list | tuple):
+            out.extend(input_paths(v))
+            continue
+        text = str(v)
+        if not text or text == "-" or text.startswith("builtin:"):
+            continue
+        out.append(Path(text))
+    return out
+
+
+def _refusal(output: Path, inp: Path) -> OutputIsInputError:
+    how = "" if output == inp else " (the same file: a link or another name of it)"
+    return OutputIsInputError(
+        f"{output}: is the input {inp}{how}; refusing to overwrite an input, choose another output"
+    )
+
+
+def refuse_overwriting_inputs(outputs: Iterable[object], inputs: Iterable[object]) -> None:
+    """Raise :class:`OutputIsInputError` if an output is the same file as an input (device and
+    inode: also through symlinks and hard links). Outputs that do not exist yet are new files."""
+    ins = [(p, _identity(p)) for p in input_paths(inputs)]
+    for out in input_paths(outputs):
+        ident = _identity(out)
+        if ident is None:
+            continue
+        for inp, inp_ident in ins:
+            if inp_ident == ident:
+                raise _refusal(out, inp)
+
+
+@contextlib.contextmanager
+def protect_inputs(inputs: Iterable[object]) -> Iterator[None]:
+    """While active, :func:`atomic_path` refuses every target that is one of ``inputs``."""
+    added = []
+    for p in input_paths(inputs):
+        ident = _identity(p)
+        if ident is not None and ident not in _protected:
+            _protected[ident] = p
+            added.append(ident)
+    try:
+        yield
+    finally:
+        for ident in added:
+            _protected.pop(ident, None)
 
 
 def _fsync_path(path: Path, *, directory: bool = False) -> None:
@@ -54,6 +132,9 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
         raise OutputError(f"{target}: directory {directory} does not exist")
     if target.is_dir():
         raise OutputError(f"{target}: is a directory, expected a file name")
+    ident = _identity(target)
+    if ident is not None and ident in _protected:
+        raise _refusal(target, _protected[ident])
     try:
         mode = stat.S_IMODE(target.stat().st_mode)
     except FileNotFoundError:

@@ -13,6 +13,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from semiactive import __version__
+from semiactive.atomic import protect_inputs, refuse_overwriting_inputs
 from semiactive.errors import UserError
 
 # (module, purpose) in the order they appear in --help.
@@ -33,6 +34,22 @@ COMMAND_EXTENSIONS: tuple[tuple[str, str], ...] = (
 )
 
 Handler = Callable[[argparse.Namespace], int]
+
+OUTPUT_DESTS = frozenset({"output", "out", "store", "log_dir"})
+"""The argparse ``dest`` of every option that names a file or directory a command writes. Every
+other file named on the command line is an input: no output may be one (issue 14 item 7), and
+tests/unit/test_output_is_input.py checks each subcommand's options against this set."""
+
+
+def _inputs_and_outputs(args: argparse.Namespace) -> tuple[list[object], list[object]]:
+    """(values of the output options, every other value that could name a file)."""
+    outputs, inputs = [], []
+    for dest, value in vars(args).items():
+        if dest in OUTPUT_DESTS:
+            outputs.append(value)
+        elif dest != "handler" and not callable(value):
+            inputs.append(value)
+    return inputs, outputs
 
 
 def _cmd_version(args: argparse.Namespace) -> int:
@@ -85,7 +102,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return handler(args)
+        inputs, outputs = _inputs_and_outputs(args)
+        # before any work: a long fit refused at its end would waste the user's time
+        refuse_overwriting_inputs(outputs, inputs)
+        # and during it: nothing written through semiactive.atomic (also into an output
+        # directory) may replace a file this command reads
+        with protect_inputs(inputs):
+            return handler(args)
     except UserError as exc:
         print(f"semiactive: error: {exc}", file=sys.stderr)
         return exc.exit_code

@@ -29,7 +29,7 @@ ALLOWED: dict[str, set[str]] = {
     "errors": set(),
     "config": {"errors"},
     "cli_args": set(),
-    "cli": BASE,
+    "cli": BASE | {"atomic"},
     "atomic": {"errors"},
     "fileio": {"errors"},
     "standards": {"errors"},
