@@ -28,6 +28,7 @@ import stat
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+from typing import Any
 
 from semiactive.errors import UserError
 
@@ -171,3 +172,11 @@ def write_with(target: str | Path, writer: Callable[[Path], object]) -> Path:
     with atomic_path(target) as tmp:
         writer(tmp)
     return Path(target)
+
+
+def save_figure(fig: Any, target: str | Path, **savefig_kw: Any) -> Path:
+    """``fig.savefig`` onto ``target`` atomically; the format comes from ``target``'s suffix
+    (the temporary file's is ``.tmp``, which matplotlib would not know)."""
+    path = Path(target)
+    fmt = path.suffix.lstrip(".").lower() or "png"
+    return write_with(path, lambda tmp: fig.savefig(tmp, format=fmt, **savefig_kw))

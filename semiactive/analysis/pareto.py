@@ -23,6 +23,7 @@ from scipy import optimize
 from semiactive.analysis.costs import CostModel
 from semiactive.analysis.optimize import LogBox, Optimum, minimize
 from semiactive.analysis.struts import StrutDesign
+from semiactive.atomic import atomic_path
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -138,7 +139,7 @@ def pareto_front(
 def write_pareto_csv(fronts: Sequence[ParetoFront], path: Path) -> None:
     """One row per front point: strut, kp, both costs and the parameters (blank if absent)."""
     names = sorted({n for fr in fronts for n in fr.names})
-    with path.open("w", newline="", encoding="utf-8") as fh:
+    with atomic_path(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(["strut", "kp_N_per_m", "comfort_rms_m_s2", "tire_rms_N", *names])
         for fr in fronts:

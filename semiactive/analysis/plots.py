@@ -13,6 +13,7 @@ from typing import Any
 from semiactive.analysis.pareto import ParetoFront
 from semiactive.analysis.struts import STRUTS
 from semiactive.analysis.sweep import SweepResult
+from semiactive.atomic import save_figure
 
 _LABEL = {
     "comfort": r"$a_{comf,RMS}$ [m/s$^2$]",
@@ -72,7 +73,7 @@ def plot_sweep(result: SweepResult, objective: str, path: Path) -> Path:
         ax.grid(True, alpha=0.3)
         ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 
@@ -99,7 +100,7 @@ def plot_sweep_parameters(result: SweepResult, objective: str, path: Path) -> Pa
         ax.legend()
     fig.suptitle(f"Optimal parameters, optimised for {objective}")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 
@@ -117,6 +118,6 @@ def plot_pareto(fronts: Sequence[ParetoFront], path: Path) -> Path:
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path

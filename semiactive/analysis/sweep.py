@@ -16,6 +16,7 @@ from pathlib import Path
 from semiactive.analysis.costs import CostModel
 from semiactive.analysis.optimize import Optimum, minimize
 from semiactive.analysis.struts import StrutDesign
+from semiactive.atomic import atomic_path
 
 DEFAULT_KP: tuple[float, ...] = tuple(float(k) for k in range(10_000, 100_001, 10_000))
 
@@ -63,7 +64,7 @@ def sweep(
 def write_sweep_csv(result: SweepResult, path: Path) -> None:
     """One row per (strut, objective, kp): costs, improvement over Y1 (if swept), parameters."""
     names = sorted({n for row in result.optima.values() for o in row for n in o.names})
-    with path.open("w", newline="", encoding="utf-8") as fh:
+    with atomic_path(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(
             [

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from semiactive.atomic import OutputError, write_with
+from semiactive.atomic import OutputError, save_figure
 from semiactive.calibration.compare import MapDiff
 from semiactive.control.damper_map import DamperMap
 
@@ -25,7 +25,7 @@ def _pyplot() -> Any:
 
 
 def _save(fig: Any, path: Path) -> Path:
-    write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=120))
+    save_figure(fig, path, dpi=120)
     _pyplot().close(fig)
     return path
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from semiactive.atomic import save_figure
 from semiactive.campaign import store
 from semiactive.campaign.task import STATUS_OK
 from semiactive.errors import UserError
@@ -315,7 +316,7 @@ def write_plots(rep: Report, plot_dir: Path) -> list[Path]:
             path = plot_dir / f"{stem}-{_slug(str(damper))}.png"
             fig.tight_layout()
             try:
-                fig.savefig(path, dpi=110)
+                save_figure(fig, path, dpi=110)
             except OSError as exc:
                 raise UserError(f"{path}: cannot write plot: {exc}") from None
             finally:

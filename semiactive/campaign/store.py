@@ -12,7 +12,6 @@ last row, in part order.
 
 from __future__ import annotations
 
-import os
 import re
 import time
 import uuid
@@ -23,6 +22,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from semiactive.atomic import atomic_path
 from semiactive.errors import UserError
 
 PART_GLOB = "part-*.parquet"
@@ -129,15 +129,9 @@ class StreamWriter:
         table = _table_of(self._buffer)
         name = f"part-{self._seq:06d}-{self._tag}.parquet"
         final = self.root / name
-        tmp = self.root / f".{name}.tmp"
-        try:
-            with open(tmp, "wb") as f:
-                pq.write_table(table, f, compression="zstd")
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, final)
-        except OSError as exc:
-            raise UserError(f"{final}: cannot write results: {exc}") from None
+        # atomic: the replaced file's mode (0644 new), the file and the directory fsynced
+        with atomic_path(final) as tmp, open(tmp, "wb") as f:
+            pq.write_table(table, f, compression="zstd")
         self._seq += 1
         self.rows_written += len(self._buffer)
         self.parts_written.append(final)

@@ -358,8 +358,17 @@ class RunLog:
             self._write(("event", "retention", f"log retention: {problem}", time.time_ns(), {}))
 
     def _close_recorder(self) -> None:
+        """Finish the file, then fsync it (through our lock descriptor: the same inode) and the
+        directory, so a power cut after a rotation never loses a closed part or its name."""
         try:
             self._recorder.close()
+            if self._lock_fd is not None:
+                os.fsync(self._lock_fd)
+                dir_fd = os.open(self.directory, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+                try:
+                    os.fsync(dir_fd)
+                finally:
+                    os.close(dir_fd)
         finally:
             self._release_lock()
 

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from semiactive.atomic import write_text_atomic
 from semiactive.cli_args import positive_float
 from semiactive.errors import UserError
 
@@ -266,7 +267,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         print(flush=True)
         reports.append(cmp.as_json())
     summary = out / "summary.json"
-    summary.write_text(json.dumps(reports, indent=2), encoding="utf-8")
+    write_text_atomic(summary, json.dumps(reports, indent=2))
     logs = sorted(out.glob("*/*/*.mcap"))
     print(f"Done in {time.monotonic() - t0:.0f} s. Everything is in {out.resolve()}/:")
     print(f"  PNG plots:  {', '.join(str(p) for p in sorted(out.glob('*.png')))}")

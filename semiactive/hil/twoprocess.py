@@ -23,6 +23,7 @@ from typing import Any
 
 import yaml
 
+from semiactive.atomic import write_text_atomic
 from semiactive.config import Config
 from semiactive.hil.runner import HilError, HilRun, Progress, run_config
 from semiactive.hil_sim.scenario import Scenario
@@ -34,7 +35,7 @@ def write_run_config(cfg: Config, path: Path) -> Path:
     data.pop("source", None)
     data["vehicle"]["damper_map"] = cfg.resolve_ref(cfg.vehicle.damper_map, absolute=True)
     data["dbc"] = cfg.resolve_ref(cfg.dbc, absolute=True)
-    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    write_text_atomic(path, yaml.safe_dump(data, sort_keys=False))
     return path
 
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from semiactive.atomic import save_figure
 from semiactive.config import Config
 from semiactive.hil_sim import metrics
 from semiactive.hil_sim.front import FrontReport
@@ -301,7 +302,7 @@ def write_plots(cmp: Comparison, out_dir: Path) -> list[Path]:
         alpha_axes(a_alpha)
         path = out_dir / f"{stem}-fig4.9.png"
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     written.append(path)
     return written

@@ -32,6 +32,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from semiactive.atomic import save_figure
 from semiactive.hil_sim.evaluate import PASSIVE_PRESETS, Perturbation, RunSpec, row_perturbation
 
 COMFORT = "accel_wk_rms"
@@ -486,7 +487,7 @@ def plot_front(report: FrontReport, path: Path) -> Path:
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 

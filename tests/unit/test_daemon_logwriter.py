@@ -444,3 +444,26 @@ def test_a_config_with_a_retention_budget_below_one_file_is_refused(
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0
     assert "retention_max_bytes (1000) is smaller than rotate_bytes (268435456)" in err
+
+
+def test_each_closed_part_and_the_directory_are_fsynced(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from semiactive.daemon import logwriter
+
+    synced: list[str] = []
+    real = os.fsync
+
+    def spy(fd: int) -> None:
+        synced.append(os.readlink(f"/proc/self/fd/{fd}"))
+        real(fd)
+
+    monkeypatch.setattr(logwriter.os, "fsync", spy)
+    log = RunLog(LoggingConfig(directory=str(tmp_path), rotate_bytes=20_000), {}, run_name="run")
+    log.start()
+    for i in range(4000):
+        log.frame("rx", _msg(i))
+    log.close()
+    assert len(log.files) >= 2
+    expected = [x for p in log.files for x in (str(p), str(tmp_path))]
+    assert synced == expected

@@ -38,13 +38,13 @@ ALLOWED: dict[str, set[str]] = {
     "firmware_interface": BASE,
     "recording": {"errors"},
     "damper_file": {"atomic", "config", "control", "fileio"},
-    "hil_sim": CLI | {"control", "damper_file", "firmware_interface", "standards"},
+    "hil_sim": CLI | {"atomic", "control", "damper_file", "firmware_interface", "standards"},
     "daemon": CLI | {"control", "damper_file", "firmware_interface", "recording"},
     "calibration": CLI | {"atomic", "control", "damper_file", "firmware_interface", "recording"},
-    "analysis": CLI | {"damper_file", "standards"},
-    "hil": CLI | {"daemon", "firmware_interface", "hil_sim", "recording"},
+    "analysis": CLI | {"atomic", "damper_file", "standards"},
+    "hil": CLI | {"atomic", "daemon", "firmware_interface", "hil_sim", "recording"},
     # the batch layer above the vehicle: Dask, pyarrow (nothing below imports it)
-    "campaign": CLI | {"control", "hil_sim"},
+    "campaign": CLI | {"atomic", "control", "hil_sim"},
     "bench": {
         "campaign",
         "config",
