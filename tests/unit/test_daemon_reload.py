@@ -205,3 +205,44 @@ def test_sighup_on_a_fifo_then_sigterm_stops_the_process(
     assert proc.returncode == 0, err
     assert f"{path}: is a FIFO" in err and "calibration reload refused" in err
     assert "Traceback" not in err
+
+
+@pytest.mark.timeout(GUARD_S)
+def test_a_reload_stuck_in_the_file_system_is_refused_after_its_time_limit(
+    sts_config_path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # a read that never returns (a hung network file system): not a FIFO, so only the time
+    # limit and the daemon thread protect the stop
+    import semiactive.damper_file
+    from semiactive.daemon import daemon as daemon_module
+
+    path = tmp_path / "damper.yaml"
+    write_map(path)
+    cfg = _cfg(sts_config_path, tmp_path, path)
+    hung = threading.Event()
+
+    def stuck(_: Config) -> None:
+        hung.wait()
+
+    async def main() -> None:
+        daemon = Daemon(cfg)
+        stop, ready = asyncio.Event(), asyncio.Event()
+        task = asyncio.create_task(daemon.run(stop, ready=ready.set))
+        await ready.wait()
+        monkeypatch.setattr(daemon_module, "RELOAD_TIMEOUT_S", 0.2)
+        monkeypatch.setattr(semiactive.damper_file, "damper_map_for", stuck)
+        assert not await daemon.reload_calibration()
+        assert not await daemon.reload_calibration()  # the first one still hangs
+        stop.set()
+        summary = await task
+        assert summary.reloads_refused == 2
+        messages = [
+            e["message"] for e in read_events(summary.log_files[0]) if e["kind"] == "reload"
+        ]
+        assert "calibration reload did not finish within 0.2 s (abandoned)" in messages[0]
+        assert "the previous calibration reload is still running" in messages[1]
+
+    try:
+        asyncio.run(main())  # returns: nothing joins the hung thread
+    finally:
+        hung.set()
