@@ -16,8 +16,9 @@ from pathlib import Path
 
 from semiactive.errors import UserError
 
-MAX_READ_BYTES = 64 * 1024 * 1024
-"""Largest file :func:`read_regular_text` reads [bytes]: a damper map is a few hundred kB."""
+MAX_READ_BYTES = 4 * 1024 * 1024
+"""Largest file :func:`read_regular_text` reads [bytes]: a damper map is a few hundred kB; the
+same 4 MiB as the other YAML loaders' limit."""
 
 _KINDS = {
     stat.S_IFIFO: "a FIFO",

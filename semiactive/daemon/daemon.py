@@ -71,9 +71,6 @@ log = logging.getLogger("semiactive.daemon")
 STATS_INTERVAL_S = 60.0
 """How often the running daemon logs its cycle/lateness statistics."""
 
-RELOAD_TIMEOUT_S = 5.0
-"""A SIGHUP reload that has not read and checked the map by then is refused [s]. A map of a
-few hundred kB loads in well under 0.1 s; a read that takes seconds is a hung file system."""
 OVERLOAD_WINDOW_S = 5.0
 """Timer trigger: how often the share of missed deadlines is checked."""
 OVERLOAD_MISSED_SHARE = 0.1
@@ -202,6 +199,11 @@ def describe_map(dmap: Any) -> str:
         f"{dmap.source}, {len(i)} currents {float(i[0]):g}..{float(i[-1]):g} A, "
         f"{len(v)} velocities {float(v[0]):g}..{float(v[-1]):g} m/s"
     )
+
+
+RELOAD_TIMEOUT_S = 5.0
+"""A SIGHUP reload that has not read and checked the map by then is refused [s]. A map of a
+few hundred kB loads in well under 0.1 s; a read that takes seconds is a hung file system."""
 
 
 class Daemon:
