@@ -68,7 +68,9 @@ def input_paths(values: Iterable[object]) -> list[Path]:
         if isinstance(v, list | tuple):
             out.extend(input_paths(v))
             continue
-        text = str(v)
+        if not isinstance(v, str | os.PathLike):
+            continue  # numbers, flags: no file names
+        text = os.fspath(v)
         if not text or text == "-" or text.startswith("builtin:"):
             continue
         out.append(Path(text))
