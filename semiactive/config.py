@@ -358,6 +358,12 @@ class LoggingConfig(_Strict):
         description="closed log files last modified longer ago than this are deleted [s]; "
         "null = no age limit",
     )
+    retention_min_free_bytes: Annotated[int, Field(ge=0)] | None = Field(
+        2 * 1024**3,
+        description="closed log files are deleted while the log's file system has less than "
+        "this free [bytes] (whatever else fills the disk, the next hour of logs fits); "
+        "null = no free-space rule",
+    )
 
     @model_validator(mode="after")
     def _retention_keeps_a_whole_file(self) -> LoggingConfig:

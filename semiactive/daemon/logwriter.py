@@ -31,6 +31,7 @@ import logging
 import os
 import queue
 import re
+import shutil
 import stat
 import threading
 import time
@@ -72,7 +73,7 @@ class Deletion:
     path: Path
     size_bytes: int
     age_s: float
-    reason: str  # "age" or "size"
+    reason: str  # "age", "size" or "free"
 
 
 def _is_locked(path: Path) -> bool | None:
@@ -101,10 +102,13 @@ def apply_retention(
     now_s: float,
     keep: frozenset[Path] = frozenset(),
     no_age: frozenset[Path] = frozenset(),
+    min_free_bytes: int | None = None,
+    free_bytes: Callable[[], int] | None = None,
 ) -> tuple[list[Deletion], list[str]]:
     """Delete the oldest closed daemon log files in ``directory`` until those left are within
-    ``max_bytes`` in all and none is older than ``max_age_s`` (mtime against ``now_s``, wall
-    clock [s]). Returns (what was deleted, problems met).
+    ``max_bytes`` in all, none is older than ``max_age_s`` (mtime against ``now_s``, wall
+    clock [s]) and the file system has ``min_free_bytes`` free (``free_bytes()``, default
+    :func:`shutil.disk_usage`). Returns (what was deleted, problems met).
 
     Never touches: names not matching :data:`LOG_NAME_RE`, anything but regular files (no
     symlinks followed), ``keep`` (the caller's open file), and files another process holds its
@@ -136,12 +140,24 @@ def apply_retention(
         candidates.append((st.st_mtime, entry.name, path, st.st_size))
     candidates.sort()  # oldest first (name breaks ties: parts of one run in order)
     deleted: list[Deletion] = []
+
+    def low_on_space() -> bool:
+        if min_free_bytes is None:
+            return False
+        try:
+            free = free_bytes() if free_bytes is not None else shutil.disk_usage(directory).free
+        except OSError:
+            return False
+        return free < min_free_bytes
+
     for mtime, _, path, size in candidates:
         age = now_s - mtime
         if max_age_s is not None and age > max_age_s and path not in no_age:
             reason = "age"
         elif max_bytes is not None and total > max_bytes:
             reason = "size"
+        elif low_on_space():
+            reason = "free"
         else:
             continue  # younger than the limit and within the budget: the rest is newer still
         locked = _is_locked(path)
@@ -176,10 +192,12 @@ class RunLog:
         directory: Path | None = None,
         run_name: str | None = None,
         wall_clock: Callable[[], float] = time.time,
+        disk_free: Callable[[Path], int] | None = None,
     ) -> None:
         self.cfg = cfg
         self.directory = Path(directory if directory is not None else cfg.directory)
         self._wall_clock = wall_clock
+        self._disk_free = disk_free or (lambda d: shutil.disk_usage(d).free)
         self.base_run_name = run_name or default_run_name(wall_clock())
         self.run_name = self.base_run_name
         """The name of this run's files; ``<base>_N`` when ``<base>`` was taken (issue 14.8)."""
@@ -321,7 +339,11 @@ class RunLog:
     def _retention(self) -> None:
         """Apply ``cfg.retention_*``: delete the oldest closed files of ours, one event each."""
         cfg = self.cfg
-        if cfg.retention_max_bytes is None and cfg.retention_max_age_seconds is None:
+        if (
+            cfg.retention_max_bytes is None
+            and cfg.retention_max_age_seconds is None
+            and cfg.retention_min_free_bytes is None
+        ):
             return
         keep = frozenset(self.files[-1:])
         deleted, problems = apply_retention(
@@ -331,14 +353,18 @@ class RunLog:
             now_s=self._wall_clock(),
             keep=keep,
             no_age=frozenset(self.files),
+            min_free_bytes=cfg.retention_min_free_bytes,
+            free_bytes=lambda: self._disk_free(self.directory),
         )
         self.deleted.extend(deleted)
         for d in deleted:
-            limit = (
-                f"older than logging.retention_max_age_seconds {cfg.retention_max_age_seconds:g}"
-                if d.reason == "age"
-                else f"over logging.retention_max_bytes {cfg.retention_max_bytes}"
-            )
+            limit = {
+                "age": "older than logging.retention_max_age_seconds "
+                f"{cfg.retention_max_age_seconds:g}",
+                "size": f"over logging.retention_max_bytes {cfg.retention_max_bytes}",
+                "free": "less than logging.retention_min_free_bytes "
+                f"{cfg.retention_min_free_bytes} free on the log's file system",
+            }[d.reason]
             text = (
                 f"log retention deleted {d.path} ({d.size_bytes} bytes, "
                 f"{d.age_s / 3600:.1f} h old): {limit}"

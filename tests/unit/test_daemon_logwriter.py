@@ -201,6 +201,12 @@ def test_close_writes_a_small_backlog_completely(tmp_path: Path) -> None:
 
 # ---- names: exclusive create, never overwrite (issue 14 item 8) ----------------------------
 
+
+def ROOMY(directory: Path) -> int:
+    """A disk with room to spare: the free-space rule of the retention never fires."""
+    return 1 << 50
+
+
 T_SAME_SECOND = 1_797_300_000.25
 """A fixed wall-clock time [s since the epoch]: two daemons started in the same second."""
 
@@ -214,8 +220,8 @@ def _fill(log: RunLog, tag: int, n: int) -> None:
 
 def test_two_runs_in_the_same_second_get_two_files_and_keep_every_record(tmp_path: Path) -> None:
     cfg = LoggingConfig(directory=str(tmp_path))
-    a = RunLog(cfg, {"daemon": "a"}, wall_clock=lambda: T_SAME_SECOND)
-    b = RunLog(cfg, {"daemon": "b"}, wall_clock=lambda: T_SAME_SECOND + 0.5)
+    a = RunLog(cfg, {"daemon": "a"}, wall_clock=lambda: T_SAME_SECOND, disk_free=ROOMY)
+    b = RunLog(cfg, {"daemon": "b"}, wall_clock=lambda: T_SAME_SECOND + 0.5, disk_free=ROOMY)
     a.start()
     b.start()  # both open at the same time, like two daemons started together
     _fill(a, 1, 3000)
@@ -269,7 +275,12 @@ def test_a_stale_part_of_an_older_run_with_the_same_name_is_left_alone(tmp_path:
     # a vehicle PC without RTC may restart at the same time; retention removed part 1
     stale = tmp_path / "semiactive-20261215T020000Z-0002.mcap"
     stale.write_bytes(b"old part 2")
-    log = RunLog(LoggingConfig(directory=str(tmp_path)), {}, wall_clock=lambda: T_SAME_SECOND)
+    log = RunLog(
+        LoggingConfig(directory=str(tmp_path)),
+        {},
+        wall_clock=lambda: T_SAME_SECOND,
+        disk_free=ROOMY,
+    )
     log.start()
     log.close()
     assert log.files[0].name == "semiactive-20261215T020000Z_2-0001.mcap"
@@ -326,6 +337,20 @@ def test_retention_by_age(tmp_path: Path) -> None:
     assert young.exists()
 
 
+def test_retention_keeps_the_disk_free_space(tmp_path: Path) -> None:
+    files = [_old_log(tmp_path, _name(k), 1000, (10 - k) * HOUR) for k in range(6)]
+    capacity = 10_000  # a fake file system: what our files do not use is free
+
+    def free() -> int:
+        return capacity - sum(p.stat().st_size for p in tmp_path.iterdir())
+
+    deleted, _ = apply_retention(
+        tmp_path, max_bytes=None, max_age_s=None, now_s=NOW, min_free_bytes=6500, free_bytes=free
+    )
+    assert [(d.path, d.reason) for d in deleted] == [(p, "free") for p in files[:3]]
+    assert free() == 7000
+
+
 def test_retention_never_touches_open_foreign_or_non_regular_files(tmp_path: Path) -> None:
     ours_open = _old_log(tmp_path, _name(1), 1000, 50 * HOUR)
     other_daemons = _old_log(tmp_path, _name(2), 1000, 49 * HOUR)
@@ -355,7 +380,7 @@ def test_retention_never_touches_open_foreign_or_non_regular_files(tmp_path: Pat
 def test_a_run_applies_retention_at_start_with_an_event_per_deletion(tmp_path: Path) -> None:
     olds = [_old_log(tmp_path, _name(k), 30_000, (10 - k) * HOUR) for k in range(4)]
     cfg = LoggingConfig(directory=str(tmp_path), rotate_bytes=20_000, retention_max_bytes=70_000)
-    log = RunLog(cfg, {}, wall_clock=lambda: NOW)
+    log = RunLog(cfg, {}, wall_clock=lambda: NOW, disk_free=ROOMY)
     log.start()
     log.close()
     # 4 x 30 000 B of old logs and our new file, budget 70 000 B: the two oldest go
@@ -373,7 +398,7 @@ def test_rotation_applies_retention_and_never_deletes_the_open_file(
     olds = [_old_log(tmp_path, _name(k), 30_000, (10 - k) * HOUR) for k in range(4)]
     foreign = _old_log(tmp_path, "keep-me.mcap", 30_000, 100 * HOUR)
     cfg = LoggingConfig(directory=str(tmp_path), rotate_bytes=20_000, retention_max_bytes=200_000)
-    log = RunLog(cfg, {}, wall_clock=lambda: NOW)
+    log = RunLog(cfg, {}, wall_clock=lambda: NOW, disk_free=ROOMY)
     with caplog.at_level("INFO", logger="semiactive.daemon"):
         log.start()
         for i in range(30_000):  # ~75 kB per part (rotate_bytes + the last chunk)
@@ -406,7 +431,9 @@ def test_retention_settings_are_checked(tmp_path: Path) -> None:
 
     with pytest.raises(ValidationError, match="could not keep one whole file"):
         LoggingConfig(rotate_bytes=1000, retention_max_bytes=999)
-    unlimited = LoggingConfig(retention_max_bytes=None, retention_max_age_seconds=None)
+    unlimited = LoggingConfig(
+        retention_max_bytes=None, retention_max_age_seconds=None, retention_min_free_bytes=None
+    )
     _old_log(tmp_path, _name(1), 10, 1e6 * HOUR)
     log = RunLog(unlimited.model_copy(update={"directory": str(tmp_path)}), {})
     log.start()
@@ -418,7 +445,7 @@ def test_a_clock_jump_does_not_age_out_the_running_daemons_own_files(tmp_path: P
     # an RTC-less PC: the run starts at 1970 + a bit, then NTP sets the clock to today
     clock = [86_400.0]
     cfg = LoggingConfig(directory=str(tmp_path), rotate_bytes=20_000)
-    log = RunLog(cfg, {}, wall_clock=lambda: clock[0])
+    log = RunLog(cfg, {}, wall_clock=lambda: clock[0], disk_free=ROOMY)
     log.start()
     for i in range(8000):
         log.frame("rx", _msg(i))
@@ -467,3 +494,21 @@ def test_each_closed_part_and_the_directory_are_fsynced(
     assert len(log.files) >= 2
     expected = [x for p in log.files for x in (str(p), str(tmp_path))]
     assert synced == expected
+
+
+def test_a_run_on_a_full_disk_deletes_old_logs_for_free_space(tmp_path: Path) -> None:
+    olds = [_old_log(tmp_path, _name(k), 30_000, (10 - k) * HOUR) for k in range(3)]
+
+    def disk_free(directory: Path) -> int:  # 100 kB disk holding only the logs
+        return 100_000 - sum(p.stat().st_size for p in directory.iterdir())
+
+    cfg = LoggingConfig(directory=str(tmp_path), retention_min_free_bytes=50_000)
+    log = RunLog(cfg, {}, wall_clock=lambda: NOW, disk_free=disk_free)
+    log.start()
+    log.close()
+    # 10 kB free at start: two old files must go for 50 kB free (the third stays)
+    assert [(d.path, d.reason) for d in log.deleted] == [(p, "free") for p in olds[:2]]
+    assert olds[2].exists()
+    events = [e for e in read_events(log.files[0]) if e["kind"] == "retention"]
+    assert [Path(e["path"]) for e in events] == olds[:2]
+    assert "less than logging.retention_min_free_bytes 50000 free" in events[0]["message"]
