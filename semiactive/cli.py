@@ -42,7 +42,7 @@ tests/unit/test_output_is_input.py checks each subcommand's options against this
 
 
 def _inputs_and_outputs(args: argparse.Namespace) -> tuple[list[object], list[object]]:
-    """(values of the output options, every other value that could name a file)."""
+    """(every value that could name an input file, the values of the output options)."""
     outputs, inputs = [], []
     for dest, value in vars(args).items():
         if dest in OUTPUT_DESTS:
