@@ -52,6 +52,17 @@ safety:
   valid_after: 3
   invalid_after: 3
   counter_max_step: 3
+  # Degradation (docs/daemon.md, "Degradation"). IMU and TRAVEL come every 1 ms,
+  # AMPLIFIER_STATUS every 10 ms (DBC cycle times); figures below for those.
+  hold_periods: 5          # newest valid IMU/TRAVEL sample used for up to 5 periods (5 ms);
+                           # older, control pauses and the currents ramp to failsafe
+  timeout_periods: 10      # lost after 10 periods without a valid frame (10 ms; amplifier
+                           # status 100 ms) -> FAILSAFE; opendbc uses ~10; >= hold_periods
+  recover_cycles: 10       # a lost signal or a fault is over after 10 valid cycles in a row
+  current_ramp_rate: 100.0 # A/s between failsafe and controlled currents: 2 A <-> 0 or 4.2 A
+                           # in <= 22 ms, instead of a step
+  estimator_warmup: 0.025  # s the restarted estimator settles before it drives the currents
+                           # (3 time constants of its 30 Hz low-pass, 1/(zeta*omega) = 7.5 ms)
 
 bus:
   interface: socketcan

@@ -322,6 +322,42 @@ class SafetyConfig(_Strict):
     counter_max_step: Annotated[int, Field(ge=1)] = Field(
         3, description="largest accepted rolling-counter jump (1 = no frame may be lost)"
     )
+    # Degradation (semiactive.daemon.health, docs/daemon.md "Degradation"): how long a missing
+    # sensor is bridged, when it is a fault, how a fault clears, how currents change over.
+    hold_periods: Annotated[int, Field(ge=1, le=10_000)] = Field(
+        5,
+        description="the newest valid IMU/TRAVEL sample is used for control while it is at most "
+        "this many of its DBC cycle times old (late, lost or rejected frames are bridged)",
+    )
+    timeout_periods: Annotated[int, Field(ge=1, le=10_000)] = Field(
+        10,
+        description="a message is lost (FAILSAFE/DEGRADED) once its newest valid frame is older "
+        "than this many of its DBC cycle times (opendbc's CANParser: 10); >= hold_periods",
+    )
+    recover_cycles: Annotated[int, Field(ge=1, le=1_000_000)] = Field(
+        10,
+        description="control cycles in a row with a lost signal (or a cleared fault) valid again "
+        "before it counts as recovered",
+    )
+    current_ramp_rate: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
+        100.0,
+        description="rate limit [A/s] of a corner's current while it changes over between its "
+        "failsafe and its controlled value (no mode change is a step)",
+    )
+    estimator_warmup: Annotated[float, Field(ge=0, le=10.0, allow_inf_nan=False)] = Field(
+        0.025,
+        description="s after the estimator restarts during which its outputs do not drive the "
+        "currents (the failsafe current is held, then the ramp starts)",
+    )
+
+    @model_validator(mode="after")
+    def _degradation_ordered(self) -> SafetyConfig:
+        if self.timeout_periods < self.hold_periods:
+            raise ValueError(
+                f"timeout_periods ({self.timeout_periods}) must be >= hold_periods "
+                f"({self.hold_periods}): a sample cannot be held past the timeout"
+            )
+        return self
 
 
 class BusConfig(_Strict):

@@ -12,8 +12,16 @@ Inverse rules (Fig 5.7, :meth:`DamperMap.current_for`):
 * a demand stronger than the force at ``i_max`` -> ``i_max``;
 * in between: the current whose (bilinear) force equals the demand, so
   ``force(v, current_for(v, F)) == F``; monotone non-decreasing in ``|F|``.
-* at ``v == 0`` every current gives 0 N, so any non-zero demand counts as "stronger than
-  reachable" -> ``i_max`` (the limit of the opposing side); a NaN input gives 0 A.
+* at ``v == 0`` every current gives 0 N: a semi-active damper cannot produce force there, no
+  current realises a non-zero demand better than another, so the map asks for nothing -> 0 A
+  (the softest setting, as for an active demand). Asking ``i_max`` here commanded full current
+  on every corner for the first cycle after an estimator reset (its rattle velocity is exactly 0
+  then); a NaN input gives 0 A too. The result is always a finite current in ``[0, i_max]``.
+
+The grids must resolve something physical (:data:`MIN_VELOCITY_STEP`, :data:`MIN_CURRENT_STEP`)
+and stay within physical bounds (:data:`MAX_ABS_VELOCITY`, :data:`MAX_CURRENT`,
+:data:`MAX_ABS_FORCE`): a grid of +-1e-320 m/s loads as numbers but its cell widths overflow
+``1 / dv`` to infinity, and the inverse would return NaN.
 
 The grids and the table are checked when a map is built (the invariants the inverse relies
 on); every problem is a :class:`DamperMapError` naming the source and the field. The file format
@@ -32,6 +40,18 @@ import numpy.typing as npt
 from semiactive.errors import UserError
 
 FloatArray = npt.NDArray[np.float64]
+
+MIN_VELOCITY_STEP = 1e-6
+"""Smallest velocity grid step [m/s] a map may have (1 um/s: far below any travel sensor's
+resolution differentiated at 1 kHz, far above the float range where ``1 / dv`` overflows)."""
+MIN_CURRENT_STEP = 1e-6
+"""Smallest current grid step [A] (1 uA, below any amplifier's resolution)."""
+MAX_ABS_VELOCITY = 100.0
+"""Largest |rattle velocity| [m/s] on a grid (a suspension moves < 10 m/s)."""
+MAX_CURRENT = 100.0
+"""Largest current [A] on a grid (MR damper coils take a few A)."""
+MAX_ABS_FORCE = 1e6
+"""Largest |force| [N] in a table (a car damper: a few kN)."""
 
 
 class DamperMapError(UserError):
@@ -153,8 +173,10 @@ class DamperMap:
         f = force_demand
         if v != v or f != f:
             return 0.0
-        if f * v > 0.0 or f == 0.0:
-            return 0.0  # active demand (or none): the softest setting is the closest
+        if f * v > 0.0 or f == 0.0 or v == 0.0:
+            # active demand, no demand, or no velocity (no current makes any force at v = 0):
+            # the softest setting is the closest
+            return 0.0
         demand = -f if f < 0.0 else f
         vel = self._vel  # _cell inlined: this runs 4x per control cycle
         if v <= vel[0]:
@@ -201,7 +223,9 @@ class DamperMap:
         cur = self._cur
         if f_hi <= f_lo:
             return cur[hi]
-        return cur[lo] + (demand - f_lo) / (f_hi - f_lo) * (cur[hi] - cur[lo])
+        i = cur[lo] + (demand - f_lo) / (f_hi - f_lo) * (cur[hi] - cur[lo])
+        # rounding may land a hair outside [cur[lo], cur[hi]]; the contract is [0, i_max]
+        return i if 0.0 <= i <= self.i_max else (0.0 if not i > 0.0 else self.i_max)
 
 
 def _float_array(value: Any, source: str, field: str, *, ndim: int) -> FloatArray:
@@ -269,6 +293,16 @@ def _validate(v: FloatArray, i: FloatArray, f: FloatArray, source: str) -> None:
         )
     if not np.any(v == 0.0):
         fail("velocity_grid", "must contain 0.0 exactly (the force is zero there)")
+    if np.any(steps < MIN_VELOCITY_STEP):
+        k = int(np.argmax(steps < MIN_VELOCITY_STEP))
+        fail(
+            f"velocity_grid[{k + 1}]",
+            f"step {v[k + 1] - v[k]:g} m/s from {v[k]:g} is degenerate (steps must be >= "
+            f"{MIN_VELOCITY_STEP:g} m/s)",
+        )
+    if np.any(np.abs(v) > MAX_ABS_VELOCITY):
+        k = int(np.argmax(np.abs(v) > MAX_ABS_VELOCITY))
+        fail(f"velocity_grid[{k}]", f"{v[k]:g} m/s is beyond +-{MAX_ABS_VELOCITY:g} m/s")
     if np.any(i < 0):
         k = int(np.argmax(i < 0))
         fail(f"current_grid[{k}]", f"negative current {i[k]:g} A (currents are >= 0)")
@@ -283,12 +317,24 @@ def _validate(v: FloatArray, i: FloatArray, f: FloatArray, source: str) -> None:
             f"current_grid[{k + 1}]",
             f"must be strictly increasing ({i[k]:g} then {i[k + 1]:g})",
         )
+    if np.any(csteps < MIN_CURRENT_STEP):
+        k = int(np.argmax(csteps < MIN_CURRENT_STEP))
+        fail(
+            f"current_grid[{k + 1}]",
+            f"step {i[k + 1] - i[k]:g} A from {i[k]:g} is degenerate (steps must be >= "
+            f"{MIN_CURRENT_STEP:g} A)",
+        )
+    if i[-1] > MAX_CURRENT:
+        fail(f"current_grid[{len(i) - 1}]", f"{i[-1]:g} A is beyond {MAX_CURRENT:g} A")
     if f.shape != (len(i), len(v)):
         fail(
             "force",
             f"shape {f.shape[0]}x{f.shape[1]} does not match current_grid x velocity_grid "
             f"({len(i)}x{len(v)}): one row per current, one value per velocity",
         )
+    if np.any(np.abs(f) > MAX_ABS_FORCE):
+        k, j = (int(x) for x in np.argwhere(np.abs(f) > MAX_ABS_FORCE)[0])
+        fail(f"force[{k}][{j}]", f"{f[k, j]:g} N is beyond +-{MAX_ABS_FORCE:g} N")
     wrong = f * v[None, :] > 0.0
     if np.any(wrong):
         k, j = (int(x) for x in np.argwhere(wrong)[0])

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import os
 import signal
 import sys
@@ -118,6 +119,8 @@ class RunSummary:
     """imu trigger: cycles the backup timer ran because no IMU frame came."""
     cycle_errors: int = 0
     """Cycles whose control step raised (failsafe currents were sent instead)."""
+    output_guard_trips: int = 0
+    """Cycles whose currents or duties were not finite or out of range (failsafe duty sent)."""
     reloads: int = 0
     reloads_refused: int = 0
     mode: str = "INIT"
@@ -227,7 +230,13 @@ class Daemon:
         self.trigger = cfg.controller.trigger
         self.controller = VehicleController(cfg, self.loaded.damper_map, dt=self.dt)
         self.io = frames_io.FrameIO(self.loaded.database, cfg)
-        self.health = HealthMonitor(cfg.safety, wait_grace_cycles=max(1, int(self.rate_hz)))
+        self.health = HealthMonitor(
+            cfg.safety, wait_grace_cycles=max(1, int(self.rate_hz)), dt=self.dt
+        )
+        self.warmup_cycles = math.ceil(cfg.safety.estimator_warmup * self.rate_hz - 1e-9)
+        """Cycles after a controller reset whose outputs do not drive the currents."""
+        self._warmup_left = 0
+        self._guard_logged = 0
         self._log_dir = Path(log_dir) if log_dir is not None else None
         self._record = cfg.logging.enabled if record is None else record
         self._realtime = realtime
@@ -343,14 +352,21 @@ class Daemon:
         transitions = self.health.update(inputs.health)
         if transitions:
             self._publish_transitions(transitions)
+        if self.health.notes:
+            for note in self.health.notes:
+                self._event("waiting", note, logging.WARNING)
+            self.health.notes.clear()
 
         # update
         results: Sequence[CornerResult] | None = None
-        if self.health.controlling and inputs.imu is not None:
+        if self.health.controlling and inputs.imu is not None and inputs.usable:
             if not self._stepped_last:
                 # Control resumes after a gap: start the estimator filters and adaptation
-                # afresh instead of from states that are stale by the length of the gap.
+                # afresh instead of from states that are stale by the length of the gap; its
+                # first outputs (primed at rest: rattle velocity exactly 0) do not drive the
+                # currents until it has settled (safety.estimator_warmup).
                 self.controller.reset()
+                self._warmup_left = self.warmup_cycles
             imu = inputs.imu
             try:
                 results = self.controller.step(
@@ -363,10 +379,16 @@ class Daemon:
         else:
             demanded = [self.cfg.safety.failsafe_current] * len(CORNERS)
         self._stepped_last = results is not None
-        currents = self.health.currents(demanded)
+        settled = results is not None and self._warmup_left == 0
+        if results is not None and self._warmup_left > 0:
+            self._warmup_left -= 1
+        currents = self.health.currents(demanded, controlled=settled)
 
         # write
-        duties = self.io.duties(currents)
+        duties, problem = self.io.safe_duties(currents)
+        if problem is not None:
+            self._output_guard(problem)
+            currents = [self.cfg.safety.failsafe_current] * len(CORNERS)
         cmd = self.io.command(duties, self.health.mode, sync_cycle)
         sent = self.link.send(cmd)
         if n % self.status_period_cycles == 0:
@@ -408,6 +430,18 @@ class Daemon:
             )
             # The writer wants the JSON mapping (RunLog.cycle); built here, after the send.
             self.runlog.cycle(record.as_json(), time.time_ns())
+
+    def _output_guard(self, problem: str) -> None:
+        """A command that is not a finite duty in [0, 1] was replaced by the failsafe duty."""
+        self.summary.output_guard_trips += 1
+        if self._guard_logged < 10:  # the first few as events, then only counted
+            self._guard_logged += 1
+            self._event(
+                "guard",
+                f"command not sent ({problem}): failsafe duty {self.io.failsafe_duties[0]:.3f} "
+                "sent instead",
+                logging.ERROR,
+            )
 
     def _cycle_error(self, exc: Exception) -> None:
         self.summary.cycle_errors += 1

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, TypeGuard
@@ -35,6 +36,10 @@ from semiactive.recording import OUTPUT_FIELDS, CornerOutputs, Estimates4
 
 log = logging.getLogger("semiactive.daemon")
 
+_TIME_EPS = 1e-9
+"""[s] Ages are differences of clocks counted in periods (lockstep: ``k * dt``): 10 periods
+must be 10 periods, not 10 periods + one rounding error."""
+
 _TRACKED = frozenset({ImuSample, TravelSample, AmplifierStatus, SyncFrame})
 
 # CAN error-frame class bits (linux/can/error.h): the ones worth an event.
@@ -49,7 +54,10 @@ class CycleInputs:
 
     health: HealthInputs
     imu: ImuSample | None
+    """The newest IMU sample if the control step may run on it (see ``usable``), else None."""
     travel: tuple[float, float, float, float]
+    usable: bool = True
+    """IMU and TRAVEL samples young enough to control on (``safety.hold_periods``)."""
 
 
 class FrameIO:
@@ -64,12 +72,26 @@ class FrameIO:
         status_period = db.spec_for(ControllerStatus).cycle_time
         self.status_period_s: float = status_period if status_period else 0.05
         self._heartbeat = 0
+        self._names: dict[type[Any], str] = {t: db.spec_for(t).name for t in _TRACKED}
+        self._rejected_since_good: dict[str, Counter[str]] = {}
+        """Per message name: rejected frames by reason since its last accepted frame."""
+        fs = cfg.safety.failsafe_current
+        self.failsafe_duties = self.duties([fs] * len(CORNERS))
+        """The duties of ``safety.failsafe_current`` on every corner (checked at start)."""
 
     # ---- receive --------------------------------------------------------------------------
 
     def receive(self, msg: can.Message, now: float) -> Sample | None:
         """The decoded sample of a good frame, None for a rejected or untracked one."""
         sample = self.receiver.receive(msg, now)
+        if sample is None:
+            rej = self.receiver.last_rejection
+            if rej is not None:  # what happened since the message's last good frame
+                self._rejected_since_good.setdefault(rej.message, Counter())[rej.reason.value] += 1
+            return None
+        name = self._names.get(type(sample))
+        if name is not None:
+            self._rejected_since_good.pop(name, None)
         if isinstance(sample, TravelSample):
             self.plausibility.update(sample.travel)
         return sample
@@ -100,19 +122,36 @@ class FrameIO:
             log.debug("CAN controller error frame %s", bytes(msg.data).hex())
 
     def _signal(self, sample_type: type[Any], now: float) -> SignalHealth:
-        if self.receiver.is_valid(sample_type, now):
-            return SignalHealth(True)
-        last = self.receiver.last_good_time(sample_type)
-        if last is None:
-            return SignalHealth(False, "not received yet")
-        rej = self.receiver.last_rejection
+        """The degradation rules of :mod:`semiactive.daemon.health` for one message: usable
+        while its newest valid sample is at most ``hold_periods`` DBC cycle times old, lost
+        after ``timeout_periods``; valid (what recovery counts) by the receiver's own rule."""
         spec = self.db.spec_for(sample_type)
+        last = self.receiver.last_good_time(sample_type)
+        valid = self.receiver.is_valid(sample_type, now)
+        if last is None:
+            return SignalHealth(False, "not received yet" + self._rejected_text(spec.name))
+        age = now - last
         period = spec.cycle_time or 0.0
-        if period and now - last > period * self.cfg.safety.stale_cycles:
-            return SignalHealth(False, f"stale (no valid frame for {1e3 * (now - last):.0f} ms)")
-        if rej is not None and rej.message == spec.name:
-            return SignalHealth(False, f"invalid ({rej.reason.value})")
-        return SignalHealth(False, "invalid (waiting for consecutive good frames)")
+        safety = self.cfg.safety
+        if not period:  # no DBC cycle time: only the receiver's judgement
+            return SignalHealth(valid, "" if valid else "invalid" + self._rejected_text(spec.name))
+        if age > period * safety.timeout_periods + _TIME_EPS:
+            return SignalHealth(
+                False,
+                f"lost: no valid frame for {1e3 * age:.1f} ms" + self._rejected_text(spec.name),
+            )
+        usable = age <= period * safety.hold_periods + _TIME_EPS
+        return SignalHealth(True, "", valid=valid, usable=usable)
+
+    def _rejected_text(self, name: str) -> str:
+        """``", 12 frames rejected (crc 10, counter_jump 2)"`` since the last good frame of
+        ``name``, or ``" (stale: no frame arrived)"`` if none was rejected."""
+        counts = self._rejected_since_good.get(name)
+        if not counts:
+            return " (stale: no frame arrived)"
+        total = sum(counts.values())
+        by_reason = ", ".join(f"{reason} {n}" for reason, n in counts.most_common())
+        return f", {total} frame{'s' if total != 1 else ''} rejected ({by_reason})"
 
     def read_inputs(self, now: float) -> CycleInputs:
         """The read phase: latest valid samples and the health of each."""
@@ -122,15 +161,51 @@ class FrameIO:
         amp_h = self._signal(AmplifierStatus, now)
         travel_s = r.latest(TravelSample)
         travel = travel_s.travel if travel_s is not None else (0.0, 0.0, 0.0, 0.0)
-        per_corner = [
-            travel_h if not travel_h.ok else self.plausibility.health(i)
-            for i in range(len(CORNERS))
-        ]
+        per_corner = []
+        for i in range(len(CORNERS)):
+            stuck = self.plausibility.health(i)
+            per_corner.append(travel_h if stuck.ok or not travel_h.ok else stuck)
         amp = r.latest(AmplifierStatus)
         faults = int(amp.faults) if (amp is not None and amp_h.ok) else 0
         fault_text = _fault_text(amp) if faults and amp is not None else ""
-        imu = r.latest(ImuSample) if imu_h.ok else None
-        return CycleInputs(HealthInputs(imu_h, per_corner, amp_h, faults, fault_text), imu, travel)
+        usable = bool(imu_h.usable) and bool(travel_h.usable)
+        imu = r.latest(ImuSample) if usable else None
+        return CycleInputs(
+            HealthInputs(imu_h, per_corner, amp_h, faults, fault_text), imu, travel, usable
+        )
+
+    # ---- write guard ----------------------------------------------------------------------
+
+    def safe_duties(
+        self, currents: Sequence[float]
+    ) -> tuple[tuple[float, float, float, float], str | None]:
+        """The duties for ``currents`` [A], or the failsafe duties and what was wrong.
+
+        The write phase's last line of defence: a current that is not a finite number in
+        ``[0, amplifier.max_current]``, or a conversion that fails or gives a duty outside
+        ``[0, 1]``, is never sent; the failsafe current's duty goes out instead."""
+        limit = self.cfg.amplifier.max_current
+        problem: str | None = None
+        if len(currents) != len(CORNERS):
+            problem = f"{len(currents)} currents for {len(CORNERS)} corners"
+        else:
+            bad = [
+                f"{c} {float(x)!r} A"
+                for c, x in zip(CORNERS, currents, strict=True)
+                if not (math.isfinite(x) and 0.0 <= x <= limit)
+            ]
+            if bad:
+                problem = f"current outside [0, {limit:g}] A: " + ", ".join(bad)
+        if problem is None:
+            try:
+                duties = self.duties(currents)
+            except (ValueError, ArithmeticError) as exc:
+                problem = f"duty conversion failed: {exc}"
+            else:
+                if all(math.isfinite(d) and 0.0 <= d <= 1.0 for d in duties):
+                    return duties, None
+                problem = f"duty outside [0, 1]: {duties}"
+        return self.failsafe_duties, problem
 
     # ---- send -----------------------------------------------------------------------------
 

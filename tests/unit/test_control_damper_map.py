@@ -122,8 +122,11 @@ def test_inverse_rules_of_fig_5_7() -> None:
     # beyond the i_max force -> i_max; arbitrarily high at a very low speed -> i_max
     assert DMAP.current_for(v, 2.0 * DMAP.force(v, 4.2)) == 4.2
     assert DMAP.current_for(1e-4, -3000.0) == 4.2
-    assert DMAP.current_for(0.0, -100.0) == 4.2  # nothing is reachable at rest
-    assert DMAP.current_for(0.0, 100.0) == 4.2
+    # at rest no current makes any force (issue 14.1: this asked i_max, a 4.2 A pulse on every
+    # corner after each estimator reset): nothing is asked for
+    for demand in (-100.0, 100.0, -1e9, math.inf, -math.inf):
+        assert DMAP.current_for(0.0, demand) == 0.0
+        assert DMAP.current_for(-0.0, demand) == 0.0
     # beyond the velocity grid the edge column is used
     assert DMAP.current_for(2.5, -2000.0) == DMAP.current_for(1.5, -2000.0)
     # nan in -> 0 A, never nan out
@@ -269,6 +272,25 @@ BAD_CASES = [
         "force[2][3]: |force| must not decrease with current",
     ),
     ("warnings not text", _set("warnings", [1, 2]), "warnings: must be a list of strings"),
+    # issue 14.3: grids that load as numbers but resolve nothing (1 / dv overflows -> NaN)
+    (
+        "subnormal velocity grid",
+        _set("velocity_grid", [-1e-320, 0.0, 1e-320, 1.0]),
+        "velocity_grid[1]: step 9.99989e-321 m/s from -9.99989e-321 is degenerate",
+    ),
+    (
+        "tiny velocity step",
+        _set("velocity_grid", [-1.0, 0.0, 0.5, 0.5 + 1e-9]),
+        "velocity_grid[3]: step",
+    ),
+    (
+        "subnormal current grid",
+        _set("current_grid", [0.0, 5e-324, 4.0]),
+        "current_grid[1]: step 4.94066e-324 A from 0 is degenerate",
+    ),
+    ("huge velocity", _set("velocity_grid.3", 1e300), "velocity_grid[3]: 1e+300 m/s is beyond"),
+    ("huge current", _set("current_grid.2", 1e300), "current_grid[2]: 1e+300 A is beyond"),
+    ("huge force", _set("force.2.3", -1e300), "force[2][3]: -1e+300 N is beyond"),
     ("grid not a list", _set("velocity_grid", 3.0), "velocity_grid: must be a list of numbers"),
 ]
 

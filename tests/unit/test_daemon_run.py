@@ -163,9 +163,11 @@ def test_lockstep_cycles_emit_one_checked_command_per_sync(cfg: Config) -> None:
         assert len(feeder.commands) == n + 1
         assert modes[0] == ControllerMode.WAIT_SENSORS
         assert modes[-1] == ControllerMode.ACTIVE
-        # valid_after=3 good frames of IMU, TRAVEL and (every 10th step) AMPLIFIER_STATUS.
+        # valid_after=3 good frames of IMU, TRAVEL and (every 10th step) AMPLIFIER_STATUS, the
+        # third at step 20, then recover_cycles (10) valid cycles in a row.
         first_active = modes.index(ControllerMode.ACTIVE)
-        assert 20 <= first_active <= 22
+        m = cfg.safety.recover_cycles
+        assert 20 + m - 1 <= first_active <= 22 + m
         # CONTROLLER_STATUS at its DBC period (50 ms = 50 cycles), heartbeat +1 each.
         assert [s.heartbeat for s in feeder.statuses] == list(range(len(feeder.statuses)))
         assert len(feeder.statuses) == math.ceil(n / 50)
@@ -193,25 +195,32 @@ def test_lockstep_is_deterministic(cfg: Config, tmp_path: Path) -> None:
     assert len(set(first[30:])) > 5  # the controller really acts on the inputs
 
 
-def test_stale_imu_means_failsafe_within_3_cycles_then_recovery(cfg: Config) -> None:
+def test_lost_imu_means_failsafe_after_the_timeout_then_recovery(cfg: Config) -> None:
+    """The IMU stops at step 40: held 5 periods (control pauses, currents ramp to failsafe),
+    lost after timeout_periods (10): FAILSAFE; back after valid_after good frames and then
+    recover_cycles valid cycles in a row."""
+    timeout, m = cfg.safety.timeout_periods, cfg.safety.recover_cycles
+
     async def main() -> None:
         async with running(cfg) as (daemon, feeder, finish):
-            for k in range(40):
+            for k in range(60):
                 assert (await feeder.step(k)).mode in (
                     ControllerMode.WAIT_SENSORS,
                     ControllerMode.ACTIVE,
                 )
             assert daemon.health.mode == ControllerMode.ACTIVE
-            modes = [(await feeder.step(k, imu=False)).mode for k in range(40, 45)]
-            assert ControllerMode.FAILSAFE in modes[:3]
-            assert modes[-1] == ControllerMode.FAILSAFE
+            modes = [(await feeder.step(k, imu=False)).mode for k in range(60, 100)]
+            # the last IMU frame came with step 59: lost once it is > 10 periods old
+            first_fs = modes.index(ControllerMode.FAILSAFE)
+            assert timeout - 1 <= first_fs <= timeout + 1, modes
+            assert modes[first_fs:] == [ControllerMode.FAILSAFE] * (40 - first_fs)
             cmd = feeder.commands[-1]
             fs = duty_for_current(2.0, cfg.amplifier.corners["fl"], cfg.amplifier.max_current)
             assert cmd.duty == pytest.approx((fs,) * 4, abs=1e-3)
-            # IMU back: valid again after valid_after (3) consecutive good frames.
-            back = [(await feeder.step(k)).mode for k in range(45, 50)]
-            assert back[:2] == [ControllerMode.FAILSAFE] * 2
-            assert back[2:] == [ControllerMode.ACTIVE] * 3
+            back = [(await feeder.step(k)).mode for k in range(100, 130)]
+            first_active = back.index(ControllerMode.ACTIVE)
+            assert cfg.safety.valid_after - 1 + m - 1 <= first_active <= cfg.safety.valid_after + m
+            assert back[first_active:] == [ControllerMode.ACTIVE] * (30 - first_active)
             summary = await finish()
         events = list(read_events(summary.log_files[0]))
         mode_events = [(e["old"], e["new"]) for e in events if e["kind"] == "mode"]
@@ -222,7 +231,8 @@ def test_stale_imu_means_failsafe_within_3_cycles_then_recovery(cfg: Config) -> 
             ("FAILSAFE", "ACTIVE"),
         ]
         failsafe = next(e for e in events if e.get("new") == "FAILSAFE")
-        assert "IMU stale" in failsafe["reason"]
+        assert failsafe["reason"].startswith("IMU lost: no valid frame for 1")
+        assert failsafe["reason"].endswith("ms (stale: no frame arrived)")
 
     run(main())
 
@@ -233,25 +243,30 @@ def test_one_stuck_travel_sensor_degrades_only_that_corner(cfg: Config) -> None:
             for k in range(40):
                 await feeder.step(k)
             feeder.frozen[2] = feeder.travel(39)[2]  # rl sticks at its last value
-            modes = [(await feeder.step(k)).mode for k in range(40, 100)]
+            modes = [(await feeder.step(k)).mode for k in range(40, 130)]
             assert modes[-1] == ControllerMode.DEGRADED
             assert daemon.health.corner_failsafe == [False, False, True, False]
             cmd = feeder.commands[-1]
             fs = duty_for_current(2.0, cfg.amplifier.corners["rl"], cfg.amplifier.max_current)
             assert cmd.duty[2] == pytest.approx(fs, abs=1e-3)
-            # ...and the published status (cycle 100, read while waiting for 101) says which.
-            await feeder.step(100)
-            await feeder.step(101)
+            # ...and the published status (cycle 150, read while waiting for 151) says which.
+            for k in range(130, 152):
+                await feeder.step(k)
             assert feeder.statuses[-1].degraded == (False, False, True, False)
             assert feeder.statuses[-1].mode == ControllerMode.DEGRADED
             del feeder.frozen[2]
-            modes = [(await feeder.step(k)).mode for k in range(102, 110)]
+            modes = [(await feeder.step(k)).mode for k in range(152, 180)]
             assert modes[-1] == ControllerMode.ACTIVE
             summary = await finish()
         cycles = list(read_cycles(summary.log_files[0]))
         degraded = [c for c in cycles if c["mode"] == "DEGRADED"]
         assert degraded and all(c["failsafe"] == [False, False, True, False] for c in degraded)
-        assert all(c["current"][2] == 2.0 for c in degraded)
+        # rl ramps to its failsafe current (no step), then holds it
+        ramp = cfg.safety.current_ramp_rate * DT
+        rl = [cycles[degraded[0]["cycle"] - 1]["current"][2]] + [c["current"][2] for c in degraded]
+        assert max(abs(a - b) for a, b in itertools.pairwise(rl)) <= ramp + 1e-9
+        n_ramp = math.ceil(cfg.amplifier.max_current / ramp)
+        assert all(c["current"][2] == 2.0 for c in degraded[n_ramp:])
         corner_events = [e for e in read_events(summary.log_files[0]) if e["kind"] == "corner"]
         assert [e["corner"] for e in corner_events] == ["rl", "rl"]
 
