@@ -73,8 +73,11 @@ class FrameIO:
         self.status_period_s: float = status_period if status_period else 0.05
         self._heartbeat = 0
         self._names: dict[type[Any], str] = {t: db.spec_for(t).name for t in _TRACKED}
-        self._rejected_since_good: dict[str, Counter[str]] = {}
-        """Per message name: rejected frames by reason since its last accepted frame."""
+        self._rejected_since_valid: dict[str, Counter[str]] = {}
+        """Per message name: rejected frames by reason since its last good frame that left it
+        valid (a frozen counter's occasional accepted frame does not clear them)."""
+        self._last_valid: dict[str, float] = {}
+        """Per message name: the last cycle time [s] it was valid at."""
         fs = cfg.safety.failsafe_current
         self.failsafe_duties = self.duties([fs] * len(CORNERS))
         """The duties of ``safety.failsafe_current`` on every corner (checked at start)."""
@@ -86,12 +89,13 @@ class FrameIO:
         sample = self.receiver.receive(msg, now)
         if sample is None:
             rej = self.receiver.last_rejection
-            if rej is not None:  # what happened since the message's last good frame
-                self._rejected_since_good.setdefault(rej.message, Counter())[rej.reason.value] += 1
+            if rej is not None:  # what happened since the message was last valid
+                counts = self._rejected_since_valid.setdefault(rej.message, Counter())
+                counts[rej.reason.value] += 1
             return None
-        name = self._names.get(type(sample))
-        if name is not None:
-            self._rejected_since_good.pop(name, None)
+        kind = type(sample)
+        if kind in self._names and self.receiver.is_valid(kind, now):
+            self._rejected_since_valid.pop(self._names[kind], None)
         if isinstance(sample, TravelSample):
             self.plausibility.update(sample.travel)
         return sample
@@ -122,33 +126,54 @@ class FrameIO:
             log.debug("CAN controller error frame %s", bytes(msg.data).hex())
 
     def _signal(self, sample_type: type[Any], now: float) -> SignalHealth:
-        """The degradation rules of :mod:`semiactive.daemon.health` for one message: usable
-        while its newest valid sample is at most ``hold_periods`` DBC cycle times old, lost
-        after ``timeout_periods``; valid (what recovery counts) by the receiver's own rule."""
+        """The degradation rules of :mod:`semiactive.daemon.health` for one message.
+
+        *valid* is the receiver's strict rule (``valid_after`` good frames in a row, none more
+        than ``stale_cycles`` periods apart); *usable* while the newest accepted sample is at
+        most ``hold_periods`` DBC cycle times old; *lost* (``ok`` False) once the message has
+        been invalid (since its last good frame, or since it was last valid if that is earlier)
+        for more than ``timeout_periods``: a silent sender, a burst of bad
+        frames and a frozen counter (whose frames the receiver takes one in ``stale_cycles``
+        as a new reference, never ``valid_after`` in a row) all end there."""
         spec = self.db.spec_for(sample_type)
+        name = spec.name
         last = self.receiver.last_good_time(sample_type)
         valid = self.receiver.is_valid(sample_type, now)
-        if last is None:
-            return SignalHealth(False, "not received yet" + self._rejected_text(spec.name))
-        age = now - last
         period = spec.cycle_time or 0.0
         safety = self.cfg.safety
+        usable = last is not None and (
+            not period or now - last <= period * safety.hold_periods + _TIME_EPS
+        )
+        if valid:
+            self._last_valid[name] = now
+            return SignalHealth(True, "", valid=True, usable=usable)
+        if last is None:
+            return SignalHealth(False, "not received yet" + self._rejected_text(name, ""))
+        since = self._last_valid.get(name)
+        if since is None:
+            return SignalHealth(False, "not valid yet" + self._rejected_text(name, ""))
         if not period:  # no DBC cycle time: only the receiver's judgement
-            return SignalHealth(valid, "" if valid else "invalid" + self._rejected_text(spec.name))
-        if age > period * safety.timeout_periods + _TIME_EPS:
+            return SignalHealth(False, "invalid" + self._rejected_text(name, ""))
+        # a silent sender or bad frames: the validity really ended with the last good frame;
+        # a frozen counter: frames are accepted now and then, but the message is not valid
+        invalid_for = now - min(since, last)
+        if invalid_for > period * safety.timeout_periods + _TIME_EPS:
+            if now - last > period * safety.timeout_periods + _TIME_EPS:
+                none = " (stale: no frame arrived)"
+            else:
+                none = f" (fewer than {safety.valid_after} good frames in a row)"
             return SignalHealth(
                 False,
-                f"lost: no valid frame for {1e3 * age:.1f} ms" + self._rejected_text(spec.name),
+                f"lost: not valid for {1e3 * invalid_for:.1f} ms" + self._rejected_text(name, none),
             )
-        usable = age <= period * safety.hold_periods + _TIME_EPS
-        return SignalHealth(True, "", valid=valid, usable=usable)
+        return SignalHealth(True, "", valid=False, usable=usable)
 
-    def _rejected_text(self, name: str) -> str:
-        """``", 12 frames rejected (crc 10, counter_jump 2)"`` since the last good frame of
-        ``name``, or ``" (stale: no frame arrived)"`` if none was rejected."""
-        counts = self._rejected_since_good.get(name)
+    def _rejected_text(self, name: str, none: str) -> str:
+        """``", 12 frames rejected (crc 10, counter_jump 2)"`` since ``name`` was last valid,
+        or ``none`` if none was rejected."""
+        counts = self._rejected_since_valid.get(name)
         if not counts:
-            return " (stale: no frame arrived)"
+            return none
         total = sum(counts.values())
         by_reason = ", ".join(f"{reason} {n}" for reason, n in counts.most_common())
         return f", {total} frame{'s' if total != 1 else ''} rejected ({by_reason})"

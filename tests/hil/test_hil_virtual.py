@@ -9,7 +9,9 @@ The fault scenarios are ``scenarios/faults/*.yaml`` (1-1.5 s each).
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -105,22 +107,55 @@ def out_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("hil-faults")
 
 
-def test_sensor_dropout_failsafe_within_3_cycles_commands_flow_and_recovery(
+def test_sensor_dropout_failsafe_within_the_timeout_no_current_step_and_recovery(
     cfg: Config, out_dir: Path
 ) -> None:
+    """FAILSAFE once a message has had no valid frame for safety.timeout_periods (10 periods,
+    10 ms for IMU and TRAVEL: the frame before the dropout came 1 period before it starts, so
+    the change is at most timeout_periods + 1 cycles after the start); commands keep flowing;
+    the currents ramp (no step, no i_max pulse on recovery: issue 14.1); back to ACTIVE after
+    valid_after good frames and recover_cycles valid cycles."""
     o = virtual_run(cfg, fault_scenario("dropout"), out_dir / "dropout")
+    safety = cfg.safety
+    ramp = safety.current_ramp_rate * o.dt
     assert o.run.node["faulted"] == {"dropout IMU": 50, "dropout TRAVEL": 30}
     for start, length in ((0.5, 0.05), (1.0, 0.03)):
         fs = _first_transition(o, "FAILSAFE", start)
-        assert fs["t"] <= start + 3 * o.dt + 1e-9, fs
+        assert start + safety.hold_periods * o.dt < fs["t"]  # bridged by the hold first
+        assert fs["t"] <= start + (safety.timeout_periods + 1) * o.dt + 1e-9, fs
+        assert "lost: not valid for" in fs["reason"] and "stale: no frame arrived" in fs["reason"]
         back = _first_transition(o, "ACTIVE", start)
-        assert start + length < back["t"] < start + length + 0.02, back
-    # commands kept flowing: one accepted per period, none missing, at the failsafe current
+        recover = (safety.valid_after + safety.recover_cycles + 1) * o.dt
+        assert start + length < back["t"] <= start + length + recover + 1e-9, back
+    # commands kept flowing: one accepted per period, none missing
     assert o.run.node["commands_accepted"] == o.run.node["periods"]
     assert o.run.node["fallback_periods"] == 0
     during = _cycles_between(o, 0.51, 0.55)
     assert all(c["mode"] == "FAILSAFE" and c["sent"] for c in during)
-    assert all(c["current"] == [cfg.safety.failsafe_current] * 4 for c in during)
+    # at the failsafe current once the ramp from wherever control left it is over
+    n_ramp = math.ceil(cfg.amplifier.max_current / ramp)
+    settled = _cycles_between(o, 0.5 + (safety.hold_periods + n_ramp) * o.dt, 0.55)
+    assert all(c["current"] == [safety.failsafe_current] * 4 for c in settled)
+    # no mode change is a step: from the pause of control until the failsafe current, and from
+    # each recovery through the estimator's warm-up (the issue's 4.2 A pulses at 0.020, 0.552
+    # and 1.032 s) into the ramp
+    cycles = o.data.cycles
+    warm = math.ceil(safety.estimator_warmup / o.dt - 1e-9)
+    for t in [*o.mode_changes(), _first_transition(o, "ACTIVE", 0.0)]:
+        k = t["cycle_index"]
+        lo, hi = (
+            (k - (safety.timeout_periods - safety.hold_periods) - 2, k + n_ramp)
+            if t["new"] == "FAILSAFE"
+            else (k - 1, k + warm + 3)
+        )
+        currents = [c["current"] for c in cycles[lo:hi]]
+        steps = [
+            max(abs(a - b) for a, b in zip(x, y, strict=True))
+            for x, y in itertools.pairwise(currents)
+        ]
+        assert max(steps) <= ramp + 1e-9, (t, currents)
+        if t["new"] == "ACTIVE":
+            assert all(c == [safety.failsafe_current] * 4 for c in currents[1 : warm + 1])
     assert o.modes()[-1] == "ACTIVE"
 
 

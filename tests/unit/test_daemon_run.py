@@ -119,14 +119,14 @@ class Feeder:
 
 @asynccontextmanager
 async def running(
-    cfg: Config, **daemon_kw: Any
+    cfg: Config, feeder_cls: type[Feeder] | None = None, **daemon_kw: Any
 ) -> AsyncIterator[tuple[Daemon, Feeder, Callable[[], Any]]]:
     daemon = Daemon(cfg, **daemon_kw)
     stop = asyncio.Event()
     ready = asyncio.Event()
     task = asyncio.create_task(daemon.run(stop, ready=ready.set))
     await asyncio.wait_for(ready.wait(), 10)
-    feeder = Feeder(cfg.bus.channel)
+    feeder = (feeder_cls or Feeder)(cfg.bus.channel)
     result: list[RunSummary] = []
 
     async def finish() -> RunSummary:
@@ -231,7 +231,7 @@ def test_lost_imu_means_failsafe_after_the_timeout_then_recovery(cfg: Config) ->
             ("FAILSAFE", "ACTIVE"),
         ]
         failsafe = next(e for e in events if e.get("new") == "FAILSAFE")
-        assert failsafe["reason"].startswith("IMU lost: no valid frame for 1")
+        assert failsafe["reason"].startswith("IMU lost: not valid for 1")
         assert failsafe["reason"].endswith("ms (stale: no frame arrived)")
 
     run(main())
