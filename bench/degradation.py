@@ -25,6 +25,7 @@ import argparse
 import json
 import logging
 import os
+import re
 import sys
 import tempfile
 from collections import Counter
@@ -36,6 +37,9 @@ from semiactive.firmware_interface.codec import database_for
 from semiactive.hil import logread
 from semiactive.hil.inprocess import run_virtual
 from semiactive.hil_sim.scenario import parse_scenario
+
+_NUMBERS = re.compile(r"\d+(\.\d+)?")
+"""Reasons are grouped with their figures (ages, counts) replaced by N."""
 
 STEP_WINDOW = 5
 """Cycles from a mode change over which the largest current step is taken."""
@@ -73,7 +77,7 @@ def measure(seconds: float, controller: str = "adaptive") -> dict[str, Any]:
         if t["corner"] is None and t["old"] not in ("INIT", "WAIT_SENSORS")
     ]
     into_failsafe = Counter(
-        str(t["reason"]).split(" (")[0] for t in changes if t["new"] == "FAILSAFE"
+        _NUMBERS.sub("N", str(t["reason"])) for t in changes if t["new"] == "FAILSAFE"
     )
     modes = [str(c.get("mode")) for c in data.cycles]
     started = next((i for i, m in enumerate(modes) if m not in ("INIT", "WAIT_SENSORS")), None)

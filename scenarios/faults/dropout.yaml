@@ -1,7 +1,7 @@
 # Sensor dropout: the IMU frames stop for 50 ms, later the TRAVEL frames for 30 ms.
-# Expected: FAILSAFE within 3 cycles of each (a message is stale after safety.stale_cycles of
-# its cycle times), commands keep flowing (at the failsafe current), recovery to ACTIVE after
-# safety.valid_after good frames.
+# Expected: held for safety.hold_periods, FAILSAFE after safety.timeout_periods (10 periods:
+# the 11th cycle) of each, commands keep flowing (ramping to the failsafe current), recovery
+# to ACTIVE after safety.valid_after good frames and safety.recover_cycles valid cycles.
 name: fault-dropout
 description: IMU frames missing 50 ms at t = 0.5 s, TRAVEL frames missing 30 ms at t = 1.0 s
 vehicle: full

@@ -141,7 +141,8 @@ def test_two_processes_every_fault_kind(vcan0: str, cfg: Config, tmp_path: Path)
     assert node["reply_timeouts"] == 0
     changes = [(t["new"], round(t["t"], 3), t["message"]) for t in o.mode_changes()]
     news = [c[0] for c in changes]
-    # dropout -> FAILSAFE within 3 cycles, back; amplifier fault -> FAILSAFE, back;
+    # dropout -> FAILSAFE within safety.timeout_periods + 1 cycles, back; amplifier fault ->
+    # FAILSAFE, back;
     # stuck rr -> DEGRADED, back; silence -> FAILSAFE, back. The 2-frame CRC/counter bursts
     # change nothing.
     assert news == [
@@ -154,7 +155,7 @@ def test_two_processes_every_fault_kind(vcan0: str, cfg: Config, tmp_path: Path)
         "FAILSAFE",
         "ACTIVE",
     ], changes
-    assert 0.15 <= changes[0][1] <= 0.15 + 3 * o.dt + 1e-9, changes
+    assert 0.15 <= changes[0][1] <= 0.15 + (cfg.safety.timeout_periods + 1) * o.dt + 1e-9, changes
     assert "overtemperature" in changes[2][2] and 0.5 <= changes[2][1] <= 0.511, changes
     assert 0.7 <= changes[4][1] < 0.85, changes
     # bus silence: the amplifier fell back by itself after command_timeout
