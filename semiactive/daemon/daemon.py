@@ -236,6 +236,7 @@ class Daemon:
         self.warmup_cycles = math.ceil(cfg.safety.estimator_warmup * self.rate_hz - 1e-9)
         """Cycles after a controller reset whose outputs do not drive the currents."""
         self._warmup_left = 0
+        self._last_cycle_t: float | None = None
         self._guard_logged = 0
         self._log_dir = Path(log_dir) if log_dir is not None else None
         self._record = cfg.logging.enabled if record is None else record
@@ -382,7 +383,9 @@ class Daemon:
         settled = results is not None and self._warmup_left == 0
         if results is not None and self._warmup_left > 0:
             self._warmup_left -= 1
-        currents = self.health.currents(demanded, controlled=settled)
+        elapsed = t - self._last_cycle_t if self._last_cycle_t is not None else None
+        self._last_cycle_t = t
+        currents = self.health.currents(demanded, controlled=settled, elapsed=elapsed)
 
         # write
         duties, problem = self.io.safe_duties(currents)

@@ -130,11 +130,19 @@ class CurrentRamp:
         """Per corner: still on its way between the two sources."""
         return list(self._ramping)
 
-    def step(self, demanded: Sequence[float], controlled: Sequence[bool]) -> list[float]:
-        """The currents [A] of this cycle: ``demanded`` where ``controlled``, else failsafe."""
+    def step(
+        self,
+        demanded: Sequence[float],
+        controlled: Sequence[bool],
+        max_step: float | None = None,
+    ) -> list[float]:
+        """The currents [A] of this cycle: ``demanded`` where ``controlled``, else failsafe.
+
+        ``max_step`` [A] overrides the per-cycle limit (a cycle that comes late may move
+        further: the limit is a rate)."""
         out = self.output
         fs = self.failsafe_current
-        step = self.max_step
+        step = self.max_step if max_step is None or not max_step > 0.0 else max_step
         for i, d in enumerate(demanded):
             src = bool(controlled[i])
             target = float(d) if src and math.isfinite(d) else fs
@@ -335,14 +343,21 @@ class HealthMonitor:
                 out.append(Transition(old_mode, target, why, corner=c))
         return out
 
-    def currents(self, demanded: Sequence[float], controlled: bool = True) -> list[float]:
+    def currents(
+        self, demanded: Sequence[float], controlled: bool = True, elapsed: float | None = None
+    ) -> list[float]:
         """Per-corner coil currents [A] to command this cycle (:class:`CurrentRamp`).
 
         A corner is under control when ``controlled`` (the control step ran and its estimator
         has warmed up) and it is not failsafe; it gets its demand, the others
-        ``failsafe_current``, and a corner changing over ramps at ``current_ramp_rate``."""
+        ``failsafe_current``, and a corner changing over ramps at ``current_ramp_rate``.
+        ``elapsed`` [s]: time since the previous cycle (default ``dt``; the IMU trigger's
+        backup cycles and late timer cycles come further apart), capped at 1 s."""
         sources = [controlled and not f for f in self.corner_failsafe]
-        return self.ramp.step(demanded, sources)
+        step = None
+        if elapsed is not None and math.isfinite(elapsed) and elapsed > 0.0:
+            step = self.safety.current_ramp_rate * min(elapsed, 1.0)
+        return self.ramp.step(demanded, sources, step)
 
     @property
     def controlling(self) -> bool:

@@ -234,7 +234,7 @@ def test_a_bad_command_is_never_sent_the_failsafe_duty_goes_instead(cfg: Config)
             bad = iter(
                 [[math.nan, 0.0, 0.0, 0.0], [0.0, math.inf, 0.0, 0.0], [0.0, 0.0, 9.9, -1.0]]
             )
-            daemon.health.currents = lambda d, controlled=True: next(bad)  # type: ignore[method-assign]
+            daemon.health.currents = lambda *a, **kw: next(bad)  # type: ignore[method-assign]
             cmds = [await feeder.step(k) for k in range(40, 43)]
             daemon.health.currents = real  # type: ignore[method-assign]
             await feeder.step(43)

@@ -304,3 +304,16 @@ def test_wait_sensors_notes_what_is_missing_every_report_interval() -> None:
     assert "after 2 s" in note and "IMU" not in note
     assert f"amplifier status {LOST.reason}" in note and f"travel rl {LOST.reason}" in note
     assert h.mode == M.WAIT_SENSORS
+
+
+def test_the_ramp_is_a_rate_cycles_further_apart_move_further() -> None:
+    """The IMU trigger's backup cycles (a silent IMU) come every command_timeout / 2 = 10 ms:
+    the change-over still takes ~22 ms, not 22 backup cycles."""
+    h = active()
+    for _ in range(30):
+        h.currents([0.0] * 4, controlled=True)
+    assert h.currents([0.0] * 4, controlled=True) == [0.0] * 4
+    seq = [h.currents([0.0] * 4, controlled=False, elapsed=0.01) for _ in range(3)]
+    assert [round(x[0], 9) for x in seq] == [1.0, 2.0, 2.0]
+    # a bad elapsed time falls back to one period
+    assert h.currents([0.0] * 4, controlled=True, elapsed=math.nan) == [1.9] * 4
