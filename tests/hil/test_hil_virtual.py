@@ -190,6 +190,10 @@ def test_crc_and_counter_faults_rejected_and_counted_no_flapping(
     changes = [(t["new"], round(t["t"], 3)) for t in o.mode_changes()]
     assert [c[0] for c in changes] == ["FAILSAFE", "ACTIVE", "FAILSAFE", "ACTIVE"], changes
     assert 0.7 <= changes[0][1] < 0.72 and 1.0 <= changes[2][1] < 1.02, changes
+    # the reasons say what happened (issue 14.2), not "stale" for all
+    reasons = [t["reason"] for t in o.mode_changes() if t["new"] == "FAILSAFE"]
+    assert "travel lost: not valid for" in reasons[0] and "rejected (crc " in reasons[0]
+    assert "IMU lost: not valid for" in reasons[1] and "rejected (counter_repeat " in reasons[1]
 
 
 def test_amplifier_fault_bit_failsafe(cfg: Config, out_dir: Path) -> None:

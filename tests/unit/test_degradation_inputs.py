@@ -30,7 +30,14 @@ def test_shipped_defaults_are_the_documented_ones() -> None:
     assert (s.hold_periods, s.timeout_periods, s.recover_cycles) == (5, 10, 10)
     assert s.current_ramp_rate == 100.0 and s.estimator_warmup == 0.025
     shipped = yaml.safe_load(builtin_config_path().read_text(encoding="utf-8"))["safety"]
-    for key in ("hold_periods", "timeout_periods", "recover_cycles", "current_ramp_rate"):
+    keys = (
+        "hold_periods",
+        "timeout_periods",
+        "recover_cycles",
+        "current_ramp_rate",
+        "estimator_warmup",
+    )
+    for key in keys:
         assert shipped[key] == getattr(s, key), key
 
 
