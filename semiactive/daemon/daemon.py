@@ -231,7 +231,10 @@ class Daemon:
         self.controller = VehicleController(cfg, self.loaded.damper_map, dt=self.dt)
         self.io = frames_io.FrameIO(self.loaded.database, cfg)
         self.health = HealthMonitor(
-            cfg.safety, wait_grace_cycles=max(1, int(self.rate_hz)), dt=self.dt
+            cfg.safety,
+            wait_grace_cycles=max(1, int(self.rate_hz)),
+            dt=self.dt,
+            coil_time_constant=cfg.amplifier.coil_time_constant,
         )
         self.warmup_cycles = math.ceil(cfg.safety.estimator_warmup * self.rate_hz - 1e-9)
         """Cycles after a controller reset whose outputs do not drive the currents."""

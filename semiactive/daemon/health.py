@@ -171,11 +171,15 @@ class HealthMonitor:
         *,
         dt: float = 1e-3,
         wait_report_cycles: int | None = None,
+        coil_time_constant: float = 0.010,
     ) -> None:
         """``wait_grace_cycles``: how long WAIT_SENSORS waits, once the IMU and the amplifier
         are valid, for the last travel sensors before controlling the others (DEGRADED).
         ``dt`` [s]: the control period (the ramp's step is ``current_ramp_rate * dt``).
-        ``wait_report_cycles``: how often WAIT_SENSORS notes what is missing (default 1 s)."""
+        ``wait_report_cycles``: how often WAIT_SENSORS notes what is missing (default 1 s).
+        ``coil_time_constant`` [s] (``amplifier.coil_time_constant``) caps the time one
+        change-over step may cover: a command step of ``current_ramp_rate * tau`` makes the
+        coil current slew at ``current_ramp_rate`` at most, whatever the gap before it."""
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt must be a finite number > 0 s (got {dt})")
         self.safety = safety
@@ -184,6 +188,7 @@ class HealthMonitor:
             wait_report_cycles if wait_report_cycles is not None else max(1, round(1.0 / dt))
         )
         self.dt = float(dt)
+        self.max_step_time = max(self.dt, float(coil_time_constant))
         self.recover_cycles = safety.recover_cycles
         self._waited = 0
         self._wait_cycles = 0
@@ -352,11 +357,12 @@ class HealthMonitor:
         has warmed up) and it is not failsafe; it gets its demand, the others
         ``failsafe_current``, and a corner changing over ramps at ``current_ramp_rate``.
         ``elapsed`` [s]: time since the previous cycle (default ``dt``; the IMU trigger's
-        backup cycles and late timer cycles come further apart), capped at 1 s."""
+        backup cycles and late timer cycles come further apart), capped at the coil time
+        constant (a larger step would make the coil slew faster than the rate)."""
         sources = [controlled and not f for f in self.corner_failsafe]
         step = None
         if elapsed is not None and math.isfinite(elapsed) and elapsed > 0.0:
-            step = self.safety.current_ramp_rate * min(elapsed, 1.0)
+            step = self.safety.current_ramp_rate * min(elapsed, self.max_step_time)
         return self.ramp.step(demanded, sources, step)
 
     @property

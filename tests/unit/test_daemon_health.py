@@ -315,5 +315,9 @@ def test_the_ramp_is_a_rate_cycles_further_apart_move_further() -> None:
     assert h.currents([0.0] * 4, controlled=True) == [0.0] * 4
     seq = [h.currents([0.0] * 4, controlled=False, elapsed=0.01) for _ in range(3)]
     assert [round(x[0], 9) for x in seq] == [1.0, 2.0, 2.0]
+    # a long stall does not make a step: one step covers at most the coil time constant
+    for _ in range(30):
+        h.currents([0.0] * 4, controlled=True)
+    assert h.currents([0.0] * 4, controlled=False, elapsed=0.5) == [1.0] * 4
     # a bad elapsed time falls back to one period
-    assert h.currents([0.0] * 4, controlled=True, elapsed=math.nan) == [1.9] * 4
+    assert h.currents([0.0] * 4, controlled=True, elapsed=math.nan) == [0.9] * 4
