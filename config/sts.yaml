@@ -78,12 +78,14 @@ logging:
   # Retention (docs/daemon.md, "Files on the vehicle"): a 1 kHz run logs ~2 GB per hour of
   # driving. At start and at each rotation the oldest closed semiactive-*.mcap files in the
   # directory are deleted until all of them together fit retention_max_bytes (the open files
-  # count, they are never deleted), none is older than retention_max_age_seconds and the disk
-  # keeps retention_min_free_bytes free; files of other names are never touched. null = no
-  # limit. Size it to the disk: 32 GiB ~ 16 h.
+  # count, they are never deleted) and none is older than retention_max_age_seconds; files of
+  # other names are never touched. null = no limit. Size it to the disk: 32 GiB ~ 16 h. On a
+  # log partition of its own also set retention_min_free_bytes (e.g. 2147483648: 2 GiB, ~1 h
+  # of driving, kept free whatever else fills it); off here (a RAM-backed test root would lose
+  # every closed log at each start).
   retention_max_bytes: 34359738368     # 32 GiB; at least rotate_bytes
   retention_max_age_seconds: 2592000   # 30 days
-  retention_min_free_bytes: 2147483648  # 2 GiB free kept on the disk (~1 h of driving)
+  retention_min_free_bytes: null
 
 realtime:
   sched_fifo_priority: 40   # systemd unit: LimitRTPRIO=40, CPUSchedulingPriority=40

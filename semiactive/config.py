@@ -395,10 +395,11 @@ class LoggingConfig(_Strict):
         "null = no age limit",
     )
     retention_min_free_bytes: Annotated[int, Field(ge=0)] | None = Field(
-        2 * 1024**3,
+        None,
         description="closed log files are deleted while the log's file system has less than "
-        "this free [bytes] (whatever else fills the disk, the next hour of logs fits); "
-        "null = no free-space rule",
+        "this free [bytes]; null (the default) = no free-space rule. Off by default: on a "
+        "RAM-backed or shared file system (the systemd tier's tmpfs overlay) it would delete "
+        "every closed log at each start",
     )
 
     @model_validator(mode="after")
