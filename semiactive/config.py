@@ -333,6 +333,44 @@ class BusConfig(_Strict):
     reopen_backoff_max: Positive = Field(5.0, description="longest wait between reopen tries [s]")
 
 
+class SecurityConfig(_Strict):
+    """SecOC authentication of messages on CAN FD (docs/security.md). The key itself is never
+    in the config: a key file's path, or the name of a systemd credential."""
+
+    authenticate: list[str] = Field(
+        default_factory=list,
+        description="messages sent and accepted only as their SecOC CAN FD variant (IMU, "
+        "DAMPER_COMMAND); empty: off",
+    )
+    key_file: str = Field(
+        "",
+        description="AES-128 key file (16 raw bytes or 32 hex digits, no group/other access), "
+        "relative to this config; empty: $CREDENTIALS_DIRECTORY/<key_credential>",
+    )
+    key_credential: str = Field(
+        "semiactive-secoc-key", description="systemd LoadCredential= name of the key"
+    )
+    acceptance_window: Annotated[int, Field(ge=1)] | None = Field(
+        None,
+        description="largest accepted freshness step [PDUs]; default the whole truncated range",
+    )
+
+    @field_validator("authenticate")
+    @classmethod
+    def _no_repeats(cls, v: list[str]) -> list[str]:
+        repeated = sorted({n for n in v if v.count(n) > 1})
+        if repeated:
+            raise ValueError(f"message named twice: {', '.join(repeated)}")
+        return v
+
+    @field_validator("key_credential")
+    @classmethod
+    def _plain_name(cls, v: str) -> str:
+        if not v or "/" in v or v in (".", ".."):
+            raise ValueError(f"must be a credential name, not a path (got {v!r})")
+        return v
+
+
 class LoggingConfig(_Strict):
     directory: str = Field("/var/log/semiactive", description="MCAP output directory")
     rotate_bytes: Annotated[int, Field(gt=0)] = 256 * 1024 * 1024
@@ -363,11 +401,20 @@ class Config(_Strict):
     bus: BusConfig = Field(default_factory=BusConfig)
     logging: LoggingConfig = Field(default_factory=LoggingConfig)
     realtime: RealtimeConfig = Field(default_factory=RealtimeConfig)
+    security: SecurityConfig = Field(default_factory=SecurityConfig)
     dbc: str = Field(
         "builtin:semiactive", description="DBC path (relative to this file) or builtin"
     )
 
     source: str = Field("<memory>", exclude=True, description="where this config came from")
+
+    @model_validator(mode="after")
+    def _secured_needs_fd(self) -> Config:
+        if self.security.authenticate and not self.bus.fd:
+            raise ValueError(
+                "security.authenticate needs bus.fd: true (SecOC PDUs are CAN FD frames)"
+            )
+        return self
 
     def resolve_path(self, value: str) -> Path:
         """A path given in this config, relative to the config file's directory."""

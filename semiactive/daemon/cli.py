@@ -80,7 +80,7 @@ def register(sub: Any) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from semiactive.config import load_config
     from semiactive.daemon.bus import parse_bus_override
-    from semiactive.daemon.daemon import load_all, run_cli
+    from semiactive.daemon.daemon import describe_secoc, load_all, run_cli
 
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
@@ -105,7 +105,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             f"{args.config}: OK: vehicle {cfg.vehicle.name}, controller {cfg.controller.kind} "
             f"at {cfg.controller.rate_hz:g} Hz (trigger {cfg.controller.trigger}), "
             f"calibration {loaded.map_source}, DBC {loaded.dbc_source}, "
-            f"bus {cfg.bus.interface}:{cfg.bus.channel}"
+            f"bus {cfg.bus.interface}:{cfg.bus.channel}, SecOC {describe_secoc(loaded)}"
         )
         return 0
     return run_cli(cfg, duration=args.duration, log_dir=args.log_dir)

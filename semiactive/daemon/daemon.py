@@ -63,6 +63,7 @@ from semiactive.daemon.sdnotify import SdNotifier
 from semiactive.errors import UserError
 from semiactive.firmware_interface.codec import Database
 from semiactive.firmware_interface.frames import ControllerMode
+from semiactive.firmware_interface.secoc import SecOCKey
 from semiactive.recording import CycleRecord
 
 log = logging.getLogger("semiactive.daemon")
@@ -175,20 +176,39 @@ class Loaded:
     database: Database
     map_source: str
     dbc_source: str
+    secoc_key: SecOCKey | None = None
+    """The SecOC key when ``security.authenticate`` names messages (its repr hides the key)."""
 
 
 def load_all(cfg: Config) -> Loaded:
-    """Load the calibration and DBC named by ``cfg``; raises a UserError naming what is wrong."""
+    """Load the calibration, DBC and SecOC key named by ``cfg``; raises a UserError naming
+    what is wrong."""
     from semiactive.damper_file import damper_map_for
     from semiactive.firmware_interface.codec import database_for
+    from semiactive.keystore import load_key
 
+    db = database_for(cfg)
+    key = None
+    if cfg.security.authenticate:
+        for name in cfg.security.authenticate:
+            db.secured_layout(name)  # a message without a SecOC variant: a UserError
+        key = load_key(cfg)
     return Loaded(
         cfg,
         damper_map_for(cfg),
-        database_for(cfg),
+        db,
         cfg.resolve_ref(cfg.vehicle.damper_map),
         cfg.resolve_ref(cfg.dbc),
+        key,
     )
+
+
+def describe_secoc(loaded: Loaded) -> str:
+    """Which messages are SecOC-authenticated and where the key came from (never the key)."""
+    names = loaded.cfg.security.authenticate
+    if not names or loaded.secoc_key is None:
+        return "off"
+    return f"{', '.join(names)} (key {loaded.secoc_key.source})"
 
 
 def describe_map(dmap: Any) -> str:
@@ -226,7 +246,7 @@ class Daemon:
         self.dt = 1.0 / self.rate_hz
         self.trigger = cfg.controller.trigger
         self.controller = VehicleController(cfg, self.loaded.damper_map, dt=self.dt)
-        self.io = frames_io.FrameIO(self.loaded.database, cfg)
+        self.io = frames_io.FrameIO(self.loaded.database, cfg, self.loaded.secoc_key)
         self.health = HealthMonitor(cfg.safety, wait_grace_cycles=max(1, int(self.rate_hz)))
         self._log_dir = Path(log_dir) if log_dir is not None else None
         self._record = cfg.logging.enabled if record is None else record
@@ -513,6 +533,7 @@ class Daemon:
             "dbc": self.loaded.dbc_source,
             "bus": f"{self.cfg.bus.interface}:{self.cfg.bus.channel}",
             "corners": ",".join(CORNERS),
+            "secoc": describe_secoc(self.loaded),
         }
         self.runlog = RunLog(self.cfg.logging, meta, directory=self._log_dir)
         self.runlog.start()

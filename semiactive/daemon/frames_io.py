@@ -20,7 +20,12 @@ from semiactive.config import CORNERS, Config
 from semiactive.control.pipeline import CornerResult
 from semiactive.daemon.health import HealthInputs, SignalHealth, TravelPlausibility
 from semiactive.firmware_interface.amplifier import duties_for_currents
-from semiactive.firmware_interface.codec import Database, FrameEncoder, FrameReceiver
+from semiactive.firmware_interface.codec import (
+    Database,
+    FrameEncoder,
+    FrameReceiver,
+    secure_link,
+)
 from semiactive.firmware_interface.frames import (
     AmplifierStatus,
     ControllerMode,
@@ -31,6 +36,7 @@ from semiactive.firmware_interface.frames import (
     SyncFrame,
     TravelSample,
 )
+from semiactive.firmware_interface.secoc import SecOCKey
 from semiactive.recording import OUTPUT_FIELDS, CornerOutputs, Estimates4
 
 log = logging.getLogger("semiactive.daemon")
@@ -55,11 +61,23 @@ class CycleInputs:
 class FrameIO:
     """Receiver, encoder and the last-known values of one daemon."""
 
-    def __init__(self, db: Database, cfg: Config) -> None:
+    def __init__(self, db: Database, cfg: Config, secoc_key: SecOCKey | None = None) -> None:
         self.db = db
         self.cfg = cfg
         self.encoder = FrameEncoder(db)
         self.receiver = FrameReceiver(db, cfg.safety, accept=_TRACKED)
+        sec = cfg.security
+        if sec.authenticate:
+            if secoc_key is None:
+                raise ValueError("security.authenticate is set: FrameIO needs the SecOC key")
+            secure_link(
+                db,
+                sec.authenticate,
+                secoc_key,
+                encoder=self.encoder,
+                receiver=self.receiver,
+                window=sec.acceptance_window,
+            )
         self.plausibility = TravelPlausibility(cfg.safety)
         status_period = db.spec_for(ControllerStatus).cycle_time
         self.status_period_s: float = status_period if status_period else 0.05

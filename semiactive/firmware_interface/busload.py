@@ -118,8 +118,14 @@ def bus_load(
 def database_bus_load(
     db: object, bitrate: int, *, fd: bool = False, data_bitrate: int | None = None
 ) -> BusLoad:
-    """:func:`bus_load` of a cantools database (``Database.dbc``), in frame-ID order."""
-    msgs = sorted(db.messages, key=lambda m: m.frame_id)  # type: ignore[attr-defined]
+    """:func:`bus_load` of a cantools database (``Database.dbc``), in frame-ID order.
+
+    The SecOC CAN FD variants (``SecOCAuthenticPdu``, docs/security.md) are left out: one is
+    sent instead of its authentic message, never as well."""
+    msgs = sorted(
+        (m for m in db.messages if not _secoc_variant(m)),  # type: ignore[attr-defined]
+        key=lambda m: m.frame_id,
+    )
     rows = [
         (
             m.name,
@@ -132,3 +138,9 @@ def database_bus_load(
         for m in msgs
     ]
     return bus_load(rows, bitrate, fd=fd, data_bitrate=data_bitrate)
+
+
+def _secoc_variant(msg: object) -> bool:
+    attrs = getattr(getattr(msg, "dbc", None), "attributes", None) or {}
+    attr = attrs.get("SecOCAuthenticPdu")
+    return bool(attr is not None and attr.value)

@@ -35,6 +35,13 @@ from semiactive.errors import UserError
 from semiactive.firmware_interface.fastcodec import CompiledMessage, MatrixError, compile_message
 from semiactive.firmware_interface.frames import Sample
 from semiactive.firmware_interface.matrix import BINDINGS, Binding
+from semiactive.firmware_interface.secoc import (
+    Authenticator,
+    SecOCFailure,
+    SecOCKey,
+    SecuredLayout,
+    Verifier,
+)
 
 BUILTIN_DBCS = ("semiactive",)
 UNKNOWN = "<unknown>"
@@ -56,6 +63,10 @@ class RejectReason(StrEnum):
     COUNTER_REPEAT = "counter_repeat"
     COUNTER_JUMP = "counter_jump"
     OUT_OF_RANGE = "out_of_range"
+    MAC = "mac"
+    """SecOC: the MAC does not verify, or a secured message came without one (classic frame)."""
+    FRESHNESS = "freshness"
+    """SecOC: an authentic but old PDU (replay), or a freshness outside the acceptance window."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,7 +97,13 @@ class MessageSpec:
 class Database:
     """A loaded and checked CAN matrix: the cantools database plus the compiled fast path."""
 
-    def __init__(self, dbc: Any, path: Path, specs: list[MessageSpec]) -> None:
+    def __init__(
+        self,
+        dbc: Any,
+        path: Path,
+        specs: list[MessageSpec],
+        secured: list[SecuredLayout] | None = None,
+    ) -> None:
         self.dbc = dbc
         """The cantools database (for tools and tests; the hot path does not use it)."""
         self.path = path
@@ -94,6 +111,8 @@ class Database:
         self._by_type = {s.binding.sample_type: s for s in specs}
         self._by_name = {s.name: s for s in specs}
         self._by_id = {s.frame_id: s for s in specs}
+        self.secured: dict[str, SecuredLayout] = {x.authentic_name: x for x in secured or ()}
+        """SecOC CAN FD variants by the name of the message they carry (docs/security.md)."""
 
     def spec_for(self, sample_type: type[Any]) -> MessageSpec:
         try:
@@ -106,6 +125,17 @@ class Database:
 
     def spec_by_id(self, frame_id: int) -> MessageSpec | None:
         return self._by_id.get(frame_id)
+
+    def secured_layout(self, name: str) -> SecuredLayout:
+        """The SecOC variant of message ``name``; UserError naming the ones there are."""
+        try:
+            return self.secured[name]
+        except KeyError:
+            have = ", ".join(sorted(self.secured)) or "none"
+            raise UserError(
+                f"security.authenticate: {name} has no SecOC variant in {self.path} "
+                f"(messages with one: {have})"
+            ) from None
 
 
 def builtin_dbc_path(name: str = "semiactive") -> Path:
@@ -145,9 +175,10 @@ def load_database(spec: str = "builtin:semiactive") -> Database:
         raise UserError(f"{path}: not a usable DBC: {exc}") from None
     try:
         specs = _compile_all(dbc)
+        secured = _secured_layouts(dbc, specs)
     except MatrixError as exc:
         raise UserError(f"{path}: {exc}") from None
-    return Database(dbc, path, specs)
+    return Database(dbc, path, specs, secured)
 
 
 def _data_id(msg: Any) -> int | None:
@@ -185,6 +216,105 @@ def _compile_all(dbc: Any) -> list[MessageSpec]:
     return specs
 
 
+def _attr(msg: Any, name: str) -> Any:
+    attrs = msg.dbc.attributes if msg.dbc is not None else {}
+    attr = attrs.get(name)
+    return None if attr is None else attr.value
+
+
+def _secured_layouts(dbc: Any, specs: list[MessageSpec]) -> list[SecuredLayout]:
+    """The SecOC variants of the matrix: FD messages naming their authentic message in
+    ``SecOCAuthenticPdu``. Each repeats the authentic message's signals at the same place and
+    adds two: the truncated freshness right after the authentic PDU, then the truncated MAC
+    (unsigned, whole bytes, scale 1); the rest of the frame is padding."""
+    by_name = {s.name: s for s in specs}
+    out: list[SecuredLayout] = []
+    data_ids: dict[int, str] = {}
+    for msg in dbc.messages:
+        authentic_name = _attr(msg, "SecOCAuthenticPdu")
+        if not authentic_name:
+            continue
+        where = f"message {msg.name}"
+        spec = by_name.get(authentic_name)
+        if spec is None:
+            raise MatrixError(f"{where}: SecOCAuthenticPdu {authentic_name!r} is not a message")
+        if msg.is_extended_frame or not msg.is_fd:
+            raise MatrixError(f"{where}: a SecOC variant must be a CAN FD frame with an 11-bit ID")
+        if any(s.frame_id == msg.frame_id for s in specs):
+            raise MatrixError(f"{where}: frame ID {msg.frame_id:#x} used twice")
+        data_id = int(_attr(msg, "SecOCDataId") or 0)
+        if not data_id:
+            raise MatrixError(f"{where}: needs a SecOCDataId")
+        if data_id in data_ids:
+            raise MatrixError(
+                f"messages {data_ids[data_id]} and {msg.name} share SecOCDataId {data_id:#06x}"
+            )
+        data_ids[data_id] = msg.name
+        authentic = dbc.get_message_by_name(authentic_name)
+        layout = {s.name: _sig_layout(s) for s in msg.signals}
+        for s in authentic.signals:
+            if layout.pop(s.name, None) != _sig_layout(s):
+                raise MatrixError(
+                    f"{where}: signal {s.name} must repeat {authentic_name}'s layout exactly"
+                )
+        extra = sorted((v for v in layout.values()), key=lambda v: v[1])
+        n = spec.dlc
+        if len(extra) != 2:
+            raise MatrixError(
+                f"{where}: needs exactly a freshness and a MAC signal after {n} bytes"
+            )
+        fv, mac = extra
+        for sig in extra:
+            if sig[1] % 8 or sig[2] % 8 or sig[3] or sig[4] != (1, 0) or sig[5] != "little_endian":
+                raise MatrixError(
+                    f"{where}: signal {sig[0]}: SecOC fields are unsigned whole bytes, scale 1"
+                )
+        if fv[1] != 8 * n or mac[1] != fv[1] + fv[2]:
+            raise MatrixError(
+                f"{where}: freshness must start at bit {8 * n} and the MAC right after it"
+            )
+        try:
+            out.append(
+                SecuredLayout(
+                    name=msg.name,
+                    frame_id=msg.frame_id,
+                    authentic_name=authentic_name,
+                    authentic_id=spec.frame_id,
+                    authentic_length=n,
+                    data_id=data_id,
+                    freshness_bits=fv[2],
+                    mac_bits=mac[2],
+                    length=msg.length,
+                )
+            )
+        except ValueError as exc:
+            raise MatrixError(str(exc)) from None
+    return out
+
+
+def _sig_layout(s: Any) -> tuple[Any, ...]:
+    return (s.name, s.start, s.length, s.is_signed, (s.scale, s.offset), s.byte_order)
+
+
+def secure_link(
+    db: Database,
+    names: list[str] | tuple[str, ...],
+    key: SecOCKey,
+    *,
+    encoder: FrameEncoder | None = None,
+    receiver: FrameReceiver | None = None,
+    window: int | None = None,
+) -> None:
+    """Authenticate messages ``names`` (their SecOC variants): the encoder sends them secured,
+    the receiver accepts only verified secured frames of the ones it tracks."""
+    for name in names:
+        layout = db.secured_layout(name)
+        if encoder is not None:
+            encoder.authenticate(Authenticator(layout, key))
+        if receiver is not None and receiver.tracks(layout.authentic_id):
+            receiver.require_authentication(Verifier(layout, key, window=window))
+
+
 @dataclass(slots=True)
 class _Outgoing:
     name: str
@@ -208,6 +338,12 @@ class FrameEncoder:
             self._out[s.binding.sample_type] = _Outgoing(
                 c.name, c.frame_id, s.binding.to_values, c.pack, modulus, start
             )
+        self._secured: dict[int, Authenticator] = {}
+        """SecOC authenticators by the authentic message's frame ID (docs/security.md)."""
+
+    def authenticate(self, authenticator: Authenticator) -> None:
+        """Send the authenticator's message as its secured CAN FD variant from now on."""
+        self._secured[authenticator.layout.authentic_id] = authenticator
 
     def encode_payload(self, sample: Sample) -> tuple[int, bytes]:
         """(arbitration id, payload) of ``sample``; advances that message's counter.
@@ -227,8 +363,25 @@ class FrameEncoder:
         return out.frame_id, data
 
     def encode(self, sample: Sample, timestamp: float = 0.0) -> can.Message:
-        """A classic standard-ID ``can.Message`` carrying ``sample``."""
+        """A standard-ID ``can.Message`` carrying ``sample``: classic, or the secured CAN FD
+        variant for a message this encoder authenticates."""
         frame_id, data = self.encode_payload(sample)
+        return self.frame(frame_id, data, timestamp)
+
+    def frame(self, frame_id: int, data: bytes, timestamp: float = 0.0) -> can.Message:
+        """The frame carrying payload ``data`` of message ``frame_id`` (secured if this encoder
+        authenticates that message: the freshness advances)."""
+        auth = self._secured.get(frame_id) if self._secured else None
+        if auth is not None:
+            return can.Message(
+                timestamp=timestamp,
+                arbitration_id=auth.layout.frame_id,
+                is_extended_id=False,
+                is_fd=True,
+                bitrate_switch=True,
+                data=auth.secure(data),
+                check=False,
+            )
         return can.Message(
             timestamp=timestamp,
             arbitration_id=frame_id,
@@ -341,6 +494,10 @@ class FrameReceiver:
         self.last_rejection: Rejection | None = None
         """The rejection of the latest ``receive`` call (None if it accepted or ignored)."""
         self._max_step = self.safety.counter_max_step
+        self._secured: dict[int, tuple[Verifier, _Track]] = {}
+        """SecOC: verifier and track by secured frame ID (docs/security.md)."""
+        self._needs_mac: set[int] = set()
+        """Authentic frame IDs that are accepted only inside a verified secured frame."""
         self._valid_after = self.safety.valid_after
         self._invalid_after = self.safety.invalid_after
 
@@ -349,6 +506,11 @@ class FrameReceiver:
     def receive(self, msg: can.Message, now: float) -> Sample | None:
         """Check and decode one frame; the sample if accepted, else None (rejected/ignored)."""
         self.last_rejection = None
+        if self._secured:
+            authentic = self._authentic(msg)
+            if authentic is None:
+                return None
+            msg = authentic
         frame_id = msg.arbitration_id
         track = self._tracks.get(frame_id)
         if msg.is_extended_id or msg.is_fd or msg.is_error_frame or msg.is_remote_frame:
@@ -396,6 +558,34 @@ class FrameReceiver:
         self.stats.accepted += 1
         return sample
 
+    def _authentic(self, msg: can.Message) -> can.Message | None:
+        """SecOC hook: the authentic frame inside a verified secured frame; None (counted) for
+        a secured frame that does not verify or a classic frame of a secured message; other
+        frames unchanged."""
+        sec = self._secured.get(msg.arbitration_id)
+        plain = not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame)
+        if sec is not None and msg.is_fd and plain:
+            verifier, track = sec
+            if msg.dlc != verifier.layout.length or len(msg.data) != verifier.layout.length:
+                self._reject(track, RejectReason.DLC)
+                return None
+            result = verifier.verify(bytes(msg.data))
+            if isinstance(result, SecOCFailure):
+                mac = result is SecOCFailure.MAC
+                self._reject(track, RejectReason.MAC if mac else RejectReason.FRESHNESS)
+                return None
+            return can.Message(
+                timestamp=msg.timestamp,
+                arbitration_id=track.spec.frame_id,
+                is_extended_id=False,
+                data=result,
+                check=False,
+            )
+        if plain and not msg.is_fd and msg.arbitration_id in self._needs_mac:
+            self._reject(self._tracks[msg.arbitration_id], RejectReason.MAC)
+            return None
+        return msg
+
     def _reject(self, track: _Track | None, reason: RejectReason) -> Sample | None:
         """Count one rejection (and a bad frame for a tracked message); always None."""
         if track is not None:
@@ -412,6 +602,19 @@ class FrameReceiver:
         return None
 
     # -- queries ----------------------------------------------------------------------------
+
+    def tracks(self, frame_id: int) -> bool:
+        """Whether this receiver tracks the message with this (authentic) frame ID."""
+        return frame_id in self._tracks
+
+    def require_authentication(self, verifier: Verifier) -> None:
+        """Accept the verifier's message only as its secured CAN FD variant, verified."""
+        lay = verifier.layout
+        track = self._tracks.get(lay.authentic_id)
+        if track is None:
+            raise KeyError(f"{lay.authentic_name} is not tracked by this receiver")
+        self._secured[lay.frame_id] = (verifier, track)
+        self._needs_mac.add(lay.authentic_id)
 
     def _track(self, sample_type: type[Any]) -> _Track:
         try:

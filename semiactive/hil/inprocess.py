@@ -130,7 +130,9 @@ async def _run_virtual(
     daemon, stop, (task, holder) = await _start_daemon(cfg, log_dir, "first")
     daemons = [(daemon, stop, task, holder)]
     node_bus = can.Bus(channel=channel, interface="virtual")
-    core = VehicleNodeCore(cfg, scenario, db=daemon.loaded.database)
+    core = VehicleNodeCore(
+        cfg, scenario, db=daemon.loaded.database, secoc_key=daemon.loaded.secoc_key
+    )
     loop = asyncio.get_running_loop()
     node_stop = threading.Event()
     events: dict[str, bool] = {"killed": False, "restart": False}

@@ -45,6 +45,7 @@ from semiactive.firmware_interface.codec import (
     FrameReceiver,
     MessageSpec,
     database_for,
+    secure_link,
 )
 from semiactive.firmware_interface.frames import (
     AmplifierStatus,
@@ -58,6 +59,7 @@ from semiactive.firmware_interface.frames import (
     sync_echo_matches,
 )
 from semiactive.firmware_interface.matrix import binding_for
+from semiactive.firmware_interface.secoc import SecOCKey
 from semiactive.hil_sim.faults import (
     CHANNEL_FAULTS,
     TARGET_FRAMES,
@@ -172,6 +174,13 @@ class VehicleNodeCore:
     ``rate_hz`` is the period of the node's steps and defaults to ``cfg.controller.rate_hz``
     (the offline loop's step, so lockstep runs step exactly like :func:`simulate`);
     ``substeps`` integration sub-steps per period (1, like the offline loop).
+
+    SecOC (``cfg.security.authenticate``, docs/security.md): the node sends the IMU as its
+    secured CAN FD variant and its amplifier accepts only verified secured DAMPER_COMMAND
+    frames, with ``secoc_key`` (the caller reads it: :func:`semiactive.keystore.load_key`).
+    A command that fails the MAC or the freshness is refused like any bad command: the
+    amplifier keeps its last accepted command, reports ``AMP_FaultCmdInvalid``, and applies
+    its fallback duty once no command was accepted for ``amplifier.command_timeout``.
     """
 
     def __init__(
@@ -184,6 +193,7 @@ class VehicleNodeCore:
         sensor_config: SensorConfig | None = None,
         damper: DamperCharacteristic | None = None,
         substeps: int = 1,
+        secoc_key: SecOCKey | None = None,
     ) -> None:
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1 (got {substeps})")
@@ -211,6 +221,24 @@ class VehicleNodeCore:
         self.encoder = FrameEncoder(self.db)
         self.receiver = FrameReceiver(self.db, cfg.safety, accept={DamperCommand})
         self._command_spec = self.db.spec_for(DamperCommand)
+        secured_command = self.db.secured.get(self._command_spec.name)
+        self._command_ids = {self._command_spec.frame_id}
+        if secured_command is not None:
+            self._command_ids.add(secured_command.frame_id)
+        if cfg.security.authenticate:
+            if secoc_key is None:
+                raise UserError(
+                    "the vehicle node needs the SecOC key: security.authenticate names "
+                    + ", ".join(cfg.security.authenticate)
+                )
+            secure_link(
+                self.db,
+                cfg.security.authenticate,
+                secoc_key,
+                encoder=self.encoder,
+                receiver=self.receiver,
+                window=cfg.security.acceptance_window,
+            )
         self.faults = FaultTimeline(scenario.faults)
         self._check_faults()
         self._every = {
@@ -268,7 +296,7 @@ class VehicleNodeCore:
     def receive(self, msg: can.Message) -> DamperCommand | None:
         """Take one received frame at the current time; the command if the amplifier accepted
         one (other frames on the bus are ignored)."""
-        if msg.arbitration_id != self._command_spec.frame_id or msg.is_error_frame:
+        if msg.arbitration_id not in self._command_ids or msg.is_error_frame:
             return None
         now = self.t
         sample = self.receiver.receive(msg, now)
@@ -396,9 +424,7 @@ class VehicleNodeCore:
                 data[c.e2e.crc_byte] ^= 0xA5  # any non-zero xor makes the CRC wrong
                 payload = bytes(data)
                 self.stats.faulted[f"bad_crc {spec.name}"] += 1
-        return can.Message(
-            timestamp=now, arbitration_id=frame_id, is_extended_id=False, data=payload, check=False
-        )
+        return self.encoder.frame(frame_id, payload, now)  # secured if SecOC is on for it
 
     def _frames(self) -> list[can.Message]:
         now = self.t

@@ -142,7 +142,12 @@ def _cmd_node(args: argparse.Namespace) -> int:
     scenario = shortened(load_scenario(args.scenario), args.duration)
     if args.substeps < 1:
         raise UserError(f"--substeps must be >= 1 (got {args.substeps})")
-    core = VehicleNodeCore(cfg, scenario, substeps=args.substeps)
+    key = None
+    if cfg.security.authenticate:
+        from semiactive.keystore import load_key
+
+        key = load_key(cfg)
+    core = VehicleNodeCore(cfg, scenario, substeps=args.substeps, secoc_key=key)
     bus = _open_bus(args.bus, cfg)
 
     def progress(c: VehicleNodeCore) -> None:
@@ -203,6 +208,7 @@ def _open_bus(text: str | None, cfg: Any) -> Any:
             "SocketCAN interface (socketcan:vcan0)"
         )
     try:
-        return can.Bus(interface=interface, channel=channel, **cfg.bus.options)
+        # fd: SecOC-secured PDUs are CAN FD frames (config: bus.fd)
+        return can.Bus(interface=interface, channel=channel, fd=cfg.bus.fd, **cfg.bus.options)
     except (can.CanError, OSError, ValueError, ImportError, TypeError) as exc:
         raise UserError(f"cannot open CAN bus {interface}:{channel}: {exc}") from None

@@ -7,6 +7,7 @@ import json
 import math
 import subprocess
 import sys
+from fractions import Fraction
 from pathlib import Path
 
 import cantools
@@ -54,10 +55,14 @@ def test_every_range_fits_bits_and_scaling(dbc: cantools.database.Database) -> N
             hi_raw = 2 ** (s.length - 1) - 1 if s.is_signed else 2**s.length - 1
             assert s.minimum is not None and s.maximum is not None, s.name
             assert s.minimum <= s.maximum, s.name
-            raw_min = (s.minimum - s.offset) / s.scale
-            raw_max = (s.maximum - s.offset) / s.scale
-            assert lo_raw <= math.floor(raw_min + 1e-9), (m.name, s.name, raw_min, lo_raw)
-            assert math.ceil(raw_max - 1e-9) <= hi_raw, (m.name, s.name, raw_max, hi_raw)
+            # exact decimal arithmetic: a 64-bit range (the SecOC MAC) does not fit a float
+            lo, hi, off, scale = (
+                Fraction(str(x)) for x in (s.minimum, s.maximum, s.offset, s.scale)
+            )
+            raw_min = (lo - off) / scale
+            raw_max = (hi - off) / scale
+            assert lo_raw <= math.floor(raw_min), (m.name, s.name, raw_min, lo_raw)
+            assert math.ceil(raw_max) <= hi_raw, (m.name, s.name, raw_max, hi_raw)
 
 
 def test_no_two_signals_overlap_and_all_fit_the_dlc(dbc: cantools.database.Database) -> None:
@@ -76,7 +81,9 @@ def test_messages_have_cycle_time_nodes_units(dbc: cantools.database.Database) -
     for m in dbc.messages:
         assert m.cycle_time and m.cycle_time > 0, m.name
         assert m.senders and set(m.senders) <= NODES, m.name
-        assert not m.is_extended_frame and not m.is_fd
+        assert not m.is_extended_frame
+        # CAN FD only for the SecOC variants (docs/security.md)
+        assert m.is_fd == bool(m.dbc.attributes.get("SecOCAuthenticPdu")), m.name
         for s in m.signals:
             assert s.receivers and set(s.receivers) <= NODES, s.name
             assert s.comment, s.name

@@ -325,7 +325,9 @@ def test_1e5_random_frames_never_raise_and_every_rejection_is_counted() -> None:
     assert len(frames) == 100_000
     _check_accounting(rx, len(frames))
     assert rejected_seen == rx.stats.rejected
-    assert set(rx.rejections_by_reason()) == set(RejectReason)  # every path was exercised
+    # every path was exercised (the SecOC ones need a secured receiver: test_fi_secoc.py)
+    secoc = {RejectReason.MAC, RejectReason.FRESHNESS}
+    assert set(rx.rejections_by_reason()) == set(RejectReason) - secoc
     assert rx.stats.accepted > 1000
 
 

@@ -36,9 +36,11 @@ ALLOWED: dict[str, set[str]] = {
     "control": BASE | {"standards"},
     "firmware_interface": BASE,
     "recording": {"errors"},
+    # the SecOC key from a file or a systemd credential (docs/security.md)
+    "keystore": BASE | {"firmware_interface"},
     "damper_file": {"atomic", "config", "control"},
-    "hil_sim": CLI | {"control", "damper_file", "firmware_interface", "standards"},
-    "daemon": CLI | {"control", "damper_file", "firmware_interface", "recording"},
+    "hil_sim": CLI | {"control", "damper_file", "firmware_interface", "keystore", "standards"},
+    "daemon": CLI | {"control", "damper_file", "firmware_interface", "keystore", "recording"},
     "calibration": CLI | {"atomic", "control", "damper_file", "firmware_interface", "recording"},
     "analysis": CLI | {"damper_file", "standards"},
     "hil": CLI | {"daemon", "firmware_interface", "hil_sim", "recording"},
