@@ -561,7 +561,12 @@ class FrameReceiver:
     def _authentic(self, msg: can.Message) -> can.Message | None:
         """SecOC hook: the authentic frame inside a verified secured frame; None (counted) for
         a secured frame that does not verify or a classic frame of a secured message; other
-        frames unchanged."""
+        frames unchanged.
+
+        A failed authentication makes the message invalid at once, not after
+        ``invalid_after`` bad frames: someone without the key sends on it (one forged frame
+        before each real one would otherwise never reach ``invalid_after`` in a row). It is
+        valid again after ``valid_after`` verified frames in a row."""
         sec = self._secured.get(msg.arbitration_id)
         plain = not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame)
         if sec is not None and msg.is_fd and plain:
@@ -573,6 +578,7 @@ class FrameReceiver:
             if isinstance(result, SecOCFailure):
                 mac = result is SecOCFailure.MAC
                 self._reject(track, RejectReason.MAC if mac else RejectReason.FRESHNESS)
+                track.valid = False  # see _authentic's docstring
                 return None
             return can.Message(
                 timestamp=msg.timestamp,
@@ -582,7 +588,9 @@ class FrameReceiver:
                 check=False,
             )
         if plain and not msg.is_fd and msg.arbitration_id in self._needs_mac:
-            self._reject(self._tracks[msg.arbitration_id], RejectReason.MAC)
+            track = self._tracks[msg.arbitration_id]
+            self._reject(track, RejectReason.MAC)
+            track.valid = False
             return None
         return msg
 

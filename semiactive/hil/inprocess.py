@@ -12,6 +12,7 @@ import contextlib
 import os
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -35,12 +36,15 @@ def run_virtual(
     kill_daemon_at: float | None = None,
     restart_daemon_after: float | None = None,
     progress: Progress | None = None,
+    node_bus: Callable[[can.BusABC], Any] | None = None,
 ) -> HilRun:
     """Daemon and node in this process on a fresh ``virtual`` bus channel.
 
     ``kill_daemon_at`` [s, simulated]: the daemon goes dead at that time (it stops sending and
     receiving at once, like a killed process: no failsafe command, no goodbye);
     ``restart_daemon_after`` [s, simulated] later a new daemon is started on the bus.
+    ``node_bus`` wraps the node's bus (e.g. a man in the middle that adds forged frames: the
+    SecOC tests); it gets the bus and returns what the node sends to and receives from.
     """
     channel = channel or f"hil-{os.getpid()}-{time.monotonic_ns()}"
     rcfg = run_config(cfg, controller, lockstep=lockstep, bus=f"virtual:{channel}")
@@ -58,6 +62,7 @@ def run_virtual(
             restart_daemon_after,
             progress,
             t0,
+            node_bus,
         )
     )
 
@@ -123,6 +128,7 @@ async def _run_virtual(
     restart_after: float | None,
     progress: Progress | None,
     t0: float,
+    wrap_node_bus: Callable[[can.BusABC], Any] | None = None,
 ) -> HilRun:
 
     from semiactive.hil_sim.node import LockstepClock, RealtimeClock, VehicleNodeCore
@@ -130,6 +136,7 @@ async def _run_virtual(
     daemon, stop, (task, holder) = await _start_daemon(cfg, log_dir, "first")
     daemons = [(daemon, stop, task, holder)]
     node_bus = can.Bus(channel=channel, interface="virtual")
+    node_side: Any = wrap_node_bus(node_bus) if wrap_node_bus is not None else node_bus
     core = VehicleNodeCore(
         cfg, scenario, db=daemon.loaded.database, secoc_key=daemon.loaded.secoc_key
     )
@@ -159,10 +166,10 @@ async def _run_virtual(
     every = 1 if (kill_at is not None) else max(1, round(0.5 / core.dt))
     clock: Any = (
         LockstepClock(
-            core, node_bus, reply_timeout=reply_timeout, progress=on_progress, progress_every=every
+            core, node_side, reply_timeout=reply_timeout, progress=on_progress, progress_every=every
         )
         if lockstep
-        else RealtimeClock(core, node_bus, progress=on_progress, progress_every=every)
+        else RealtimeClock(core, node_side, progress=on_progress, progress_every=every)
     )
     try:
         stats = await asyncio.to_thread(clock.run, node_stop)

@@ -328,6 +328,24 @@ def test_the_issues_spoofer_classic_frame_with_good_crc_and_counter_is_a_mac_rej
     assert latest is not None and latest.heave_accel == pytest.approx(0.1)
 
 
+def test_one_forged_frame_before_each_real_one_keeps_the_message_invalid() -> None:
+    """The issue's attack pattern: without SecOC the receiver stays valid (alternating bad and
+    good frames never reach invalid_after in a row); an authentication failure invalidates."""
+    tx, rx = _secured_pair(("IMU",))
+    spoofer = FrameEncoder(DB)
+    for k in range(3):
+        rx.receive(tx.encode(ImuSample(0.1, 0.0, 0.0)), k * 1e-3)
+    assert rx.is_valid(ImuSample, 2e-3)
+    for k in range(3, 20):
+        rx.receive(spoofer.encode(ImuSample(49.0, 0.0, 0.0)), k * 1e-3)
+        assert not rx.is_valid(ImuSample, k * 1e-3)
+        assert rx.receive(tx.encode(ImuSample(0.1, 0.0, 0.0)), k * 1e-3) is not None
+        assert not rx.is_valid(ImuSample, k * 1e-3)
+    for k in range(20, 23):  # the spoofer stopped: valid after valid_after good frames
+        rx.receive(tx.encode(ImuSample(0.1, 0.0, 0.0)), k * 1e-3)
+    assert rx.is_valid(ImuSample, 22e-3)
+
+
 def test_forged_secured_frame_mac_and_replayed_frame_freshness() -> None:
     tx, rx = _secured_pair(("IMU",))
     first = tx.encode(ImuSample(0.1, 0.0, 0.0))
