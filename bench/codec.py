@@ -6,8 +6,13 @@ Prints the median cost [us] of
   lockstep   the same plus decoding the SYNC frame;
   full set   encode and decode one frame of every message of the matrix;
 and the same work done with cantools' own encode/decode (CRC-8 added in Python) for
-comparison. Each figure is the median over --repeats runs of --cycles cycles of wall-clock
-time; the fastest run ("best"), the median CPU time of this thread ("cpu", what the work
+comparison. SecOC (docs/security.md): the cycle with the IMU verified and DAMPER_COMMAND
+authenticated (16-bit freshness, 64-bit AES-128-CMAC on the CAN FD variants), per frame the
+IMU receive and the command encode with and without it, the bare sign/verify of the profile,
+and each cycle as a share of the 1 kHz cycle budget (1000 us).
+
+Each figure is the median over --repeats runs of --cycles cycles of wall-clock time; the
+fastest run ("best"), the median CPU time of this thread ("cpu", what the work
 itself costs when other processes share the cores) and the 1-minute load average are
 printed too, because on a shared machine other processes inflate the wall-clock median.
 
@@ -28,7 +33,12 @@ from typing import Any
 import can
 
 from semiactive.config import SafetyConfig
-from semiactive.firmware_interface.codec import FrameEncoder, FrameReceiver, load_database
+from semiactive.firmware_interface.codec import (
+    FrameEncoder,
+    FrameReceiver,
+    load_database,
+    secure_link,
+)
 from semiactive.firmware_interface.crc import e2e_crc
 from semiactive.firmware_interface.frames import (
     AmplifierFault,
@@ -42,8 +52,12 @@ from semiactive.firmware_interface.frames import (
     TravelSample,
     WheelLoadSample,
 )
+from semiactive.firmware_interface.secoc import Authenticator, SecOCKey, Verifier
 
 TARGET_US = 20.0
+CYCLE_BUDGET_US = 1000.0  # one cycle at 1 kHz
+SECURED = ("IMU", "DAMPER_COMMAND")
+BENCH_KEY = SecOCKey(bytes(range(1, 17)), "bench (a fixed test key)")
 CYCLE_SAMPLES = 16  # one full turn of the 4-bit rolling counter
 
 FULL_SET: list[Any] = [
@@ -155,6 +169,69 @@ def measure(cycles: int, repeats: int) -> dict[str, Any]:
             for name, sig in full_signals:
                 ct_decode(name, ct_encode(name, dict(sig), i % 16))
 
+    # SecOC: secured IMU frames with freshness 1..cycles, received in order by a fresh
+    # receiver each run (a replayed frame would be rejected, not measured)
+    signer = FrameEncoder(db)
+    secure_link(db, SECURED, BENCH_KEY, encoder=signer)
+    imu_sec = [
+        signer.encode(ImuSample(0.8 + 0.01 * (k % CYCLE_SAMPLES), 0.05, -0.03))
+        for k in range(cycles)
+    ]
+
+    def secured_pair() -> tuple[FrameEncoder, FrameReceiver]:
+        rx = FrameReceiver(db, SafetyConfig())
+        tx = FrameEncoder(db)
+        secure_link(db, SECURED, BENCH_KEY, encoder=tx, receiver=rx)
+        return tx, rx
+
+    def secoc_cycle(n: int) -> None:
+        tx, rx = secured_pair()
+        for i in range(n):
+            now = i * dt
+            rx.receive(imu_sec[i], now)
+            rx.receive(trv[i % CYCLE_SAMPLES], now)
+            tx.encode(command, now)
+        assert not rx.rejections, rx.rejections
+
+    def imu_receive(n: int) -> None:
+        rx = FrameReceiver(db, SafetyConfig())
+        for i in range(n):
+            rx.receive(imu[i % CYCLE_SAMPLES], i * dt)
+        assert not rx.rejections, rx.rejections
+
+    def imu_receive_secured(n: int) -> None:
+        _, rx = secured_pair()
+        for i in range(n):
+            rx.receive(imu_sec[i], i * dt)
+        assert not rx.rejections, rx.rejections
+
+    def command_encode(n: int) -> None:
+        tx = FrameEncoder(db)
+        for _ in range(n):
+            tx.encode(command)
+
+    def command_encode_secured(n: int) -> None:
+        tx, _ = secured_pair()
+        for _ in range(n):
+            tx.encode(command)
+
+    cmd_layout = db.secured["DAMPER_COMMAND"]
+    payload = bytes(cmd_layout.authentic_length)
+    signed = [b""] * cycles
+
+    def sign(n: int) -> None:
+        auth = Authenticator(cmd_layout, BENCH_KEY)
+        for i in range(n):
+            signed[i] = auth.secure(payload)
+
+    sign(cycles)
+
+    def verify(n: int) -> None:
+        ver = Verifier(cmd_layout, BENCH_KEY)
+        for i in range(n):
+            ver.verify(signed[i])
+        assert ver.freshness == n
+
     load_before = os.getloadavg()[0]
     runs = {
         "cycle_us": _runs_us(fast_cycle, cycles, repeats),
@@ -162,6 +239,13 @@ def measure(cycles: int, repeats: int) -> dict[str, Any]:
         "full_set_us": _runs_us(fast_full, cycles, repeats),
         "cantools_cycle_us": _runs_us(ct_cycle, max(cycles // 4, 1), repeats),
         "cantools_full_set_us": _runs_us(ct_full, max(cycles // 4, 1), repeats),
+        "secoc_cycle_us": _runs_us(secoc_cycle, cycles, repeats),
+        "imu_receive_us": _runs_us(imu_receive, cycles, repeats),
+        "imu_receive_secoc_us": _runs_us(imu_receive_secured, cycles, repeats),
+        "command_encode_us": _runs_us(command_encode, cycles, repeats),
+        "command_encode_secoc_us": _runs_us(command_encode_secured, cycles, repeats),
+        "secoc_sign_us": _runs_us(sign, cycles, repeats),
+        "secoc_verify_us": _runs_us(verify, cycles, repeats),
     }
     results = {k: statistics.median(v[0]) for k, v in runs.items()}
     best = {k: min(v[0]) for k, v in runs.items()}
@@ -178,6 +262,15 @@ def measure(cycles: int, repeats: int) -> dict[str, Any]:
         "cpu": cpu,
         "cycle_within_target": results["cycle_us"] <= TARGET_US,
         "cycle_cpu_within_target": cpu["cycle_us"] <= TARGET_US,
+        "secoc": {
+            "secured": list(SECURED),
+            "cycle_budget_us": CYCLE_BUDGET_US,
+            "cycle_cpu_us": cpu["cycle_us"],
+            "secoc_cycle_cpu_us": cpu["secoc_cycle_us"],
+            "overhead_cpu_us": cpu["secoc_cycle_us"] - cpu["cycle_us"],
+            "cycle_budget_pct": 100.0 * cpu["cycle_us"] / CYCLE_BUDGET_US,
+            "secoc_cycle_budget_pct": 100.0 * cpu["secoc_cycle_us"] / CYCLE_BUDGET_US,
+        },
     }
 
 
@@ -213,6 +306,25 @@ def main(argv: list[str] | None = None) -> int:
         ("full_set", "full set: encode + decode every message once"),
     ):
         print(f"{label:<50} {cell(key + '_us'):>22} {cell('cantools_' + key + '_us'):>22}")
+    print()
+    print("SecOC (IMU verified, DAMPER_COMMAND authenticated) [us]: wall median / best / CPU")
+    for key, label in (
+        ("cycle", "cycle without SecOC"),
+        ("secoc_cycle", "cycle with SecOC"),
+        ("imu_receive", "IMU receive, classic frame"),
+        ("imu_receive_secoc", "IMU receive, secured FD frame (verify)"),
+        ("command_encode", "DAMPER_COMMAND encode, classic frame"),
+        ("command_encode_secoc", "DAMPER_COMMAND encode, secured FD frame (sign)"),
+        ("secoc_sign", "profile only: sign one 8-byte PDU"),
+        ("secoc_verify", "profile only: verify one 8-byte PDU"),
+    ):
+        print(f"{label:<50} {cell(key + '_us'):>22}")
+    sec = out["secoc"]
+    print(
+        f"share of the {CYCLE_BUDGET_US:g} us cycle budget (CPU time): "
+        f"{sec['cycle_budget_pct']:.2f} % without, {sec['secoc_cycle_budget_pct']:.2f} % with "
+        f"SecOC (+{sec['overhead_cpu_us']:.1f} us per cycle)"
+    )
     wall = "within" if out["cycle_within_target"] else "OVER"
     cpu = "within" if out["cycle_cpu_within_target"] else "OVER"
     print(f"target {TARGET_US:g} us per cycle: wall-clock median {wall}, CPU time {cpu}")

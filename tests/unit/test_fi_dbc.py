@@ -308,5 +308,15 @@ def test_codec_bench_runs_and_reports_json() -> None:
             "full_set_us",
             "cantools_cycle_us",
             "cantools_full_set_us",
+            "secoc_cycle_us",
+            "imu_receive_us",
+            "imu_receive_secoc_us",
+            "command_encode_us",
+            "command_encode_secoc_us",
+            "secoc_sign_us",
+            "secoc_verify_us",
         }
         assert all(v > 0 for v in out[section].values())
+    sec = out["secoc"]
+    assert sec["secured"] == ["IMU", "DAMPER_COMMAND"] and sec["cycle_budget_us"] == 1000.0
+    assert sec["secoc_cycle_budget_pct"] == pytest.approx(sec["secoc_cycle_cpu_us"] / 10.0)
