@@ -57,7 +57,15 @@ bus:
   interface: socketcan
   channel: can0
   bitrate: 1000000
-  fd: false
+  fd: false                 # true for security.authenticate (SecOC PDUs are CAN FD frames)
+
+# SecOC authentication on CAN FD (docs/security.md): the listed messages are sent and accepted
+# only as their secured variant (freshness + truncated AES-CMAC). The key is never here:
+# security.key_file (16 raw bytes or 32 hex digits, chmod 600) or systemd's
+# LoadCredential=<key_credential>:PATH ($CREDENTIALS_DIRECTORY/<key_credential>).
+security:
+  authenticate: []          # e.g. [IMU, DAMPER_COMMAND]; needs bus.fd: true
+  key_credential: semiactive-secoc-key
 
 logging:
   directory: /var/log/semiactive

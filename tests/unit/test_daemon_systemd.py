@@ -118,3 +118,25 @@ def test_network_file_brings_can0_up_at_1_mbit_with_busoff_restart() -> None:
     assert ini["Match"]["Name"] == "can0"
     assert ini["CAN"]["BitRate"] in ("1M", "1000000")
     assert ini["CAN"]["RestartSec"].strip()
+
+
+LOAD_CREDENTIAL = re.compile(r"^#LoadCredential=([^:]+):(\S+)$", re.M)
+
+
+def test_unit_shows_the_secoc_key_credential_the_config_expects() -> None:
+    from semiactive.config import SecurityConfig
+
+    m = LOAD_CREDENTIAL.search(UNIT.read_text())
+    assert m is not None, "the commented LoadCredential= example is gone"
+    assert m.group(1) == SecurityConfig().key_credential
+    assert m.group(2).startswith("/etc/semiactive/")
+
+
+@needs_analyze
+def test_unit_with_the_key_credential_enabled_verifies(tmp_path: Path) -> None:
+    binary = Path(sys.executable)
+    text = UNIT.read_text().replace(exec_start_binary(), str(binary))
+    copy = tmp_path / "semiactive.service"
+    copy.write_text(text.replace("#LoadCredential=", "LoadCredential=", 1))
+    assert "\nLoadCredential=semiactive-secoc-key:" in copy.read_text()
+    assert _complaints(verify(copy)) == []
