@@ -34,6 +34,8 @@ def write_run_config(cfg: Config, path: Path) -> Path:
     data.pop("source", None)
     data["vehicle"]["damper_map"] = cfg.resolve_ref(cfg.vehicle.damper_map, absolute=True)
     data["dbc"] = cfg.resolve_ref(cfg.dbc, absolute=True)
+    if cfg.security.key_file:  # the SecOC key file's path (never the key)
+        data["security"]["key_file"] = str(cfg.resolve_path(cfg.security.key_file).resolve())
     path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
     return path
 

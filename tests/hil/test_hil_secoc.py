@@ -1,14 +1,17 @@
-"""HIL tier virtual, SecOC (issue 14.14, docs/security.md): the IMU and the damper commands
-authenticated end to end, and the issue's spoofer against them.
+"""HIL, SecOC (issue 14.14, docs/security.md): the IMU and the damper commands authenticated
+end to end, and the issue's spoofer against them.
 
-Daemon and vehicle node in this process on python-can's virtual bus (which carries CAN FD),
-lockstep, the thesis bump. A man in the middle on the node's side of the bus adds forged and
-replayed frames before the node's own, or swallows the node's IMU frames; the attacker has
-everything but the key.
+Tier virtual: daemon and vehicle node in this process on python-can's virtual bus (which
+carries CAN FD), lockstep, the thesis bump. A man in the middle on the node's side of the bus
+adds forged and replayed frames before the node's own, or swallows the node's IMU frames; the
+attacker has everything but the key. Tier vcan (marker ``vcan``): ``semiactive run`` and
+``semiactive sim node`` as two processes on vcan0 with CAN FD (MTU 72), the key from a file.
 """
 
 from __future__ import annotations
 
+import shutil
+import subprocess
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,7 +19,7 @@ from typing import Any
 
 import can
 import pytest
-from hilkit import Outcome, virtual_run
+from hilkit import ROOT, Outcome, process_run, virtual_run
 
 from semiactive.config import Config, SecurityConfig
 from semiactive.firmware_interface.codec import Database, FrameEncoder, database_for
@@ -247,3 +250,46 @@ def test_node_refuses_to_start_without_the_key(secured_cfg: Config, bump: Scenar
 
     with pytest.raises(UserError, match="needs the SecOC key"):
         VehicleNodeCore(secured_cfg, bump)
+
+
+# ---- tier vcan: two processes on SocketCAN with CAN FD ----------------------------------------
+
+
+@pytest.fixture(scope="module")
+def vcan0_fd(vcan0: str) -> str:
+    """vcan0 with the CAN FD MTU (72); vcan takes a new MTU only while down."""
+    mtu = Path(f"/sys/class/net/{vcan0}/mtu")
+    if mtu.read_text().strip() != "72":
+        ip = shutil.which("ip")
+        assert ip is not None, "no 'ip' tool to set the CAN FD MTU"
+        for args in (["down"], ["mtu", "72"], ["up"]):
+            done = subprocess.run(
+                [ip, "link", "set", "dev", vcan0, *args],
+                capture_output=True,
+                text=True,
+                timeout=10,
+                check=False,
+            )
+            assert done.returncode == 0, f"ip link set {vcan0} {' '.join(args)}: {done.stderr}"
+    assert mtu.read_text().strip() == "72"
+    return vcan0
+
+
+@pytest.mark.vcan
+@pytest.mark.timeout(1500)
+def test_two_processes_on_vcan_fd_authenticated(
+    vcan0_fd: str, secured_cfg: Config, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    out = tmp_path_factory.mktemp("vcan-secoc")
+    o = process_run(secured_cfg, ROOT / "scenarios" / "bump.yaml", out, "adaptive", duration=1.0)
+    node = o.run.node
+    assert o.run.bus == f"socketcan:{vcan0_fd}"
+    assert node["reply_timeouts"] == 0 and not node["commands_rejected"]
+    assert node["commands_accepted"] == node["periods"]
+    assert "final mode ACTIVE" in o.run.daemon["stderr_summary"][0]
+    db = database_for(secured_cfg)
+    imu = db.secured["IMU"]
+    rx = Counter((fid, len(data)) for _, fid, data, _, _ in o.data.rx_frames)
+    assert rx[(imu.frame_id, imu.length)] >= node["periods"]
+    assert not any(fid == imu.authentic_id for fid, _ in rx)
+    assert not any(k.endswith((":mac", ":freshness")) for k in o.run.rejections)
