@@ -162,3 +162,16 @@ def test_run_check_refuses_a_readable_key_with_exit_2(tmp_path: Path) -> None:
     assert "accessible to group/others (mode 0644)" in err
     assert len(err.strip().splitlines()) == 1 and KEY_HEX not in err
     assert os.stat(p).st_mode & 0o777 == 0o644  # not "fixed" behind the user's back
+
+
+def test_sim_node_without_the_key_is_a_one_line_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv(CREDENTIALS_ENV, raising=False)
+    cfg = _config(tmp_path, {"authenticate": ["IMU", "DAMPER_COMMAND"]})
+    rc, out, err = run_cli(
+        ["sim", "node", "--scenario", "bump", "--config", str(cfg), "--bus", "socketcan:vcan9"]
+    )
+    assert rc == 2 and out == ""
+    assert "no SecOC key" in err and "LoadCredential=semiactive-secoc-key" in err
+    assert len(err.strip().splitlines()) == 1
