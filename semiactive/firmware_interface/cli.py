@@ -156,8 +156,21 @@ def _cmd_dump(args: argparse.Namespace) -> int:
             }
         )
     signals = _signal_rows(db)
+    secured = [  # the SecOC CAN FD variants (docs/security.md)
+        {
+            "name": x.name,
+            "id": x.frame_id,
+            "length": x.length,
+            "authenticates": x.authentic_name,
+            "secoc_data_id": x.data_id,
+            "freshness_bits": x.freshness_bits,
+            "mac_bits": x.mac_bits,
+        }
+        for x in sorted(db.secured.values(), key=lambda x: x.frame_id)
+    ]
     if args.json:
-        print(json.dumps({"dbc": str(db.path), "messages": messages, "signals": signals}, indent=2))
+        doc = {"dbc": str(db.path), "messages": messages, "signals": signals, "secured": secured}
+        print(json.dumps(doc, indent=2))
         return 0
     print(f"{db.path}")
     for msg in messages:
@@ -174,6 +187,12 @@ def _cmd_dump(args: argparse.Namespace) -> int:
                 f"x{s['scale']:<8g} {s['offset']:+g}  [{s['minimum']:g} .. {s['maximum']:g}] "
                 f"{s['unit']}"
             )
+    for x in secured:
+        print(
+            f"\n{x['name']} id {x['id']:#05x}, CAN FD {x['length']} bytes: {x['authenticates']} "
+            f"+ {x['freshness_bits']}-bit freshness + {x['mac_bits']}-bit AES-CMAC, SecOC data "
+            f"id {x['secoc_data_id']:#06x}"
+        )
     return 0
 
 
@@ -183,7 +202,9 @@ def _cmd_check(args: argparse.Namespace) -> int:
     db = load_database(args.dbc)
     n_sig = sum(len(s.compiled.signals) for s in db.specs)
     protected = sum(1 for s in db.specs if s.compiled.e2e is not None)
+    secured = ", ".join(sorted(db.secured)) or "none"
     print(
-        f"{db.path}: OK ({len(db.specs)} messages, {n_sig} data signals, {protected} E2E protected)"
+        f"{db.path}: OK ({len(db.specs)} messages, {n_sig} data signals, {protected} E2E "
+        f"protected, SecOC variants of {secured})"
     )
     return 0

@@ -193,13 +193,18 @@ def test_cli_bad_input_is_a_clean_error(
 
 def test_dump_and_check_cli(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["dbc", "check"]) == 0
-    assert "OK (8 messages" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "OK (8 messages" in out and "SecOC variants of DAMPER_COMMAND, IMU" in out
     assert main(["dbc", "dump", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     names = {s["signal"] for s in data["signals"]}
     assert "IMU_HeaveAccel" in names and len(data["messages"]) == 8
+    assert [x["name"] for x in data["secured"]] == ["DAMPER_COMMAND_SECURED", "IMU_SECURED"]
+    assert data["secured"][1]["authenticates"] == "IMU" and data["secured"][1]["id"] == 0x38
     assert main(["dbc", "dump"]) == 0
-    assert "TRV_TravelRR" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "TRV_TravelRR" in out
+    assert "IMU_SECURED id 0x038, CAN FD 20 bytes: IMU + 16-bit freshness" in out
 
 
 # -- bad DBCs ---------------------------------------------------------------------------------
