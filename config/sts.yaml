@@ -66,6 +66,7 @@ bus:
 security:
   authenticate: []          # e.g. [IMU, DAMPER_COMMAND]; needs bus.fd: true
   key_credential: semiactive-secoc-key
+  freshness_file: ""        # kept across restarts; "" = $STATE_DIRECTORY/secoc-freshness.json
 
 logging:
   directory: /var/log/semiactive

@@ -350,6 +350,11 @@ class SecurityConfig(_Strict):
     key_credential: str = Field(
         "semiactive-secoc-key", description="systemd LoadCredential= name of the key"
     )
+    freshness_file: str = Field(
+        "",
+        description="where the daemon keeps its freshness values across restarts, relative "
+        "to this config; empty: $STATE_DIRECTORY/secoc-freshness.json (systemd), else nowhere",
+    )
     acceptance_window: Annotated[int, Field(ge=1)] | None = Field(
         None,
         description="largest accepted freshness step [PDUs]; default the whole truncated range",

@@ -47,7 +47,7 @@ from semiactive import __version__
 from semiactive.config import CORNERS, Config
 from semiactive.control.damper_map import DamperMap
 from semiactive.control.pipeline import CornerResult
-from semiactive.daemon import frames_io
+from semiactive.daemon import frames_io, freshness
 from semiactive.daemon.bus import SEND_FAILURES_PER_SECOND_FOR_REOPEN, BusFactory, BusLink
 from semiactive.daemon.health import HealthMonitor, Transition
 from semiactive.daemon.logwriter import RunLog
@@ -69,6 +69,8 @@ from semiactive.recording import CycleRecord
 log = logging.getLogger("semiactive.daemon")
 
 STATS_INTERVAL_S = 60.0
+FRESHNESS_CHECK_S = 0.5
+"""How often the SecOC freshness reserve is looked at (a reserve lasts 10 s at 1 kHz)."""
 """How often the running daemon logs its cycle/lateness statistics."""
 
 OVERLOAD_WINDOW_S = 5.0
@@ -274,6 +276,15 @@ class Daemon:
         self._receive_errors_logged = 0
         self._tasks: list[asyncio.Task[Any]] = []
         self.status_period_cycles = max(1, round(self.io.status_period_s * self.rate_hz))
+        self.freshness: freshness.FreshnessKeeper | None = None
+        """SecOC freshness kept across restarts (daemon/freshness.py), None without a file."""
+        self._freshness_path = freshness.state_path(cfg) if cfg.security.authenticate else None
+        self._freshness_warning = ""
+        if self._freshness_path is not None:
+            state, self._freshness_warning = freshness.load_state(self._freshness_path)
+            self.freshness = freshness.FreshnessKeeper(
+                self.io.authenticators, self.io.verifiers, state
+            )
         self._map_text = describe_map(self.loaded.damper_map)
 
     # ---- clock ----------------------------------------------------------------------------
@@ -496,6 +507,7 @@ class Daemon:
                 if self.runlog is not None and prio > 1 and _is_fifo():
                     outcome = self.runlog.set_fifo_priority(prio - 1)
                     self._event("realtime", f"realtime log writer thread: {outcome}")
+            self._start_freshness()
             self.link.open()
             self._publish_transitions(self.health.start())
             if handle_signals:
@@ -508,6 +520,8 @@ class Daemon:
             if self.notifier.watchdog_interval:
                 self._tasks.append(loop.create_task(self._watchdog()))
             self._tasks.append(loop.create_task(self._periodic_stats()))
+            if self.freshness is not None:
+                self._tasks.append(loop.create_task(self._keep_freshness()))
             if ready is not None:
                 ready()
             await self._stop.wait()
@@ -518,6 +532,48 @@ class Daemon:
             self._shutdown()
             self.link.detach()
         return self.summary
+
+    # ---- SecOC freshness across restarts (daemon/freshness.py) ---------------------------
+
+    def _start_freshness(self) -> None:
+        """Take the recorded freshness and record the first reserve, before the first frame."""
+        if self.freshness is None or self._freshness_path is None:
+            if self.cfg.security.authenticate:
+                self._event(
+                    "secoc",
+                    "SecOC freshness is not kept across restarts (no security.freshness_file, "
+                    "no $STATE_DIRECTORY): after a restart the peers refuse this daemon's "
+                    "frames until its counters pass the old ones (docs/security.md, Restarts)",
+                    logging.WARNING,
+                )
+            return
+        if self._freshness_warning:
+            self._event("secoc", self._freshness_warning, logging.WARNING)
+        self._record_freshness(self.freshness.reserve(self.now()))
+        starts = ", ".join(
+            f"{n} from {a.freshness + 1}" for n, a in self.freshness.authenticators.items()
+        )
+        self._event("secoc", f"SecOC freshness from {self._freshness_path}: {starts or '-'}")
+
+    def _record_freshness(self, state: freshness.FreshnessState) -> bool:
+        assert self._freshness_path is not None
+        try:
+            freshness.save_state(self._freshness_path, state)
+        except freshness.OutputError as exc:
+            self._event("secoc", f"SecOC freshness not recorded: {exc}", logging.WARNING)
+            return False
+        return True
+
+    async def _keep_freshness(self) -> None:
+        """Record the next reserve when a sender used half of it, and the received values
+        every RX_RECORD_S, in a thread (a write and its fsync must not hold the loop)."""
+        keeper = self.freshness
+        assert keeper is not None
+        while True:
+            await asyncio.sleep(FRESHNESS_CHECK_S)
+            now = self.now()
+            if keeper.due(now):
+                await asyncio.to_thread(self._record_freshness, keeper.reserve(now))
 
     def _start_log(self) -> None:
         if not self._record:
@@ -652,6 +708,8 @@ class Daemon:
                 self._event("stop", "failsafe command sent")
         self._event("stop", f"stopping after {self.summary.cycles} cycles")
         self.link.close()
+        if self.freshness is not None and self._freshness_path is not None:
+            self._record_freshness(self.freshness.final())
         self._fill_summary()
         if self.runlog is not None:
             rl = self.runlog

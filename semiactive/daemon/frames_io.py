@@ -36,7 +36,7 @@ from semiactive.firmware_interface.frames import (
     SyncFrame,
     TravelSample,
 )
-from semiactive.firmware_interface.secoc import SecOCKey
+from semiactive.firmware_interface.secoc import Authenticator, SecOCKey, Verifier
 from semiactive.recording import OUTPUT_FIELDS, CornerOutputs, Estimates4
 
 log = logging.getLogger("semiactive.daemon")
@@ -67,10 +67,16 @@ class FrameIO:
         self.encoder = FrameEncoder(db)
         self.receiver = FrameReceiver(db, cfg.safety, accept=_TRACKED)
         sec = cfg.security
+        self.authenticators: dict[str, Authenticator] = {}
+        """SecOC: the authenticators of the messages this daemon sends (DAMPER_COMMAND)."""
+        self.verifiers: dict[str, Verifier] = {}
+        """SecOC: the verifiers of the messages it receives (IMU)."""
         if sec.authenticate:
             if secoc_key is None:
                 raise ValueError("security.authenticate is set: FrameIO needs the SecOC key")
-            secure_link(
+            sent = {ControllerStatus, DamperCommand}  # what the daemon sends
+            sent_names = {db.spec_for(t).name for t in sent}
+            authenticators, self.verifiers = secure_link(
                 db,
                 sec.authenticate,
                 secoc_key,
@@ -78,6 +84,7 @@ class FrameIO:
                 receiver=self.receiver,
                 window=sec.acceptance_window,
             )
+            self.authenticators = {n: a for n, a in authenticators.items() if n in sent_names}
         self.plausibility = TravelPlausibility(cfg.safety)
         status_period = db.spec_for(ControllerStatus).cycle_time
         self.status_period_s: float = status_period if status_period else 0.05

@@ -304,15 +304,21 @@ def secure_link(
     encoder: FrameEncoder | None = None,
     receiver: FrameReceiver | None = None,
     window: int | None = None,
-) -> None:
+) -> tuple[dict[str, Authenticator], dict[str, Verifier]]:
     """Authenticate messages ``names`` (their SecOC variants): the encoder sends them secured,
-    the receiver accepts only verified secured frames of the ones it tracks."""
+    the receiver accepts only verified secured frames of the ones it tracks. Returns the
+    authenticators and verifiers made, by message name (their freshness is the state)."""
+    authenticators: dict[str, Authenticator] = {}
+    verifiers: dict[str, Verifier] = {}
     for name in names:
         layout = db.secured_layout(name)
         if encoder is not None:
-            encoder.authenticate(Authenticator(layout, key))
+            authenticators[name] = Authenticator(layout, key)
+            encoder.authenticate(authenticators[name])
         if receiver is not None and receiver.tracks(layout.authentic_id):
-            receiver.require_authentication(Verifier(layout, key, window=window))
+            verifiers[name] = Verifier(layout, key, window=window)
+            receiver.require_authentication(verifiers[name])
+    return authenticators, verifiers
 
 
 @dataclass(slots=True)

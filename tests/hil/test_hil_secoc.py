@@ -293,3 +293,43 @@ def test_two_processes_on_vcan_fd_authenticated(
     assert rx[(imu.frame_id, imu.length)] >= node["periods"]
     assert not any(fid == imu.authentic_id for fid, _ in rx)
     assert not any(k.endswith((":mac", ":freshness")) for k in o.run.rejections)
+
+
+# ---- restarts: freshness kept across a daemon restart (daemon/freshness.py) -------------------
+
+
+def _killed_and_restarted(cfg: Config, out: Path) -> Outcome:
+    from hilkit import fault_scenario
+
+    scenario = fault_scenario("silence").model_copy(update={"faults": [], "name": "kill"})
+    return virtual_run(
+        cfg, scenario, out, kill_daemon_at=0.3, restart_daemon_after=0.2, reply_timeout=0.05
+    )
+
+
+def test_restarted_daemon_goes_on_above_the_recorded_freshness(
+    secured_cfg: Config, tmp_path: Path
+) -> None:
+    state = tmp_path / "secoc-freshness.json"
+    sec = secured_cfg.security.model_copy(update={"freshness_file": str(state)})
+    o = _killed_and_restarted(secured_cfg.model_copy(update={"security": sec}), tmp_path)
+    node = o.run.node
+    assert node["commands_rejected"] == {}  # the amplifier took the new daemon's first command
+    (_, end) = node["fallback_intervals"][0]
+    assert 0.5 - 1e-9 <= end < 0.6  # as without SecOC (test_hil_virtual.py)
+    assert o.modes()[-1] == "ACTIVE" and len(o.run.log_files) == 2
+    assert state.exists()
+
+
+def test_without_recorded_freshness_the_amplifier_refuses_the_restarted_daemon_for_a_while(
+    secured_cfg: Config, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The documented limit: the new daemon starts at freshness 1, below what the amplifier
+    accepted last, so its commands are refused until its counter passes the old one."""
+    monkeypatch.delenv("STATE_DIRECTORY", raising=False)
+    o = _killed_and_restarted(secured_cfg, tmp_path)
+    node = o.run.node
+    refused = node["commands_rejected"].get("freshness", 0)
+    assert refused >= 250  # ~ the commands the first daemon sent before 0.3 s
+    (_, end) = node["fallback_intervals"][0]
+    assert end is None or end > 0.6

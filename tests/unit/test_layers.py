@@ -40,7 +40,8 @@ ALLOWED: dict[str, set[str]] = {
     "keystore": BASE | {"firmware_interface"},
     "damper_file": {"atomic", "config", "control"},
     "hil_sim": CLI | {"control", "damper_file", "firmware_interface", "keystore", "standards"},
-    "daemon": CLI | {"control", "damper_file", "firmware_interface", "keystore", "recording"},
+    "daemon": CLI
+    | {"atomic", "control", "damper_file", "firmware_interface", "keystore", "recording"},
     "calibration": CLI | {"atomic", "control", "damper_file", "firmware_interface", "recording"},
     "analysis": CLI | {"damper_file", "standards"},
     "hil": CLI | {"daemon", "firmware_interface", "hil_sim", "recording"},
