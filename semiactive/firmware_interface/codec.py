@@ -242,6 +242,9 @@ def _secured_layouts(dbc: Any, specs: list[MessageSpec]) -> list[SecuredLayout]:
             raise MatrixError(f"{where}: a SecOC variant must be a CAN FD frame with an 11-bit ID")
         if any(s.frame_id == msg.frame_id for s in specs):
             raise MatrixError(f"{where}: frame ID {msg.frame_id:#x} used twice")
+        twice = [x.name for x in out if x.authentic_name == authentic_name]
+        if twice:
+            raise MatrixError(f"messages {twice[0]} and {msg.name} both secure {authentic_name}")
         data_id = int(_attr(msg, "SecOCDataId") or 0)
         if not data_id:
             raise MatrixError(f"{where}: needs a SecOCDataId")

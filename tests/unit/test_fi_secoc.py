@@ -271,6 +271,11 @@ def _dbc_with(tmp_path: Path, old: str, new: str) -> Path:
             "signal IMU_CRC must repeat IMU's layout",
         ),
         ("BO_ 56 IMU_SECURED: 20 IMU", "BO_ 56 IMU_SECURED: 18 IMU", "18 bytes is not a CAN FD"),
+        (
+            'BA_ "SecOCAuthenticPdu" BO_ 40 "DAMPER_COMMAND";',
+            'BA_ "SecOCAuthenticPdu" BO_ 40 "IMU";',
+            "signal IMU_CRC must repeat IMU's layout",  # the command's signals are not IMU's
+        ),
     ],
 )
 def test_bad_secoc_variants_are_one_line_errors(
@@ -281,6 +286,22 @@ def test_bad_secoc_variants_are_one_line_errors(
         load_database(str(path))
     assert error in str(exc.value) and str(path) in str(exc.value)
     assert "\n" not in str(exc.value)
+
+
+def test_two_variants_of_one_message_are_an_error(tmp_path: Path) -> None:
+    block = DBC_TEXT.split("BO_ 56 IMU_SECURED: 20 IMU\n", 1)[1].split("\n\n", 1)[0]
+    text = DBC_TEXT.replace(
+        "BO_ 48 IMU: 7 IMU\n", f"BO_ 57 IMU_SECURED2: 20 IMU\n{block}\n\nBO_ 48 IMU: 7 IMU\n", 1
+    )
+    text = text.replace(
+        'BA_ "SecOCDataId" BO_ 56 6968;',
+        'BA_ "SecOCDataId" BO_ 56 6968;\nBA_ "SecOCDataId" BO_ 57 6969;\n'
+        'BA_ "SecOCAuthenticPdu" BO_ 57 "IMU";\nBA_ "VFrameFormat" BO_ 57 14;',
+    )
+    p = tmp_path / "two.dbc"
+    p.write_text(text)
+    with pytest.raises(UserError, match="IMU_SECURED2 and IMU_SECURED both secure IMU"):
+        load_database(str(p))
 
 
 # ---- the codec hook ---------------------------------------------------------------------------
