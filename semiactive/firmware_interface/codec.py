@@ -578,8 +578,12 @@ class FrameReceiver:
         valid again after ``valid_after`` verified frames in a row."""
         sec = self._secured.get(msg.arbitration_id)
         plain = not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame)
-        if sec is not None and msg.is_fd and plain:
+        if sec is not None and plain:
             verifier, track = sec
+            if not msg.is_fd:  # a classic frame on the secured ID carries no secured PDU
+                self._reject(track, RejectReason.MAC)
+                track.valid = False
+                return None
             if msg.dlc != verifier.layout.length or len(msg.data) != verifier.layout.length:
                 self._reject(track, RejectReason.DLC)
                 return None

@@ -387,12 +387,16 @@ def test_forged_secured_frame_mac_and_replayed_frame_freshness() -> None:
     assert rx.receive(first, 2e-3) is None  # replayed
     assert rx.last_rejection is not None and rx.last_rejection.reason is RejectReason.FRESHNESS
     assert rx.receive(real, 2e-3) is None  # replayed again
+    classic = can.Message(
+        arbitration_id=IMU.frame_id, data=bytes(real.data)[:8], is_extended_id=False
+    )
+    assert rx.receive(classic, 3e-3) is None  # a classic frame on the secured ID
     short = can.Message(
         arbitration_id=IMU.frame_id, data=bytes(real.data)[:16], is_fd=True, is_extended_id=False
     )
     assert rx.receive(short, 3e-3) is None
     assert rx.rejections == {
-        ("IMU", RejectReason.MAC): 1,
+        ("IMU", RejectReason.MAC): 2,
         ("IMU", RejectReason.FRESHNESS): 2,
         ("IMU", RejectReason.DLC): 1,
     }
