@@ -163,6 +163,18 @@ def _attacked(
     return virtual_run(cfg, scenario, out, "adaptive", node_bus=wrap), holder["m"]
 
 
+def _lost_after(cfg: Config) -> float:
+    """Longest time [s] from the first refused IMU frame to FAILSAFE: the daemon's signal
+    timeout (docs/daemon.md, Degradation) plus a period."""
+    return (cfg.safety.timeout_periods + 2) * 1e-3
+
+
+def _recovered_after(cfg: Config) -> float:
+    """Longest time [s] from the end of the attack to ACTIVE: valid_after verified frames,
+    then recover_cycles valid cycles, plus a period."""
+    return (cfg.safety.valid_after + cfg.safety.recover_cycles + 1) * 1e-3
+
+
 def _used_forged_heave(o: Outcome) -> bool:
     heaves = [c["heave_accel"] for c in o.data.cycles if c["heave_accel"] is not None]
     assert len(heaves) > len(o.data.cycles) // 2
@@ -210,8 +222,9 @@ def test_spoofer_and_replays_are_rejected_and_the_daemon_fails_safe(
     assert not _used_forged_heave(o)
     changes = o.mode_changes()
     assert [t["new"] for t in changes] == ["FAILSAFE", "ACTIVE"]
-    assert changes[0]["t"] == pytest.approx(WINDOW[0]) and "IMU invalid" in changes[0]["reason"]
-    assert WINDOW[1] <= changes[1]["t"] <= WINDOW[1] + 0.01  # valid_after good frames later
+    assert WINDOW[0] <= changes[0]["t"] <= WINDOW[0] + _lost_after(secured_cfg)
+    assert "IMU" in changes[0]["reason"] and "mac" in changes[0]["reason"]
+    assert WINDOW[1] <= changes[1]["t"] <= WINDOW[1] + _recovered_after(secured_cfg)
 
 
 def test_spoofer_without_the_real_imu_puts_the_daemon_in_failsafe(
@@ -223,9 +236,10 @@ def test_spoofer_without_the_real_imu_puts_the_daemon_in_failsafe(
     assert not _used_forged_heave(o)
     changes = o.mode_changes()
     assert changes and changes[0]["new"] == "FAILSAFE"
-    assert WINDOW[0] <= changes[0]["t"] <= WINDOW[0] + 0.01
-    assert "imu" in changes[0]["reason"].lower()
-    assert changes[-1]["new"] == "ACTIVE" and changes[-1]["t"] >= WINDOW[1]
+    assert WINDOW[0] <= changes[0]["t"] <= WINDOW[0] + _lost_after(secured_cfg)
+    assert "IMU" in changes[0]["reason"] and "mac" in changes[0]["reason"]
+    assert changes[-1]["new"] == "ACTIVE"
+    assert WINDOW[1] <= changes[-1]["t"] <= WINDOW[1] + _recovered_after(secured_cfg)
 
 
 def test_forged_commands_are_refused_by_the_amplifier_which_reports_it(
