@@ -17,7 +17,7 @@ WHEELHOUSE := $(CURDIR)/systemd-out/wheelhouse
 SYSTEMD_VENV := $(CURDIR)/systemd-out/venv
 SYSTEMD_FULL_INSTALL ?=
 
-.PHONY: demo test lint typecheck unit test-vcan test-systemd soak bench clean venv
+.PHONY: demo test lint typecheck unit test-vcan test-systemd soak bench clean venv protos
 
 venv: $(STAMP)
 
@@ -82,3 +82,10 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) demo-out systemd-out .mypy_cache .pytest_cache .ruff_cache
+
+# Regenerate semiactive/recording/semiactive_log_pb2.py{,i} after editing the .proto
+# (grpcio-tools and mypy-protobuf come with the test extra)
+protos: $(STAMP)
+	PATH=$(CURDIR)/$(VENV)/bin:$$PATH $(PY) -m grpc_tools.protoc -I semiactive/recording \
+	  --python_out=semiactive/recording --mypy_out=semiactive/recording \
+	  semiactive/recording/semiactive_log.proto

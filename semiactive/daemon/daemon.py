@@ -406,8 +406,8 @@ class Daemon:
                 exec_us=exec_ns / 1000.0,
                 outputs=frames_io.corner_outputs(results) if results is not None else None,
             )
-            # The writer wants the JSON mapping (RunLog.cycle); built here, after the send.
-            self.runlog.cycle(record.as_json(), time.time_ns())
+            # encoded by the log's writer thread (RunLog.cycle), not here on the cycle
+            self.runlog.cycle(record, time.time_ns())
 
     def _cycle_error(self, exc: Exception) -> None:
         self.summary.cycle_errors += 1

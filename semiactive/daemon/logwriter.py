@@ -27,9 +27,12 @@ import time
 from collections.abc import Mapping
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from semiactive.config import LoggingConfig
+
+if TYPE_CHECKING:
+    from semiactive.recording import CycleRecord
 
 log = logging.getLogger("semiactive.daemon")
 
@@ -92,9 +95,13 @@ class RunLog:
         """Queue a received (``"rx"``) or sent (``"tx"``) ``can.Message``."""
         self._put(("frame", direction, msg, log_time_ns))
 
-    def cycle(self, record: dict[str, Any], log_time_ns: int) -> None:
-        """Queue one control-cycle record (JSON-serialisable)."""
+    def cycle(self, record: CycleRecord | Mapping[str, Any], log_time_ns: int) -> None:
+        """Queue one control-cycle record (encoded by the writer thread, off the cycle)."""
         self._put(("cycle", record, log_time_ns))
+
+    def status(self, status: Mapping[str, Any], log_time_ns: int) -> None:
+        """Queue one ``/status`` record (the daemon's counters)."""
+        self._put(("status", status, log_time_ns))
 
     def event(self, kind: str, message: str, log_time_ns: int | None = None, **fields: Any) -> None:
         """Queue an event (mode transition, fault, reload, ...)."""
@@ -144,6 +151,8 @@ class RunLog:
             self.frames_logged += 1
         elif kind == "cycle":
             rec.cycle(item[1], item[2])
+        elif kind == "status":
+            rec.status(item[1], item[2])
         else:
             rec.event(item[1], item[2], item[3], **item[4])
         self.written += 1

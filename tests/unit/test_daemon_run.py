@@ -10,7 +10,6 @@ from __future__ import annotations
 import asyncio
 import errno
 import itertools
-import json
 import math
 import time
 from collections.abc import AsyncIterator, Callable
@@ -298,7 +297,15 @@ def test_cycle_records_hold_the_controller_state(cfg: Config) -> None:
         summary_mcap = make_reader(fh).get_summary()
     assert summary_mcap is not None
     [schema] = [s for s in summary_mcap.schemas.values() if s.name == "semiactive.ControlCycle"]
-    assert json.loads(schema.data) == CYCLE_SCHEMA
+    # format 2: the channel's schema is ControlCycle's FileDescriptorSet (issue 15)
+    from google.protobuf import descriptor_pb2
+
+    from semiactive.recording.schemas import ControlCycle
+
+    assert schema.encoding == "protobuf"
+    files = descriptor_pb2.FileDescriptorSet.FromString(schema.data).file
+    [cc] = [m for f in files for m in f.message_type if m.name == "ControlCycle"]
+    assert [f.name for f in cc.field] == list(ControlCycle.DESCRIPTOR.fields_by_name)
     frames = list(read_frames(path))
     assert sum(f.direction == "tx" for f in frames) == summary.frames_sent
     assert sum(f.direction == "rx" for f in frames) == summary.frames_received

@@ -1,0 +1,709 @@
+"""The recording format: MCAP files with Protobuf channels, and readers for them and CAN logs.
+
+One run of the daemon (or of the offline simulation, which writes the same format) is one MCAP
+file (profile ``semiactive``) with these channels. Format 2 (``format_version`` in the
+``semiactive`` metadata record, written first) encodes them in Protobuf, with the message's
+``FileDescriptorSet`` as each channel's schema, so Foxglove and the ``mcap`` CLI decode and plot
+every field without this package (the .proto ships in the package:
+``semiactive/recording/semiactive_log.proto``; the classes are :mod:`.schemas`):
+
+==================  ===========================  ===============================================
+``/can/rx``         ``semiactive.CanFrame``      every frame received: bus timestamp, id,
+                                                 extended, remote (RTR), error, fd, brs, esi,
+                                                 dlc, data
+``/can/tx``         ``semiactive.CanFrame``      every frame sent
+``/control/cycle``  ``semiactive.ControlCycle``  one per control cycle: :class:`CycleRecord`
+                                                 (inputs, estimator outputs, alphas, force,
+                                                 current, duty, mode, lateness)
+``/events``         ``semiactive.Event``         mode transitions, faults, reloads: kind,
+                                                 message, the other fields as a JSON object
+``/status``         ``semiactive.Status``        the daemon's counters (status frame period)
+==================  ===========================  ===============================================
+
+Format 1 (the logs before issue 15) had the same topics (no ``/status``) as JSON records with
+JSON schemas; the readers read both and return the same shapes. ``McapRecorder(...,
+encoding="json")`` still writes format 1 (for the benchmark and the tests; the daemon writes
+format 2). Float widths per field are chosen in the .proto (decoded CAN signals and estimator
+states float32, time and commands float64): what is read back equals what was written to within
+float32 rounding on those fields, far below one LSB of the CAN signals they come from.
+
+The frame's ``timestamp`` is its bus timestamp [s]; the MCAP ``log_time`` is nanoseconds on the
+writer's clock. The recorder is not thread-safe and not rate-limited: the daemon wraps it in its
+own queue and writer thread (:mod:`semiactive.daemon.logwriter`), which also does the encoding.
+
+Damaged files (issue 14 item 10): a SIGKILLed writer leaves a file without summary and footer,
+cut anywhere. The readers (:mod:`.scan`, not ``mcap``'s own readers) read it record by record
+and check every chunk's length, size and CRC. Without ``allow_truncated`` a file that is cut
+short or damaged raises :class:`RecordingError` naming the file, what is wrong and at which
+byte, after yielding what came before; with ``allow_truncated=True`` they yield the readable
+prefix (every record before the first damaged chunk or record) and stop without an error.
+:func:`inspect` never raises on a damaged file and says how much of it is readable. Nothing
+else is raised (a fuzz test over truncated and bit-flipped files checks it).
+
+Readers accept MCAP and every format ``can.LogReader`` knows (candump ``.log``, ``.asc``,
+``.blf``, ``.csv``, ...). A file that cannot be read raises :class:`RecordingError` naming it.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO, Literal
+
+from semiactive.recording.records import (
+    CYCLE_SCHEMA,
+    OUTPUT_FIELDS,
+    CornerOutputs,
+    Corners4,
+    CycleRecord,
+    Direction,
+    Estimates4,
+    RecordedFrame,
+    RecordingError,
+)
+from semiactive.recording.scan import ChannelInfo, McapScan
+from semiactive.recording.schemas import (
+    TOPIC_CAN_RX,
+    TOPIC_CAN_TX,
+    TOPIC_CYCLE,
+    TOPIC_EVENTS,
+    TOPIC_STATUS,
+)
+
+__all__ = [
+    "CYCLE_SCHEMA",
+    "FORMAT_VERSION",
+    "OUTPUT_FIELDS",
+    "PROFILE",
+    "TOPIC_CAN_RX",
+    "TOPIC_CAN_TX",
+    "TOPIC_CYCLE",
+    "TOPIC_EVENTS",
+    "TOPIC_STATUS",
+    "CornerOutputs",
+    "Corners4",
+    "CycleRecord",
+    "Direction",
+    "Estimates4",
+    "LogInspection",
+    "McapRecorder",
+    "RecordedFrame",
+    "RecordingError",
+    "inspect",
+    "iter_mcap_json",
+    "read_cycles",
+    "read_events",
+    "read_frames",
+    "read_metadata",
+    "read_status",
+]
+
+PROFILE = "semiactive"
+FORMAT_VERSION = "2"
+"""The format written by default: ``2`` Protobuf channels; ``1`` JSON (read, and written on
+request)."""
+
+Encoding = Literal["protobuf", "json"]
+
+CHUNK_BYTES: dict[str, int] = {"protobuf": 64 * 1024, "json": 256 * 1024}
+"""Default chunk size [bytes, uncompressed] per encoding: about the same seconds of driving
+per chunk (a Protobuf record is ~4x smaller than its JSON), so what a SIGKILL loses (the chunk
+being filled) stays the same, well under a second of a 1 kHz run."""
+
+_FRAME_SCHEMA = {
+    "title": "semiactive.CanFrame",
+    "type": "object",
+    "properties": {
+        "timestamp": {"type": "number", "description": "bus timestamp [s]"},
+        "id": {"type": "integer", "description": "arbitration id"},
+        "data": {"type": "string", "description": "payload, hex"},
+        "dlc": {"type": "integer"},
+        "extended": {"type": "boolean"},
+        "fd": {"type": "boolean"},
+    },
+    "required": ["timestamp", "id", "data"],
+}
+_EVENT_SCHEMA = {
+    "title": "semiactive.Event",
+    "type": "object",
+    "properties": {"kind": {"type": "string"}, "message": {"type": "string"}},
+    "required": ["kind", "message"],
+}
+_STATUS_SCHEMA = {"title": "semiactive.Status", "type": "object"}
+
+
+def _compression() -> Any:
+    from mcap.writer import CompressionType
+
+    try:
+        import zstandard  # noqa: F401
+
+        return CompressionType.ZSTD
+    except ImportError:  # pragma: no cover - zstandard is a dependency; stay usable without
+        return CompressionType.NONE
+
+
+class McapRecorder:
+    """Writes one MCAP file in the format above. Not thread-safe; ``close()`` finishes the file.
+
+    Chunks are written as they fill (``chunk_size`` bytes, default :data:`CHUNK_BYTES`), so a process killed mid-run leaves a
+    file that :func:`read_frames` etc. read up to the last complete chunk with
+    ``allow_truncated=True``. ``encoding="json"`` writes format 1 (JSON records).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        metadata: Mapping[str, str] | None = None,
+        chunk_size: int | None = None,
+        *,
+        encoding: Encoding = "protobuf",
+    ) -> None:
+        from mcap.writer import Writer
+
+        from semiactive.recording import schemas
+
+        if encoding not in ("protobuf", "json"):
+            raise ValueError(f"unknown log encoding {encoding!r} (protobuf or json)")
+        self.path = Path(path)
+        self.encoding: Encoding = encoding
+        self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        if chunk_size is None:
+            chunk_size = CHUNK_BYTES[encoding]
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=_compression())
+        self._writer.start(profile=PROFILE, library="semiactive")
+        version = FORMAT_VERSION if encoding == "protobuf" else "1"
+        meta = {**(metadata or {}), "format_version": version}
+        self._writer.add_metadata("semiactive", {k: str(v) for k, v in meta.items()})
+        self._channels: dict[str, int] = {}
+        if encoding == "protobuf":
+            for topic, cls in schemas.MESSAGES.items():
+                name = cls.DESCRIPTOR.full_name
+                sid = self._writer.register_schema(
+                    name=name, encoding="protobuf", data=schemas.schema_data(cls)
+                )
+                self._channels[topic] = self._writer.register_channel(
+                    topic=topic, message_encoding="protobuf", schema_id=sid
+                )
+        else:
+            for topic, schema in (
+                (TOPIC_CAN_RX, _FRAME_SCHEMA),
+                (TOPIC_CAN_TX, _FRAME_SCHEMA),
+                (TOPIC_CYCLE, CYCLE_SCHEMA),
+                (TOPIC_EVENTS, _EVENT_SCHEMA),
+                (TOPIC_STATUS, _STATUS_SCHEMA),
+            ):
+                sid = self._writer.register_schema(
+                    name=str(schema["title"]),
+                    encoding="jsonschema",
+                    data=json.dumps(schema).encode(),
+                )
+                self._channels[topic] = self._writer.register_channel(
+                    topic=topic, message_encoding="json", schema_id=sid
+                )
+        self._sequence = 0
+        self.closed = False
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes on disk so far (chunks not yet flushed are not counted)."""
+        return self._file.tell()
+
+    def _add(self, topic: str, data: bytes, log_time_ns: int) -> None:
+        self._sequence += 1
+        self._writer.add_message(
+            channel_id=self._channels[topic],
+            log_time=log_time_ns,
+            publish_time=log_time_ns,
+            sequence=self._sequence,
+            data=data,
+        )
+
+    @staticmethod
+    def _json(payload: Mapping[str, Any]) -> bytes:
+        return json.dumps(payload, separators=(",", ":")).encode()
+
+    def frame(
+        self,
+        direction: Direction,
+        timestamp: float,
+        arbitration_id: int,
+        data: bytes,
+        *,
+        is_extended: bool = False,
+        is_fd: bool = False,
+        is_remote: bool = False,
+        is_error: bool = False,
+        bitrate_switch: bool = False,
+        error_state_indicator: bool = False,
+        dlc: int | None = None,
+        log_time_ns: int | None = None,
+    ) -> None:
+        """Record one frame (``timestamp`` = bus timestamp [s]; ``dlc`` [bytes] defaults to
+        ``len(data)``; a remote frame has no data and the requested length as ``dlc``)."""
+        topic = TOPIC_CAN_RX if direction == "rx" else TOPIC_CAN_TX
+        payload = bytes(data)
+        length = len(payload) if dlc is None else int(dlc)
+        t_ns = log_time_ns if log_time_ns is not None else int(timestamp * 1e9)
+        if self.encoding == "protobuf":
+            from semiactive.recording.schemas import CanFrame
+
+            msg = CanFrame(
+                timestamp=timestamp,
+                id=arbitration_id,
+                extended=is_extended,
+                remote=is_remote,
+                error=is_error,
+                fd=is_fd,
+                bitrate_switch=bitrate_switch,
+                error_state_indicator=error_state_indicator,
+                dlc=length,
+                data=payload,
+            )
+            self._add(topic, msg.SerializeToString(), t_ns)
+            return
+        record = {
+            "timestamp": timestamp,
+            "id": arbitration_id,
+            "data": payload.hex(),
+            "dlc": length,
+            "extended": is_extended,
+            "fd": is_fd,
+        }
+        self._add(topic, self._json(record), t_ns)
+
+    def message(self, direction: Direction, msg: Any, log_time_ns: int | None = None) -> None:
+        """Record a ``can.Message`` (remote and error frames keep their flags)."""
+        remote = bool(msg.is_remote_frame)
+        self.frame(
+            direction,
+            float(msg.timestamp),
+            int(msg.arbitration_id),
+            b"" if remote else bytes(msg.data),
+            is_extended=bool(msg.is_extended_id),
+            is_fd=bool(msg.is_fd),
+            is_remote=remote,
+            is_error=bool(msg.is_error_frame),
+            bitrate_switch=bool(msg.bitrate_switch),
+            error_state_indicator=bool(msg.error_state_indicator),
+            dlc=int(msg.dlc),
+            log_time_ns=log_time_ns,
+        )
+
+    def cycle(self, record: CycleRecord | Mapping[str, Any], log_time_ns: int) -> None:
+        """Record one control cycle: a :class:`CycleRecord`, or a mapping of (some of) its
+        :meth:`~CycleRecord.as_json` keys. A key that is not a field raises ValueError."""
+        if self.encoding == "protobuf":
+            from semiactive.recording.schemas import encode_cycle
+
+            self._add(TOPIC_CYCLE, encode_cycle(record), log_time_ns)
+            return
+        payload = record.as_json() if isinstance(record, CycleRecord) else record
+        self._add(TOPIC_CYCLE, self._json(payload), log_time_ns)
+
+    def event(self, kind: str, message: str, log_time_ns: int, **fields: Any) -> None:
+        """Record an event (mode transition, fault, reload, ...)."""
+        if self.encoding == "protobuf":
+            from semiactive.recording.schemas import encode_event
+
+            self._add(TOPIC_EVENTS, encode_event(kind, message, fields), log_time_ns)
+            return
+        self._add(
+            TOPIC_EVENTS, self._json({"kind": kind, "message": message, **fields}), log_time_ns
+        )
+
+    def status(self, status: Mapping[str, Any], log_time_ns: int) -> None:
+        """Record the daemon's counters (the fields of ``semiactive.Status``)."""
+        if self.encoding == "protobuf":
+            from semiactive.recording.schemas import encode_status
+
+            self._add(TOPIC_STATUS, encode_status(status), log_time_ns)
+            return
+        self._add(TOPIC_STATUS, self._json(status), log_time_ns)
+
+    def close(self) -> None:
+        """Write the summary and footer and close the file (idempotent)."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self._writer.finish()
+        finally:
+            self._file.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# Readers
+
+Decoder = Callable[[bytes], Any]
+
+
+def _decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
+    """(kind, parse) for a channel: ``json`` -> dict, ``protobuf`` -> message; None if unknown."""
+    if info.message_encoding == "json":
+        return "json", json.loads
+    if info.message_encoding == "protobuf":
+        from semiactive.recording.schemas import BY_SCHEMA_NAME
+
+        cls = BY_SCHEMA_NAME.get(info.schema_name)
+        if cls is not None:
+            return "protobuf", cls.FromString
+    return None
+
+
+def _check_file(path: Path) -> None:
+    if not path.exists():
+        raise RecordingError(f"{path}: file not found")
+    if path.is_dir():
+        raise RecordingError(f"{path}: is a directory, expected a recording")
+    if path.stat().st_size == 0:
+        raise RecordingError(f"{path}: empty file")
+
+
+def _raise_damage(scan: McapScan) -> None:
+    why = scan.damage or "damaged"
+    if scan.truncated:
+        raise RecordingError(
+            f"{scan.path}: truncated MCAP ({why}; the writer was killed?); "
+            "what is before it reads with allow_truncated"
+        )
+    raise RecordingError(f"{scan.path}: corrupted MCAP ({why})")
+
+
+def _iter_decoded(
+    path: str | Path,
+    topics: Iterable[str],
+    convert: Callable[[str, str, Any], Any],
+    *,
+    allow_truncated: bool,
+) -> Iterator[tuple[str, int, Any]]:
+    """``(topic, log_time_ns, convert(topic, kind, decoded))`` for the messages on ``topics``.
+
+    ``kind`` is ``json`` (decoded: a dict) or ``protobuf`` (decoded: a message). A message
+    that does not decode counts as damage where it is (like a chunk failing its CRC).
+    """
+    p = Path(path)
+    _check_file(p)
+    wanted = set(topics)
+    scan = McapScan(p)
+    plans: dict[int, tuple[str, str, Decoder] | None] = {}
+    for channel_id, log_time, data in scan.messages():
+        if channel_id in plans:
+            plan = plans[channel_id]
+        else:
+            info = scan.channels[channel_id]
+            dec = _decoder(info) if info.topic in wanted else None
+            plan = (info.topic, dec[0], dec[1]) if dec is not None else None
+            plans[channel_id] = plan
+        if plan is None:
+            continue
+        topic, kind, parse = plan
+        try:
+            value = convert(topic, kind, parse(data))
+        except Exception as exc:  # json/protobuf/our converters on a damaged payload
+            if allow_truncated:
+                return
+            raise RecordingError(
+                f"{p}: corrupted MCAP: undecodable {kind} message on {topic} "
+                f"({type(exc).__name__}: {exc})"
+            ) from None
+        yield topic, log_time, value
+    if scan.damage is not None and not allow_truncated:
+        _raise_damage(scan)
+    if not scan.data_end and scan.damage is None and not allow_truncated:
+        _raise_damage(scan)  # a footer without a data-end record before it
+
+
+def _json_shape(topic: str, kind: str, value: Any) -> dict[str, Any]:
+    """A decoded message as format 1's JSON record."""
+    if kind == "json":
+        if not isinstance(value, dict):
+            raise ValueError("a JSON record that is not an object")
+        return value
+    from semiactive.recording import schemas
+
+    if topic in (TOPIC_CAN_RX, TOPIC_CAN_TX):
+        return schemas.frame_dict(value)
+    if topic == TOPIC_CYCLE:
+        return schemas.cycle_dict(value)
+    if topic == TOPIC_EVENTS:
+        return schemas.event_dict(value)
+    return schemas.status_dict(value)
+
+
+def iter_mcap_json(
+    path: str | Path, topics: Iterable[str], *, allow_truncated: bool = False
+) -> Iterator[tuple[str, int, dict[str, Any]]]:
+    """Yield ``(topic, log_time_ns, payload)`` of the messages on ``topics``, in file order,
+    each payload in format 1's JSON shape (format 2's Protobuf messages converted; frames' data
+    in hex). Damage: see the module docstring."""
+    yield from _iter_decoded(path, topics, _json_shape, allow_truncated=allow_truncated)
+
+
+def _frame_from_payload(payload: Mapping[str, Any], direction: Direction) -> RecordedFrame:
+    data = bytes.fromhex(str(payload["data"]))
+    dlc = payload.get("dlc")
+    return RecordedFrame(
+        timestamp=float(payload["timestamp"]),
+        arbitration_id=int(payload["id"]),
+        data=data,
+        is_extended=bool(payload.get("extended", False)),
+        is_fd=bool(payload.get("fd", False)),
+        direction=direction,
+        dlc=int(dlc) if dlc is not None and int(dlc) != len(data) else None,
+    )
+
+
+def _frame(topic: str, kind: str, value: Any) -> RecordedFrame:
+    direction: Direction = "rx" if topic == TOPIC_CAN_RX else "tx"
+    if kind == "json":
+        return _frame_from_payload(value, direction)
+    data = value.data
+    return RecordedFrame(
+        timestamp=value.timestamp,
+        arbitration_id=value.id,
+        data=data,
+        is_extended=value.extended,
+        is_fd=value.fd,
+        direction=direction,
+        is_remote=value.remote,
+        is_error=value.error,
+        dlc=value.dlc if value.dlc != len(data) else None,
+        bitrate_switch=value.bitrate_switch,
+        error_state_indicator=value.error_state_indicator,
+    )
+
+
+def read_frames(
+    path: str | Path,
+    *,
+    directions: Iterable[Direction] = ("rx", "tx"),
+    allow_truncated: bool = False,
+    include_error_frames: bool = False,
+) -> Iterator[RecordedFrame]:
+    """Frames of a recording: MCAP (``/can/rx``, ``/can/tx``) or any ``can.LogReader`` format.
+
+    Data and remote (RTR) frames are yielded; error frames only with ``include_error_frames``
+    (they report the bus state, not a message)."""
+    p = Path(path)
+    dirs = set(directions)
+    if p.suffix.lower() == ".mcap":
+        topics = [t for d, t in (("rx", TOPIC_CAN_RX), ("tx", TOPIC_CAN_TX)) if d in dirs]
+        for _, _, fr in _iter_decoded(p, topics, _frame, allow_truncated=allow_truncated):
+            if fr.is_error and not include_error_frames:
+                continue
+            yield fr
+        return
+    yield from _read_can_log(p, dirs, include_error_frames)
+
+
+def _read_can_log(p: Path, dirs: set[Direction], include_error: bool) -> Iterator[RecordedFrame]:
+    import can
+
+    _check_file(p)
+    try:
+        reader = can.LogReader(str(p))
+    except ValueError as exc:
+        raise RecordingError(f"{p}: unsupported log format ({exc})") from None
+    except Exception as exc:
+        raise RecordingError(f"{p}: cannot open log: {exc}") from None
+    try:
+        for msg in reader:
+            if msg.is_error_frame and not include_error:
+                continue
+            direction: Direction = "rx" if msg.is_rx else "tx"
+            if direction not in dirs:
+                continue
+            remote = bool(msg.is_remote_frame)
+            data = b"" if remote else bytes(msg.data)
+            yield RecordedFrame(
+                timestamp=float(msg.timestamp),
+                arbitration_id=int(msg.arbitration_id),
+                data=data,
+                is_extended=bool(msg.is_extended_id),
+                is_fd=bool(msg.is_fd),
+                direction=direction,
+                is_remote=remote,
+                is_error=bool(msg.is_error_frame),
+                dlc=int(msg.dlc) if int(msg.dlc) != len(data) else None,
+                bitrate_switch=bool(msg.bitrate_switch),
+                error_state_indicator=bool(msg.error_state_indicator),
+            )
+    except RecordingError:
+        raise
+    except Exception as exc:
+        raise RecordingError(f"{p}: corrupted log: {exc}") from None
+    finally:
+        stop = getattr(reader, "stop", None)
+        if stop is not None:
+            stop()
+
+
+def _cycle(topic: str, kind: str, value: Any) -> dict[str, Any]:
+    if kind == "json":
+        if not isinstance(value, dict):
+            raise ValueError("a JSON record that is not an object")
+        return value
+    from semiactive.recording.schemas import cycle_dict
+
+    return cycle_dict(value)
+
+
+def read_cycles(path: str | Path, *, allow_truncated: bool = False) -> Iterator[dict[str, Any]]:
+    """Control-cycle records of an MCAP recording (the :meth:`CycleRecord.as_json` shape), with
+    ``log_time_ns`` added."""
+    for _, log_time, payload in _iter_decoded(
+        path, [TOPIC_CYCLE], _cycle, allow_truncated=allow_truncated
+    ):
+        payload.setdefault("log_time_ns", log_time)
+        yield payload
+
+
+def read_events(path: str | Path, *, allow_truncated: bool = False) -> Iterator[dict[str, Any]]:
+    """Event records of an MCAP recording (``{kind, message, **fields}``), with
+    ``log_time_ns`` added."""
+    for _, log_time, payload in iter_mcap_json(
+        path, [TOPIC_EVENTS], allow_truncated=allow_truncated
+    ):
+        payload.setdefault("log_time_ns", log_time)
+        yield payload
+
+
+def read_status(path: str | Path, *, allow_truncated: bool = False) -> Iterator[dict[str, Any]]:
+    """``/status`` records of an MCAP recording (none in format 1), with ``log_time_ns``."""
+    for _, log_time, payload in iter_mcap_json(
+        path, [TOPIC_STATUS], allow_truncated=allow_truncated
+    ):
+        payload.setdefault("log_time_ns", log_time)
+        yield payload
+
+
+def read_metadata(path: str | Path) -> dict[str, str]:
+    """The ``semiactive`` metadata record of an MCAP recording (empty if absent or if the file
+    is damaged before it)."""
+    p = Path(path)
+    _check_file(p)
+    scan = McapScan(p)
+    for _ in scan.messages():
+        if "semiactive" in scan.metadata:
+            break
+    return dict(scan.metadata.get("semiactive", {}))
+
+
+# ---------------------------------------------------------------------------------------------
+# Inspection
+
+
+@dataclass
+class LogInspection:
+    """What :func:`inspect` found in one MCAP file (damaged or not)."""
+
+    path: Path
+    format_version: str
+    """``format_version`` of the metadata (``1`` JSON, ``2`` Protobuf; ``""`` if unreadable)."""
+    summary_present: bool
+    """The writer finished the file (data end, summary, footer): False after a SIGKILL."""
+    truncated: bool
+    """Not everything in the file is readable (cut short, or a damaged record)."""
+    bytes_total: int
+    bytes_readable: int
+    """Bytes up to the end of the last record read whole."""
+    channels: dict[str, int]
+    """Topic -> messages readable (every channel seen, also those with none)."""
+    start_ns: int | None
+    """Earliest log time of a readable message [ns] (None: no message)."""
+    end_ns: int | None
+    metadata: dict[str, str]
+    """The ``semiactive`` metadata record (empty if unreadable)."""
+    damage: str | None = None
+    """What is wrong and at which byte (None: nothing)."""
+    undecodable: dict[str, int] = field(default_factory=dict)
+    """Topic -> messages whose payload does not decode with the channel's schema."""
+
+    @property
+    def bytes_lost(self) -> int:
+        """Bytes after the readable prefix (a killed writer's last, unfinished chunk)."""
+        return self.bytes_total - self.bytes_readable
+
+    @property
+    def messages(self) -> int:
+        return sum(self.channels.values())
+
+    def describe(self) -> str:
+        """One line for a person."""
+        state = (
+            "complete"
+            if not self.truncated and self.summary_present
+            else f"DAMAGED: {self.damage}"
+            if self.damage
+            else "no summary"
+        )
+        span = (
+            f", {(self.end_ns - self.start_ns) / 1e9:.3f} s"
+            if self.start_ns is not None and self.end_ns is not None
+            else ""
+        )
+        return (
+            f"{self.path}: format {self.format_version or '?'}, {self.messages} messages{span}, "
+            f"{self.bytes_readable} of {self.bytes_total} bytes readable "
+            f"({self.bytes_lost} lost); {state}"
+        )
+
+
+def inspect(path: str | Path) -> LogInspection:
+    """Read an MCAP file as far as it goes and report what is there and what is lost.
+
+    Never raises on a damaged file (cut short, bit-flipped, without summary): only
+    :class:`RecordingError` for a file that is missing, a directory or not an MCAP file at all.
+    Every message payload is decoded (counted in :attr:`LogInspection.undecodable` if it does
+    not decode; a damaged payload inside a chunk whose CRC checks is rare but possible).
+    """
+    p = Path(path)
+    if not p.exists():
+        raise RecordingError(f"{p}: file not found")
+    if p.is_dir():
+        raise RecordingError(f"{p}: is a directory, expected a recording")
+    scan = McapScan(p)
+    counts: dict[str, int] = {}
+    bad: dict[str, int] = {}
+    decoders: dict[int, tuple[str, Callable[[str, str, Any], Any], str, Decoder] | None] = {}
+    start: int | None = None
+    end: int | None = None
+    for channel_id, log_time, data in scan.messages():
+        info = scan.channels[channel_id]
+        if channel_id not in decoders:
+            dec = _decoder(info)
+            decoders[channel_id] = (info.topic, _json_shape, dec[0], dec[1]) if dec else None
+        plan = decoders[channel_id]
+        if plan is not None:
+            topic, convert, kind, parse = plan
+            try:
+                convert(topic, kind, parse(data))
+            except Exception:  # counted: the payload does not match its schema
+                bad[info.topic] = bad.get(info.topic, 0) + 1
+                continue
+        counts[info.topic] = counts.get(info.topic, 0) + 1
+        start = log_time if start is None or log_time < start else start
+        end = log_time if end is None or log_time > end else end
+    for info in scan.channels.values():
+        counts.setdefault(info.topic, 0)
+    meta = dict(scan.metadata.get("semiactive", {}))
+    damage = scan.damage
+    if damage is None and not scan.summary_present:
+        damage = f"no summary (ends after byte {scan.readable_end})"
+    return LogInspection(
+        path=p,
+        format_version=meta.get("format_version", ""),
+        summary_present=scan.summary_present,
+        truncated=scan.damage is not None or bool(bad),
+        bytes_total=scan.bytes_total,
+        bytes_readable=scan.readable_end,
+        channels=counts,
+        start_ns=start,
+        end_ns=end,
+        metadata=meta,
+        damage=damage,
+        undecodable=bad,
+    )

@@ -1,0 +1,329 @@
+"""Format 2: Protobuf channels that decode without this package, the schema covers CycleRecord,
+the committed generated code matches the .proto, RTR frames round-trip, format 1 still reads."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+import types
+import typing
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+import pytest
+
+from semiactive.recording import (
+    FORMAT_VERSION,
+    OUTPUT_FIELDS,
+    CornerOutputs,
+    CycleRecord,
+    McapRecorder,
+    RecordingError,
+    inspect,
+    read_cycles,
+    read_events,
+    read_frames,
+    read_metadata,
+    read_status,
+    schemas,
+)
+from semiactive.recording import semiactive_log_pb2 as pb
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+PROTO = Path(schemas.__file__).with_name("semiactive_log.proto")
+
+
+def f32(x: float) -> float:
+    return float(np.float32(x))
+
+
+def _record(k: int, *, outputs: bool = True) -> CycleRecord:
+    est: tuple[float | None, float | None, float | None, float | None] = (
+        0.1 * k + 0.013,
+        None,
+        -2.5e-3 * k,
+        1e5 / (k + 1),
+    )
+    return CycleRecord(
+        cycle=k,
+        t=k * 1e-3 + 3600.0,
+        mode="ACTIVE" if k % 2 else "DEGRADED",
+        failsafe=(False, True, False, k % 3 == 0),
+        heave_accel=0.123 * k if k % 5 else None,
+        roll_rate=-0.002,
+        pitch_rate=None,
+        travel_in=(0.0012, -0.0034, 0.0, 0.02),
+        current=(0.1 * k, 1.0 / 3.0, 4.2, 0.0),
+        duty=(0.123456789012, 0.5, 1.0, 0.0),
+        sent=k % 7 != 0,
+        lateness_us=12.5 if k % 2 else None,
+        missed=k % 4,
+        sync_cycle=k if k % 3 else None,
+        exec_us=180.25,
+        outputs=CornerOutputs(*([est] * len(OUTPUT_FIELDS))) if outputs else None,
+    )
+
+
+_DOUBLE = {"t", "current", "duty"}
+
+
+def _expected(rec: CycleRecord) -> dict[str, Any]:
+    """as_json with the float32 fields rounded to float32 (what format 2 keeps)."""
+    out: dict[str, Any] = {}
+    for k, v in rec.as_json().items():
+        if isinstance(v, tuple):
+            v = list(v)
+        if k in _DOUBLE or isinstance(v, bool | int | str) or v is None:
+            out[k] = v
+        elif isinstance(v, float):
+            out[k] = f32(v)
+        else:
+            out[k] = [x if isinstance(x, bool) or x is None else f32(x) for x in v]
+    return out
+
+
+def test_cycle_records_round_trip_with_the_chosen_float_widths(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path, {"vehicle": "test"})
+    written = [_record(k, outputs=k % 4 != 1) for k in range(40)]
+    for k, r in enumerate(written):
+        rec.cycle(r, log_time_ns=k * 1_000_000)
+    rec.close()
+    cycles = list(read_cycles(path))
+    assert [c.pop("log_time_ns") for c in cycles] == [k * 1_000_000 for k in range(40)]
+    assert cycles == [_expected(r) for r in written]
+    # the commands and the time are float64: bit-identical
+    assert cycles[7]["duty"][0] == 0.123456789012 and cycles[7]["t"] == 7e-3 + 3600.0
+    # absent outputs stay absent; a non-finite estimate reads back as None (format 1's null)
+    assert "alpha" not in cycles[1] and cycles[2]["alpha"][1] is None
+    assert read_metadata(path)["format_version"] == FORMAT_VERSION == "2"
+    # and back to a CycleRecord
+    msg = pb.ControlCycle.FromString(schemas.encode_cycle(written[3]))
+    assert schemas.cycle_record(msg).as_json() == {
+        k: tuple(v) if isinstance(v, list) else v for k, v in _expected(written[3]).items()
+    }
+
+
+def test_a_partial_mapping_is_a_cycle_record_and_an_unknown_key_is_refused(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path)
+    rec.cycle({"cycle": 3, "current": [1.0, 2.0, 3.0, 4.0], "alpha": [0.5] * 4}, 1)
+    with pytest.raises(ValueError, match="not fields of a cycle record: curent"):
+        rec.cycle({"cycle": 4, "curent": [1.0]}, 2)
+    rec.close()
+    [c] = read_cycles(path)
+    assert c["cycle"] == 3 and c["current"] == [1.0, 2.0, 3.0, 4.0] and c["alpha"] == [0.5] * 4
+
+
+def test_channels_decode_without_semiactive_as_foxglove_would(tmp_path: Path) -> None:
+    """Each channel's schema is a FileDescriptorSet: decoded here with mcap-protobuf-support's
+    decoder from the file alone (the message classes are rebuilt from the schema)."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path)
+    rec.frame("rx", 1.5, 0x30, b"\x01\x02\x03", log_time_ns=1)
+    rec.cycle(_record(9), log_time_ns=2)
+    rec.event("mode", "WAIT_SENSORS -> ACTIVE", 3, old="WAIT_SENSORS", new="ACTIVE")
+    rec.status({"mode": "ACTIVE", "cycles": 10, "rejections": {"IMU:crc": 2}}, 4)
+    rec.close()
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None
+        schema_names = {s.name: s.encoding for s in summary.schemas.values()}
+        assert schema_names == {
+            "semiactive.CanFrame": "protobuf",
+            "semiactive.ControlCycle": "protobuf",
+            "semiactive.Event": "protobuf",
+            "semiactive.Status": "protobuf",
+        }
+        topics = {c.topic for c in summary.channels.values()}
+        assert topics == {"/can/rx", "/can/tx", "/control/cycle", "/events", "/status"}
+        got = {ch.topic: msg for _, ch, _, msg in reader.iter_decoded_messages()}
+    assert got["/can/rx"].id == 0x30 and got["/can/rx"].data == b"\x01\x02\x03"
+    assert got["/control/cycle"].outputs.alpha[0] == pytest.approx(0.913, rel=1e-6)
+    assert got["/control/cycle"].duty[0] == 0.123456789012
+    assert json.loads(got["/events"].fields_json) == {"old": "WAIT_SENSORS", "new": "ACTIVE"}
+    assert dict(got["/status"].rejections) == {"IMU:crc": 2}
+    [ev] = read_events(path)
+    assert ev == {
+        "kind": "mode",
+        "message": "WAIT_SENSORS -> ACTIVE",
+        "old": "WAIT_SENSORS",
+        "new": "ACTIVE",
+        "log_time_ns": 3,
+    }
+    [st] = read_status(path)
+    assert st["cycles"] == 10 and st["rejections"] == {"IMU:crc": 2} and st["mode"] == "ACTIVE"
+
+
+def _optional(hint: Any) -> bool:
+    return typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in (
+        typing.get_args(hint)
+    )
+
+
+def test_the_proto_covers_every_field_of_cycle_record() -> None:
+    """CycleRecord is the source of truth: each field is in ControlCycle (per-corner tuples
+    repeated, optional values with presence), each CornerOutputs field repeated."""
+    cycle_fields = pb.ControlCycle.DESCRIPTOR.fields_by_name
+    hints = typing.get_type_hints(CycleRecord)
+    for f in dataclasses.fields(CycleRecord):
+        assert f.name in cycle_fields, f"ControlCycle lacks {f.name}"
+        fd = cycle_fields[f.name]
+        hint = hints[f.name]
+        if _optional(hint):
+            (hint,) = [a for a in typing.get_args(hint) if a is not type(None)]
+        is_tuple = typing.get_origin(hint) is tuple
+        assert fd.is_repeated == is_tuple, f.name
+        if f.name != "outputs":
+            assert fd.has_presence == _optional(hints[f.name]), f.name
+    out_fields = pb.CornerOutputs.DESCRIPTOR.fields_by_name
+    for name in OUTPUT_FIELDS:
+        assert name in out_fields and out_fields[name].is_repeated, name
+    assert set(cycle_fields) == {f.name for f in dataclasses.fields(CycleRecord)}
+    assert set(out_fields) == set(OUTPUT_FIELDS)
+
+
+def test_the_committed_generated_module_matches_the_proto(tmp_path: Path) -> None:
+    """protoc (grpcio-tools) compiles the shipped .proto to the descriptor the committed
+    semiactive_log_pb2 holds; the committed .pyi stub names every field."""
+    pytest.importorskip("grpc_tools")
+    from google.protobuf import descriptor_pb2
+
+    out = tmp_path / "set.pb"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "grpc_tools.protoc",
+            f"-I{PROTO.parent}",
+            f"--descriptor_set_out={out}",
+            str(PROTO),
+        ],
+        check=True,
+    )
+    fresh = descriptor_pb2.FileDescriptorSet.FromString(out.read_bytes()).file[0]
+
+    def strip_json_names(messages: Any) -> None:  # protoc adds them; generated code omits them
+        for m in messages:
+            for fd in m.field:
+                fd.ClearField("json_name")
+            strip_json_names(m.nested_type)
+
+    strip_json_names(fresh.message_type)
+    committed = descriptor_pb2.FileDescriptorProto.FromString(pb.DESCRIPTOR.serialized_pb)
+    assert committed == fresh, "semiactive_log_pb2.py is stale: run `make protos`"
+    stub = PROTO.with_name("semiactive_log_pb2.pyi").read_text()
+    for message in fresh.message_type:
+        assert f"class {message.name}(" in stub
+        for fd in message.field:
+            assert f"{fd.name}:" in stub, f"{message.name}.{fd.name} missing in the .pyi"
+
+
+def test_remote_error_and_fd_frames_keep_their_flags(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path)
+    rtr = can.Message(arbitration_id=0x123, is_remote_frame=True, dlc=8, timestamp=1.0)
+    err = can.Message(arbitration_id=0x20000004, is_error_frame=True, dlc=8, timestamp=2.0)
+    ext_fd = can.Message(
+        arbitration_id=0x1ABCDE01,
+        is_extended_id=True,
+        is_fd=True,
+        bitrate_switch=True,
+        error_state_indicator=True,
+        data=bytes(range(12)),
+        timestamp=3.0,
+    )
+    for m in (rtr, err, ext_fd):
+        rec.message("rx", m, log_time_ns=int(m.timestamp * 1e9))
+    rec.close()
+    frames = list(read_frames(path))
+    assert [f.arbitration_id for f in frames] == [0x123, 0x1ABCDE01]  # error frames skipped
+    r, x = frames
+    assert r.is_remote and r.data == b"" and r.dlc == 8 and r.length == 8
+    assert x.is_extended and x.is_fd and x.bitrate_switch and x.error_state_indicator
+    assert x.data == bytes(range(12)) and x.dlc is None and not x.is_remote
+    [e] = [f for f in read_frames(path, include_error_frames=True) if f.is_error]
+    assert e.arbitration_id == 0x20000004 and e.timestamp == 2.0
+
+
+def test_remote_frames_from_a_candump_log_are_kept(tmp_path: Path) -> None:
+    f = tmp_path / "run.log"
+    f.write_text("(1.000000) vcan0 123#R8\n(1.001000) vcan0 124#0102\n")
+    r, d = read_frames(f)
+    assert r.is_remote and r.length == 8 and r.data == b""
+    assert not d.is_remote and d.data == b"\x01\x02"
+
+
+def test_the_json_log_of_format_1_still_reads_as_main_read_it() -> None:
+    """tests/data/json_log_v1.mcap: a HIL lockstep log written by main's (format 1) writer;
+    .expected.json: what main's reader read from it."""
+    path = DATA / "json_log_v1.mcap"
+    exp = json.loads((DATA / "json_log_v1.expected.json").read_text())
+    assert read_metadata(path) == exp["metadata"] and exp["metadata"]["format_version"] == "1"
+    frames = list(read_frames(path))
+    assert sum(f.direction == "rx" for f in frames) == exp["n_frames_rx"]
+    assert sum(f.direction == "tx" for f in frames) == exp["n_frames_tx"]
+    keys = ("timestamp", "arbitration_id", "data", "is_extended", "is_fd", "direction")
+    got = [
+        {k: (getattr(f, k).hex() if k == "data" else getattr(f, k)) for k in keys}
+        for f in frames[:3] + frames[-2:]
+    ]
+    assert got == exp["first_frames"]
+    cycles = list(read_cycles(path))
+    assert len(cycles) == exp["n_cycles"]
+    assert [cycles[0], cycles[len(cycles) // 2], cycles[-1]] == exp["cycles"]
+    assert list(read_events(path)) == exp["events"]
+    info = inspect(path)
+    assert info.format_version == "1" and info.summary_present and not info.truncated
+    assert info.channels["/control/cycle"] == exp["n_cycles"]
+
+
+def test_format_1_is_still_written_on_request(tmp_path: Path) -> None:
+    path = tmp_path / "old.mcap"
+    rec = McapRecorder(path, encoding="json")
+    rec.cycle(_record(3), 1)
+    rec.frame("tx", 0.5, 0x20, b"\xaa")
+    rec.close()
+    [c] = read_cycles(path)
+    assert c == {**json.loads(json.dumps(_record(3).as_json())), "log_time_ns": 1}
+    assert read_metadata(path)["format_version"] == "1"
+    with pytest.raises(ValueError, match="unknown log encoding"):
+        McapRecorder(tmp_path / "x.mcap", encoding="xml")  # type: ignore[arg-type]
+
+
+def _size_check_later(tmp_path: Path) -> None:
+    """The size half of issue 15's target on the same records (the benchmark measures it on
+    a HIL run: bench/log_io.py)."""
+    sizes = {}
+    for enc in ("json", "protobuf"):
+        path = tmp_path / f"{enc}.mcap"
+        rec = McapRecorder(path, encoding=enc)  # type: ignore[arg-type]
+        for k in range(3000):
+            rec.cycle(_record(k), k)
+            rec.frame("rx", k * 1e-3, 0x31, bytes([k % 256, 3, 4, 5, 6, 7, 8, 9]), log_time_ns=k)
+        rec.close()
+        sizes[enc] = path.stat().st_size
+    assert sizes["json"] / sizes["protobuf"] >= 2.5
+
+
+def test_not_an_mcap_is_one_clear_error(tmp_path: Path) -> None:
+    f = tmp_path / "x.mcap"
+    f.write_bytes(b"PK\x03\x04" + b"\0" * 100)
+    with pytest.raises(RecordingError, match=r"x\.mcap: not an MCAP file"):
+        inspect(f)
+    with pytest.raises(RecordingError, match="not an MCAP file"):
+        list(read_cycles(f))
+    with pytest.raises(RecordingError, match="file not found"):
+        inspect(tmp_path / "none.mcap")
+    with pytest.raises(RecordingError, match="is a directory"):
+        inspect(tmp_path)
