@@ -149,8 +149,8 @@ class McapRecorder:
     """Writes one MCAP file in the format above. Not thread-safe; ``close()`` finishes the file.
 
     Chunks are written as they fill (``chunk_size`` bytes, default :data:`CHUNK_BYTES`), so a
-    process killed mid-run leaves a file that :func:`read_frames` etc. read up to the last complete chunk with
-    ``allow_truncated=True``. ``encoding="json"`` writes format 1 (JSON records).
+    process killed mid-run leaves a file that :func:`read_frames` etc. read up to the last
+    complete chunk with ``allow_truncated=True``. ``encoding="json"`` writes format 1 (JSON).
     """
 
     def __init__(
