@@ -107,10 +107,14 @@ request)."""
 
 Encoding = Literal["protobuf", "json"]
 
-CHUNK_BYTES: dict[str, int] = {"protobuf": 64 * 1024, "json": 256 * 1024}
-"""Default chunk size [bytes, uncompressed] per encoding: about the same seconds of driving
-per chunk (a Protobuf record is ~4x smaller than its JSON), so what a SIGKILL loses (the chunk
-being filled) stays the same, well under a second of a 1 kHz run."""
+CHUNK_BYTES = 256 * 1024
+"""Default chunk size [bytes, uncompressed]: zstd compresses a chunk as one block, and
+smaller chunks compress worse (format 2 at 64 KiB: ~5 % larger files)."""
+CHUNK_SECONDS = 0.5
+"""Default longest span of log time in one chunk [s]: a chunk is finished and the file flushed
+when a message comes this long after the chunk's first, so a SIGKILLed writer loses at most
+about this much of the run (the chunk being filled) whatever the data rate."""
+
 
 _FRAME_SCHEMA = {
     "title": "semiactive.CanFrame",
@@ -148,20 +152,22 @@ def _compression() -> Any:
 class McapRecorder:
     """Writes one MCAP file in the format above. Not thread-safe; ``close()`` finishes the file.
 
-    Chunks are written as they fill (``chunk_size`` bytes, default :data:`CHUNK_BYTES`), so a
-    process killed mid-run leaves a file that :func:`read_frames` etc. read up to the last
-    complete chunk with ``allow_truncated=True``. ``encoding="json"`` writes format 1 (JSON).
+    Chunks are written as they fill (``chunk_size`` bytes) or span ``chunk_seconds`` of log
+    time, so a process killed mid-run leaves a file that :func:`read_frames` etc. read up to
+    the last complete chunk with ``allow_truncated=True``. ``encoding="json"`` writes format 1
+    (JSON).
     """
 
     def __init__(
         self,
         path: str | Path,
         metadata: Mapping[str, str] | None = None,
-        chunk_size: int | None = None,
+        chunk_size: int = CHUNK_BYTES,
         *,
         encoding: Encoding = "protobuf",
+        chunk_seconds: float = CHUNK_SECONDS,
     ) -> None:
-        from mcap.writer import Writer
+        from mcap.writer import IndexType, Writer
 
         from semiactive.recording import schemas
 
@@ -170,9 +176,13 @@ class McapRecorder:
         self.path = Path(path)
         self.encoding: Encoding = encoding
         self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-        if chunk_size is None:
-            chunk_size = CHUNK_BYTES[encoding]
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=_compression())
+        # format 2 has no message indexes (16 uncompressed bytes per message, a third of the
+        # file; optional in MCAP: readers, Foxglove included, fall back to the chunk indexes);
+        # format 1 is written as main wrote it (the benchmark's baseline)
+        index = IndexType.ALL if encoding == "json" else IndexType.CHUNK | IndexType.METADATA
+        self._writer = Writer(
+            self._file, chunk_size=chunk_size, compression=_compression(), index_types=index
+        )
         self._writer.start(profile=PROFILE, library="semiactive")
         version = FORMAT_VERSION if encoding == "protobuf" else "1"
         meta = {**(metadata or {}), "format_version": version}
@@ -204,6 +214,9 @@ class McapRecorder:
                     topic=topic, message_encoding="json", schema_id=sid
                 )
         self._sequence = 0
+        self._count_sequence = encoding == "json"
+        self._chunk_ns = int(chunk_seconds * 1e9)
+        self._chunk_start_ns: int | None = None
         self.closed = False
 
     @property
@@ -212,7 +225,17 @@ class McapRecorder:
         return self._file.tell()
 
     def _add(self, topic: str, data: bytes, log_time_ns: int) -> None:
-        self._sequence += 1
+        t0 = self._chunk_start_ns
+        if t0 is None:
+            self._chunk_start_ns = log_time_ns
+        elif abs(log_time_ns - t0) >= self._chunk_ns:
+            self._writer.flush()  # finish the chunk and hand it to the kernel (SIGKILL-safe)
+            self._chunk_start_ns = log_time_ns
+        # sequence 0 ("not used" in the MCAP spec): an increasing counter in every message
+        # header defeats zstd's matching of the headers (~10 % of a format-2 file); loss is
+        # counted by the writer (RunLog.dropped) and the frames' own counters
+        if self._count_sequence:
+            self._sequence += 1
         self._writer.add_message(
             channel_id=self._channels[topic],
             log_time=log_time_ns,

@@ -53,6 +53,7 @@ ALLOWED: dict[str, set[str]] = {
         "firmware_interface",
         "hil",
         "hil_sim",
+        "recording",
     },
 }
 
