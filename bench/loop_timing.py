@@ -15,6 +15,12 @@ Lateness = wake-up time - deadline. Missed = deadlines skipped because a wake-up
 a period late (both loops skip forward, never replay). Targets: timerfd p99 at least 10x lower
 than the naive loop's and <= 200 us; against the floor, timerfd p99 <= 1.5x cyclictest's.
 
+``--log`` queues, every cycle, what the daemon logs (a full cycle record, the command frame,
+three received frames) to its MCAP writer thread (:class:`~semiactive.daemon.logwriter.RunLog`,
+which encodes them off the cycle), and runs the timerfd loop in alternating segments with
+logging on and off, so both see the same load: target (issue 15) the p99 lateness with logging
+on within 10 % of logging off.
+
 ``--breakdown`` adds an instrumented timerfd loop that splits the lateness into the wake-up
 (until the loop's ``epoll_wait`` returns), the asyncio dispatch (until the reader callback
 runs) and the timerfd ``read``, once reading the fd first (the old order) and once reading the
@@ -26,7 +32,7 @@ shared, loaded machine the other processes then dominate both loops).
 
     .venv/bin/python bench/loop_timing.py                      # 30 s per loop
     .venv/bin/python bench/loop_timing.py --seconds 5 --json
-    .venv/bin/python bench/loop_timing.py --log                # with the MCAP writer thread
+    .venv/bin/python bench/loop_timing.py --log                # logging on vs off
     .venv/bin/python bench/loop_timing.py --no-realtime        # SCHED_OTHER
     .venv/bin/python bench/loop_timing.py --breakdown          # where the time goes
 """
@@ -50,6 +56,7 @@ import numpy as np
 
 from semiactive.config import Config, load_config
 from semiactive.control.pipeline import VehicleController
+from semiactive.daemon.frames_io import corner_outputs
 from semiactive.daemon.logwriter import RunLog
 from semiactive.daemon.ratekeeper import Ratekeeper, Tick, TimerFd, start_ticker
 from semiactive.daemon.realtime import configure_realtime
@@ -57,29 +64,53 @@ from semiactive.damper_file import damper_map_for
 from semiactive.firmware_interface.amplifier import duties_for_currents
 from semiactive.firmware_interface.codec import FrameEncoder, load_database
 from semiactive.firmware_interface.frames import ControllerMode, DamperCommand
+from semiactive.recording import CycleRecord
 
 REPO = Path(__file__).resolve().parent.parent
 
 
 def make_work(cfg: Config, runlog: RunLog | None) -> Callable[[int], None]:
-    """One control cycle's real work: four-corner step, current -> duty, encode the command."""
+    """One control cycle's real work: four-corner step, current -> duty, encode the command;
+    with ``runlog``, queue what the daemon queues per cycle: the cycle record (a full
+    :class:`~semiactive.recording.CycleRecord`), the sent command and the received frames
+    (three per cycle here, about the HIL rough-road rate)."""
     ctl = VehicleController(cfg, damper_map_for(cfg))
     enc = FrameEncoder(load_database())
     dt = ctl.dt
 
     def work(k: int) -> None:
+        start = time.perf_counter_ns()
         t = k * dt
         travel = [0.01 * math.sin(2 * math.pi * 2.0 * t + i) for i in range(4)]
-        res = ctl.step(0.5 * math.sin(2 * math.pi * 1.3 * t), 0.01, -0.02, travel, t)
+        heave = 0.5 * math.sin(2 * math.pi * 1.3 * t)
+        res = ctl.step(heave, 0.01, -0.02, travel, t)
         cur = (res[0].current, res[1].current, res[2].current, res[3].current)
-        msg = enc.encode(
-            DamperCommand(duties_for_currents(cur, cfg.amplifier), True, ControllerMode.ACTIVE)
-        )
+        duty = duties_for_currents(cur, cfg.amplifier)
+        msg = enc.encode(DamperCommand(duty, True, ControllerMode.ACTIVE))
         if runlog is not None:
-            runlog.frame("tx", msg)
-            runlog.cycle(
-                {"cycle": k, "current": list(cur), "alpha": [r.alpha for r in res]}, time.time_ns()
+            now = time.time_ns()
+            for _ in range(3):
+                runlog.frame("rx", msg, now)
+            runlog.frame("tx", msg, now)
+            record = CycleRecord(
+                cycle=k,
+                t=t,
+                mode="ACTIVE",
+                failsafe=(False, False, False, False),
+                heave_accel=heave,
+                roll_rate=0.01,
+                pitch_rate=-0.02,
+                travel_in=(travel[0], travel[1], travel[2], travel[3]),
+                current=cur,
+                duty=(duty[0], duty[1], duty[2], duty[3]),
+                sent=True,
+                lateness_us=None,
+                missed=0,
+                sync_cycle=None,
+                exec_us=(time.perf_counter_ns() - start) / 1e3,
+                outputs=corner_outputs(res),
             )
+            runlog.cycle(record, now)
 
     return work
 
@@ -316,7 +347,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--log",
         action="store_true",
-        help="also queue each cycle to the daemon's MCAP writer thread (temp dir)",
+        help="also queue each cycle's records to the daemon's MCAP writer thread (temp dir) "
+        "and compare the tick lateness with logging on and off",
     )
     p.add_argument(
         "--no-cyclictest", action="store_true", help="do not measure the OS floor (cyclictest)"
@@ -360,6 +392,7 @@ def main(argv: list[str] | None = None) -> int:
         ):
             rt["log_writer"] = runlog.set_fifo_priority(rt_cfg.sched_fifo_priority - 1)
     work = make_work(cfg, runlog)
+    work_off = make_work(cfg, None)
     if not args.json:
         print(
             f"{args.seconds:g} s per loop at {args.rate:g} Hz, one control cycle per tick"
@@ -377,21 +410,30 @@ def main(argv: list[str] | None = None) -> int:
     if exe is None and not args.no_cyclictest:
         say("cyclictest not found (Debian: apt-get install rt-tests): no OS floor")
     floor: dict[str, Any] | None = None
-    segments = args.segments if exe is not None else 1
+    segments = args.segments if exe is not None or runlog is not None else 1
     seg_seconds = args.seconds / segments
 
+    off: dict[str, Any] | None = None
+
     async def loops() -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-        nonlocal floor
+        nonlocal floor, off
         # cyclictest and the tick source alternate in segments, so both see the same load
         # (on a shared machine it drifts over a minute) at the same priority and rate
         hist = Histogram()
         error: str | None = None
         parts: list[dict[str, Any]] = []
+        off_parts: list[dict[str, Any]] = []
         for _ in range(segments):
             if exe is not None and error is None:
                 error = run_cyclictest(exe, args.rate, seg_seconds, priority, cpus, hist)
             parts.append(await run_timerfd(args.rate, seg_seconds, work))
+            if runlog is not None:  # logging off in the segment after: the same load
+                off_parts.append(await run_timerfd(args.rate, seg_seconds, work_off))
         tick = merge(parts)
+        if off_parts:
+            off = merge(off_parts)
+            off["source"] = f"{off['source']} (log off)"
+            say("timerfd with logging off done")
         if exe is not None:
             floor = (
                 {"source": "cyclictest", "error": error}
@@ -445,17 +487,31 @@ def main(argv: list[str] | None = None) -> int:
         summary["floor"] = floor
     if breakdown:
         summary["breakdown"] = breakdown
+    if off is not None and runlog is not None:
+        on_off = {
+            q: tick[f"{q}_us"] / off[f"{q}_us"] if off[f"{q}_us"] > 0 else math.inf
+            for q in ("p50", "p99", "p99_9")
+        }
+        summary["log_off"] = off
+        summary["log"] = runlog.stats()
+        summary["ratio_log_on_over_off"] = on_off
+        summary["target_log_within_10pct"] = on_off["p99"] <= 1.10
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
     print(
-        f"{'loop':<15}{'ticks':>8}{'missed':>8}{'p50 us':>10}{'p99 us':>10}"
+        f"{'loop':<19}{'ticks':>8}{'missed':>8}{'p50 us':>10}{'p99 us':>10}"
         f"{'p99.9 us':>10}{'max us':>10}"
     )
-    rows = ([floor] if floor is not None and "error" not in floor else []) + results
+    rows = (
+        ([floor] if floor is not None and "error" not in floor else [])
+        + results[:1]
+        + ([off] if off is not None else [])
+        + results[1:]
+    )
     for r in rows:
         print(
-            f"{r['source']:<15}{r['ticks']:>8}{r['missed']:>8}{r['p50_us']:>10.1f}"
+            f"{r['source']:<19}{r['ticks']:>8}{r['missed']:>8}{r['p50_us']:>10.1f}"
             f"{r['p99_us']:>10.1f}{r['p99_9_us']:>10.1f}{r['max_us']:>10.1f}"
         )
     print(
@@ -473,6 +529,15 @@ def main(argv: list[str] | None = None) -> int:
         )
     elif floor is not None:
         print(f"cyclictest failed: {floor['error']}")
+    if "ratio_log_on_over_off" in summary:
+        lo = summary["ratio_log_on_over_off"]
+        st = summary["log"]
+        print(
+            f"tick lateness, logging on / off (alternating segments): p50 {lo['p50']:.2f}x, "
+            f"p99 {lo['p99']:.2f}x, p99.9 {lo['p99_9']:.2f}x (target p99 within 10 %: "
+            f"{'met' if summary['target_log_within_10pct'] else 'NOT met'}); log: "
+            f"{st['written']} records written, {st['dropped']} dropped"
+        )
     for part in breakdown:
         print(f"breakdown, {part['order']}:")
         for name in ("wake", "dispatch", "read", "total"):

@@ -409,8 +409,8 @@ def _iter_decoded(
     """
     p = Path(path)
     _check_file(p)
-    wanted = set(topics)
-    scan = McapScan(p)
+    wanted = frozenset(topics)
+    scan = McapScan(p, topics=wanted)
     plans: dict[int, tuple[str, str, Decoder] | None] = {}
     for channel_id, log_time, data in scan.messages():
         if channel_id in plans:

@@ -94,6 +94,9 @@ class McapScan:
     schemas: dict[int, tuple[str, str, bytes]] = field(default_factory=dict)
     channels: dict[int, ChannelInfo] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    topics: frozenset[str] | None = None
+    """Only messages on these topics are handed out (None: all); the others are still checked."""
+    _skip: set[int] = field(default_factory=set)
 
     def messages(self) -> Iterator[tuple[int, int, bytes]]:
         """``(channel_id, log_time_ns, data)`` of every message readable, in file order."""
@@ -167,7 +170,7 @@ class McapScan:
                     yield from self._chunk(buf, start, end)
                 elif op == OP_MESSAGE:
                     m = self._message(buf, start, end)
-                    if m is not None:
+                    if m[0] not in self._skip:
                         yield m
                 elif op in (OP_SCHEMA, OP_CHANNEL):
                     self._definition(op, buf, start, end)
@@ -216,6 +219,10 @@ class McapScan:
         else:
             raise _Bad(f"channel {rid} names unknown schema {schema_id}")
         self.channels[rid] = ChannelInfo(topic, encoding, schema_name, schema_encoding)
+        if self.topics is not None and topic not in self.topics:
+            self._skip.add(rid)
+        else:
+            self._skip.discard(rid)
 
     def _message(self, buf: mmap.mmap | bytes, start: int, end: int) -> tuple[int, int, bytes]:
         if end - start < _MSG.size:
@@ -225,9 +232,7 @@ class McapScan:
             raise _Bad(f"message on unknown channel {channel_id}")
         return channel_id, log_time, bytes(buf[start + _MSG.size : end])
 
-    def _chunk(
-        self, buf: mmap.mmap | bytes, start: int, end: int
-    ) -> Iterator[tuple[int, int, bytes]]:
+    def _chunk(self, buf: mmap.mmap | bytes, start: int, end: int) -> list[tuple[int, int, bytes]]:
         if end - start < _CHUNK.size + 4:
             raise _Bad("short chunk")
         _, _, usize, crc = _CHUNK.unpack_from(buf, start)
@@ -246,24 +251,33 @@ class McapScan:
         # the chunk checks out: its records are parsed before any is handed out, so a damaged
         # chunk yields nothing (what is read is always a prefix of what was written)
         out: list[tuple[int, int, bytes]] = []
+        add = out.append
         pos, n = 0, len(data)
         unpack_rec = _REC.unpack_from
+        unpack_msg = _MSG.unpack_from
+        channels, skip = self.channels, self._skip
         while pos < n:
             if pos + 9 > n:
                 raise _Bad("record header cut short inside a chunk")
             op, length = unpack_rec(data, pos)
             s = pos + 9
-            e = s + length
+            pos = e = s + length
             if e > n:
                 raise _Bad("record runs past the end of its chunk")
             if op == OP_MESSAGE:
-                out.append(self._message(data, s, e))
+                if length < _MSG.size:
+                    raise _Bad("short message")
+                channel_id, _, log_time, _ = unpack_msg(data, s)
+                if channel_id in skip:
+                    continue
+                if channel_id not in channels:
+                    raise _Bad(f"message on unknown channel {channel_id}")
+                add((channel_id, log_time, data[s + _MSG.size : e]))
             elif op in (OP_SCHEMA, OP_CHANNEL):
                 self._definition(op, data, s, e)
             else:
                 raise _Bad(f"record opcode 0x{op:02x} inside a chunk")
-            pos = e
-        yield from out
+        return out
 
 
 def _check_message_index(buf: mmap.mmap | bytes, start: int, end: int) -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from collections.abc import Mapping
 from typing import Any
 
@@ -136,34 +137,137 @@ def cycle_message(record: CycleRecord | Mapping[str, Any]) -> Any:
 
 
 def encode_cycle(record: CycleRecord | Mapping[str, Any]) -> bytes:
-    """The serialized ``ControlCycle`` of a record (see :func:`cycle_message`)."""
+    """The serialized ``ControlCycle`` of a record (see :func:`cycle_message`).
+
+    A :class:`CycleRecord` (what the daemon logs every cycle) is written by
+    :func:`_encode_cycle_record`, which packs the Protobuf wire format with ``struct`` in one
+    pass: building the message through the library costs ~2x more CPU (one Python-to-C call
+    per field and per element). Anything it does not cover (a per-corner tuple that is not 4
+    long, a value out of float32 range, ...) goes through the library; a test checks that both
+    give the same message."""
+    if isinstance(record, CycleRecord):
+        try:
+            return _encode_cycle_record(record)
+        except (OverflowError, struct.error, TypeError, ValueError):
+            pass  # the library's encoding (or its error) below
     return bytes(cycle_message(record).SerializeToString())
+
+
+# Protobuf wire format (protobuf.dev/programming-guides/encoding): tag = field << 3 | type,
+# type 0 varint, 1 fixed64, 2 length-delimited (packed repeated, strings, messages), 5 fixed32.
+_F32 = struct.Struct("<f")
+_F64 = struct.Struct("<d")
+_F4 = struct.Struct("<4f")
+_D4 = struct.Struct("<4d")
+_B4 = struct.Struct("<4?")
+_OUTPUTS = struct.Struct("<" + "BB4f" * len(OUTPUT_FIELDS))
+_OUTPUT_TAGS = tuple(((i + 1) << 3 | 2, 16) for i in range(len(OUTPUT_FIELDS)))
+_OUTPUTS_HEAD = bytes((16 << 3 | 2) | 0x80) + b"\x01" + bytes((_OUTPUTS.size,))
+if _OUTPUTS.size >= 0x80:  # the length varint is two bytes
+    _OUTPUTS_HEAD = bytes((0x82, 0x01, _OUTPUTS.size & 0x7F | 0x80, _OUTPUTS.size >> 7))
+
+
+def _varint(n: int) -> bytes:
+    if n < 0:
+        raise ValueError("negative value for an unsigned field")
+    if n < 0x80:
+        return bytes((n,))
+    out = bytearray()
+    while n >= 0x80:
+        out.append(n & 0x7F | 0x80)
+        n >>= 7
+    out.append(n)
+    return bytes(out)
+
+
+def _four(values: Any) -> Any:
+    return tuple(_NAN if v is None else v for v in values) if None in values else values
+
+
+def _encode_cycle_record(r: CycleRecord) -> bytes:
+    """``ControlCycle`` wire bytes of a record (fields in number order, defaults omitted as
+    the library does, per-corner arrays packed)."""
+    parts: list[bytes] = []
+    add = parts.append
+    if r.cycle:
+        add(b"\x08" + _varint(r.cycle))
+    if r.t:
+        add(b"\x11" + _F64.pack(r.t))
+    if r.mode:
+        mode = r.mode.encode()
+        add(b"\x1a" + _varint(len(mode)) + mode)
+    add(b"\x22\x04" + _B4.pack(*r.failsafe))
+    if r.heave_accel is not None:
+        add(b"\x2d" + _F32.pack(r.heave_accel))
+    if r.roll_rate is not None:
+        add(b"\x35" + _F32.pack(r.roll_rate))
+    if r.pitch_rate is not None:
+        add(b"\x3d" + _F32.pack(r.pitch_rate))
+    add(b"\x42\x10" + _F4.pack(*r.travel_in))
+    add(b"\x4a\x20" + _D4.pack(*r.current))
+    add(b"\x52\x20" + _D4.pack(*r.duty))
+    if r.sent:
+        add(b"\x58\x01")
+    if r.lateness_us is not None:
+        add(b"\x65" + _F32.pack(r.lateness_us))
+    if r.missed:
+        add(b"\x68" + _varint(r.missed))
+    if r.sync_cycle is not None:
+        add(b"\x70" + _varint(r.sync_cycle))
+    if r.exec_us:
+        add(b"\x7d" + _F32.pack(r.exec_us))
+    out = r.outputs
+    if out is not None:
+        (t1, t2, t3, t4, t5, t6, t7, t8, t9, t10, t11, t12) = _OUTPUT_TAGS
+        add(_OUTPUTS_HEAD)
+        add(
+            _OUTPUTS.pack(
+                *t1, *_four(out.sprung_accel),
+                *t2, *_four(out.travel),
+                *t3, *_four(out.sprung_velocity),
+                *t4, *_four(out.rattle_velocity),
+                *t5, *_four(out.rattle_accel),
+                *t6, *_four(out.unsprung_velocity),
+                *t7, *_four(out.unsprung_accel),
+                *t8, *_four(out.tire_force),
+                *t9, *_four(out.alpha_f),
+                *t10, *_four(out.alpha_s),
+                *t11, *_four(out.alpha),
+                *t12, *_four(out.force_demand),
+            )
+        )  # fmt: skip
+    return b"".join(parts)
 
 
 def cycle_dict(msg: Any) -> dict[str, Any]:
     """A ``ControlCycle`` as the mapping :meth:`CycleRecord.as_json` gives (lists for the
     per-corner tuples, None for absent values, output keys only when the step ran)."""
+    has = msg.HasField
     rec: dict[str, Any] = {
         "cycle": msg.cycle,
         "t": msg.t,
         "mode": msg.mode,
         "failsafe": list(msg.failsafe),
-        "heave_accel": msg.heave_accel if msg.HasField("heave_accel") else None,
-        "roll_rate": msg.roll_rate if msg.HasField("roll_rate") else None,
-        "pitch_rate": msg.pitch_rate if msg.HasField("pitch_rate") else None,
+        "heave_accel": msg.heave_accel if has("heave_accel") else None,
+        "roll_rate": msg.roll_rate if has("roll_rate") else None,
+        "pitch_rate": msg.pitch_rate if has("pitch_rate") else None,
         "travel_in": list(msg.travel_in),
         "current": list(msg.current),
         "duty": list(msg.duty),
         "sent": msg.sent,
-        "lateness_us": msg.lateness_us if msg.HasField("lateness_us") else None,
+        "lateness_us": msg.lateness_us if has("lateness_us") else None,
         "missed": msg.missed,
-        "sync_cycle": msg.sync_cycle if msg.HasField("sync_cycle") else None,
+        "sync_cycle": msg.sync_cycle if has("sync_cycle") else None,
         "exec_us": msg.exec_us,
     }
-    if msg.HasField("outputs"):
+    if has("outputs"):
         out = msg.outputs
         for name in OUTPUT_FIELDS:
-            rec[name] = _none_for_nan(getattr(out, name))
+            values = list(getattr(out, name))
+            total = sum(values)
+            if total != total:  # a NaN among them (or inf - inf): None where not finite
+                values = _none_for_nan(values)
+            rec[name] = values
     return rec
 
 
