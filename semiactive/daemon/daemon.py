@@ -379,6 +379,8 @@ class Daemon:
                     self.health.corner_failsafe,
                 )
             )
+            if self.runlog is not None:
+                self.runlog.status(self._status_record(), time.time_ns())
 
         self.summary.cycles = n + 1
         self.summary.missed_deadlines += missed
@@ -408,6 +410,29 @@ class Daemon:
             )
             # encoded by the log's writer thread (RunLog.cycle), not here on the cycle
             self.runlog.cycle(record, time.time_ns())
+
+    def _status_record(self) -> dict[str, Any]:
+        """The ``/status`` record: the run's counters so far (at the status frame period)."""
+        s = self.summary
+        runlog = self.runlog
+        return {
+            "mode": self.health.mode.name,
+            "cycles": s.cycles,
+            "missed_deadlines": s.missed_deadlines,
+            "frames_sent": s.frames_sent,
+            "frames_received": s.frames_received,
+            "frames_rejected": s.frames_rejected,
+            "error_frames": s.error_frames,
+            "send_failures": s.send_failures,
+            "bus_reopens": s.bus_reopens,
+            "cycle_errors": s.cycle_errors,
+            "log_records": runlog.written if runlog is not None else 0,
+            "log_dropped": runlog.dropped if runlog is not None else 0,
+            "rejections": {
+                f"{name}:{reason.value}": n
+                for (name, reason), n in self.io.receiver.rejections.items()
+            },
+        }
 
     def _cycle_error(self, exc: Exception) -> None:
         self.summary.cycle_errors += 1

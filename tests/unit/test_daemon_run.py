@@ -311,6 +311,28 @@ def test_cycle_records_hold_the_controller_state(cfg: Config) -> None:
     assert sum(f.direction == "rx" for f in frames) == summary.frames_received
 
 
+def test_status_records_carry_the_counters_at_the_status_period(cfg: Config) -> None:
+    """/status (issue 15): the daemon's counters, one record per CONTROLLER_STATUS frame."""
+    from semiactive.recording import read_status
+
+    async def main() -> tuple[RunSummary, int]:
+        async with running(cfg) as (daemon, feeder, finish):
+            for k in range(250):
+                await feeder.step(k)
+            period = daemon.status_period_cycles
+            return await finish(), period
+
+    summary, period = run(main())
+    [path] = summary.log_files
+    statuses = list(read_status(path))
+    assert len(statuses) == len(range(0, 250, period)) >= 2
+    assert [s["cycles"] for s in statuses] == list(range(0, 250, period))
+    received = [s["frames_received"] for s in statuses]
+    assert received == sorted(received) and received[-1] > 0
+    assert statuses[-1]["mode"] == "ACTIVE" and statuses[-1]["rejections"] == {}
+    assert statuses[-1]["frames_sent"] > 0 and statuses[-1]["log_records"] > 0
+
+
 _JSON_TYPES = {
     "integer": int,
     "number": (int, float),

@@ -15,6 +15,8 @@ from typing import Any
 import can
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from semiactive.recording import (
     FORMAT_VERSION,
@@ -101,6 +103,11 @@ def test_cycle_records_round_trip_with_the_chosen_float_widths(tmp_path: Path) -
     # absent outputs stay absent; a non-finite estimate reads back as None (format 1's null)
     assert "alpha" not in cycles[1] and cycles[2]["alpha"][1] is None
     assert read_metadata(path)["format_version"] == FORMAT_VERSION == "2"
+    # the struct encoder (no library fallback) writes the library's bytes
+    assert (
+        schemas._encode_cycle_record(written[3])
+        == schemas.cycle_message(written[3]).SerializeToString()
+    )
     # and back to a CycleRecord
     msg = pb.ControlCycle.FromString(schemas.encode_cycle(written[3]))
     assert schemas.cycle_record(msg).as_json() == {
@@ -327,3 +334,43 @@ def test_not_an_mcap_is_one_clear_error(tmp_path: Path) -> None:
         inspect(tmp_path / "none.mcap")
     with pytest.raises(RecordingError, match="is a directory"):
         inspect(tmp_path)
+
+
+_floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+_opt = st.one_of(st.none(), _floats)
+_four = st.tuples(_floats, _floats, _floats, _floats)
+_est = st.tuples(_opt, _opt, _opt, _opt)
+_uint = st.integers(0, 2**63)
+
+
+@st.composite
+def cycle_records(draw: st.DrawFn) -> CycleRecord:
+    outputs = draw(st.one_of(st.none(), st.builds(CornerOutputs, *([_est] * len(OUTPUT_FIELDS)))))
+    return CycleRecord(
+        cycle=draw(_uint),
+        t=draw(_floats),
+        mode=draw(st.text(max_size=300)),
+        failsafe=draw(st.tuples(*([st.booleans()] * 4))),
+        heave_accel=draw(_opt),
+        roll_rate=draw(_opt),
+        pitch_rate=draw(_opt),
+        travel_in=draw(_four),
+        current=draw(_four),
+        duty=draw(_four),
+        sent=draw(st.booleans()),
+        lateness_us=draw(_opt),
+        missed=draw(st.integers(0, 2**32 - 1)),
+        sync_cycle=draw(st.one_of(st.none(), _uint)),
+        exec_us=draw(_floats),
+        outputs=outputs,
+    )
+
+
+@settings(max_examples=300, deadline=None)
+@given(record=cycle_records())
+def test_the_struct_encoder_writes_what_the_protobuf_library_writes(record: CycleRecord) -> None:
+    """encode_cycle packs CycleRecords itself (for speed): the message it writes is the one the
+    library builds, for any values (NaN, inf, out of float32 range, long modes, big ints)."""
+    fast = schemas.encode_cycle(record)
+    library = schemas.cycle_message(record).SerializeToString()
+    assert pb.ControlCycle.FromString(fast).SerializeToString() == library
