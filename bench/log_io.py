@@ -293,6 +293,8 @@ def table(r: dict[str, Any]) -> str:
             float("nan"),
             None,
         ),
+        ("  frames [frames/s]", j["read_main"]["frames_per_s"], float("nan"), None),
+        ("  cycles [cycles/s]", j["read_main"]["cycles_per_s"], float("nan"), None),
         (
             "read, this reader [records/s]",
             j["read"]["records_per_s"],

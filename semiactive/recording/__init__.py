@@ -46,6 +46,7 @@ Readers accept MCAP and every format ``can.LogReader`` knows (candump ``.log``, 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -479,24 +480,38 @@ def _frame_from_payload(payload: Mapping[str, Any], direction: Direction) -> Rec
     )
 
 
+def _slot_setters() -> tuple[Callable[[Any, Any], None], ...]:
+    names = [f.name for f in dataclasses.fields(RecordedFrame)]
+    return tuple(RecordedFrame.__dict__[n].__set__ for n in names)
+
+
+(_s_ts, _s_id, _s_data, _s_ext, _s_fd, _s_dir, _s_rtr, _s_err, _s_dlc, _s_brs, _s_esi) = (
+    _slot_setters()
+)
+_new = object.__new__
+
+
 def _frame(topic: str, kind: str, value: Any) -> RecordedFrame:
     direction: Direction = "rx" if topic == TOPIC_CAN_RX else "tx"
     if kind == "json":
         return _frame_from_payload(value, direction)
+    # filled through the slots: the frozen dataclass's __init__ (object.__setattr__ per field,
+    # keyword parsing) was two thirds of the cost of reading a frame
     data = value.data
-    return RecordedFrame(
-        timestamp=value.timestamp,
-        arbitration_id=value.id,
-        data=data,
-        is_extended=value.extended,
-        is_fd=value.fd,
-        direction=direction,
-        is_remote=value.remote,
-        is_error=value.error,
-        dlc=value.dlc if value.dlc != len(data) else None,
-        bitrate_switch=value.bitrate_switch,
-        error_state_indicator=value.error_state_indicator,
-    )
+    dlc = value.dlc
+    fr: RecordedFrame = _new(RecordedFrame)
+    _s_ts(fr, value.timestamp)
+    _s_id(fr, value.id)
+    _s_data(fr, data)
+    _s_ext(fr, value.extended)
+    _s_fd(fr, value.fd)
+    _s_dir(fr, direction)
+    _s_rtr(fr, value.remote)
+    _s_err(fr, value.error)
+    _s_dlc(fr, dlc if dlc != len(data) else None)
+    _s_brs(fr, value.bitrate_switch)
+    _s_esi(fr, value.error_state_indicator)
+    return fr
 
 
 def read_frames(

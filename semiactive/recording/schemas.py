@@ -162,6 +162,8 @@ _D4 = struct.Struct("<4d")
 _B4 = struct.Struct("<4?")
 _OUTPUTS = struct.Struct("<" + "BB4f" * len(OUTPUT_FIELDS))
 _OUTPUT_TAGS = tuple(((i + 1) << 3 | 2, 16) for i in range(len(OUTPUT_FIELDS)))
+_OUTPUT_TAG_BYTES = tuple(tag for tag, _ in _OUTPUT_TAGS)
+_LEN16 = (16,) * len(OUTPUT_FIELDS)
 _OUTPUTS_HEAD = bytes((16 << 3 | 2) | 0x80) + b"\x01" + bytes((_OUTPUTS.size,))
 if _OUTPUTS.size >= 0x80:  # the length varint is two bytes
     _OUTPUTS_HEAD = bytes((0x82, 0x01, _OUTPUTS.size & 0x7F | 0x80, _OUTPUTS.size >> 7))
@@ -262,12 +264,22 @@ def cycle_dict(msg: Any) -> dict[str, Any]:
     }
     if has("outputs"):
         out = msg.outputs
-        for name in OUTPUT_FIELDS:
-            values = list(getattr(out, name))
-            total = sum(values)
-            if total != total:  # a NaN among them (or inf - inf): None where not finite
-                values = _none_for_nan(values)
-            rec[name] = values
+        # the usual layout (every output four floats): one struct.unpack of the submessage's
+        # bytes instead of twelve repeated-field containers (~1 us each)
+        raw = out.SerializeToString()
+        packed = _OUTPUTS.unpack(raw) if len(raw) == _OUTPUTS.size else None
+        if packed is not None and packed[0::6] == _OUTPUT_TAG_BYTES and packed[1::6] == _LEN16:
+            at = 2
+            for name in OUTPUT_FIELDS:
+                values: list[Any] = list(packed[at : at + 4])
+                at += 6
+                total = sum(values)
+                if total != total:  # a NaN among them (or inf - inf): None where not finite
+                    values = _none_for_nan(values)
+                rec[name] = values
+        else:
+            for name in OUTPUT_FIELDS:
+                rec[name] = _none_for_nan(getattr(out, name))
     return rec
 
 

@@ -24,6 +24,7 @@ from semiactive.recording import (
     CornerOutputs,
     CycleRecord,
     McapRecorder,
+    RecordedFrame,
     RecordingError,
     inspect,
     read_cycles,
@@ -257,6 +258,16 @@ def test_remote_error_and_fd_frames_keep_their_flags(tmp_path: Path) -> None:
     assert [f.arbitration_id for f in frames] == [0x123, 0x1ABCDE01]  # error frames skipped
     r, x = frames
     assert r.is_remote and r.data == b"" and r.dlc == 8 and r.length == 8
+    assert r == RecordedFrame(
+        timestamp=1.0,
+        arbitration_id=0x123,
+        data=b"",
+        is_extended=True,  # can.Message's default
+        is_remote=True,
+        dlc=8,
+        direction="rx",
+    )
+    assert hash(r) == hash(dataclasses.replace(r))
     assert x.is_extended and x.is_fd and x.bitrate_switch and x.error_state_indicator
     assert x.data == bytes(range(12)) and x.dlc is None and not x.is_remote
     [e] = [f for f in read_frames(path, include_error_frames=True) if f.is_error]
