@@ -187,14 +187,14 @@ def _four(values: Any) -> Any:
 
 
 def _encode_cycle_record(r: CycleRecord) -> bytes:
-    """``ControlCycle`` wire bytes of a record (fields in number order, defaults omitted as
-    the library does, per-corner arrays packed)."""
+    """``ControlCycle`` wire bytes of a record (fields in number order, per-corner arrays
+    packed, defaults omitted as the library does except ``t`` and ``exec_us``, written always:
+    one test less per record, and -0.0 is not a default)."""
     parts: list[bytes] = []
     add = parts.append
     if r.cycle:
         add(b"\x08" + _varint(r.cycle))
-    if r.t:
-        add(b"\x11" + _F64.pack(r.t))
+    add(b"\x11" + _F64.pack(r.t))  # always (a -0.0 is not a default): zero is rare
     if r.mode:
         mode = r.mode.encode()
         add(b"\x1a" + _varint(len(mode)) + mode)
@@ -216,8 +216,7 @@ def _encode_cycle_record(r: CycleRecord) -> bytes:
         add(b"\x68" + _varint(r.missed))
     if r.sync_cycle is not None:
         add(b"\x70" + _varint(r.sync_cycle))
-    if r.exec_us:
-        add(b"\x7d" + _F32.pack(r.exec_us))
+    add(b"\x7d" + _F32.pack(r.exec_us))
     out = r.outputs
     if out is not None:
         (t1, t2, t3, t4, t5, t6, t7, t8, t9, t10, t11, t12) = _OUTPUT_TAGS

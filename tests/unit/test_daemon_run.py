@@ -311,6 +311,25 @@ def test_cycle_records_hold_the_controller_state(cfg: Config) -> None:
     assert sum(f.direction == "rx" for f in frames) == summary.frames_received
 
 
+def test_a_remote_frame_is_logged_as_one(cfg: Config) -> None:
+    """Issue 14.15: an RTR frame on the bus reached /can/rx as a 0-byte data frame."""
+
+    async def main() -> RunSummary:
+        async with running(cfg) as (_, feeder, finish):
+            await feeder.step(0)
+            feeder.bus.send(
+                can.Message(arbitration_id=0x7AB, is_extended_id=False, is_remote_frame=True, dlc=6)
+            )
+            for k in range(1, 5):
+                await feeder.step(k)
+            return await finish()
+
+    summary = run(main())
+    [path] = summary.log_files
+    [rtr] = [f for f in read_frames(path, directions=["rx"]) if f.arbitration_id == 0x7AB]
+    assert rtr.is_remote and rtr.dlc == 6 and rtr.data == b"" and not rtr.is_extended
+
+
 def test_status_records_carry_the_counters_at_the_status_period(cfg: Config) -> None:
     """/status (issue 15): the daemon's counters, one record per CONTROLLER_STATUS frame."""
     from semiactive.recording import read_status
