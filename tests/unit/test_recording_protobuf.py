@@ -319,21 +319,6 @@ def test_format_1_is_still_written_on_request(tmp_path: Path) -> None:
         McapRecorder(tmp_path / "x.mcap", encoding="xml")  # type: ignore[arg-type]
 
 
-def _size_check_later(tmp_path: Path) -> None:
-    """The size half of issue 15's target on the same records (the benchmark measures it on
-    a HIL run: bench/log_io.py)."""
-    sizes = {}
-    for enc in ("json", "protobuf"):
-        path = tmp_path / f"{enc}.mcap"
-        rec = McapRecorder(path, encoding=enc)  # type: ignore[arg-type]
-        for k in range(3000):
-            rec.cycle(_record(k), k)
-            rec.frame("rx", k * 1e-3, 0x31, bytes([k % 256, 3, 4, 5, 6, 7, 8, 9]), log_time_ns=k)
-        rec.close()
-        sizes[enc] = path.stat().st_size
-    assert sizes["json"] / sizes["protobuf"] >= 2.5
-
-
 def test_not_an_mcap_is_one_clear_error(tmp_path: Path) -> None:
     f = tmp_path / "x.mcap"
     f.write_bytes(b"PK\x03\x04" + b"\0" * 100)
