@@ -56,6 +56,7 @@ ALLOWED: dict[str, set[str]] = {
         "firmware_interface",
         "hil",
         "hil_sim",
+        "recording",
     },
 }
 

@@ -1,0 +1,368 @@
+"""The Protobuf channels of a format-2 log: message classes, MCAP schemas, encoders, decoders.
+
+The messages are defined in ``semiactive_log.proto`` (shipped in the package, next to this
+module); ``semiactive_log_pb2`` is generated from it (``make protos``; a test checks that the
+committed module matches the .proto). Each channel's MCAP schema is the ``FileDescriptorSet``
+of its message (built by ``mcap-protobuf-support``), so Foxglove and ``mcap cat`` decode every
+field without this package.
+
+:data:`MESSAGES` maps each topic to its message class (for the live view and the log tools).
+The ``*_dict`` decoders give the mappings :mod:`semiactive.recording`'s readers return (the
+same shapes as format 1's JSON records).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from collections.abc import Mapping
+from typing import Any
+
+from google.protobuf.message import Message
+
+from semiactive.recording import semiactive_log_pb2 as pb
+from semiactive.recording.records import OUTPUT_FIELDS, CornerOutputs, CycleRecord
+
+TOPIC_CAN_RX = "/can/rx"
+TOPIC_CAN_TX = "/can/tx"
+TOPIC_CYCLE = "/control/cycle"
+TOPIC_EVENTS = "/events"
+TOPIC_STATUS = "/status"
+
+CanFrame = pb.CanFrame
+ControlCycle = pb.ControlCycle
+CornerOutputsMessage = pb.CornerOutputs
+Event = pb.Event
+Status = pb.Status
+
+MESSAGES: dict[str, type[Message]] = {
+    TOPIC_CAN_RX: CanFrame,
+    TOPIC_CAN_TX: CanFrame,
+    TOPIC_CYCLE: ControlCycle,
+    TOPIC_EVENTS: Event,
+    TOPIC_STATUS: Status,
+}
+"""The message class of each channel of a format-2 log."""
+
+BY_SCHEMA_NAME: dict[str, type[Message]] = {
+    cls.DESCRIPTOR.full_name: cls for cls in (CanFrame, ControlCycle, Event, Status)
+}
+"""Message classes by their full Protobuf name (the MCAP schema name)."""
+
+_NAN = math.nan
+_SCALAR_CYCLE_FIELDS = (
+    "cycle",
+    "t",
+    "mode",
+    "heave_accel",
+    "roll_rate",
+    "pitch_rate",
+    "sent",
+    "lateness_us",
+    "missed",
+    "sync_cycle",
+    "exec_us",
+)
+_CORNER_CYCLE_FIELDS = ("failsafe", "travel_in", "current", "duty")
+_CYCLE_KEYS = frozenset(_SCALAR_CYCLE_FIELDS + _CORNER_CYCLE_FIELDS + OUTPUT_FIELDS)
+
+
+def schema_data(cls: type[Message]) -> bytes:
+    """The MCAP schema of a message class: its serialized ``FileDescriptorSet``."""
+    from mcap_protobuf.schema import build_file_descriptor_set
+
+    return bytes(build_file_descriptor_set(cls).SerializeToString())
+
+
+def _nan_for_none(values: Any) -> list[float]:
+    return [_NAN if v is None else v for v in values]
+
+
+def _none_for_nan(values: Any) -> list[float | None]:
+    # x != x: NaN (an estimate that was not finite), read back as None like format 1's null
+    return [None if x != x else x for x in values]
+
+
+def cycle_message(record: CycleRecord | Mapping[str, Any]) -> Any:
+    """A :class:`CycleRecord` (or its :meth:`~CycleRecord.as_json` mapping, any subset of its
+    keys) as a ``ControlCycle`` message. Raises ValueError for a key that is not a field."""
+    if isinstance(record, CycleRecord):
+        out = record.outputs
+        outputs = (
+            None
+            if out is None
+            else pb.CornerOutputs(
+                sprung_accel=_nan_for_none(out.sprung_accel),
+                travel=_nan_for_none(out.travel),
+                sprung_velocity=_nan_for_none(out.sprung_velocity),
+                rattle_velocity=_nan_for_none(out.rattle_velocity),
+                rattle_accel=_nan_for_none(out.rattle_accel),
+                unsprung_velocity=_nan_for_none(out.unsprung_velocity),
+                unsprung_accel=_nan_for_none(out.unsprung_accel),
+                tire_force=_nan_for_none(out.tire_force),
+                alpha_f=_nan_for_none(out.alpha_f),
+                alpha_s=_nan_for_none(out.alpha_s),
+                alpha=_nan_for_none(out.alpha),
+                force_demand=_nan_for_none(out.force_demand),
+            )
+        )
+        return pb.ControlCycle(
+            cycle=record.cycle,
+            t=record.t,
+            mode=record.mode,
+            failsafe=record.failsafe,
+            heave_accel=record.heave_accel,
+            roll_rate=record.roll_rate,
+            pitch_rate=record.pitch_rate,
+            travel_in=record.travel_in,
+            current=record.current,
+            duty=record.duty,
+            sent=record.sent,
+            lateness_us=record.lateness_us,
+            missed=record.missed,
+            sync_cycle=record.sync_cycle,
+            exec_us=record.exec_us,
+            outputs=outputs,
+        )
+    unknown = set(record) - _CYCLE_KEYS
+    if unknown:
+        raise ValueError(f"not fields of a cycle record: {', '.join(sorted(unknown))}")
+    top = {k: v for k, v in record.items() if k not in OUTPUT_FIELDS}
+    outs = {k: _nan_for_none(v) for k, v in record.items() if k in OUTPUT_FIELDS}
+    msg = pb.ControlCycle(**top)
+    if outs:
+        msg.outputs.CopyFrom(pb.CornerOutputs(**outs))
+    return msg
+
+
+def encode_cycle(record: CycleRecord | Mapping[str, Any]) -> bytes:
+    """The serialized ``ControlCycle`` of a record (see :func:`cycle_message`).
+
+    A :class:`CycleRecord` (what the daemon logs every cycle) is written by
+    :func:`_encode_cycle_record`, which packs the Protobuf wire format with ``struct`` in one
+    pass: building the message through the library costs ~2x more CPU (one Python-to-C call
+    per field and per element). Anything it does not cover (a per-corner tuple that is not 4
+    long, a value out of float32 range, ...) goes through the library; a test checks that both
+    give the same message."""
+    if isinstance(record, CycleRecord):
+        try:
+            return _encode_cycle_record(record)
+        except (OverflowError, struct.error, TypeError, ValueError):
+            pass  # the library's encoding (or its error) below
+    return bytes(cycle_message(record).SerializeToString())
+
+
+# Protobuf wire format (protobuf.dev/programming-guides/encoding): tag = field << 3 | type,
+# type 0 varint, 1 fixed64, 2 length-delimited (packed repeated, strings, messages), 5 fixed32.
+_F32 = struct.Struct("<f")
+_F64 = struct.Struct("<d")
+_F4 = struct.Struct("<4f")
+_D4 = struct.Struct("<4d")
+_B4 = struct.Struct("<4?")
+_OUTPUTS = struct.Struct("<" + "BB4f" * len(OUTPUT_FIELDS))
+_OUTPUT_TAGS = tuple(((i + 1) << 3 | 2, 16) for i in range(len(OUTPUT_FIELDS)))
+_OUTPUT_TAG_BYTES = tuple(tag for tag, _ in _OUTPUT_TAGS)
+_LEN16 = (16,) * len(OUTPUT_FIELDS)
+_OUTPUTS_HEAD = bytes((16 << 3 | 2) | 0x80) + b"\x01" + bytes((_OUTPUTS.size,))
+if _OUTPUTS.size >= 0x80:  # the length varint is two bytes
+    _OUTPUTS_HEAD = bytes((0x82, 0x01, _OUTPUTS.size & 0x7F | 0x80, _OUTPUTS.size >> 7))
+
+
+def _varint(n: int) -> bytes:
+    if n < 0:
+        raise ValueError("negative value for an unsigned field")
+    if n < 0x80:
+        return bytes((n,))
+    out = bytearray()
+    while n >= 0x80:
+        out.append(n & 0x7F | 0x80)
+        n >>= 7
+    out.append(n)
+    return bytes(out)
+
+
+def _four(values: Any) -> Any:
+    return tuple(_NAN if v is None else v for v in values) if None in values else values
+
+
+def _encode_cycle_record(r: CycleRecord) -> bytes:
+    """``ControlCycle`` wire bytes of a record (fields in number order, per-corner arrays
+    packed, defaults omitted as the library does except ``t`` and ``exec_us``, written always:
+    one test less per record, and -0.0 is not a default)."""
+    parts: list[bytes] = []
+    add = parts.append
+    if r.cycle:
+        add(b"\x08" + _varint(r.cycle))
+    add(b"\x11" + _F64.pack(r.t))  # always (a -0.0 is not a default): zero is rare
+    if r.mode:
+        mode = r.mode.encode()
+        add(b"\x1a" + _varint(len(mode)) + mode)
+    add(b"\x22\x04" + _B4.pack(*r.failsafe))
+    if r.heave_accel is not None:
+        add(b"\x2d" + _F32.pack(r.heave_accel))
+    if r.roll_rate is not None:
+        add(b"\x35" + _F32.pack(r.roll_rate))
+    if r.pitch_rate is not None:
+        add(b"\x3d" + _F32.pack(r.pitch_rate))
+    add(b"\x42\x10" + _F4.pack(*r.travel_in))
+    add(b"\x4a\x20" + _D4.pack(*r.current))
+    add(b"\x52\x20" + _D4.pack(*r.duty))
+    if r.sent:
+        add(b"\x58\x01")
+    if r.lateness_us is not None:
+        add(b"\x65" + _F32.pack(r.lateness_us))
+    if r.missed:
+        add(b"\x68" + _varint(r.missed))
+    if r.sync_cycle is not None:
+        add(b"\x70" + _varint(r.sync_cycle))
+    add(b"\x7d" + _F32.pack(r.exec_us))
+    out = r.outputs
+    if out is not None:
+        (t1, t2, t3, t4, t5, t6, t7, t8, t9, t10, t11, t12) = _OUTPUT_TAGS
+        add(_OUTPUTS_HEAD)
+        add(
+            _OUTPUTS.pack(
+                *t1, *_four(out.sprung_accel),
+                *t2, *_four(out.travel),
+                *t3, *_four(out.sprung_velocity),
+                *t4, *_four(out.rattle_velocity),
+                *t5, *_four(out.rattle_accel),
+                *t6, *_four(out.unsprung_velocity),
+                *t7, *_four(out.unsprung_accel),
+                *t8, *_four(out.tire_force),
+                *t9, *_four(out.alpha_f),
+                *t10, *_four(out.alpha_s),
+                *t11, *_four(out.alpha),
+                *t12, *_four(out.force_demand),
+            )
+        )  # fmt: skip
+    return b"".join(parts)
+
+
+def cycle_dict(msg: Any) -> dict[str, Any]:
+    """A ``ControlCycle`` as the mapping :meth:`CycleRecord.as_json` gives (lists for the
+    per-corner tuples, None for absent values, output keys only when the step ran)."""
+    has = msg.HasField
+    rec: dict[str, Any] = {
+        "cycle": msg.cycle,
+        "t": msg.t,
+        "mode": msg.mode,
+        "failsafe": list(msg.failsafe),
+        "heave_accel": msg.heave_accel if has("heave_accel") else None,
+        "roll_rate": msg.roll_rate if has("roll_rate") else None,
+        "pitch_rate": msg.pitch_rate if has("pitch_rate") else None,
+        "travel_in": list(msg.travel_in),
+        "current": list(msg.current),
+        "duty": list(msg.duty),
+        "sent": msg.sent,
+        "lateness_us": msg.lateness_us if has("lateness_us") else None,
+        "missed": msg.missed,
+        "sync_cycle": msg.sync_cycle if has("sync_cycle") else None,
+        "exec_us": msg.exec_us,
+    }
+    if has("outputs"):
+        out = msg.outputs
+        # the usual layout (every output four floats): one struct.unpack of the submessage's
+        # bytes instead of twelve repeated-field containers (~1 us each)
+        raw = out.SerializeToString()
+        packed = _OUTPUTS.unpack(raw) if len(raw) == _OUTPUTS.size else None
+        if packed is not None and packed[0::6] == _OUTPUT_TAG_BYTES and packed[1::6] == _LEN16:
+            at = 2
+            for name in OUTPUT_FIELDS:
+                values: list[Any] = list(packed[at : at + 4])
+                at += 6
+                total = sum(values)
+                if total != total:  # a NaN among them (or inf - inf): None where not finite
+                    values = _none_for_nan(values)
+                rec[name] = values
+        else:
+            for name in OUTPUT_FIELDS:
+                rec[name] = _none_for_nan(getattr(out, name))
+    return rec
+
+
+def cycle_record(msg: Any) -> CycleRecord:
+    """A ``ControlCycle`` back as a :class:`CycleRecord`."""
+    d = cycle_dict(msg)
+    outputs = (
+        CornerOutputs(*(tuple(d[name]) for name in OUTPUT_FIELDS))
+        if msg.HasField("outputs")
+        else None
+    )
+    return CycleRecord(
+        cycle=d["cycle"],
+        t=d["t"],
+        mode=d["mode"],
+        failsafe=tuple(d["failsafe"]),
+        heave_accel=d["heave_accel"],
+        roll_rate=d["roll_rate"],
+        pitch_rate=d["pitch_rate"],
+        travel_in=tuple(d["travel_in"]),
+        current=tuple(d["current"]),
+        duty=tuple(d["duty"]),
+        sent=d["sent"],
+        lateness_us=d["lateness_us"],
+        missed=d["missed"],
+        sync_cycle=d["sync_cycle"],
+        exec_us=d["exec_us"],
+        outputs=outputs,
+    )
+
+
+def encode_event(kind: str, message: str, fields: Mapping[str, Any]) -> bytes:
+    """An ``Event``: the other fields as a JSON object (non-JSON values as their str)."""
+    extra = json.dumps(dict(fields), separators=(",", ":"), default=str) if fields else ""
+    return bytes(pb.Event(kind=kind, message=message, fields_json=extra).SerializeToString())
+
+
+def event_dict(msg: Any) -> dict[str, Any]:
+    """An ``Event`` as format 1's record: ``{kind, message, **fields}``. Raises ValueError if
+    its ``fields_json`` is not a JSON object."""
+    rec: dict[str, Any] = {"kind": msg.kind, "message": msg.message}
+    if msg.fields_json:
+        extra = json.loads(msg.fields_json)
+        if not isinstance(extra, dict):
+            raise ValueError("event fields_json is not a JSON object")
+        for k, v in extra.items():
+            rec.setdefault(k, v)
+    return rec
+
+
+_STATUS_COUNTERS = tuple(
+    f.name for f in pb.Status.DESCRIPTOR.fields if f.name not in ("mode", "rejections")
+)
+
+
+def encode_status(status: Mapping[str, Any]) -> bytes:
+    """A ``Status`` from a mapping of its fields (``rejections``: ``{"MESSAGE:reason": n}``).
+    Raises ValueError for a key that is not a field."""
+    unknown = set(status) - {"mode", "rejections", *_STATUS_COUNTERS}
+    if unknown:
+        raise ValueError(f"not fields of a status record: {', '.join(sorted(unknown))}")
+    return bytes(pb.Status(**status).SerializeToString())
+
+
+def status_dict(msg: Any) -> dict[str, Any]:
+    """A ``Status`` as a mapping of its fields."""
+    rec: dict[str, Any] = {"mode": msg.mode}
+    for name in _STATUS_COUNTERS:
+        rec[name] = getattr(msg, name)
+    rec["rejections"] = dict(msg.rejections)
+    return rec
+
+
+def frame_dict(msg: Any) -> dict[str, Any]:
+    """A ``CanFrame`` as format 1's JSON record (``data`` in hex) plus the flags it adds."""
+    return {
+        "timestamp": msg.timestamp,
+        "id": msg.id,
+        "data": msg.data.hex(),
+        "dlc": msg.dlc,
+        "extended": msg.extended,
+        "fd": msg.fd,
+        "remote": msg.remote,
+        "error": msg.error,
+        "bitrate_switch": msg.bitrate_switch,
+        "error_state_indicator": msg.error_state_indicator,
+    }
