@@ -489,7 +489,15 @@ def test_imu_trigger_runs_one_cycle_per_imu_frame_and_a_backup_without(
                     cmd = await feeder.next_command()
                     assert cmd.sync_cycle is None
                 assert s.cycles - s.backup_cycles == k + 1
-            # (Whether it reached ACTIVE depends on wall-clock staleness here: not asserted.)
+            # Reaching ACTIVE takes recover_cycles valid cycles in a row, judged on the wall
+            # clock: a loaded machine may need more frames than the 40 above, so feed on until
+            # it is ACTIVE (the FAILSAFE below is only reachable from a controlling mode).
+            k = 40
+            while daemon.health.mode != ControllerMode.ACTIVE:
+                assert k < 5000, f"never ACTIVE: {daemon.health.mode.name} ({daemon.health.reason})"
+                feeder.sensors(k)
+                await feeder.next_command()
+                k += 1
             # The IMU goes quiet: the backup timer still runs cycles, which go FAILSAFE.
             backups = daemon.summary.backup_cycles
             while daemon.summary.backup_cycles < backups + 3:
