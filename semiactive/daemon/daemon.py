@@ -48,7 +48,7 @@ from semiactive import __version__
 from semiactive.config import CORNERS, Config
 from semiactive.control.damper_map import DamperMap
 from semiactive.control.pipeline import CornerResult
-from semiactive.daemon import frames_io
+from semiactive.daemon import frames_io, freshness
 from semiactive.daemon.bus import SEND_FAILURES_PER_SECOND_FOR_REOPEN, BusFactory, BusLink
 from semiactive.daemon.health import HealthMonitor, Transition
 from semiactive.daemon.logwriter import RunLog
@@ -65,11 +65,14 @@ from semiactive.daemon.sdnotify import SdNotifier
 from semiactive.errors import UserError
 from semiactive.firmware_interface.codec import Database
 from semiactive.firmware_interface.frames import ControllerMode
+from semiactive.firmware_interface.secoc import SecOCKey
 from semiactive.recording import CycleRecord
 
 log = logging.getLogger("semiactive.daemon")
 
 STATS_INTERVAL_S = 60.0
+FRESHNESS_CHECK_S = 0.5
+"""How often the SecOC freshness reserve is looked at (a reserve lasts 10 s at 1 kHz)."""
 """How often the running daemon logs its cycle/lateness statistics."""
 
 OVERLOAD_WINDOW_S = 5.0
@@ -179,20 +182,39 @@ class Loaded:
     database: Database
     map_source: str
     dbc_source: str
+    secoc_key: SecOCKey | None = None
+    """The SecOC key when ``security.authenticate`` names messages (its repr hides the key)."""
 
 
 def load_all(cfg: Config) -> Loaded:
-    """Load the calibration and DBC named by ``cfg``; raises a UserError naming what is wrong."""
+    """Load the calibration, DBC and SecOC key named by ``cfg``; raises a UserError naming
+    what is wrong."""
     from semiactive.damper_file import damper_map_for
     from semiactive.firmware_interface.codec import database_for
+    from semiactive.keystore import load_key
 
+    db = database_for(cfg)
+    key = None
+    if cfg.security.authenticate:
+        for name in cfg.security.authenticate:
+            db.secured_layout(name)  # a message without a SecOC variant: a UserError
+        key = load_key(cfg)
     return Loaded(
         cfg,
         damper_map_for(cfg),
-        database_for(cfg),
+        db,
         cfg.resolve_ref(cfg.vehicle.damper_map),
         cfg.resolve_ref(cfg.dbc),
+        key,
     )
+
+
+def describe_secoc(loaded: Loaded) -> str:
+    """Which messages are SecOC-authenticated and where the key came from (never the key)."""
+    names = loaded.cfg.security.authenticate
+    if not names or loaded.secoc_key is None:
+        return "off"
+    return f"{', '.join(names)} (key {loaded.secoc_key.source})"
 
 
 def describe_map(dmap: Any) -> str:
@@ -235,7 +257,7 @@ class Daemon:
         self.dt = 1.0 / self.rate_hz
         self.trigger = cfg.controller.trigger
         self.controller = VehicleController(cfg, self.loaded.damper_map, dt=self.dt)
-        self.io = frames_io.FrameIO(self.loaded.database, cfg)
+        self.io = frames_io.FrameIO(self.loaded.database, cfg, self.loaded.secoc_key)
         self.health = HealthMonitor(
             cfg.safety,
             wait_grace_cycles=max(1, int(self.rate_hz)),
@@ -273,6 +295,15 @@ class Daemon:
         self._receive_errors_logged = 0
         self._tasks: list[asyncio.Task[Any]] = []
         self.status_period_cycles = max(1, round(self.io.status_period_s * self.rate_hz))
+        self.freshness: freshness.FreshnessKeeper | None = None
+        """SecOC freshness kept across restarts (daemon/freshness.py), None without a file."""
+        self._freshness_path = freshness.state_path(cfg) if cfg.security.authenticate else None
+        self._freshness_warning = ""
+        if self._freshness_path is not None:
+            state, self._freshness_warning = freshness.load_state(self._freshness_path)
+            self.freshness = freshness.FreshnessKeeper(
+                self.io.authenticators, self.io.verifiers, state
+            )
         self._map_text = describe_map(self.loaded.damper_map)
         self._reloader = OffLoopRunner("calibration reload")
 
@@ -414,6 +445,8 @@ class Daemon:
                     self.health.corner_failsafe,
                 )
             )
+            if self.runlog is not None:
+                self.runlog.status(self._status_record(), time.time_ns())
 
         self.summary.cycles = n + 1
         self.summary.missed_deadlines += missed
@@ -441,8 +474,31 @@ class Daemon:
                 exec_us=exec_ns / 1000.0,
                 outputs=frames_io.corner_outputs(results) if results is not None else None,
             )
-            # The writer wants the JSON mapping (RunLog.cycle); built here, after the send.
-            self.runlog.cycle(record.as_json(), time.time_ns())
+            # encoded by the log's writer thread (RunLog.cycle), not here on the cycle
+            self.runlog.cycle(record, time.time_ns())
+
+    def _status_record(self) -> dict[str, Any]:
+        """The ``/status`` record: the run's counters so far (at the status frame period)."""
+        s = self.summary
+        runlog = self.runlog
+        return {
+            "mode": self.health.mode.name,
+            "cycles": s.cycles,
+            "missed_deadlines": s.missed_deadlines,
+            "frames_sent": s.frames_sent,
+            "frames_received": s.frames_received,
+            "frames_rejected": s.frames_rejected,
+            "error_frames": s.error_frames,
+            "send_failures": s.send_failures,
+            "bus_reopens": s.bus_reopens,
+            "cycle_errors": s.cycle_errors,
+            "log_records": runlog.written if runlog is not None else 0,
+            "log_dropped": runlog.dropped if runlog is not None else 0,
+            "rejections": {
+                f"{name}:{reason.value}": n
+                for (name, reason), n in self.io.receiver.rejections.items()
+            },
+        }
 
     def _output_guard(self, problem: str) -> None:
         """A command that is not a finite duty in [0, 1] was replaced by the failsafe duty."""
@@ -527,6 +583,7 @@ class Daemon:
                 if self.runlog is not None and prio > 1 and _is_fifo():
                     outcome = self.runlog.set_fifo_priority(prio - 1)
                     self._event("realtime", f"realtime log writer thread: {outcome}")
+            self._start_freshness()
             self.link.open()
             self._publish_transitions(self.health.start())
             if handle_signals:
@@ -539,6 +596,8 @@ class Daemon:
             if self.notifier.watchdog_interval:
                 self._tasks.append(loop.create_task(self._watchdog()))
             self._tasks.append(loop.create_task(self._periodic_stats()))
+            if self.freshness is not None:
+                self._tasks.append(loop.create_task(self._keep_freshness()))
             if ready is not None:
                 ready()
             await self._stop.wait()
@@ -549,6 +608,48 @@ class Daemon:
             self._shutdown()
             self.link.detach()
         return self.summary
+
+    # ---- SecOC freshness across restarts (daemon/freshness.py) ---------------------------
+
+    def _start_freshness(self) -> None:
+        """Take the recorded freshness and record the first reserve, before the first frame."""
+        if self.freshness is None or self._freshness_path is None:
+            if self.cfg.security.authenticate:
+                self._event(
+                    "secoc",
+                    "SecOC freshness is not kept across restarts (no security.freshness_file, "
+                    "no $STATE_DIRECTORY): after a restart the peers refuse this daemon's "
+                    "frames until its counters pass the old ones (docs/security.md, Restarts)",
+                    logging.WARNING,
+                )
+            return
+        if self._freshness_warning:
+            self._event("secoc", self._freshness_warning, logging.WARNING)
+        self._record_freshness(self.freshness.reserve(self.now()))
+        starts = ", ".join(
+            f"{n} from {a.freshness + 1}" for n, a in self.freshness.authenticators.items()
+        )
+        self._event("secoc", f"SecOC freshness from {self._freshness_path}: {starts or '-'}")
+
+    def _record_freshness(self, state: freshness.FreshnessState) -> bool:
+        assert self._freshness_path is not None
+        try:
+            freshness.save_state(self._freshness_path, state)
+        except freshness.OutputError as exc:
+            self._event("secoc", f"SecOC freshness not recorded: {exc}", logging.WARNING)
+            return False
+        return True
+
+    async def _keep_freshness(self) -> None:
+        """Record the next reserve when a sender used half of it, and the received values
+        every RX_RECORD_S, in a thread (a write and its fsync must not hold the loop)."""
+        keeper = self.freshness
+        assert keeper is not None
+        while True:
+            await asyncio.sleep(FRESHNESS_CHECK_S)
+            now = self.now()
+            if keeper.due(now):
+                await asyncio.to_thread(self._record_freshness, keeper.reserve(now))
 
     def _start_log(self) -> None:
         if not self._record:
@@ -564,6 +665,7 @@ class Daemon:
             "dbc": self.loaded.dbc_source,
             "bus": f"{self.cfg.bus.interface}:{self.cfg.bus.channel}",
             "corners": ",".join(CORNERS),
+            "secoc": describe_secoc(self.loaded),
         }
         self.runlog = RunLog(self.cfg.logging, meta, directory=self._log_dir)
         self.runlog.start()
@@ -682,6 +784,8 @@ class Daemon:
                 self._event("stop", "failsafe command sent")
         self._event("stop", f"stopping after {self.summary.cycles} cycles")
         self.link.close()
+        if self.freshness is not None and self._freshness_path is not None:
+            self._record_freshness(self.freshness.final())
         self._fill_summary()
         if self.runlog is not None:
             rl = self.runlog

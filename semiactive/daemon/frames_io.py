@@ -21,7 +21,12 @@ from semiactive.config import CORNERS, Config
 from semiactive.control.pipeline import CornerResult
 from semiactive.daemon.health import HealthInputs, SignalHealth, TravelPlausibility
 from semiactive.firmware_interface.amplifier import duties_for_currents
-from semiactive.firmware_interface.codec import Database, FrameEncoder, FrameReceiver
+from semiactive.firmware_interface.codec import (
+    Database,
+    FrameEncoder,
+    FrameReceiver,
+    secure_link,
+)
 from semiactive.firmware_interface.frames import (
     AmplifierStatus,
     ControllerMode,
@@ -32,6 +37,7 @@ from semiactive.firmware_interface.frames import (
     SyncFrame,
     TravelSample,
 )
+from semiactive.firmware_interface.secoc import Authenticator, SecOCKey, Verifier
 from semiactive.recording import OUTPUT_FIELDS, CornerOutputs, Estimates4
 
 log = logging.getLogger("semiactive.daemon")
@@ -63,11 +69,30 @@ class CycleInputs:
 class FrameIO:
     """Receiver, encoder and the last-known values of one daemon."""
 
-    def __init__(self, db: Database, cfg: Config) -> None:
+    def __init__(self, db: Database, cfg: Config, secoc_key: SecOCKey | None = None) -> None:
         self.db = db
         self.cfg = cfg
         self.encoder = FrameEncoder(db)
         self.receiver = FrameReceiver(db, cfg.safety, accept=_TRACKED)
+        sec = cfg.security
+        self.authenticators: dict[str, Authenticator] = {}
+        """SecOC: the authenticators of the messages this daemon sends (DAMPER_COMMAND)."""
+        self.verifiers: dict[str, Verifier] = {}
+        """SecOC: the verifiers of the messages it receives (IMU)."""
+        if sec.authenticate:
+            if secoc_key is None:
+                raise ValueError("security.authenticate is set: FrameIO needs the SecOC key")
+            sent = {ControllerStatus, DamperCommand}  # what the daemon sends
+            sent_names = {db.spec_for(t).name for t in sent}
+            authenticators, self.verifiers = secure_link(
+                db,
+                sec.authenticate,
+                secoc_key,
+                encoder=self.encoder,
+                receiver=self.receiver,
+                window=sec.acceptance_window,
+            )
+            self.authenticators = {n: a for n, a in authenticators.items() if n in sent_names}
         self.plausibility = TravelPlausibility(cfg.safety)
         status_period = db.spec_for(ControllerStatus).cycle_time
         self.status_period_s: float = status_period if status_period else 0.05

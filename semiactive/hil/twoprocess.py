@@ -35,6 +35,8 @@ def write_run_config(cfg: Config, path: Path) -> Path:
     data.pop("source", None)
     data["vehicle"]["damper_map"] = cfg.resolve_ref(cfg.vehicle.damper_map, absolute=True)
     data["dbc"] = cfg.resolve_ref(cfg.dbc, absolute=True)
+    if cfg.security.key_file:  # the SecOC key file's path (never the key)
+        data["security"]["key_file"] = str(cfg.resolve_path(cfg.security.key_file).resolve())
     write_text_atomic(path, yaml.safe_dump(data, sort_keys=False))
     return path
 

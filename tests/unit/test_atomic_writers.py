@@ -27,7 +27,10 @@ ALLOWED: dict[tuple[str, str], str] = {
     ("atomic.py", "write_text"): "the helper itself (onto its temporary file)",
     ("atomic.py", "savefig"): "the helper itself (onto its temporary file)",
     ("campaign/engine.py", "mkdtemp"): "a temporary store, removed after the campaign",
-    ("recording.py", "open"): "a log streamed for hours, created O_EXCL by daemon/logwriter.py "
+    (
+        "recording/__init__.py",
+        "open",
+    ): "a log streamed for hours, created O_EXCL by daemon/logwriter.py "
     "(never replaces a file) and fsynced there when each part is closed",
     ("hil/twoprocess.py", "open"): "the child daemon's stderr, in a private temporary directory",
     ("hil/twoprocess.py", "mkdtemp"): "the private temporary directory of a HIL run",

@@ -214,7 +214,7 @@ T_SAME_SECOND = 1_797_300_000.25
 def _fill(log: RunLog, tag: int, n: int) -> None:
     for i in range(n):
         log.frame("tx", can.Message(arbitration_id=0x200 + tag, data=bytes([tag] * 8)), i)
-        log.cycle({"cycle": i, "tag": tag}, i)
+        log.cycle({"cycle": tag * 1_000_000 + i}, i)  # the run's tag in its cycle numbers
     log.event("stop", f"run {tag} stopping", n)
 
 
@@ -236,7 +236,7 @@ def test_two_runs_in_the_same_second_get_two_files_and_keep_every_record(tmp_pat
     for log, path, tag, n in ((a, fa, 1, 3000), (b, fb, 2, 2000)):
         frames = list(read_frames(path))  # complete, summary and all
         assert len(frames) == n and {f.data for f in frames} == {bytes([tag] * 8)}
-        assert [c["tag"] for c in read_cycles(path)] == [tag] * n
+        assert [c["cycle"] for c in read_cycles(path)] == [tag * 1_000_000 + i for i in range(n)]
         assert [e["message"] for e in read_events(path)] == [f"run {tag} stopping"]
         assert read_metadata(path)["run"] == path.name.removesuffix("-0001.mcap")
         assert log.dropped == 0

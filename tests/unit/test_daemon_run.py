@@ -10,7 +10,6 @@ from __future__ import annotations
 import asyncio
 import errno
 import itertools
-import json
 import math
 import time
 from collections.abc import AsyncIterator, Callable
@@ -313,10 +312,59 @@ def test_cycle_records_hold_the_controller_state(cfg: Config) -> None:
         summary_mcap = make_reader(fh).get_summary()
     assert summary_mcap is not None
     [schema] = [s for s in summary_mcap.schemas.values() if s.name == "semiactive.ControlCycle"]
-    assert json.loads(schema.data) == CYCLE_SCHEMA
+    # format 2: the channel's schema is ControlCycle's FileDescriptorSet (issue 15)
+    from google.protobuf import descriptor_pb2
+
+    from semiactive.recording.schemas import ControlCycle
+
+    assert schema.encoding == "protobuf"
+    files = descriptor_pb2.FileDescriptorSet.FromString(schema.data).file
+    [cc] = [m for f in files for m in f.message_type if m.name == "ControlCycle"]
+    assert [f.name for f in cc.field] == list(ControlCycle.DESCRIPTOR.fields_by_name)
     frames = list(read_frames(path))
     assert sum(f.direction == "tx" for f in frames) == summary.frames_sent
     assert sum(f.direction == "rx" for f in frames) == summary.frames_received
+
+
+def test_a_remote_frame_is_logged_as_one(cfg: Config) -> None:
+    """Issue 14.15: an RTR frame on the bus reached /can/rx as a 0-byte data frame."""
+
+    async def main() -> RunSummary:
+        async with running(cfg) as (_, feeder, finish):
+            await feeder.step(0)
+            feeder.bus.send(
+                can.Message(arbitration_id=0x7AB, is_extended_id=False, is_remote_frame=True, dlc=6)
+            )
+            for k in range(1, 5):
+                await feeder.step(k)
+            return await finish()
+
+    summary = run(main())
+    [path] = summary.log_files
+    [rtr] = [f for f in read_frames(path, directions=["rx"]) if f.arbitration_id == 0x7AB]
+    assert rtr.is_remote and rtr.dlc == 6 and rtr.data == b"" and not rtr.is_extended
+
+
+def test_status_records_carry_the_counters_at_the_status_period(cfg: Config) -> None:
+    """/status (issue 15): the daemon's counters, one record per CONTROLLER_STATUS frame."""
+    from semiactive.recording import read_status
+
+    async def main() -> tuple[RunSummary, int]:
+        async with running(cfg) as (daemon, feeder, finish):
+            for k in range(250):
+                await feeder.step(k)
+            period = daemon.status_period_cycles
+            return await finish(), period
+
+    summary, period = run(main())
+    [path] = summary.log_files
+    statuses = list(read_status(path))
+    assert len(statuses) == len(range(0, 250, period)) >= 2
+    assert [s["cycles"] for s in statuses] == list(range(0, 250, period))
+    received = [s["frames_received"] for s in statuses]
+    assert received == sorted(received) and received[-1] > 0
+    assert statuses[-1]["mode"] == "ACTIVE" and statuses[-1]["rejections"] == {}
+    assert statuses[-1]["frames_sent"] > 0 and statuses[-1]["log_records"] > 0
 
 
 _JSON_TYPES = {
@@ -441,7 +489,15 @@ def test_imu_trigger_runs_one_cycle_per_imu_frame_and_a_backup_without(
                     cmd = await feeder.next_command()
                     assert cmd.sync_cycle is None
                 assert s.cycles - s.backup_cycles == k + 1
-            # (Whether it reached ACTIVE depends on wall-clock staleness here: not asserted.)
+            # Reaching ACTIVE takes recover_cycles valid cycles in a row, judged on the wall
+            # clock: a loaded machine may need more frames than the 40 above, so feed on until
+            # it is ACTIVE (the FAILSAFE below is only reachable from a controlling mode).
+            k = 40
+            while daemon.health.mode != ControllerMode.ACTIVE:
+                assert k < 5000, f"never ACTIVE: {daemon.health.mode.name} ({daemon.health.reason})"
+                feeder.sensors(k)
+                await feeder.next_command()
+                k += 1
             # The IMU goes quiet: the backup timer still runs cycles, which go FAILSAFE.
             backups = daemon.summary.backup_cycles
             while daemon.summary.backup_cycles < backups + 3:
