@@ -96,7 +96,9 @@ class NodeStats:
     periods: int = 0
     sim_time: float = 0.0
     frames_sent: Counter[str] = field(default_factory=Counter)
-    """Frames per DBC message name (SYNC and the flood included)."""
+    """Frames handed to the bus per DBC message name (SYNC included, the flood as
+    ``<flood>``), counted when sent: frames made but never sent (the last period of a lockstep
+    run, a stop) do not count."""
     faulted: Counter[str] = field(default_factory=Counter)
     """Frames a fault acted on, by ``"<kind> <MESSAGE>"`` (dropped, stuck, bad CRC, ...)."""
     commands_accepted: int = 0
@@ -421,7 +423,6 @@ class VehicleNodeCore:
             if stuck is not sample:
                 self.stats.faulted[f"stuck {name}"] += 1
             out.append(self._encode(target, stuck))
-            self.stats.frames_sent[name] += 1
         out.extend(self._flood(now))
         return out
 
@@ -447,7 +448,6 @@ class VehicleNodeCore:
                         check=False,
                     )
                 )
-            self.stats.frames_sent["<flood>"] += n
             self.stats.faulted[f"flood 0x{f.can_id:03X}"] += n
         return out
 
@@ -456,8 +456,12 @@ class VehicleNodeCore:
         if self.silent():
             return None
         self.stats.sync_sent += 1
-        self.stats.frames_sent["SYNC"] += 1
         return self.encoder.encode(SyncFrame(self.k), timestamp=self.t)
+
+    def sent(self, msg: can.Message) -> None:
+        """Count a frame the clock handed to the bus (``NodeStats.frames_sent``)."""
+        spec = self.db.spec_by_id(msg.arbitration_id)
+        self.stats.frames_sent[spec.name if spec is not None else "<flood>"] += 1
 
 
 # ---- clocks -------------------------------------------------------------------------------
@@ -465,9 +469,10 @@ class VehicleNodeCore:
 Progress = Callable[[VehicleNodeCore], None]
 
 
-def _send_all(bus: Any, frames: list[can.Message]) -> None:
+def _send_all(bus: Any, core: VehicleNodeCore, frames: list[can.Message]) -> None:
     for msg in frames:
         bus.send(msg)
+        core.sent(msg)
 
 
 class LockstepClock:
@@ -528,10 +533,10 @@ class LockstepClock:
         frames = core.start()
         first = True
         while not core.done and not (stop is not None and stop.is_set()):
-            _send_all(self.bus, frames)
+            _send_all(self.bus, core, frames)
             sync = core.sync_frame()
             if sync is not None:
-                self.bus.send(sync)
+                _send_all(self.bus, core, [sync])
                 if first:
                     self._first_reply(sync, stop)
                     first = False
@@ -559,9 +564,8 @@ class LockstepClock:
                     f"{self.startup_timeout:g} s: is the daemon running on this bus with "
                     "--trigger sync?"
                 )
-            self.bus.send(sync)
+            _send_all(self.bus, self.core, [sync])
             self.core.stats.sync_sent += 1
-            self.core.stats.frames_sent["SYNC"] += 1
 
 
 class RealtimeClock:
@@ -599,7 +603,7 @@ class RealtimeClock:
         st.clock = self.kind
         dt = core.dt
         t0 = time.monotonic()
-        _send_all(self.bus, core.start())
+        _send_all(self.bus, core, core.start())
         while not core.done and not (stop is not None and stop.is_set()):
             deadline = t0 + (core.k + 1) * dt
             self._drain_until(deadline)
@@ -613,7 +617,7 @@ class RealtimeClock:
             for _ in range(behind + 1):
                 if core.done:
                     break
-                _send_all(self.bus, core.step())
+                _send_all(self.bus, core, core.step())
                 if self.progress is not None and core.k % self.progress_every == 0:
                     self.progress(core)
         st.wall_time = time.monotonic() - t0

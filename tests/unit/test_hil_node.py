@@ -416,3 +416,35 @@ def test_substeps_refine_the_same_trajectory(cfg: Config) -> None:
     assert max(abs(x - y) for x, y in zip(a, b, strict=True)) < 0.02 * max(map(abs, a))  # same
     with pytest.raises(ValueError, match="substeps must be >= 1"):
         VehicleNodeCore(cfg, scenario(), substeps=0)
+
+
+class _CountingBus(_Bus):
+    """The answering fake bus that also counts the frames it was really handed, by message."""
+
+    def __init__(self, core: VehicleNodeCore) -> None:
+        super().__init__(core)
+        self.core = core
+        self.seen: dict[str, int] = {}
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        spec = self.core.db.spec_by_id(msg.arbitration_id)
+        name = spec.name if spec is not None else "<flood>"
+        self.seen[name] = self.seen.get(name, 0) + 1
+        super().send(msg, timeout)
+
+
+@pytest.mark.parametrize("clock", ["lockstep", "realtime"])
+def test_frames_sent_counts_exactly_the_frames_put_on_the_bus(cfg: Config, clock: str) -> None:
+    # issue 14.15: the lockstep clock counted the frames of the last period, never sent
+    flood = [{"kind": "flood", "at": 0.0, "duration": 0.05, "rate_hz": 2000, "can_id": 0x7E0}]
+    core = VehicleNodeCore(cfg, scenario(flood, t=0.03))
+    bus = _CountingBus(core)
+    if clock == "lockstep":
+        stats = LockstepClock(core, bus, reply_timeout=0.01).run()
+    else:
+        from semiactive.hil_sim.node import RealtimeClock
+
+        stats = RealtimeClock(core, bus).run()
+    assert stats.periods == 30
+    assert dict(stats.frames_sent) == bus.seen
+    assert bus.seen["IMU"] == (31 if clock == "realtime" else 30)
