@@ -13,6 +13,9 @@ GenMsgCycleTime, and after such a gap it again needs ``valid_after`` good frames
 check accepts a step of 1..``counter_max_step`` (3) modulo the counter range; a repeat or a
 larger jump is rejected (the jump re-synchronises the expected counter, so a restarted sender
 costs one frame). The first frame, and the first after a stale gap, set the counter reference.
+Every counter step of ``s > 1`` (accepted or a jump) counts ``s - 1`` frames as *missed*
+(``ReceiverStats.missed``, per message :meth:`FrameReceiver.missed_by_message`): frames lost on
+the way (socket queue overflow, a sender skipping), a lower bound since the counter wraps.
 
 Time: every method takes ``now`` in seconds from the caller (monotonic or simulated time); this
 module never reads a clock.
@@ -264,6 +267,8 @@ class _Track:
     last_counter: int | None = None
     latest: Any = None
     accepted: int = 0
+    missed: int = 0
+    """Frames lost according to the counter's gaps (lower bound: the counter wraps)."""
 
     @classmethod
     def of(cls, spec: MessageSpec, stale_cycles: int) -> _Track:
@@ -305,6 +310,10 @@ class ReceiverStats:
     rejected: int = 0
     ignored: int = 0
     """Known messages the receiver does not track (not a rejection)."""
+    missed: int = 0
+    """Not a received frame: frames of tracked messages that never arrived, judged by the gaps
+    in their rolling counters (a step of ``s`` means ``s - 1`` missed; a lower bound, the
+    counter wraps after 16)."""
 
 
 class FrameReceiver:
@@ -374,6 +383,9 @@ class FrameReceiver:
                 step = (counter - last) % track.counter_modulus
                 if step == 0:
                     return self._reject(track, RejectReason.COUNTER_REPEAT)
+                if step > 1:
+                    track.missed += step - 1
+                    self.stats.missed += step - 1
                 if step > self._max_step:
                     track.last_counter = counter
                     return self._reject(track, RejectReason.COUNTER_JUMP)
@@ -436,6 +448,14 @@ class FrameReceiver:
     def accepted(self, sample_type: type[Any]) -> int:
         """Number of accepted frames of this type."""
         return self._track(sample_type).accepted
+
+    def missed(self, sample_type: type[Any]) -> int:
+        """Frames of this type lost according to its counter's gaps (see ``ReceiverStats``)."""
+        return self._track(sample_type).missed
+
+    def missed_by_message(self) -> dict[str, int]:
+        """Counter-gap losses by message name (tracked messages with a counter, 0 included)."""
+        return {t.name: t.missed for t in self._tracks.values() if t.counter_modulus}
 
     def rejections_by_reason(self) -> dict[RejectReason, int]:
         out: Counter[RejectReason] = Counter()

@@ -357,3 +357,21 @@ def test_hypothesis_random_frames(frames: list[can.Message], times: list[float])
     for k, msg in enumerate(frames):
         assert rx.receive(msg, times[k % len(times)]) is None or rx.last_rejection is None
     _check_accounting(rx, len(frames))
+
+
+def test_counter_gaps_count_the_frames_missed_per_message() -> None:
+    # issue 14.12: lost frames were invisible; a step of s means s - 1 frames never arrived
+    enc = FrameEncoder(DB)
+    frames = [enc.encode(IMU) for _ in range(16)]
+    rx = FrameReceiver(DB, SafetyConfig(counter_max_step=3))
+    assert rx.receive(frames[0], 0.0) is not None
+    assert rx.receive(frames[1], 0.0) is not None  # step 1: none missed
+    assert rx.missed(ImuSample) == 0
+    assert rx.receive(frames[3], 0.0) is not None  # step 2, accepted: one missed
+    assert rx.missed(ImuSample) == 1
+    assert rx.receive(frames[10], 0.0) is None  # step 7, a jump: six more missed
+    assert rx.missed(ImuSample) == 7 and rx.stats.missed == 7
+    assert rx.receive(frames[10], 0.0) is None  # a repeat loses nothing
+    assert rx.missed_by_message()["IMU"] == 7
+    assert rx.missed_by_message()["TRAVEL"] == 0
+    assert "SYNC" not in rx.missed_by_message()  # no counter, no gaps to see
