@@ -4,6 +4,14 @@ back-off, and :class:`BusLink`, which owns the bus for the daemon.
 Any python-can interface works: ``socketcan`` on ``can0`` in the vehicle, ``vcan0`` in the vcan
 tests, ``virtual`` in-process. A failed bus is shut down and reopened with exponential back-off
 (capped at ``BusConfig.reopen_backoff_max``); the daemon keeps cycling meanwhile.
+
+``socketcan`` opens :class:`DropCountingSocketcanBus`: python-can's SocketCAN bus with the
+socket option ``SO_RXQ_OVFL`` on, so the kernel says how many frames it dropped because the
+socket's receive queue was full (issue 14.12: under a flood the daemon saw ~4 % of the frames
+and nothing said so). python-can's own receive path takes exactly one ancillary message (the
+timestamp) and asserts so, hence the receive path here: the same ``recvmsg`` with room for both
+control messages, parsed by :func:`parse_ancillary`, and ``is_rx`` from ``MSG_CONFIRM`` (set
+only on a frame this socket itself sent, if ``receive_own_messages`` is on).
 """
 
 from __future__ import annotations
@@ -11,10 +19,15 @@ from __future__ import annotations
 import asyncio
 import errno
 import logging
-from collections.abc import Callable
+import select
+import socket
+import struct
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import can
+from can.interfaces.socketcan import constants as sc
+from can.interfaces.socketcan.socketcan import SocketcanBus, dissect_can_frame
 
 from semiactive.config import BusConfig
 from semiactive.errors import UserError
@@ -30,13 +43,112 @@ FATAL_ERRNOS = frozenset(
 )
 
 
+SO_RXQ_OVFL = 40
+"""``SOL_SOCKET`` option (asm-generic/socket.h; Python's socket module does not name it): the
+kernel attaches the socket's count of dropped frames (uint32) to every frame received after
+the first drop."""
+_TIMESPEC = struct.Struct("@ll")
+_DROPS = struct.Struct("@I")
+ANCILLARY_BUFFER = socket.CMSG_SPACE(_TIMESPEC.size) + socket.CMSG_SPACE(_DROPS.size)
+"""Room for both control messages of a received frame: the timestamp and the drop count."""
+
+
+def parse_ancillary(ancdata: Sequence[tuple[int, int, bytes]]) -> tuple[float, int | None]:
+    """(receive timestamp [s, CLOCK_REALTIME], the socket's dropped-frame count or None if the
+    kernel sent none, i.e. nothing dropped yet) from ``recvmsg``'s ancillary data. Other
+    control messages are ignored; a truncated one raises ``can.CanOperationError``."""
+    timestamp = 0.0
+    drops: int | None = None
+    for level, kind, data in ancdata:
+        if level != socket.SOL_SOCKET:
+            continue
+        if kind == sc.SO_TIMESTAMPNS:
+            if len(data) < _TIMESPEC.size:
+                raise can.CanOperationError(f"truncated SO_TIMESTAMPNS ({len(data)} bytes)")
+            sec, nsec = _TIMESPEC.unpack_from(data)
+            timestamp = sec + nsec * 1e-9
+        elif kind == SO_RXQ_OVFL:
+            if len(data) < _DROPS.size:
+                raise can.CanOperationError(f"truncated SO_RXQ_OVFL ({len(data)} bytes)")
+            (drops,) = _DROPS.unpack_from(data)
+    return timestamp, drops
+
+
+def message_from_frame(
+    frame: bytes, timestamp: float, msg_flags: int, channel: Any = None
+) -> can.Message:
+    """A ``can.Message`` from a raw ``struct can_frame``/``canfd_frame`` as python-can's
+    ``capture_message`` makes it, except ``is_rx``: False only for this socket's own frame
+    (``MSG_CONFIRM``), so frames of other local processes (``cansend``) count as received."""
+    can_id, dlc, flags, data = dissect_can_frame(frame)
+    extended = bool(can_id & sc.CAN_EFF_FLAG)
+    return can.Message(
+        timestamp=timestamp,
+        channel=channel,
+        arbitration_id=can_id & (0x1FFFFFFF if extended else 0x7FF),
+        is_extended_id=extended,
+        is_remote_frame=bool(can_id & sc.CAN_RTR_FLAG),
+        is_error_frame=bool(can_id & sc.CAN_ERR_FLAG),
+        is_fd=len(frame) == sc.CANFD_MTU,
+        is_rx=not msg_flags & socket.MSG_CONFIRM,
+        bitrate_switch=bool(flags & sc.CANFD_BRS),
+        error_state_indicator=bool(flags & sc.CANFD_ESI),
+        dlc=dlc,
+        data=data,
+    )
+
+
+class DropCountingSocketcanBus(SocketcanBus):
+    """python-can's SocketCAN bus that also counts the frames the kernel dropped for it.
+
+    ``rx_dropped``: frames dropped since this socket was opened because its receive queue was
+    full (``SO_RXQ_OVFL``; the kernel's 32-bit counter is unwrapped).
+    """
+
+    def __init__(self, channel: str = "", **kwargs: Any) -> None:
+        super().__init__(channel=channel, **kwargs)
+        self.rx_dropped = 0
+        self._drops_raw = 0
+        self.socket.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
+
+    def note_drops(self, raw: int | None) -> None:
+        """Take the kernel's (wrapping uint32) drop count of a received frame."""
+        if raw is None:
+            return
+        self.rx_dropped += (raw - self._drops_raw) & 0xFFFFFFFF
+        self._drops_raw = raw
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        try:
+            ready, _, _ = select.select([self.socket], [], [], timeout)
+        except OSError as error:
+            raise can.CanOperationError(
+                f"Failed to receive: {error.strerror}", error.errno
+            ) from error
+        if not ready:
+            return None, self._is_filtered
+        try:
+            frame, ancdata, msg_flags, addr = self.socket.recvmsg(sc.CANFD_MTU, ANCILLARY_BUFFER)
+        except OSError as error:
+            raise can.CanOperationError(
+                f"Error receiving: {error.strerror}", error.errno
+            ) from error
+        timestamp, drops = parse_ancillary(ancdata)
+        self.note_drops(drops)
+        channel = self.channel or (addr[0] if isinstance(addr, tuple) else addr)
+        return message_from_frame(frame, timestamp, msg_flags, channel), self._is_filtered
+
+
 def open_bus(cfg: BusConfig) -> can.BusABC:
-    """``can.Bus`` with the configured interface, channel, bitrate, FD flag and options."""
+    """``can.Bus`` with the configured interface, channel, bitrate, FD flag and options
+    (``socketcan``: :class:`DropCountingSocketcanBus`)."""
     kwargs: dict[str, Any] = {"bitrate": cfg.bitrate, "fd": cfg.fd, **cfg.options}
     if cfg.interface == "virtual":
         # The virtual bus takes no bitrate; keeping it harmless avoids a confusing warning.
         kwargs.pop("bitrate", None)
     try:
+        if cfg.interface == "socketcan":
+            return DropCountingSocketcanBus(channel=cfg.channel, **kwargs)
         return can.Bus(interface=cfg.interface, channel=cfg.channel, **kwargs)
     except (can.CanError, OSError, ValueError, ImportError, TypeError) as exc:
         raise BusOpenError(f"cannot open CAN bus {cfg.interface}:{cfg.channel}: {exc}") from exc
@@ -161,6 +273,13 @@ class BusLink:
         self._reopen_task: asyncio.Task[None] | None = None
         self._reset_backoff_on_send = False
         self._consecutive_send_failures = 0
+        self._drops_closed = 0
+
+    @property
+    def socket_drops(self) -> int:
+        """Frames the kernel dropped from the receive queue, over every bus opened (0 for
+        buses that cannot tell: anything but :class:`DropCountingSocketcanBus`)."""
+        return self._drops_closed + int(getattr(self.bus, "rx_dropped", 0))
 
     @property
     def name(self) -> str:
@@ -204,6 +323,7 @@ class BusLink:
     def close(self) -> None:
         """Stop receiving and shut the bus down (errors of a dead interface are ignored)."""
         notifier, bus = self._notifier, self.bus
+        self._drops_closed += int(getattr(bus, "rx_dropped", 0))
         self._notifier = self.bus = None
         if notifier is not None:
             try:

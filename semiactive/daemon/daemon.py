@@ -37,7 +37,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +49,7 @@ from semiactive.control.damper_map import DamperMap
 from semiactive.control.pipeline import CornerResult
 from semiactive.daemon import frames_io
 from semiactive.daemon.bus import SEND_FAILURES_PER_SECOND_FOR_REOPEN, BusFactory, BusLink
+from semiactive.daemon.busmon import BusMonitor, Evidence
 from semiactive.daemon.health import HealthMonitor, Transition
 from semiactive.daemon.logwriter import RunLog
 from semiactive.daemon.ratekeeper import (
@@ -62,13 +63,15 @@ from semiactive.daemon.ratekeeper import (
 from semiactive.daemon.sdnotify import SdNotifier
 from semiactive.errors import UserError
 from semiactive.firmware_interface.codec import Database
-from semiactive.firmware_interface.frames import ControllerMode
+from semiactive.firmware_interface.frames import BusHealth, ControllerMode
 from semiactive.recording import CycleRecord
 
 log = logging.getLogger("semiactive.daemon")
 
 STATS_INTERVAL_S = 60.0
 """How often the running daemon logs its cycle/lateness statistics."""
+LOSS_EVENT_INTERVAL_S = 1.0
+"""Frames lost (socket drops, counter gaps): at most one ``loss`` event this often."""
 
 OVERLOAD_WINDOW_S = 5.0
 """Timer trigger: how often the share of missed deadlines is checked."""
@@ -114,6 +117,22 @@ class RunSummary:
     bus_failures: int = 0
     bus_reopens: int = 0
     error_frames: int = 0
+    own_echoes: int = 0
+    """Frames this daemon sent that came back to it (``receive_own_messages``): not received."""
+    rejections: dict[str, int] = field(default_factory=dict)
+    """Rejected frames by ``"MESSAGE:reason"`` (``<unknown>`` for IDs not in the DBC)."""
+    socket_drops: int = 0
+    """Frames the kernel dropped from the full receive queue (SocketCAN ``SO_RXQ_OVFL``)."""
+    frames_missed: dict[str, int] = field(default_factory=dict)
+    """Frames missed according to each protected message's rolling counter."""
+    foreign_frames: int = 0
+    """Frames of the controller's own messages sent by another node."""
+    bus_alarms: int = 0
+    """Times the bus alarm was raised (FAILSAFE while it lasts)."""
+    bus_evidence: dict[str, int] = field(default_factory=dict)
+    """What raised or held the bus alarm, by ``"<kind> <MESSAGE>"``."""
+    heave_residual_ratio_max: float = 0.0
+    """Largest IMU heave residual over its plausibility bound seen (1 = the bound)."""
     backup_cycles: int = 0
     """imu trigger: cycles the backup timer ran because no IMU frame came."""
     cycle_errors: int = 0
@@ -148,7 +167,12 @@ class RunSummary:
         return (
             f"{self.cycles} cycles ({self.missed_deadlines} missed deadlines{lat_text}), "
             f"frames sent={self.frames_sent} received={self.frames_received} "
-            f"rejected={self.frames_rejected}, send failures {self.send_failures}, "
+            f"rejected={self.frames_rejected}{_counts(self.rejections)}, "
+            f"lost: {self.socket_drops} dropped by the socket queue, "
+            f"{sum(self.frames_missed.values())} missed by counter gaps"
+            f"{_counts(self.frames_missed)}, bus alarms {self.bus_alarms}"
+            f"{_counts(self.bus_evidence)} (foreign frames {self.foreign_frames}), "
+            f"send failures {self.send_failures}, "
             f"bus reopens {self.bus_reopens}, final mode {self.mode}; "
             f"log: {logs} ({self.log_records} records, {self.log_dropped} dropped"
             + (
@@ -164,6 +188,12 @@ class RunSummary:
             + (f", FAILED: {self.log_failed}" if self.log_failed else "")
             + ")"
         )
+
+
+def _counts(counts: dict[str, int]) -> str:
+    """`` (a 3, b 1)`` of the non-zero counts, "" if none."""
+    parts = [f"{k} {n}" for k, n in sorted(counts.items()) if n]
+    return f" ({', '.join(parts)})" if parts else ""
 
 
 @dataclass(frozen=True)
@@ -228,6 +258,15 @@ class Daemon:
         self.controller = VehicleController(cfg, self.loaded.damper_map, dt=self.dt)
         self.io = frames_io.FrameIO(self.loaded.database, cfg)
         self.health = HealthMonitor(cfg.safety, wait_grace_cycles=max(1, int(self.rate_hz)))
+        self.busmon = BusMonitor(
+            self.loaded.database,
+            cfg,
+            self.loaded.damper_map,
+            frame_timestamps=self.trigger != "sync",
+        )
+        self._bus_alarm = ""
+        self._loss_seen = (0, 0)
+        self._loss_logged_at = -1e9
         self._log_dir = Path(log_dir) if log_dir is not None else None
         self._record = cfg.logging.enabled if record is None else record
         self._realtime = realtime
@@ -254,6 +293,8 @@ class Daemon:
         self._receive_errors_logged = 0
         self._tasks: list[asyncio.Task[Any]] = []
         self.status_period_cycles = max(1, round(self.io.status_period_s * self.rate_hz))
+        health_period = self.loaded.database.spec_for(BusHealth).cycle_time or 0.1
+        self.health_period_cycles = max(1, round(health_period * self.rate_hz))
         self._map_text = describe_map(self.loaded.damper_map)
 
     # ---- clock ----------------------------------------------------------------------------
@@ -309,17 +350,26 @@ class Daemon:
             self.summary.error_frames += 1
             self.io.note_error_frame(msg, self._event)
             return
+        if not msg.is_rx:
+            # our own frame looped back (receive_own_messages): neither received nor a sender
+            self.summary.own_echoes += 1
+            return
         self.summary.frames_received += 1
         if self.runlog is not None:
             self.runlog.frame("rx", msg, time.time_ns())
+        now = self.now()
         try:
-            sample = self.io.receive(msg, self.now())
+            sample = self.io.receive(msg, now)
         except Exception as exc:  # a receiver bug must not kill the daemon
             self.summary.frames_rejected += 1
             if self._receive_errors_logged < 10:
                 self._receive_errors_logged += 1
                 log.error("frame 0x%x could not be decoded: %s", msg.arbitration_id, exc)
             return
+        rx = self.io.receiver
+        evidence = self.busmon.frame(msg, now, sample, rx.last_rejection, rx.last_missed > 0)
+        if evidence is not None and self.busmon.should_log(evidence, now):
+            self._evidence_event(evidence)
         if sample is None:
             return
         if self.trigger == "sync" and self.io.is_sync(sample):
@@ -327,6 +377,59 @@ class Daemon:
             self._cycle(None, 0, self.sync_clock.cycle)
         elif self.trigger == "imu" and self.io.is_imu(sample):
             self._cycle(None, 0, None)
+
+    def _evidence_event(self, ev: Evidence) -> None:
+        self._event(
+            "bus_alarm",
+            f"bus alarm ({ev.kind.name.lower()}): {ev.text}; FAILSAFE while it lasts",
+            logging.ERROR,
+            alarm=ev.kind.name.lower(),
+            frame=ev.message,
+            count=self.busmon.evidence[f"{ev.kind.name.lower()} {ev.message}"],
+        )
+
+    def _bus_alarm_now(self, t: float) -> str:
+        """The bus alarm for this cycle; an event when it clears."""
+        alarm = self.busmon.alarm(t)
+        if self._bus_alarm and not alarm:
+            self._event("bus_alarm", "bus alarm cleared: no more evidence", logging.WARNING)
+        self._bus_alarm = alarm
+        return alarm
+
+    def _note_loss(self, t: float) -> None:
+        """A ``loss`` event when frames were dropped or missed since the last one (<= 1/s)."""
+        drops = self.link.socket_drops
+        missed = self.io.receiver.stats.missed
+        seen_drops, seen_missed = self._loss_seen
+        if (drops, missed) == (seen_drops, seen_missed) or (
+            t - self._loss_logged_at < LOSS_EVENT_INTERVAL_S
+        ):
+            return
+        self._loss_seen = (drops, missed)
+        self._loss_logged_at = t
+        by_msg = self.io.receiver.missed_by_message()
+        self._event(
+            "loss",
+            f"frames lost: {drops - seen_drops} dropped by the receive socket queue (full), "
+            f"{missed - seen_missed} missed by counter gaps; totals {drops} dropped, "
+            f"{missed} missed{_counts(by_msg)}",
+            logging.WARNING,
+            socket_drops=drops,
+            missed=missed,
+            missed_by_message=by_msg,
+        )
+
+    def _bus_health(self, t: float) -> can.Message:
+        rx = self.io.receiver
+        return self.io.encoder.encode(
+            BusHealth(
+                self.busmon.alarm_kind(t),
+                self.busmon.foreign_frames,
+                self.link.socket_drops,
+                rx.stats.missed,
+                rx.stats.rejected,
+            )
+        )
 
     # ---- the cycle ------------------------------------------------------------------------
 
@@ -340,7 +443,9 @@ class Daemon:
 
         # read
         inputs = self.io.read_inputs(t)
-        transitions = self.health.update(inputs.health)
+        alarm = self._bus_alarm_now(t)
+        health_inputs = replace(inputs.health, bus_alarm=alarm) if alarm else inputs.health
+        transitions = self.health.update(health_inputs)
         if transitions:
             self._publish_transitions(transitions)
 
@@ -379,6 +484,9 @@ class Daemon:
                     self.health.corner_failsafe,
                 )
             )
+        if n % self.health_period_cycles == 0:
+            self.link.send(self._bus_health(t))
+            self._note_loss(t)
 
         self.summary.cycles = n + 1
         self.summary.missed_deadlines += missed
@@ -435,6 +543,7 @@ class Daemon:
             )
             return False
         self.controller.set_damper_map(dmap)
+        self.busmon.heave.set_damper_map(dmap)
         self._map_text = describe_map(dmap)
         self.summary.reloads += 1
         self._event("reload", f"calibration reloaded: {self._map_text}", ok=True)
@@ -612,10 +721,19 @@ class Daemon:
                     if lat.get("samples")
                     else ""
                 )
-                + f", {s.frames_rejected} frames rejected, {s.log_dropped} log records dropped",
+                + f", {s.frames_rejected} frames rejected{_counts(s.rejections)}"
+                + f", {s.socket_drops} dropped by the socket queue"
+                + f", {sum(s.frames_missed.values())} missed by counter gaps"
+                + f"{_counts(s.frames_missed)}, bus alarms {s.bus_alarms}"
+                + f", {s.log_dropped} log records dropped",
                 cycles=s.cycles,
                 missed=s.missed_deadlines,
                 lateness=lat,
+                rejections=s.rejections,
+                socket_drops=s.socket_drops,
+                frames_missed=s.frames_missed,
+                bus_alarms=s.bus_alarms,
+                foreign_frames=s.foreign_frames,
             )
 
     def _shutdown(self) -> None:
@@ -651,6 +769,14 @@ class Daemon:
     def _fill_summary(self) -> None:
         s = self.summary
         s.frames_rejected = self.io.rejected()
+        rx = self.io.receiver
+        s.rejections = {f"{m}:{r.value}": n for (m, r), n in sorted(rx.rejections.items())}
+        s.frames_missed = rx.missed_by_message()
+        s.socket_drops = self.link.socket_drops
+        s.foreign_frames = self.busmon.foreign_frames
+        s.bus_alarms = self.busmon.alarms
+        s.bus_evidence = dict(self.busmon.evidence)
+        s.heave_residual_ratio_max = round(self.busmon.heave.residual_ratio_max, 4)
         if self._ratekeeper is not None:
             s.lateness = self._ratekeeper.report()
         s.cycle_time = self._cycle_hist.summary()

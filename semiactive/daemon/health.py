@@ -54,6 +54,9 @@ class HealthInputs:
     """Fault bits reported by a valid amplifier status (0 = no fault)."""
     fault_text: str = ""
     """Human-readable decoding of ``amplifier_faults`` for the log."""
+    bus_alarm: str = ""
+    """Why the bus cannot be trusted (a second sender, a spoofer, implausible signals; see
+    :mod:`semiactive.daemon.busmon`); non-empty puts every corner in FAILSAFE."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,6 +113,8 @@ class HealthMonitor:
         elif inputs.amplifier_faults:
             text = f" ({inputs.fault_text})" if inputs.fault_text else ""
             problems.append(f"amplifier fault bits 0x{inputs.amplifier_faults:x}{text}")
+        if inputs.bus_alarm:
+            problems.append(f"bus alarm: {inputs.bus_alarm}")
         return problems
 
     def update(self, inputs: HealthInputs) -> list[Transition]:

@@ -349,6 +349,8 @@ class FrameReceiver:
         self.stats = ReceiverStats()
         self.last_rejection: Rejection | None = None
         """The rejection of the latest ``receive`` call (None if it accepted or ignored)."""
+        self.last_missed = 0
+        """Frames the latest ``receive`` call's counter step skipped (0: none or no counter)."""
         self._max_step = self.safety.counter_max_step
         self._valid_after = self.safety.valid_after
         self._invalid_after = self.safety.invalid_after
@@ -358,6 +360,7 @@ class FrameReceiver:
     def receive(self, msg: can.Message, now: float) -> Sample | None:
         """Check and decode one frame; the sample if accepted, else None (rejected/ignored)."""
         self.last_rejection = None
+        self.last_missed = 0
         frame_id = msg.arbitration_id
         track = self._tracks.get(frame_id)
         if msg.is_extended_id or msg.is_fd or msg.is_error_frame or msg.is_remote_frame:
@@ -386,6 +389,7 @@ class FrameReceiver:
                 if step > 1:
                     track.missed += step - 1
                     self.stats.missed += step - 1
+                    self.last_missed = step - 1
                 if step > self._max_step:
                     track.last_counter = counter
                     return self._reject(track, RejectReason.COUNTER_JUMP)

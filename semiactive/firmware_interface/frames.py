@@ -136,6 +136,36 @@ class ControllerStatus:
     degraded: CornerFlags = NO_FAULTS
 
 
+class BusAlarm(IntEnum):
+    """Why the controller's bus alarm is raised (BUS_HEALTH ``BH_Alarm``; the larger value wins
+    while several kinds of evidence come in: see :mod:`semiactive.daemon.busmon`)."""
+
+    NONE = 0
+    FOREIGN_SENDER = 1
+    """Another node sends one of the controller's own messages."""
+    TWO_SENDERS = 2
+    """Two nodes send one message the controller reads (counter pattern or rate)."""
+    IMPLAUSIBLE = 3
+    """The IMU's heave acceleration does not fit the suspension forces."""
+
+
+@dataclass(frozen=True, slots=True)
+class BusHealth:
+    """What the controller saw on its bus since start (counts saturate on the bus).
+
+    ``alarm``: the bus alarm now (NONE when clear); ``foreign_frames``: frames of the
+    controller's own messages sent by another node; ``socket_drops``: frames the kernel dropped
+    because the receive socket queue was full (SocketCAN ``SO_RXQ_OVFL``); ``counter_gaps``:
+    frames missed according to the rolling counters; ``rejected``: frames the receiver rejected.
+    """
+
+    alarm: BusAlarm
+    foreign_frames: int
+    socket_drops: int
+    counter_gaps: int
+    rejected: int
+
+
 @dataclass(frozen=True, slots=True)
 class SyncFrame:
     """Lockstep trigger from the HIL node; ``cycle`` travels modulo :data:`SYNC_CYCLE_MODULUS`."""
@@ -151,6 +181,7 @@ Sample = (
     | DamperCommand
     | AmplifierStatus
     | ControllerStatus
+    | BusHealth
     | SyncFrame
 )
 
@@ -163,6 +194,7 @@ SAMPLE_TYPES: tuple[type[Sample], ...] = (
     WheelLoadSample,
     SpeedSample,
     ControllerStatus,
+    BusHealth,
 )
 
 

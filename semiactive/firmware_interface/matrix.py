@@ -17,6 +17,8 @@ from semiactive.firmware_interface.frames import (
     SYNC_ECHO_MODULUS,
     AmplifierFault,
     AmplifierStatus,
+    BusAlarm,
+    BusHealth,
     ControllerMode,
     ControllerStatus,
     DamperCommand,
@@ -165,6 +167,15 @@ def _status_from(v: Values) -> ControllerStatus:
     )
 
 
+def _health_to(s: BusHealth) -> Values:
+    # counts saturate at the signal's maximum (the packer clamps to the DBC range)
+    return (int(s.alarm), s.foreign_frames, s.socket_drops, s.counter_gaps, s.rejected)
+
+
+def _health_from(v: Values) -> BusHealth:
+    return BusHealth(BusAlarm(v[0]), int(v[1]), int(v[2]), int(v[3]), int(v[4]))
+
+
 def _sync_to(s: SyncFrame) -> Values:
     return (s.cycle % SYNC_CYCLE_MODULUS,)
 
@@ -214,6 +225,14 @@ BINDINGS: tuple[Binding, ...] = (
         False,
         _status_to,
         _status_from,
+    ),
+    Binding(
+        BusHealth,
+        "BUS_HEALTH",
+        ("BH_Alarm", "BH_ForeignFrames", "BH_SocketDrops", "BH_CounterGaps", "BH_Rejected"),
+        False,
+        _health_to,
+        _health_from,
     ),
 )
 

@@ -29,6 +29,8 @@ from semiactive.firmware_interface.codec import FrameEncoder, FrameReceiver, loa
 from semiactive.firmware_interface.frames import (
     AmplifierFault,
     AmplifierStatus,
+    BusAlarm,
+    BusHealth,
     ControllerMode,
     ControllerStatus,
     DamperCommand,
@@ -65,13 +67,14 @@ class Feeder:
     def __init__(self, channel: str) -> None:
         self.db = load_database()
         self.enc = FrameEncoder(self.db)
-        self.rx = FrameReceiver(self.db, accept={DamperCommand, ControllerStatus})
+        self.rx = FrameReceiver(self.db, accept={DamperCommand, ControllerStatus, BusHealth})
         self.bus = can.Bus(channel, interface="virtual")
         self.frames: asyncio.Queue[can.Message] = asyncio.Queue()
         self.notifier = can.Notifier(
             self.bus, [self.frames.put_nowait], timeout=0.05, loop=asyncio.get_running_loop()
         )
         self.statuses: list[ControllerStatus] = []
+        self.bus_health: list[BusHealth] = []
         self.commands: list[DamperCommand] = []
         self.sent = 0
         self.frozen: dict[int, float] = {}
@@ -100,6 +103,8 @@ class Feeder:
             assert sample is not None, f"rejected {self.rx.last_rejection}"
             if isinstance(sample, ControllerStatus):
                 self.statuses.append(sample)
+            elif isinstance(sample, BusHealth):
+                self.bus_health.append(sample)
             elif isinstance(sample, DamperCommand):
                 self.commands.append(sample)
                 return sample
@@ -172,7 +177,9 @@ def test_lockstep_cycles_emit_one_checked_command_per_sync(cfg: Config) -> None:
         # Before ACTIVE every corner is commanded the failsafe current.
         fs = duty_for_current(2.0, cfg.amplifier.corners["fl"], cfg.amplifier.max_current)
         assert feeder.commands[0].duty == pytest.approx((fs,) * 4, abs=1e-3)
-        assert summary.frames_sent == n + len(feeder.statuses) + 1
+        # BUS_HEALTH at its DBC period (100 ms): a clean bus, nothing lost or rejected.
+        assert feeder.bus_health == [BusHealth(BusAlarm.NONE, 0, 0, 0, 0)] * math.ceil(n / 100)
+        assert summary.frames_sent == n + len(feeder.statuses) + len(feeder.bus_health) + 1
         assert summary.frames_received == feeder.sent
         assert summary.frames_rejected == 0
         # The lockstep clock unwrapped the 8-bit SYNC cycle: no stale gap at the wrap.

@@ -16,6 +16,8 @@ from semiactive.firmware_interface.frames import (
     SAMPLE_TYPES,
     AmplifierFault,
     AmplifierStatus,
+    BusAlarm,
+    BusHealth,
     ControllerMode,
     ControllerStatus,
     DamperCommand,
@@ -81,6 +83,14 @@ SAMPLES: dict[type[Any], st.SearchStrategy[Any]] = {
         flags4,
     ),
     SyncFrame: st.builds(SyncFrame, st.integers(0, 255)),
+    BusHealth: st.builds(
+        BusHealth,
+        st.sampled_from(list(BusAlarm)),
+        st.integers(0, 4095),
+        st.integers(0, 65535),
+        st.integers(0, 65535),
+        st.integers(0, 65535),
+    ),
 }
 
 

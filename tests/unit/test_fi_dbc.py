@@ -156,7 +156,7 @@ def test_busload_cli_json_matches_module(capsys: pytest.CaptureFixture[str]) -> 
     assert data["total_pct"] == pytest.approx(
         2 * database_bus_load(load_database().dbc, 1_000_000).total_pct
     )
-    assert len(data["messages"]) == 8
+    assert len(data["messages"]) == 9
 
 
 def test_busload_cli_fd_and_limit(capsys: pytest.CaptureFixture[str]) -> None:
@@ -186,11 +186,11 @@ def test_cli_bad_input_is_a_clean_error(
 
 def test_dump_and_check_cli(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["dbc", "check"]) == 0
-    assert "OK (8 messages" in capsys.readouterr().out
+    assert "OK (9 messages" in capsys.readouterr().out
     assert main(["dbc", "dump", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     names = {s["signal"] for s in data["signals"]}
-    assert "IMU_HeaveAccel" in names and len(data["messages"]) == 8
+    assert "IMU_HeaveAccel" in names and len(data["messages"]) == 9
     assert main(["dbc", "dump"]) == 0
     assert "TRV_TravelRR" in capsys.readouterr().out
 

@@ -22,6 +22,8 @@ from semiactive.firmware_interface.crc import e2e_crc
 from semiactive.firmware_interface.frames import (
     AmplifierFault,
     AmplifierStatus,
+    BusAlarm,
+    BusHealth,
     ControllerMode,
     ControllerStatus,
     DamperCommand,
@@ -298,6 +300,9 @@ def _genuine(sample_type: type[Any], rng: random.Random) -> Any:
             mode, four(0, 1), rng.randrange(10**5), rng.randrange(1000), flags
         ),
         SyncFrame: lambda: SyncFrame(rng.randrange(10**6)),
+        BusHealth: lambda: BusHealth(
+            rng.choice(list(BusAlarm)), rng.randrange(10**4), rng.randrange(10**5), 7, 70000
+        ),
     }[sample_type]
     return make()
 
