@@ -328,39 +328,32 @@ class BusMonitor:
         sample: Sample | None,
         rejection: Rejection | None,
         gap: bool = False,
-    ) -> Evidence | None:
+    ) -> list[Evidence]:
         """Look at one received frame after the receiver judged it (``sample`` if accepted,
-        else ``rejection``; ``gap``: its counter skipped frames). Evidence found now, if any
-        (every piece counts and holds the alarm; :meth:`should_log` says which to journal)."""
+        else ``rejection``; ``gap``: its counter skipped frames). The evidence found now, if
+        any (each piece counts and holds the alarm; :meth:`should_log` says which to journal)."""
         fid = msg.arbitration_id
         if msg.is_error_frame or msg.is_extended_id:
-            return None
+            return []
         own = self.own_ids.get(fid)
         if own is not None:
             if not msg.is_rx:
-                return None  # our own frame looped back (receive_own_messages), not a sender
+                return []  # our own frame looped back (receive_own_messages), not a sender
             self.foreign_frames += 1
-            return self._raise(
-                Evidence(
-                    BusAlarm.FOREIGN_SENDER,
-                    own,
-                    f"another node sends {own} (0x{fid:03X}), the controller's own message",
-                ),
-                now,
-            )
-        found: Evidence | None = None
+            text = f"another node sends {own} (0x{fid:03X}), the controller's own message"
+            return [self._raise(Evidence(BusAlarm.FOREIGN_SENDER, own, text), now)]
+        found: list[Evidence] = []
         rate = self._rates.get(fid)
         if rate is not None:
             name, r = rate
             t = float(msg.timestamp) if self.frame_timestamps and msg.timestamp else now
             n = r.add(t)
             if n is not None:
-                found = Evidence(
-                    BusAlarm.TWO_SENDERS,
-                    name,
+                text = (
                     f"two senders of {name}: {n} frames within {r.window:g} s, its cycle time "
-                    f"allows {RATE_WINDOW_CYCLES}",
+                    f"allows {RATE_WINDOW_CYCLES}"
                 )
+                found.append(Evidence(BusAlarm.TWO_SENDERS, name, text))
             pattern = self._patterns.get(name)
             if pattern is not None:
                 if sample is not None:
@@ -371,23 +364,20 @@ class BusMonitor:
                     outcome = ""
                 jump = rejection is not None and rejection.reason is RejectReason.COUNTER_JUMP
                 repeats = pattern.add(outcome, gap or jump)
-                if repeats >= PATTERN_REPEATS and len(pattern.gaps) < repeats and found is None:
-                    found = Evidence(
-                        BusAlarm.TWO_SENDERS,
-                        name,
+                if repeats >= PATTERN_REPEATS and len(pattern.gaps) < repeats and not found:
+                    text = (
                         f"two senders of {name}: {repeats} counter repeats between good frames "
-                        f"in its last {PATTERN_FRAMES} frames",
+                        f"in its last {PATTERN_FRAMES} frames"
                     )
+                    found.append(Evidence(BusAlarm.TWO_SENDERS, name, text))
         if sample is not None:
             if fid == self._travel_id and isinstance(sample, TravelSample):
                 self.heave.travel(sample.travel)
             elif fid == self._imu_id and isinstance(sample, ImuSample):
-                text = self.heave.imu(sample.heave_accel)
-                if text is not None and found is None:
-                    found = Evidence(BusAlarm.IMPLAUSIBLE, "IMU", text)
-        if found is not None:
-            return self._raise(found, now)
-        return None
+                implausible = self.heave.imu(sample.heave_accel)
+                if implausible is not None:
+                    found.append(Evidence(BusAlarm.IMPLAUSIBLE, "IMU", implausible))
+        return [self._raise(ev, now) for ev in found]
 
     def _raise(self, ev: Evidence, now: float) -> Evidence:
         self.evidence[f"{ev.kind.name.lower()} {ev.message}"] += 1

@@ -367,9 +367,9 @@ class Daemon:
                 log.error("frame 0x%x could not be decoded: %s", msg.arbitration_id, exc)
             return
         rx = self.io.receiver
-        evidence = self.busmon.frame(msg, now, sample, rx.last_rejection, rx.last_missed > 0)
-        if evidence is not None and self.busmon.should_log(evidence, now):
-            self._evidence_event(evidence)
+        for evidence in self.busmon.frame(msg, now, sample, rx.last_rejection, rx.last_missed > 0):
+            if self.busmon.should_log(evidence, now):
+                self._evidence_event(evidence)
         if sample is None:
             return
         if self.trigger == "sync" and self.io.is_sync(sample):

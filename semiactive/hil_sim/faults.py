@@ -10,6 +10,7 @@ A scenario's ``faults:`` list holds entries like::
       - {kind: amplifier_fault, fault: open_coil, corner: rr, at: 10.0, duration: 0.5}
       - {kind: bus_silence, at: 11.0, duration: 0.1}
       - {kind: flood, at: 12.0, duration: 1.0, rate_hz: 10000, can_id: 0x7E0}
+      - {kind: spoof, target: imu, at: 13.0, duration: 0.2, heave_accel: 49.0}
 
 ``at`` and ``duration`` are scenario time [s]; a fault is active on ``at <= t < at + duration``.
 ``target`` names a frame the vehicle node sends (DBC ``IMU``, ``TRAVEL``, ``VEHICLE_SPEED``,
@@ -32,6 +33,11 @@ What each kind does to the vehicle node's frames (the node applies them, see
 ``bus_silence``   the vehicle node sends nothing at all (sensor, status and SYNC frames)
 ``flood``         a foreign node sends ``rate_hz`` frames per second with ``can_id`` (not in
                   the DBC), ``dlc`` bytes of payload
+``spoof``         an attacker node (issue 14.14): every ``every``-th period, just before the
+                  real IMU frame, a forged one with the counter the real frame will carry and
+                  a correct CRC (the E2E data id is in the DBC), the real roll and pitch rates
+                  and ``heave_accel`` [m/s^2]; the receiver then takes the forged frame and
+                  rejects the real one as ``counter_repeat``
 ================  =============================================================================
 """
 
@@ -135,6 +141,15 @@ class FloodFault(_FaultBase):
     dlc: Annotated[int, Field(ge=0, le=8)] = 8
 
 
+class SpoofFault(_FaultBase):
+    kind: Literal["spoof"]
+    target: Literal["imu"] = "imu"
+    heave_accel: Annotated[float, Field(ge=-50, le=50)] = Field(
+        49.0, description="heave acceleration the forged frames carry [m/s^2]"
+    )
+    every: Annotated[int, Field(ge=1)] = Field(1, description="one forged frame per N periods")
+
+
 Fault = Annotated[
     DropoutFault
     | StuckFault
@@ -142,7 +157,8 @@ Fault = Annotated[
     | FrozenCounterFault
     | AmplifierFault
     | BusSilenceFault
-    | FloodFault,
+    | FloodFault
+    | SpoofFault,
     Field(discriminator="kind"),
 ]
 FAULT_KINDS: tuple[str, ...] = (
@@ -153,6 +169,7 @@ FAULT_KINDS: tuple[str, ...] = (
     "amplifier_fault",
     "bus_silence",
     "flood",
+    "spoof",
 )
 
 
@@ -196,6 +213,13 @@ class FaultTimeline:
 
     def floods(self, t: float) -> list[FloodFault]:
         return [f for f in self.faults if isinstance(f, FloodFault) and f.active(t)]
+
+    def spoofs(self, target: str, t: float) -> list[SpoofFault]:
+        return [
+            f
+            for f in self.faults
+            if isinstance(f, SpoofFault) and f.target == target and f.active(t)
+        ]
 
     def kinds(self) -> list[str]:
         """Kinds on this timeline, in order of first occurrence."""

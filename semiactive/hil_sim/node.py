@@ -97,8 +97,8 @@ class NodeStats:
     sim_time: float = 0.0
     frames_sent: Counter[str] = field(default_factory=Counter)
     """Frames handed to the bus per DBC message name (SYNC included, the flood as
-    ``<flood>``), counted when sent: frames made but never sent (the last period of a lockstep
-    run, a stop) do not count."""
+    ``<flood>``, the attacker's forged frames as ``<spoof>``), counted when sent: frames made
+    but never sent (the last period of a lockstep run, a stop) do not count."""
     faulted: Counter[str] = field(default_factory=Counter)
     """Frames a fault acted on, by ``"<kind> <MESSAGE>"`` (dropped, stuck, bad CRC, ...)."""
     commands_accepted: int = 0
@@ -225,6 +225,7 @@ class VehicleNodeCore:
         self._flood_credit = 0.0
         self._flood_seq = 0
         self._in_fallback = False
+        self._forged: set[int] = set()  # id() of this period's forged frames (``<spoof>``)
 
     # ---- set-up ---------------------------------------------------------------------------
 
@@ -237,7 +238,7 @@ class VehicleNodeCore:
         for f in self.faults.faults:
             kind = getattr(f, "kind", "")
             target = getattr(f, "target", None)
-            if kind in ("bad_crc", "frozen_counter") and target is not None:
+            if kind in ("bad_crc", "frozen_counter", "spoof") and target is not None:
                 spec = self.db.spec_by_name(TARGET_FRAMES[target])
                 if spec.compiled.e2e is None:
                     raise ScenarioError(
@@ -402,8 +403,36 @@ class VehicleNodeCore:
             timestamp=now, arbitration_id=frame_id, is_extended_id=False, data=payload, check=False
         )
 
+    def _spoofed(self, target: str, real: Sample) -> list[can.Message]:
+        """The attacker's forged frames that go just before the real ``target`` frame: the
+        counter the real one is about to carry, a correct CRC, the forged heave acceleration."""
+        spoofs = self.faults.spoofs(target, self.t)
+        if not spoofs or not isinstance(real, ImuSample):
+            return []
+        out = []
+        spec = self.db.spec_by_name(TARGET_FRAMES[target])
+        counter = self.encoder.counter(ImuSample)
+        for f in spoofs:
+            if round((self.t - f.at) / self.dt) % f.every:
+                continue
+            forged = ImuSample(f.heave_accel, real.roll_rate, real.pitch_rate)
+            payload = spec.compiled.pack(binding_for(forged).to_values(forged), counter)
+            out.append(
+                can.Message(
+                    timestamp=self.t,
+                    arbitration_id=spec.frame_id,
+                    is_extended_id=False,
+                    data=payload,
+                    check=False,
+                )
+            )
+            self.stats.faulted[f"spoof {spec.name}"] += 1
+            self._forged.add(id(out[-1]))
+        return out
+
     def _frames(self) -> list[can.Message]:
         now = self.t
+        self._forged.clear()  # the last period's frames are sent (or dropped) by now
         # Sampled every period whatever is sent, exactly like the offline loop (same noise).
         self.sensors.update(now, self.plant)
         out: list[can.Message] = []
@@ -422,6 +451,7 @@ class VehicleNodeCore:
             stuck = self._apply_stuck(target, sample)
             if stuck is not sample:
                 self.stats.faulted[f"stuck {name}"] += 1
+            out.extend(self._spoofed(target, stuck))
             out.append(self._encode(target, stuck))
         out.extend(self._flood(now))
         return out
@@ -460,6 +490,9 @@ class VehicleNodeCore:
 
     def sent(self, msg: can.Message) -> None:
         """Count a frame the clock handed to the bus (``NodeStats.frames_sent``)."""
+        if id(msg) in self._forged:
+            self.stats.frames_sent["<spoof>"] += 1
+            return
         spec = self.db.spec_by_id(msg.arbitration_id)
         self.stats.frames_sent[spec.name if spec is not None else "<flood>"] += 1
 

@@ -32,6 +32,13 @@ def _first_transition(o: Outcome, new: str, after: float) -> dict:
     raise AssertionError(f"no transition to {new} after {after} s: {o.transitions()}")
 
 
+def _no_bus_alarm(o: Outcome) -> None:
+    """The bus monitor raised nothing: no second sender, no implausible heave (issue 14.14)."""
+    d = o.run.daemon
+    assert d["bus_alarms"] == 0 and d["bus_evidence"] == {}, d["bus_evidence"]
+    assert d["heave_residual_ratio_max"] < 1.0
+
+
 def _cycles_between(o: Outcome, t0: float, t1: float) -> list[dict]:
     """Cycle records with ``t0 <= t < t1`` on the daemon's (lockstep) clock."""
     eps = o.dt / 2
@@ -60,6 +67,7 @@ def test_lockstep_metrics_match_the_offline_simulation(
     o = runs[controller]
     assert o.run.node["reply_timeouts"] == 0
     assert o.run.node["commands_accepted"] == o.run.node["periods"]
+    _no_bus_alarm(o)
     hil = o.result().metrics()
     off = simulate(cfg, scenario, controller=controller).metrics()
     for attr in COMPARED:
@@ -119,6 +127,7 @@ def test_sensor_dropout_failsafe_within_3_cycles_commands_flow_and_recovery(
     assert o.run.node["commands_accepted"] == o.run.node["periods"]
     assert o.run.node["fallback_periods"] == 0
     during = _cycles_between(o, 0.51, 0.55)
+    _no_bus_alarm(o)
     assert all(c["mode"] == "FAILSAFE" and c["sent"] for c in during)
     assert all(c["current"] == [cfg.safety.failsafe_current] * 4 for c in during)
     assert o.modes()[-1] == "ACTIVE"
@@ -134,6 +143,7 @@ def test_stuck_travel_degrades_that_corner_only(cfg: Config, out_dir: Path) -> N
     assert all(c["mode"] == "DEGRADED" for c in during)
     assert o.modes()[-1] == "ACTIVE"
     assert o.mode_changes() == [t for t in o.mode_changes() if t["new"] in ("DEGRADED", "ACTIVE")]
+    _no_bus_alarm(o)
 
 
 def test_crc_and_counter_faults_rejected_and_counted_no_flapping(
@@ -155,6 +165,7 @@ def test_crc_and_counter_faults_rejected_and_counted_no_flapping(
     changes = [(t["new"], round(t["t"], 3)) for t in o.mode_changes()]
     assert [c[0] for c in changes] == ["FAILSAFE", "ACTIVE", "FAILSAFE", "ACTIVE"], changes
     assert 0.7 <= changes[0][1] < 0.72 and 1.0 <= changes[2][1] < 1.02, changes
+    _no_bus_alarm(o)
 
 
 def test_amplifier_fault_bit_failsafe(cfg: Config, out_dir: Path) -> None:
@@ -163,6 +174,7 @@ def test_amplifier_fault_bit_failsafe(cfg: Config, out_dir: Path) -> None:
     assert "overtemperature" in fs["message"] and fs["t"] <= 0.5 + 0.011, fs
     assert all(c["mode"] == "FAILSAFE" for c in _cycles_between(o, 0.51, 0.6))
     assert _first_transition(o, "ACTIVE", 0.6)["t"] <= 0.62
+    _no_bus_alarm(o)
     assert o.modes()[-1] == "ACTIVE"
 
 
@@ -175,6 +187,7 @@ def test_bus_silence_amplifier_falls_back_by_itself(cfg: Config, out_dir: Path) 
     assert end == pytest.approx(0.54, abs=1.5e-3)
     assert node["fallback_periods"] == round((end - start) / o.dt)
     assert _first_transition(o, "FAILSAFE", 0.5)["t"] >= 0.54  # first cycle after the silence
+    _no_bus_alarm(o)
     assert o.modes()[-1] == "ACTIVE"
 
 
@@ -186,6 +199,7 @@ def test_bus_flood_lockstep_no_missed_cycle(cfg: Config, out_dir: Path) -> None:
     assert node["reply_timeouts"] == 0 and node["commands_accepted"] == node["periods"]
     assert len(o.data.cycles) == node["periods"]
     assert set(o.modes()[50:]) == {"ACTIVE"}
+    _no_bus_alarm(o)
 
 
 def test_bus_flood_real_time_counted(cfg: Config, out_dir: Path) -> None:
@@ -204,6 +218,34 @@ def test_bus_flood_real_time_counted(cfg: Config, out_dir: Path) -> None:
     # every deadline of the run either ran a cycle or is counted as missed
     deadlines = daemon["cycles"] + daemon["missed_deadlines"]
     assert deadlines >= 0.95 * node["wall_time"] / o.dt
+    _no_bus_alarm(o)
+
+
+def test_a_spoofer_is_found_within_a_few_cycles_and_the_daemon_fails_safe(
+    cfg: Config, out_dir: Path
+) -> None:
+    # issue 14.14: one forged IMU frame per period, good CRC, the next counter, before the
+    # real one. Before: accepted 200/200, the real frames rejected, mode ACTIVE throughout.
+    o = virtual_run(cfg, fault_scenario("spoof"), out_dir / "spoof")
+    forged = o.run.node["faulted"]["spoof IMU"]
+    assert 200 <= forged <= 201 and o.run.node["frames_sent"]["<spoof>"] == forged
+    assert o.run.rejections == {"IMU:counter_repeat": forged}  # the real frames lose...
+    fs = _first_transition(o, "FAILSAFE", 0.0)
+    assert 0.4 <= fs["t"] <= 0.4 + 10 * o.dt, fs  # ... but the pattern gives the spoofer away
+    assert "bus alarm: two senders of IMU" in fs["reason"], fs
+    during = _cycles_between(o, fs["t"] + o.dt, 1.6)  # the attack and the 1 s hold after it
+    assert all(c["mode"] == "FAILSAFE" for c in during)
+    assert all(c["current"] == [cfg.safety.failsafe_current] * 4 for c in during)
+    d = o.run.daemon
+    assert d["bus_alarms"] == 1
+    assert set(d["bus_evidence"]) == {"two_senders IMU", "implausible IMU"}
+    assert d["heave_residual_ratio_max"] > 5  # 49 m/s^2 against a few m/s^2 of suspension
+    back = _first_transition(o, "ACTIVE", 0.6)
+    assert 1.6 <= back["t"] < 1.75, back
+    assert o.modes()[-1] == "ACTIVE"
+    assert [e["message"] for e in o.data.events if e["kind"] == "bus_alarm"][-1] == (
+        "bus alarm cleared: no more evidence"
+    )
 
 
 def test_daemon_killed_amplifier_falls_back_and_restart_resumes(cfg: Config, out_dir: Path) -> None:

@@ -62,8 +62,10 @@ def monitor(cfg: Config, **kw: Any) -> tuple[BusMonitor, FrameReceiver]:
 
 
 def feed(mon: BusMonitor, rx: FrameReceiver, msg: can.Message, now: float) -> Any:
+    """The monitor's first piece of evidence for this frame, None if none."""
     sample = rx.receive(msg, now)
-    return mon.frame(msg, now, sample, rx.last_rejection, rx.last_missed > 0)
+    found = mon.frame(msg, now, sample, rx.last_rejection, rx.last_missed > 0)
+    return found[0] if found else None
 
 
 # ---- health: the one entry for the bus alarm ------------------------------------------------

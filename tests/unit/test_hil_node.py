@@ -448,3 +448,37 @@ def test_frames_sent_counts_exactly_the_frames_put_on_the_bus(cfg: Config, clock
     assert stats.periods == 30
     assert dict(stats.frames_sent) == bus.seen
     assert bus.seen["IMU"] == (31 if clock == "realtime" else 30)
+
+
+def test_spoof_forges_the_next_counter_with_a_good_crc_before_the_real_frame(cfg: Config) -> None:
+    fault = {"kind": "spoof", "target": "imu", "at": 0.002, "duration": 0.003, "heave_accel": 49}
+    core = VehicleNodeCore(cfg, scenario([fault], t=0.01))
+    rx = FrameReceiver(core.db, cfg.safety, accept={ImuSample})
+    imu_id = core.db.spec_for(ImuSample).frame_id
+    outcomes = []
+    for frames in run_periods(core, 8):
+        for m in frames:
+            if m.arbitration_id == imu_id:
+                s = rx.receive(m, 0.0)
+                outcomes.append(s.heave_accel if s else rx.last_rejection.reason)  # type: ignore[union-attr]
+    forged = pytest.approx(49.0)
+    rep = RejectReason.COUNTER_REPEAT
+    # periods 2, 3, 4: the forged frame wins, the real one is a counter repeat
+    assert outcomes[2:8] == [forged, rep, forged, rep, forged, rep]
+    assert all(isinstance(x, float) and abs(x) < 5 for x in outcomes[:2] + outcomes[8:])
+    assert core.stats.faulted["spoof IMU"] == 3
+
+
+def test_spoof_needs_a_protected_target(cfg: Config) -> None:
+    with pytest.raises(ScenarioError, match="spoof"):
+        parse_scenario(
+            {
+                "name": "x",
+                "vehicle": "full",
+                "speed": 10.0,
+                "duration": 0.1,
+                "road": {"segments": [{"kind": "iso8608", "class": "B", "duration": 0.1}]},
+                "faults": [{"kind": "spoof", "target": "speed", "at": 0, "duration": 1}],
+            },
+            source="unit.yaml",
+        )
