@@ -729,7 +729,9 @@ class Daemon:
                 cycles=s.cycles,
                 missed=s.missed_deadlines,
                 lateness=lat,
-                rejections=s.rejections,
+                # not "rejections": hil.logread takes an event with that key for the final
+                # counts of a run (and sums them over events)
+                rejected_by=s.rejections,
                 socket_drops=s.socket_drops,
                 frames_missed=s.frames_missed,
                 bus_alarms=s.bus_alarms,

@@ -18,6 +18,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -89,12 +90,17 @@ def run_processes(
     restart_daemon_after: float | None = None,
     lost_poll: float | None = None,
     progress: Progress | None = None,
+    actions: Sequence[tuple[float, Callable[[], object]]] = (),
 ) -> HilRun:
     """``semiactive run`` and ``semiactive sim node`` as two processes on SocketCAN ``channel``.
 
     ``kill_daemon_at`` [s, simulated, as the node reports it]: SIGKILL the daemon (no failsafe
     command, no goodbye); ``restart_daemon_after`` [s, wall clock] later start a new one.
+    ``actions``: ``(t, fn)``: call ``fn()`` once the node reports simulated time >= ``t`` [s]
+    (another node on the bus: ``cansend``, ``cangen``); not together with ``kill_daemon_at``.
     """
+    if actions and kill_daemon_at is not None:
+        raise ValueError("actions and kill_daemon_at cannot be combined")
     log_dir.mkdir(parents=True, exist_ok=True)
     bus = f"socketcan:{channel}"
     rcfg = run_config(cfg, controller, lockstep=lockstep, bus=bus)
@@ -128,7 +134,7 @@ def run_processes(
         ]
         if lockstep:
             node_cmd.append("--lockstep")
-        if kill_daemon_at is not None:
+        if kill_daemon_at is not None or actions:
             node_cmd += ["--progress", "0.01"]
         if lost_poll is not None:
             node_cmd += ["--lost-poll", f"{lost_poll:g}"]
@@ -164,6 +170,10 @@ def run_processes(
                 if restart_daemon_after is not None and node.poll() is None:
                     time.sleep(restart_daemon_after)
                     start_daemon()
+            for at, action in sorted(actions, key=lambda a: a[0]):
+                watcher.wait_sim_time(at)
+                if node.poll() is None:
+                    action()
             try:
                 out, _ = node.communicate(
                     timeout=_node_timeout(scenario, duration, startup_timeout)
