@@ -36,7 +36,8 @@ detectors, each giving *evidence* with a text for the journal:
 
 Policy (docs/daemon.md, "Bus alarm"): evidence raises the *bus alarm*, which holds for
 :data:`ALARM_HOLD_S` after the last evidence; while it is raised the daemon is in FAILSAFE
-(``HealthInputs.bus_alarm``: every corner at ``failsafe_current``) and BUS_HEALTH says why. It
+(``HealthInputs.bus_alarm``: every corner at ``failsafe_current``) and BUS_HEALTH says why
+(the kind of the evidence that raised it, kept until it clears). It
 clears by itself once the evidence has stopped for the hold time (the ordinary recovery then
 needs ``valid_after`` good frames). Every piece of evidence is counted
 (:attr:`BusMonitor.evidence`, the exit summary, the BUS_HEALTH frame).
@@ -47,6 +48,7 @@ Pure logic like :mod:`semiactive.daemon.health`: every method takes ``now`` [s] 
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from collections import Counter, deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -128,6 +130,16 @@ class _Pattern:
         return len(self.repeats)
 
 
+@dataclass(slots=True)
+class _Watch:
+    """One message the controller reads: its checks (``role`` 1 IMU, 2 TRAVEL, 0 other)."""
+
+    name: str
+    rate: _Rate | None
+    pattern: _Pattern | None
+    role: int
+
+
 class _Rate:
     """Rate state of one message: the receive times of its last ``limit`` frames."""
 
@@ -143,6 +155,9 @@ class _Rate:
         times = self.times
         times.append(t)
         if len(times) == self.limit and t - times[0] < self.window:
+            # start counting afresh: a second sender that goes on trips again within 0.75 s (at
+            # twice the rate), one that has stopped does not keep the alarm up for a window
+            times.clear()
             return self.limit
         return None
 
@@ -184,23 +199,26 @@ class HeavePlausibility:
         self, vehicle: VehicleConfig, damper_map: DamperMap, travel_period_s: float, span: int = 10
     ) -> None:
         corners = vehicle.corner_list()
+        if len(corners) != 4:
+            raise ValueError(f"need 4 corners, got {len(corners)}")
         self._k = [c.spring_stiffness for c in corners]
         self._mass = sum(c.sprung_mass for c in corners)
         self._lo = [-(c.bump_stop_compression - self.STOP_MARGIN) for c in corners]
         self._hi = [c.bump_stop_extension - self.STOP_MARGIN for c in corners]
         self.span = span
-        self._dt_span = span * travel_period_s
-        self._travel: deque[Sequence[float]] = deque(maxlen=span + 1)
+        self._inv_dt_span = 1.0 / (span * travel_period_s)
+        self._travel: deque[tuple[float, float, float, float]] = deque(maxlen=span + 1)
         self._speeds: deque[float] = deque(maxlen=span)  # largest |v_i| of each frame
         self.set_damper_map(damper_map)
+        self._bound: float | None = None
+        self._spring = 0.0
         self._over = 0
         self.residual_ratio_max = 0.0
         self.checked = 0
 
     def set_damper_map(self, damper_map: DamperMap) -> None:
         """The envelope of a (reloaded) damper map."""
-        v = damper_map.velocity_grid
-        speeds = np.unique(np.abs(v))
+        speeds = np.unique(np.abs(damper_map.velocity_grid))
         currents = damper_map.current_grid
         env = np.array(
             [
@@ -217,50 +235,65 @@ class HeavePlausibility:
         self._env_slope = max(0.0, float(slope))
 
     def damper_force_bound(self, speed: float) -> float:
-        """``F_env(|v|)`` [N] (before ``FORCE_FACTOR``)."""
+        """``F_env(|v|)`` [N] (before ``FORCE_FACTOR``), linear between the map's velocities."""
         vv, ff = self._env_v, self._env_f
         if speed >= vv[-1]:
             return ff[-1] + self._env_slope * (speed - vv[-1])
-        return float(np.interp(speed, vv, ff))
+        j = bisect_right(vv, speed)
+        if j == 0:
+            return ff[0]
+        v0, v1 = vv[j - 1], vv[j]
+        return ff[j - 1] + (ff[j] - ff[j - 1]) * (speed - v0) / (v1 - v0)
 
     def travel(self, travel: Sequence[float]) -> None:
-        """Account one accepted TRAVEL frame [m]."""
-        self._travel.append(tuple(travel))
-        if len(self._travel) > self.span:
-            old = self._travel[0]
-            self._speeds.append(
-                max(abs(a - b) for a, b in zip(travel, old, strict=True)) / self._dt_span
-            )
+        """Account one accepted TRAVEL frame [m]: the springs' acceleration and the bound."""
+        t0, t1, t2, t3 = travel
+        ring = self._travel
+        ring.append((t0, t1, t2, t3))
+        k = self._k
+        self._spring = -(k[0] * t0 + k[1] * t1 + k[2] * t2 + k[3] * t3) / self._mass
+        if len(ring) <= self.span:
+            return
+        o0, o1, o2, o3 = ring[0]
+        step = max(abs(t0 - o0), abs(t1 - o1), abs(t2 - o2), abs(t3 - o3))
+        self._speeds.append(step * self._inv_dt_span)
+        lo, hi = self._lo, self._hi
+        if (
+            t0 < lo[0]
+            or t1 < lo[1]
+            or t2 < lo[2]
+            or t3 < lo[3]
+            or t0 > hi[0]
+            or t1 > hi[1]
+            or t2 > hi[2]
+            or t3 > hi[3]
+        ):
+            self._bound = None  # near an end stop: Fes unknown
+            return
+        speed = self.VELOCITY_FACTOR * max(self._speeds) + self.VELOCITY_MARGIN
+        force = self.FORCE_FACTOR * 4.0 * self.damper_force_bound(speed)
+        self._bound = force / self._mass + self.ACCEL_MARGIN
 
     def bound(self) -> float | None:
         """The largest plausible ``|a_imu - a_springs|`` [m/s^2] now, None while unknown (too
         few TRAVEL frames) or off (a corner near an end stop)."""
-        if not self._speeds:
-            return None
-        tr = self._travel[-1]
-        if any(x < lo or x > hi for x, lo, hi in zip(tr, self._lo, self._hi, strict=True)):
-            return None
-        speed = self.VELOCITY_FACTOR * max(self._speeds) + self.VELOCITY_MARGIN
-        force = self.FORCE_FACTOR * len(tr) * self.damper_force_bound(speed)
-        return force / self._mass + self.ACCEL_MARGIN
+        return self._bound
 
     def spring_accel(self) -> float:
         """``sum -kp_i travel_i / M`` [m/s^2] of the latest travel."""
-        tr = self._travel[-1]
-        return -sum(k * x for k, x in zip(self._k, tr, strict=True)) / self._mass
+        return self._spring
 
     def imu(self, heave_accel: float) -> str | None:
         """Check one accepted IMU frame's heave acceleration [m/s^2]; a text when it is the
         :data:`IMPLAUSIBLE_FRAMES`-th in a row beyond the bound (and every one after)."""
-        b = self.bound()
+        b = self._bound
         if b is None:
             self._over = 0
             return None
-        a_springs = self.spring_accel()
-        residual = heave_accel - a_springs
-        ratio = abs(residual) / b
+        ratio = abs(heave_accel - self._spring) / b
         self.checked += 1
-        self.residual_ratio_max = max(self.residual_ratio_max, ratio)
+        if ratio > self.residual_ratio_max:
+            self.residual_ratio_max = ratio
         if ratio <= 1.0:
             self._over = 0
             return None
@@ -269,7 +302,7 @@ class HeavePlausibility:
             return None
         return (
             f"IMU heave acceleration {heave_accel:.2f} m/s^2 does not fit the suspension "
-            f"({a_springs:.2f} m/s^2 from the springs, dampers at most +-{b:.2f} m/s^2) for "
+            f"({self._spring:.2f} m/s^2 from the springs, dampers at most +-{b:.2f} m/s^2) for "
             f"{self._over} frames"
         )
 
@@ -295,16 +328,18 @@ class BusMonitor:
         for t in own:
             spec = db.spec_for(t)
             self.own_ids[spec.frame_id] = spec.name
-        self._patterns: dict[str, _Pattern] = {}
-        self._rates: dict[int, tuple[str, _Rate]] = {}
+        self._watched: dict[int, _Watch] = {}
+        imu_id = db.spec_for(ImuSample).frame_id
+        travel_id = db.spec_for(TravelSample).frame_id
         for t in watched:
             spec = db.spec_for(t)
-            if spec.compiled.e2e is not None:
-                self._patterns[spec.name] = _Pattern()
-            if spec.cycle_time:
-                self._rates[spec.frame_id] = (spec.name, _Rate(spec.cycle_time))
-        self._imu_id = db.spec_for(ImuSample).frame_id
-        self._travel_id = db.spec_for(TravelSample).frame_id
+            role = 1 if spec.frame_id == imu_id else 2 if spec.frame_id == travel_id else 0
+            self._watched[spec.frame_id] = _Watch(
+                spec.name,
+                _Rate(spec.cycle_time) if spec.cycle_time else None,
+                _Pattern() if spec.compiled.e2e is not None else None,
+                role,
+            )
         travel_period = db.spec_for(TravelSample).cycle_time or 1.0 / cfg.controller.rate_hz
         self.heave = HeavePlausibility(cfg.vehicle, damper_map, travel_period)
         self.frame_timestamps = frame_timestamps
@@ -328,63 +363,65 @@ class BusMonitor:
         sample: Sample | None,
         rejection: Rejection | None,
         gap: bool = False,
-    ) -> list[Evidence]:
+    ) -> Sequence[Evidence]:
         """Look at one received frame after the receiver judged it (``sample`` if accepted,
         else ``rejection``; ``gap``: its counter skipped frames). The evidence found now, if
         any (each piece counts and holds the alarm; :meth:`should_log` says which to journal)."""
         fid = msg.arbitration_id
-        if msg.is_error_frame or msg.is_extended_id:
-            return []
-        own = self.own_ids.get(fid)
-        if own is not None:
-            if not msg.is_rx:
-                return []  # our own frame looped back (receive_own_messages), not a sender
+        w = self._watched.get(fid)
+        if w is None:
+            own = self.own_ids.get(fid)
+            if own is None or not msg.is_rx or msg.is_error_frame or msg.is_extended_id:
+                return ()  # not ours, or our own frame looped back (receive_own_messages)
             self.foreign_frames += 1
             text = f"another node sends {own} (0x{fid:03X}), the controller's own message"
-            return [self._raise(Evidence(BusAlarm.FOREIGN_SENDER, own, text), now)]
-        found: list[Evidence] = []
-        rate = self._rates.get(fid)
-        if rate is not None:
-            name, r = rate
-            t = float(msg.timestamp) if self.frame_timestamps and msg.timestamp else now
-            n = r.add(t)
+            return (self._raise(Evidence(BusAlarm.FOREIGN_SENDER, own, text), now),)
+        if msg.is_error_frame or msg.is_extended_id:
+            return ()
+        found: list[Evidence] | None = None
+        r = w.rate
+        if r is not None:
+            n = r.add(float(msg.timestamp) if self.frame_timestamps and msg.timestamp else now)
             if n is not None:
                 text = (
-                    f"two senders of {name}: {n} frames within {r.window:g} s, its cycle time "
-                    f"allows {RATE_WINDOW_CYCLES}"
+                    f"two senders of {w.name}: {n} frames within {r.window:g} s, its cycle "
+                    f"time allows {RATE_WINDOW_CYCLES}"
                 )
-                found.append(Evidence(BusAlarm.TWO_SENDERS, name, text))
-            pattern = self._patterns.get(name)
-            if pattern is not None:
-                if sample is not None:
-                    outcome = "a"
-                elif rejection is not None and rejection.reason is RejectReason.COUNTER_REPEAT:
-                    outcome = "r"
-                else:
-                    outcome = ""
-                jump = rejection is not None and rejection.reason is RejectReason.COUNTER_JUMP
-                repeats = pattern.add(outcome, gap or jump)
-                if repeats >= PATTERN_REPEATS and len(pattern.gaps) < repeats and not found:
-                    text = (
-                        f"two senders of {name}: {repeats} counter repeats between good frames "
-                        f"in its last {PATTERN_FRAMES} frames"
-                    )
-                    found.append(Evidence(BusAlarm.TWO_SENDERS, name, text))
-        if sample is not None:
-            if fid == self._travel_id and isinstance(sample, TravelSample):
-                self.heave.travel(sample.travel)
-            elif fid == self._imu_id and isinstance(sample, ImuSample):
-                implausible = self.heave.imu(sample.heave_accel)
+                found = [Evidence(BusAlarm.TWO_SENDERS, w.name, text)]
+        pattern = w.pattern
+        if pattern is not None:
+            reason = rejection.reason if rejection is not None else None
+            if sample is not None:
+                outcome = "a"
+            elif reason is RejectReason.COUNTER_REPEAT:
+                outcome = "r"
+            else:
+                outcome = ""
+            repeats = pattern.add(outcome, gap or reason is RejectReason.COUNTER_JUMP)
+            if repeats >= PATTERN_REPEATS and len(pattern.gaps) < repeats and found is None:
+                text = (
+                    f"two senders of {w.name}: {repeats} counter repeats between good frames "
+                    f"in its last {PATTERN_FRAMES} frames"
+                )
+                found = [Evidence(BusAlarm.TWO_SENDERS, w.name, text)]
+        if sample is not None and w.role:
+            if w.role == 2:
+                self.heave.travel(sample.travel)  # type: ignore[union-attr]
+            else:
+                implausible = self.heave.imu(sample.heave_accel)  # type: ignore[union-attr]
                 if implausible is not None:
+                    found = found or []
                     found.append(Evidence(BusAlarm.IMPLAUSIBLE, "IMU", implausible))
+        if found is None:
+            return ()
         return [self._raise(ev, now) for ev in found]
 
     def _raise(self, ev: Evidence, now: float) -> Evidence:
         self.evidence[f"{ev.kind.name.lower()} {ev.message}"] += 1
         if not self.active(now):
+            # the alarm keeps the name of the evidence that raised it until it clears (like the
+            # mode transition's reason); what else came meanwhile is counted in ``evidence``
             self.alarms += 1
-        if not self.active(now) or ev.kind >= self.kind:
-            # the alarm names the most serious kind seen while it lasts
             self.kind, self.reason = ev.kind, ev.text
         self._until = now + ALARM_HOLD_S
         return ev

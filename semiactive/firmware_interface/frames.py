@@ -137,8 +137,8 @@ class ControllerStatus:
 
 
 class BusAlarm(IntEnum):
-    """Why the controller's bus alarm is raised (BUS_HEALTH ``BH_Alarm``; the larger value wins
-    while several kinds of evidence come in: see :mod:`semiactive.daemon.busmon`)."""
+    """Why the controller's bus alarm is raised (BUS_HEALTH ``BH_Alarm``): the kind of the
+    evidence that raised it, kept until it clears (:mod:`semiactive.daemon.busmon`)."""
 
     NONE = 0
     FOREIGN_SENDER = 1

@@ -121,9 +121,9 @@ def test_vcan_cansend_on_own_ids_cangen_flood_and_imu_are_found(
         "description": "class B road; other nodes appear from can-utils",
         "vehicle": "full",
         "speed": 10.0,
-        "duration": 2.3,
+        "duration": 2.6,
         "seed": 23,
-        "road": {"segments": [{"kind": "iso8608", "class": "B", "duration": 2.3}]},
+        "road": {"segments": [{"kind": "iso8608", "class": "B", "duration": 2.6}]},
     }
     path = tmp_path / "busmon.yaml"
     path.write_text(yaml.safe_dump(scenario), encoding="utf-8")
@@ -135,9 +135,11 @@ def test_vcan_cansend_on_own_ids_cangen_flood_and_imu_are_found(
         (0.3, lambda: run("cansend", VCAN, f"020#{FORGED_COMMAND}")),
         (0.3, lambda: run("cansend", VCAN, "200#0000000000000000")),
         # 5000 foreign frames at full speed: more than the daemon's socket queue holds
-        (0.6, lambda: run("cangen", VCAN, "-I", "7E0", "-L", "8", "-g", "0", "-i", "-n", "5000")),
-        # a crude second IMU sender (random payload): 800 frames, 1 ms apart on the wall clock
-        (0.9, lambda: run("cangen", VCAN, "-I", "030", "-L", "7", "-g", "1", "-n", "800")),
+        (0.5, lambda: run("cangen", VCAN, "-I", "7E0", "-L", "8", "-g", "0", "-i", "-n", "5000")),
+        # a crude second IMU sender (random payload): 700 frames, 1 ms apart on the wall clock
+        # (tens per lockstep cycle in the guest); the rate check trips once 1500 IMU frames came
+        # within 1 s of the lockstep clock: the 1000 real ones and 500 of these
+        (1.0, lambda: run("cangen", VCAN, "-I", "030", "-L", "7", "-g", "1", "-n", "700")),
     ]
     dump = tmp_path / "candump.log"
     with candump(dump):
