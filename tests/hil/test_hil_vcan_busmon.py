@@ -139,7 +139,10 @@ def test_vcan_cansend_on_own_ids_cangen_flood_and_imu_are_found(
         # a crude second IMU sender (random payload): 700 frames, 1 ms apart on the wall clock
         # (tens per lockstep cycle in the guest); the rate check trips once 1500 IMU frames came
         # within 1 s of the lockstep clock: the 1000 real ones and 500 of these
-        (1.0, lambda: run("cangen", VCAN, "-I", "030", "-L", "7", "-g", "1", "-n", "700")),
+        (
+            1.0,
+            lambda: run("cangen", VCAN, "-I", "030", "-L", "7", "-g", "1", "-p", "10", "-n", "700"),
+        ),
     ]
     dump = tmp_path / "candump.log"
     with candump(dump):
