@@ -181,15 +181,23 @@ def test_frames_at_twice_their_cycle_rate_are_two_senders(cfg: Config) -> None:
     )
 
 
-def test_jittered_frames_at_their_own_rate_are_fine(cfg: Config) -> None:
-    # a sender late by up to 0.4 s that catches up in a burst (the real-time HIL node does)
+def test_a_late_sender_catching_up_is_not_two_senders(cfg: Config) -> None:
+    # the frames due in 1.0..1.4 s all go out in one burst at 1.4 s (the real-time HIL node
+    # catches up like that): a window starting just before 1.4 s holds 1.4x the cycle rate
     mon, rx = monitor(cfg, frame_timestamps=True)
     enc = FrameEncoder(DB)
     for k in range(3000):
-        late = 0.4 if 1000 <= k < 1400 else 0.0
-        stamp = k * DT + late if k < 1400 else k * DT
-        msg = enc.encode(TravelSample((0.0,) * 4), timestamp=max(stamp, 1.4 if k >= 1000 else 0))
-        assert feed(mon, rx, msg, k * DT) is None, k
+        stamp = 1.4 if 1000 <= k < 1400 else k * DT
+        msg = enc.encode(TravelSample((0.0,) * 4), timestamp=stamp)
+        assert feed(mon, rx, msg, 0.0) is None, k  # frame timestamps, not the daemon's clock
+    # then a second sender doubling the rate is found
+    for k in range(3000, 3600):
+        for stamp in (k * DT, k * DT + DT / 2):
+            found = feed(mon, rx, enc.encode(TravelSample((0.0,) * 4), timestamp=stamp), 0.0)
+            if found is not None:
+                assert found.kind is BusAlarm.TWO_SENDERS
+                return
+    raise AssertionError("twice the rate was not found")
 
 
 # ---- item 14: heave plausibility ------------------------------------------------------------
