@@ -378,3 +378,19 @@ def test_socketcan_opens_the_drop_counting_bus(
         "fd": False,
         "receive_own_messages": True,
     }
+
+
+def test_own_frames_looped_back_are_neither_received_nor_a_second_sender(cfg: Config) -> None:
+    # bus.options.receive_own_messages: python-can returns the daemon's own frames to it
+    looped = cfg.model_copy(
+        update={"bus": cfg.bus.model_copy(update={"options": {"receive_own_messages": True}})}
+    )
+
+    async def main() -> Any:
+        async with running(looped) as (_daemon, feeder, finish):
+            modes = [(await feeder.step(k)).mode for k in range(120)]
+            return modes, await finish()
+
+    modes, summary = run(main())
+    assert modes[-1] == ControllerMode.ACTIVE and summary.bus_alarms == 0
+    assert summary.own_echoes >= 120 and summary.foreign_frames == 0
