@@ -113,54 +113,79 @@ def test_vcan_spoofing_node_is_found_and_the_daemon_fails_safe(
     assert any(h.alarm is BusAlarm.TWO_SENDERS for h in bus_health(db, frames))
 
 
-def test_vcan_cansend_on_own_ids_cangen_flood_and_imu_are_found(
-    vcan0: str, cfg: Config, db: Database, tmp_path: Path
-) -> None:
+def _road(tmp_path: Path, seconds: float) -> Path:
+    """A class B road of ``seconds`` for the full car, no faults of its own."""
     scenario = {
         "name": "vcan-busmon",
         "description": "class B road; other nodes appear from can-utils",
         "vehicle": "full",
         "speed": 10.0,
-        "duration": 2.6,
+        "duration": seconds,
         "seed": 23,
-        "road": {"segments": [{"kind": "iso8608", "class": "B", "duration": 2.6}]},
+        "road": {"segments": [{"kind": "iso8608", "class": "B", "duration": seconds}]},
     }
     path = tmp_path / "busmon.yaml"
     path.write_text(yaml.safe_dump(scenario), encoding="utf-8")
+    return path
 
-    def run(*argv: str) -> None:
-        subprocess.run(argv, check=True, timeout=120)
 
+def _run(*argv: str) -> None:
+    subprocess.run(argv, check=True, timeout=120)
+
+
+def test_vcan_cansend_on_own_ids_is_a_second_sender_and_a_flood_shows_socket_drops(
+    vcan0: str, cfg: Config, db: Database, tmp_path: Path
+) -> None:
     actions = [
-        (0.3, lambda: run("cansend", VCAN, f"020#{FORGED_COMMAND}")),
-        (0.3, lambda: run("cansend", VCAN, "200#0000000000000000")),
+        (0.3, lambda: _run("cansend", VCAN, f"020#{FORGED_COMMAND}")),
+        (0.3, lambda: _run("cansend", VCAN, "200#0000000000000000")),
         # 5000 foreign frames at full speed: more than the daemon's socket queue holds
-        (0.5, lambda: run("cangen", VCAN, "-I", "7E0", "-L", "8", "-g", "0", "-i", "-n", "5000")),
-        # a crude second IMU sender (random payload): 700 frames, 1 ms apart on the wall clock
-        # (tens per lockstep cycle in the guest); the rate check trips once 1500 IMU frames came
-        # within 1 s of the lockstep clock: the 1000 real ones and 500 of these
-        (
-            1.0,
-            lambda: run("cangen", VCAN, "-I", "030", "-L", "7", "-g", "1", "-p", "10", "-n", "700"),
-        ),
+        (0.5, lambda: _run("cangen", VCAN, "-I", "7E0", "-L", "8", "-g", "0", "-i", "-n", "5000")),
     ]
     dump = tmp_path / "candump.log"
     with candump(dump):
-        o = process_run(cfg, path, tmp_path, actions=actions)
+        o = process_run(cfg, _road(tmp_path, 2.0), tmp_path, actions=actions)
     text = summary_of(o)
     fs = first_failsafe(o)
     assert 0.3 <= fs["t"] < 0.45 and "another node sends" in fs["message"], fs
     assert (
         "foreign_sender DAMPER_COMMAND 1" in text and "foreign_sender CONTROLLER_STATUS 1" in text
     )
-    assert "(foreign frames 2)" in text and "two_senders IMU" in text
+    assert "(foreign frames 2)" in text, text
     drops = int(re.search(r"lost: (\d+) dropped by the socket queue", text).group(1))  # type: ignore[union-attr]
     assert drops > 0, text
     assert o.run.rejections["<unknown>:unknown_id"] + drops <= 5000
-    assert "final mode ACTIVE" in text
+    assert "final mode ACTIVE" in text, text
     frames = read_candump(dump)
     k = frames.index((CMD_ID, bytes.fromhex(FORGED_COMMAND)))
     assert 4 in [command_mode(db, d) for fid, d in frames[k + 1 :] if fid == CMD_ID][:20]
     health = bus_health(db, frames)
     assert any(h.alarm is BusAlarm.FOREIGN_SENDER and h.foreign_frames >= 1 for h in health)
     assert health[-1].socket_drops == drops and health[-1].foreign_frames == 2
+
+
+def test_vcan_cangen_on_the_imu_id_is_two_senders_by_rate(
+    vcan0: str, cfg: Config, db: Database, tmp_path: Path
+) -> None:
+    # a crude second IMU sender (random payload, so mostly CRC errors): 1500 frames 1 ms apart
+    # on the wall clock. The rate check trips once 1500 IMU frames came within 1 s of the
+    # lockstep clock (the 1000 real ones and 500 of these): in the guest (~40 ms a cycle) tens
+    # arrive per cycle and about half were received in a first run (the daemon's socket queue
+    # overflows), natively (~1-3 ms a cycle) one or more per cycle for over a second.
+    actions = [
+        (
+            1.0,
+            lambda: _run(
+                "cangen", VCAN, "-I", "030", "-L", "7", "-g", "1", "-p", "10", "-n", "1500"
+            ),
+        ),
+    ]
+    dump = tmp_path / "candump.log"
+    with candump(dump):
+        o = process_run(cfg, _road(tmp_path, 4.0), tmp_path, actions=actions)
+    text = summary_of(o)
+    assert "two_senders IMU" in text, text
+    assert "final mode ACTIVE" in text, text
+    assert o.run.rejections.get("IMU:crc", 0) > 0
+    health = bus_health(db, read_candump(dump))
+    assert any(h.alarm is BusAlarm.TWO_SENDERS for h in health)
