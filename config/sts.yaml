@@ -52,12 +52,32 @@ safety:
   valid_after: 3
   invalid_after: 3
   counter_max_step: 3
+  # Degradation (docs/daemon.md, "Degradation"). IMU and TRAVEL come every 1 ms,
+  # AMPLIFIER_STATUS every 10 ms (DBC cycle times); figures below for those.
+  hold_periods: 5          # newest valid IMU/TRAVEL sample used for up to 5 periods (5 ms);
+                           # older, control pauses and the currents ramp to failsafe
+  timeout_periods: 10      # lost after 10 periods without a valid frame (10 ms; amplifier
+                           # status 100 ms) -> FAILSAFE; opendbc uses ~10; >= hold_periods
+  recover_cycles: 10       # a lost signal or a fault is over after 10 valid cycles in a row
+  current_ramp_rate: 100.0 # A/s between failsafe and controlled currents: 2 A <-> 0 or 4.2 A
+                           # in <= 22 ms, instead of a step
+  estimator_warmup: 0.025  # s the restarted estimator settles before it drives the currents
+                           # (3 time constants of its 30 Hz low-pass, 1/(zeta*omega) = 7.5 ms)
 
 bus:
   interface: socketcan
   channel: can0
   bitrate: 1000000
-  fd: false
+  fd: false                 # true for security.authenticate (SecOC PDUs are CAN FD frames)
+
+# SecOC authentication on CAN FD (docs/security.md): the listed messages are sent and accepted
+# only as their secured variant (freshness + truncated AES-CMAC). The key is never here:
+# security.key_file (16 raw bytes or 32 hex digits, chmod 600) or systemd's
+# LoadCredential=<key_credential>:PATH ($CREDENTIALS_DIRECTORY/<key_credential>).
+security:
+  authenticate: []          # e.g. [IMU, DAMPER_COMMAND]; needs bus.fd: true
+  key_credential: semiactive-secoc-key
+  freshness_file: ""        # kept across restarts; "" = $STATE_DIRECTORY/secoc-freshness.json
 
 logging:
   directory: /var/log/semiactive

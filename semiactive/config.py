@@ -322,6 +322,42 @@ class SafetyConfig(_Strict):
     counter_max_step: Annotated[int, Field(ge=1)] = Field(
         3, description="largest accepted rolling-counter jump (1 = no frame may be lost)"
     )
+    # Degradation (semiactive.daemon.health, docs/daemon.md "Degradation"): how long a missing
+    # sensor is bridged, when it is a fault, how a fault clears, how currents change over.
+    hold_periods: Annotated[int, Field(ge=1, le=10_000)] = Field(
+        5,
+        description="the newest valid IMU/TRAVEL sample is used for control while it is at most "
+        "this many of its DBC cycle times old (late, lost or rejected frames are bridged)",
+    )
+    timeout_periods: Annotated[int, Field(ge=1, le=10_000)] = Field(
+        10,
+        description="a message is lost (FAILSAFE/DEGRADED) once its newest valid frame is older "
+        "than this many of its DBC cycle times (opendbc's CANParser: 10); >= hold_periods",
+    )
+    recover_cycles: Annotated[int, Field(ge=1, le=1_000_000)] = Field(
+        10,
+        description="control cycles in a row with a lost signal (or a cleared fault) valid again "
+        "before it counts as recovered",
+    )
+    current_ramp_rate: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
+        100.0,
+        description="rate limit [A/s] of a corner's current while it changes over between its "
+        "failsafe and its controlled value (no mode change is a step)",
+    )
+    estimator_warmup: Annotated[float, Field(ge=0, le=10.0, allow_inf_nan=False)] = Field(
+        0.025,
+        description="s after the estimator restarts during which its outputs do not drive the "
+        "currents (the failsafe current is held, then the ramp starts)",
+    )
+
+    @model_validator(mode="after")
+    def _degradation_ordered(self) -> SafetyConfig:
+        if self.timeout_periods < self.hold_periods:
+            raise ValueError(
+                f"timeout_periods ({self.timeout_periods}) must be >= hold_periods "
+                f"({self.hold_periods}): a sample cannot be held past the timeout"
+            )
+        return self
 
 
 class BusConfig(_Strict):
@@ -331,6 +367,49 @@ class BusConfig(_Strict):
     fd: bool = False
     options: dict[str, Any] = Field(default_factory=dict, description="extra python-can kwargs")
     reopen_backoff_max: Positive = Field(5.0, description="longest wait between reopen tries [s]")
+
+
+class SecurityConfig(_Strict):
+    """SecOC authentication of messages on CAN FD (docs/security.md). The key itself is never
+    in the config: a key file's path, or the name of a systemd credential."""
+
+    authenticate: list[str] = Field(
+        default_factory=list,
+        description="messages sent and accepted only as their SecOC CAN FD variant (IMU, "
+        "DAMPER_COMMAND); empty: off",
+    )
+    key_file: str = Field(
+        "",
+        description="AES-128 key file (16 raw bytes or 32 hex digits, no group/other access), "
+        "relative to this config; empty: $CREDENTIALS_DIRECTORY/<key_credential>",
+    )
+    key_credential: str = Field(
+        "semiactive-secoc-key", description="systemd LoadCredential= name of the key"
+    )
+    freshness_file: str = Field(
+        "",
+        description="where the daemon keeps its freshness values across restarts, relative "
+        "to this config; empty: $STATE_DIRECTORY/secoc-freshness.json (systemd), else nowhere",
+    )
+    acceptance_window: Annotated[int, Field(ge=1)] | None = Field(
+        None,
+        description="largest accepted freshness step [PDUs]; default the whole truncated range",
+    )
+
+    @field_validator("authenticate")
+    @classmethod
+    def _no_repeats(cls, v: list[str]) -> list[str]:
+        repeated = sorted({n for n in v if v.count(n) > 1})
+        if repeated:
+            raise ValueError(f"message named twice: {', '.join(repeated)}")
+        return v
+
+    @field_validator("key_credential")
+    @classmethod
+    def _plain_name(cls, v: str) -> str:
+        if not v or "/" in v or v in (".", ".."):
+            raise ValueError(f"must be a credential name, not a path (got {v!r})")
+        return v
 
 
 class LoggingConfig(_Strict):
@@ -363,11 +442,20 @@ class Config(_Strict):
     bus: BusConfig = Field(default_factory=BusConfig)
     logging: LoggingConfig = Field(default_factory=LoggingConfig)
     realtime: RealtimeConfig = Field(default_factory=RealtimeConfig)
+    security: SecurityConfig = Field(default_factory=SecurityConfig)
     dbc: str = Field(
         "builtin:semiactive", description="DBC path (relative to this file) or builtin"
     )
 
     source: str = Field("<memory>", exclude=True, description="where this config came from")
+
+    @model_validator(mode="after")
+    def _secured_needs_fd(self) -> Config:
+        if self.security.authenticate and not self.bus.fd:
+            raise ValueError(
+                "security.authenticate needs bus.fd: true (SecOC PDUs are CAN FD frames)"
+            )
+        return self
 
     def resolve_path(self, value: str) -> Path:
         """A path given in this config, relative to the config file's directory."""

@@ -34,6 +34,11 @@ detectors, each giving *evidence* with a text for the journal:
 ``implausible``
     the IMU's heave acceleration against the suspension (:class:`HeavePlausibility`).
 
+Frames the SecOC verifier refused (``mac``, ``freshness``) are not counted by the two-sender
+checks: an authenticated message has its own failure behaviour (docs/security.md), and the
+forged frames never reach the controller. A SecOC variant's ID shares the checks of the
+message it carries (the own-ID check included).
+
 Policy (docs/daemon.md, "Bus alarm"): evidence raises the *bus alarm*, which holds for
 :data:`ALARM_HOLD_S` after the last evidence; while it is raised the daemon is in FAILSAFE
 (``HealthInputs.bus_alarm``: every corner at ``failsafe_current``) and BUS_HEALTH says why
@@ -90,6 +95,12 @@ OWN_MESSAGES: tuple[type[Sample], ...] = (DamperCommand, ControllerStatus, BusHe
 """What the controller itself sends: a frame of these from the bus is a second sender."""
 WATCHED_MESSAGES: tuple[type[Sample], ...] = (ImuSample, TravelSample, AmplifierStatus, SyncFrame)
 """Messages the controller reads: checked for a second sender (rate; counter if protected)."""
+
+
+_AUTHENTICATION = frozenset({RejectReason.MAC, RejectReason.FRESHNESS})
+"""Rejections of the SecOC verifier: authenticated messages have their own failure behaviour
+(docs/security.md: invalid at once, valid again after ``valid_after`` verified frames); the
+two-sender checks are for what is not authenticated."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -340,6 +351,13 @@ class BusMonitor:
                 _Pattern() if spec.compiled.e2e is not None else None,
                 role,
             )
+        for layout in db.secured.values():
+            # SecOC's CAN FD variants (docs/security.md) carry the same message on another ID:
+            # the controller's own ones are its own IDs too, a read one shares its checks
+            if layout.authentic_id in self.own_ids:
+                self.own_ids[layout.frame_id] = layout.name
+            if layout.authentic_id in self._watched:
+                self._watched[layout.frame_id] = self._watched[layout.authentic_id]
         travel_period = db.spec_for(TravelSample).cycle_time or 1.0 / cfg.controller.rate_hz
         self.heave = HeavePlausibility(cfg.vehicle, damper_map, travel_period)
         self.frame_timestamps = frame_timestamps
@@ -378,6 +396,8 @@ class BusMonitor:
             return (self._raise(Evidence(BusAlarm.FOREIGN_SENDER, own, text), now),)
         if msg.is_error_frame or msg.is_extended_id:
             return ()
+        if rejection is not None and rejection.reason in _AUTHENTICATION:
+            return ()  # SecOC judged it: an attacker's frame, handled as docs/security.md says
         found: list[Evidence] | None = None
         r = w.rate
         if r is not None:

@@ -72,13 +72,15 @@ def feed(mon: BusMonitor, rx: FrameReceiver, msg: can.Message, now: float) -> An
 
 
 def test_a_bus_alarm_means_failsafe_and_names_the_reason(sts: Config) -> None:
-    h = HealthMonitor(sts.safety, wait_grace_cycles=1)
+    # the mode logic alone: recovery after one valid cycle, currents change over at once
+    safety = sts.safety.model_copy(update={"recover_cycles": 1, "current_ramp_rate": 1e9})
+    h = HealthMonitor(safety, wait_grace_cycles=1)
     h.start()
     h.update(HealthInputs(OK, (OK,) * 4, OK))
     assert h.mode == ControllerMode.ACTIVE
     [t] = h.update(HealthInputs(OK, (OK,) * 4, OK, bus_alarm="another node sends X"))
     assert t.new == ControllerMode.FAILSAFE and t.reason == "bus alarm: another node sends X"
-    assert h.currents([0.1] * 4) == [sts.safety.failsafe_current] * 4
+    assert h.currents([0.1] * 4) == [safety.failsafe_current] * 4
 
 
 # ---- item 13: frames on the controller's own IDs --------------------------------------------
@@ -394,3 +396,23 @@ def test_own_frames_looped_back_are_neither_received_nor_a_second_sender(cfg: Co
     modes, summary = run(main())
     assert modes[-1] == ControllerMode.ACTIVE and summary.bus_alarms == 0
     assert summary.own_echoes >= 120 and summary.foreign_frames == 0
+
+
+def test_secoc_variants_share_the_checks_of_their_message(cfg: Config) -> None:
+    # the CAN FD secured variants (docs/security.md) are the same messages on other IDs
+    mon, _ = monitor(cfg)
+    cmd = DB.secured_layout("DAMPER_COMMAND")
+    imu = DB.secured_layout("IMU")
+    assert mon.own_ids[cmd.frame_id] == cmd.name
+    forged = can.Message(
+        arbitration_id=cmd.frame_id, data=bytes(cmd.length), is_fd=True, is_extended_id=False
+    )
+    [ev] = mon.frame(forged, 0.0, None, None)
+    assert ev.kind is BusAlarm.FOREIGN_SENDER and ev.message == cmd.name
+    # secured IMU frames count for the IMU's rate check (one sender on each ID: twice the rate)
+    found = []
+    for k in range(1000):
+        for fid in (imu.frame_id, imu.authentic_id):
+            m = can.Message(arbitration_id=fid, data=b"", is_extended_id=False, timestamp=k * DT)
+            found += mon.frame(m, k * DT, None, None)
+    assert any(e.kind is BusAlarm.TWO_SENDERS and e.message == "IMU" for e in found)

@@ -7,6 +7,7 @@ import json
 import math
 import subprocess
 import sys
+from fractions import Fraction
 from pathlib import Path
 
 import cantools
@@ -54,10 +55,14 @@ def test_every_range_fits_bits_and_scaling(dbc: cantools.database.Database) -> N
             hi_raw = 2 ** (s.length - 1) - 1 if s.is_signed else 2**s.length - 1
             assert s.minimum is not None and s.maximum is not None, s.name
             assert s.minimum <= s.maximum, s.name
-            raw_min = (s.minimum - s.offset) / s.scale
-            raw_max = (s.maximum - s.offset) / s.scale
-            assert lo_raw <= math.floor(raw_min + 1e-9), (m.name, s.name, raw_min, lo_raw)
-            assert math.ceil(raw_max - 1e-9) <= hi_raw, (m.name, s.name, raw_max, hi_raw)
+            # exact decimal arithmetic: a 64-bit range (the SecOC MAC) does not fit a float
+            lo, hi, off, scale = (
+                Fraction(str(x)) for x in (s.minimum, s.maximum, s.offset, s.scale)
+            )
+            raw_min = (lo - off) / scale
+            raw_max = (hi - off) / scale
+            assert lo_raw <= math.floor(raw_min), (m.name, s.name, raw_min, lo_raw)
+            assert math.ceil(raw_max) <= hi_raw, (m.name, s.name, raw_max, hi_raw)
 
 
 def test_no_two_signals_overlap_and_all_fit_the_dlc(dbc: cantools.database.Database) -> None:
@@ -76,7 +81,9 @@ def test_messages_have_cycle_time_nodes_units(dbc: cantools.database.Database) -
     for m in dbc.messages:
         assert m.cycle_time and m.cycle_time > 0, m.name
         assert m.senders and set(m.senders) <= NODES, m.name
-        assert not m.is_extended_frame and not m.is_fd
+        assert not m.is_extended_frame
+        # CAN FD only for the SecOC variants (docs/security.md)
+        assert m.is_fd == bool(m.dbc.attributes.get("SecOCAuthenticPdu")), m.name
         for s in m.signals:
             assert s.receivers and set(s.receivers) <= NODES, s.name
             assert s.comment, s.name
@@ -186,13 +193,18 @@ def test_cli_bad_input_is_a_clean_error(
 
 def test_dump_and_check_cli(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["dbc", "check"]) == 0
-    assert "OK (9 messages" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "OK (9 messages" in out and "SecOC variants of DAMPER_COMMAND, IMU" in out
     assert main(["dbc", "dump", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     names = {s["signal"] for s in data["signals"]}
     assert "IMU_HeaveAccel" in names and len(data["messages"]) == 9
+    assert [x["name"] for x in data["secured"]] == ["DAMPER_COMMAND_SECURED", "IMU_SECURED"]
+    assert data["secured"][1]["authenticates"] == "IMU" and data["secured"][1]["id"] == 0x38
     assert main(["dbc", "dump"]) == 0
-    assert "TRV_TravelRR" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "TRV_TravelRR" in out
+    assert "IMU_SECURED id 0x038, CAN FD 20 bytes: IMU + 16-bit freshness" in out
 
 
 # -- bad DBCs ---------------------------------------------------------------------------------
@@ -301,5 +313,15 @@ def test_codec_bench_runs_and_reports_json() -> None:
             "full_set_us",
             "cantools_cycle_us",
             "cantools_full_set_us",
+            "secoc_cycle_us",
+            "imu_receive_us",
+            "imu_receive_secoc_us",
+            "command_encode_us",
+            "command_encode_secoc_us",
+            "secoc_sign_us",
+            "secoc_verify_us",
         }
         assert all(v > 0 for v in out[section].values())
+    sec = out["secoc"]
+    assert sec["secured"] == ["IMU", "DAMPER_COMMAND"] and sec["cycle_budget_us"] == 1000.0
+    assert sec["secoc_cycle_budget_pct"] == pytest.approx(sec["secoc_cycle_cpu_us"] / 10.0)
