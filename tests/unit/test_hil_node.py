@@ -84,6 +84,8 @@ def command(core: VehicleNodeCore, enc: FrameEncoder, duty: float, cycle: int | 
         ({"kind": "amplifier_fault", "corner": "fl", "at": 0, "duration": 1}, "every channel"),
         ({"kind": "flood", "rate_hz": 1e6, "at": 0, "duration": 1}, "rate_hz"),
         ({"kind": "bus_silence", "at": -1, "duration": 1}, "faults.0.bus_silence.at"),
+        ({"kind": "spoof", "at": 0, "duration": 1, "every": 0}, "faults.0.spoof.every"),
+        ({"kind": "spoof", "at": 0, "duration": 1, "heave_accel": 60}, "spoof.heave_accel"),
     ],
 )
 def test_bad_fault_entries_are_refused_naming_the_key(fault: dict, message: str) -> None:
