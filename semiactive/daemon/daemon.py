@@ -128,7 +128,8 @@ class RunSummary:
     socket_drops: int = 0
     """Frames the kernel dropped from the full receive queue (SocketCAN ``SO_RXQ_OVFL``)."""
     frames_missed: dict[str, int] = field(default_factory=dict)
-    """Frames missed according to each protected message's rolling counter."""
+    """Frames missed according to each protected message's rolling counter (and, in lockstep,
+    SYNC frames by the cycle numbers they skipped)."""
     foreign_frames: int = 0
     """Frames of the controller's own messages sent by another node."""
     bus_alarms: int = 0
@@ -443,7 +444,7 @@ class Daemon:
     def _note_loss(self, t: float) -> None:
         """A ``loss`` event when frames were dropped or missed since the last one (<= 1/s)."""
         drops = self.link.socket_drops
-        missed = self.io.receiver.stats.missed
+        missed = self._frames_missed()
         seen_drops, seen_missed = self._loss_seen
         if (drops, missed) == (seen_drops, seen_missed) or (
             t - self._loss_logged_at < LOSS_EVENT_INTERVAL_S
@@ -451,7 +452,7 @@ class Daemon:
             return
         self._loss_seen = (drops, missed)
         self._loss_logged_at = t
-        by_msg = self.io.receiver.missed_by_message()
+        by_msg = self._missed_by_message()
         self._event(
             "loss",
             f"frames lost: {drops - seen_drops} dropped by the receive socket queue (full), "
@@ -463,15 +464,26 @@ class Daemon:
             missed_by_message=by_msg,
         )
 
+    def _missed_by_message(self) -> dict[str, int]:
+        """Frames missed by counter gaps per message, and SYNC's by its cycle numbers."""
+        missed = self.io.receiver.missed_by_message()
+        if self.trigger == "sync":
+            missed["SYNC"] = self.sync_clock.missed
+        return missed
+
+    def _frames_missed(self) -> int:
+        return self.io.receiver.stats.missed + (
+            self.sync_clock.missed if self.trigger == "sync" else 0
+        )
+
     def _bus_health(self, t: float) -> can.Message:
-        rx = self.io.receiver
         return self.io.encoder.encode(
             BusHealth(
                 self.busmon.alarm_kind(t),
                 self.busmon.foreign_frames,
                 self.link.socket_drops,
-                rx.stats.missed,
-                rx.stats.rejected,
+                self._frames_missed(),
+                self.io.receiver.stats.rejected,
             )
         )
 
@@ -917,7 +929,7 @@ class Daemon:
         s.frames_rejected = self.io.rejected()
         rx = self.io.receiver
         s.rejections = {f"{m}:{r.value}": n for (m, r), n in sorted(rx.rejections.items())}
-        s.frames_missed = rx.missed_by_message()
+        s.frames_missed = self._missed_by_message()
         s.socket_drops = self.link.socket_drops
         s.foreign_frames = self.busmon.foreign_frames
         s.bus_alarms = self.busmon.alarms

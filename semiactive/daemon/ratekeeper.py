@@ -241,12 +241,17 @@ class SyncClock:
         """The last SYNC cycle as received (0 .. modulus-1), None before the first."""
         self.periods = 0
         """Control periods since the node's cycle 0 (unwrapped)."""
+        self.missed = 0
+        """SYNC frames that never arrived: the cycle numbers skipped (a lower bound: modulo
+        ``modulus``)."""
 
     def advance(self, cycle: int) -> None:
         """Account one SYNC frame carrying ``cycle``."""
         if self.cycle is not None:
             step = (cycle - self.cycle) % self.modulus
             self.periods += step or 1
+            if step > 1:
+                self.missed += step - 1
         else:
             self.periods = cycle
         self.cycle = cycle

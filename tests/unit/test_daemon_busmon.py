@@ -290,6 +290,7 @@ def test_exit_summary_counts_rejections_by_reason_and_counter_gaps(cfg: Config) 
 
     summary = run(main())
     assert summary.frames_missed["IMU"] == 2 and summary.frames_missed["TRAVEL"] == 0
+    assert summary.frames_missed["SYNC"] == 0
     assert summary.rejections == {"<unknown>:unknown_id": 1}
     text = summary.describe()
     assert "rejected=1 (<unknown>:unknown_id 1)" in text
@@ -416,3 +417,28 @@ def test_secoc_variants_share_the_checks_of_their_message(cfg: Config) -> None:
             m = can.Message(arbitration_id=fid, data=b"", is_extended_id=False, timestamp=k * DT)
             found += mon.frame(m, k * DT, None, None)
     assert any(e.kind is BusAlarm.TWO_SENDERS and e.message == "IMU" for e in found)
+
+
+def test_lost_sync_frames_are_counted_by_the_cycle_numbers_they_skip(cfg: Config) -> None:
+    # issue 14.12: the flood cost SYNC frames too; SYNC has no counter but its cycle number
+    async def main() -> Any:
+        async with running(cfg) as (_daemon, feeder, finish):
+            for k in range(30):
+                if k in (10, 20, 21):
+                    feeder.sensors(k)  # this period's SYNC is lost: no command answers it
+                    continue
+                await feeder.step(k)
+            return await finish()
+
+    summary = run(main())
+    assert summary.frames_missed["SYNC"] == 3
+    assert "3 missed by counter gaps (SYNC 3)" in summary.describe()
+
+
+def test_sync_clock_counts_skipped_cycles_through_the_wrap() -> None:
+    from semiactive.daemon.ratekeeper import SyncClock
+
+    clock = SyncClock(DT)
+    for cycle in (250, 251, 253, 2, 2, 3):  # 252 lost; 254, 255, 0, 1 lost; a repeat
+        clock.advance(cycle)
+    assert clock.missed == 5 and clock.periods == 250 + 1 + 2 + 5 + 1 + 1
