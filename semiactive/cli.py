@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "semiactive.calibration.cli",  # calibrate
     "semiactive.analysis.cli",  # analyze
     "semiactive.firmware_interface.cli",  # dbc
+    "semiactive.logtools.cli",  # replay, log
 )
 
 # Layers above add subcommands to a lower layer's command: (module, command module) where the

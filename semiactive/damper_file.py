@@ -212,6 +212,11 @@ def load_damper_map(path: str | Path) -> DamperMap:
     return _load_file(Path(path))
 
 
+def damper_map_path(ref: str | Path) -> Path:
+    """The file a damper map reference (``builtin:NAME`` or a path) is read from."""
+    return builtin_file(str(ref), _BUILTINS, "damper map", DamperMapError) or Path(ref)
+
+
 def _load_file(p: Path) -> DamperMap:
     text = read_text(p, "a damper map YAML file", DamperMapError)
     return parse_damper_map(_safe_load(text, str(p)), str(p))

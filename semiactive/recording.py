@@ -413,10 +413,41 @@ def read_frames(
     yield from _read_can_log(p, dirs)
 
 
+def _read_candump_log(p: Path, dirs: set[Direction]) -> Iterator[RecordedFrame]:
+    """A candump ``.log``: lines that are no frame (``candump -d``'s DROPCOUNT) are skipped
+    (counted by :class:`~semiactive.candump.CandumpReader`); a file with none is an error."""
+    from semiactive.candump import CandumpReader
+
+    try:
+        with open(p, encoding="utf-8", errors="replace") as f:
+            reader = CandumpReader(f)
+            for msg in reader:
+                if msg.is_error_frame or msg.is_remote_frame:
+                    continue
+                direction: Direction = "rx" if msg.is_rx else "tx"
+                if direction in dirs:
+                    yield RecordedFrame(
+                        timestamp=float(msg.timestamp),
+                        arbitration_id=int(msg.arbitration_id),
+                        data=bytes(msg.data),
+                        is_extended=bool(msg.is_extended_id),
+                        is_fd=bool(msg.is_fd),
+                        direction=direction,
+                    )
+    except OSError as exc:
+        raise RecordingError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    if reader.frames == 0 and reader.skipped_lines:
+        line, text = reader.first_skipped[0]
+        raise RecordingError(f"{p}: not a candump log (line {line}: {text!r})")
+
+
 def _read_can_log(p: Path, dirs: set[Direction]) -> Iterator[RecordedFrame]:
     import can
 
     _check_file(p)
+    if p.suffix.lower() == ".log":
+        yield from _read_candump_log(p, dirs)
+        return
     try:
         reader = can.LogReader(str(p))
     except ValueError as exc:

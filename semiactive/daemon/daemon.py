@@ -191,6 +191,26 @@ def load_all(cfg: Config) -> Loaded:
     )
 
 
+def recorded_inputs(cfg: Config, loaded: Loaded) -> dict[str, str]:
+    """The recording metadata that lets ``semiactive replay`` rebuild this run's controller:
+    ``config_json`` (the effective config), ``damper_map_text`` and ``dbc_text`` (the files'
+    contents as loaded; empty where a file cannot be read back)."""
+    from semiactive.damper_file import damper_map_path
+    from semiactive.firmware_interface.codec import resolve_dbc
+
+    def text(path: Path) -> str:
+        try:
+            return path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError):
+            return ""
+
+    return {
+        "config_json": cfg.model_dump_json(),
+        "damper_map_text": text(damper_map_path(loaded.map_source)),
+        "dbc_text": text(resolve_dbc(loaded.dbc_source)),
+    }
+
+
 def describe_map(dmap: Any) -> str:
     """One line naming a damper map by source and grids (reload messages, the journal)."""
     i, v = dmap.current_grid, dmap.velocity_grid
@@ -205,7 +225,8 @@ class Daemon:
 
     ``bus_factory`` makes the bus from ``cfg.bus`` (default :func:`.bus.open_bus`);
     ``log_dir`` overrides ``cfg.logging.directory``; ``record=False`` disables the MCAP log;
-    ``realtime=True`` applies ``cfg.realtime`` (SCHED_FIFO etc.; the CLI does, tests do not).
+    ``realtime=True`` applies ``cfg.realtime`` (SCHED_FIFO etc.; the CLI does, tests do not);
+    ``clock`` replaces the monotonic clock of the timer/imu triggers (replay: the log's times).
     """
 
     def __init__(
@@ -217,6 +238,7 @@ class Daemon:
         record: bool | None = None,
         realtime: bool = False,
         notifier: SdNotifier | None = None,
+        clock: Callable[[], float] | None = None,
     ) -> None:
         from semiactive.control.pipeline import VehicleController
 
@@ -247,6 +269,7 @@ class Daemon:
         self._ratekeeper: Ratekeeper | None = None
         self._stop: asyncio.Event | None = None
         self._t0_ns = time.monotonic_ns()
+        self._clock = clock
         self.sync_clock = SyncClock(self.dt)
         self._stepped_last = False
         self._cycle_hist = LatenessHistogram()
@@ -262,6 +285,8 @@ class Daemon:
         """The daemon's clock [s]: monotonic since start, or ``sync cycle * dt`` in sync mode."""
         if self.trigger == "sync":
             return self.sync_clock.now()
+        if self._clock is not None:
+            return self._clock()
         return (time.monotonic_ns() - self._t0_ns) * 1e-9
 
     # ---- events ---------------------------------------------------------------------------
@@ -414,6 +439,22 @@ class Daemon:
         if self.summary.cycle_errors <= 10:  # the first few in full, then only counted
             log.exception("control step failed (failsafe currents this cycle): %s", exc)
 
+    # ---- offline drive (semiactive.logtools.replay) ---------------------------------------
+
+    def start_offline(self, bus: can.BusABC) -> None:
+        """Start without loop, trigger or bus link: ``bus`` takes what is sent. Then
+        :meth:`feed` each received frame and :meth:`tick` each timer cycle (replay)."""
+        self.link.bus = bus
+        self._publish_transitions(self.health.start())
+
+    def feed(self, msg: can.Message) -> None:
+        """One received frame, down the same path as a frame from the bus (sync: the cycle)."""
+        self._on_frame(msg)
+
+    def tick(self, lateness_ns: int | None, missed: int) -> None:
+        """One timer-triggered cycle, as :meth:`_on_tick` runs it."""
+        self._cycle(lateness_ns, missed, None)
+
     # ---- calibration reload ---------------------------------------------------------------
 
     async def reload_calibration(self) -> bool:
@@ -513,6 +554,9 @@ class Daemon:
             "dbc": self.loaded.dbc_source,
             "bus": f"{self.cfg.bus.interface}:{self.cfg.bus.channel}",
             "corners": ",".join(CORNERS),
+            # what a replay needs to run this recording's controller again (semiactive
+            # replay): the effective config and the texts of the map and DBC it loaded
+            **recorded_inputs(self.cfg, self.loaded),
         }
         self.runlog = RunLog(self.cfg.logging, meta, directory=self._log_dir)
         self.runlog.start()

@@ -35,13 +35,16 @@ ALLOWED: dict[str, set[str]] = {
     # control may use standards (docs/architecture.md; e.g. road models in an estimator)
     "control": BASE | {"standards"},
     "firmware_interface": BASE,
-    "recording": {"errors"},
+    "candump": set(),
+    "recording": {"candump", "errors"},
     "damper_file": {"atomic", "config", "control"},
     "hil_sim": CLI | {"control", "damper_file", "firmware_interface", "standards"},
     "daemon": CLI | {"control", "damper_file", "firmware_interface", "recording"},
     "calibration": CLI | {"atomic", "control", "damper_file", "firmware_interface", "recording"},
     "analysis": CLI | {"damper_file", "standards"},
     "hil": CLI | {"daemon", "firmware_interface", "hil_sim", "recording"},
+    # replay and the log tools: the daemon's cycle code on recorded frames
+    "logtools": BASE | {"atomic", "daemon", "recording"},
     # the batch layer above the vehicle: Dask, pyarrow (nothing below imports it)
     "campaign": CLI | {"control", "hil_sim"},
     "bench": {

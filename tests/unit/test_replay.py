@@ -1,0 +1,162 @@
+"""``semiactive replay``: the daemon's cycle code on recorded frames gives the recorded commands.
+
+tests/data/replay_lockstep.mcap is a lockstep HIL recording (tests/data/make_replay_log.py).
+It is the regression test of every controller change: a change that alters a command makes
+``test_the_recorded_log_replays_bit_identically`` fail; if the change is meant, regenerate the
+log with the script (and say so in the commit).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from semiactive.cli import main
+from semiactive.config import builtin_config_path, load_config
+from semiactive.hil.inprocess import run_virtual
+from semiactive.hil_sim.node_cli import shortened
+from semiactive.hil_sim.scenario import load_scenario
+from semiactive.logtools.replay import (
+    ReplayError,
+    _interleave,
+    format_table,
+    report,
+    run_replay,
+)
+from semiactive.recording import McapRecorder, RecordedFrame, read_cycles, read_metadata
+
+ROOT = Path(__file__).resolve().parents[2]
+LOG = ROOT / "tests" / "data" / "replay_lockstep.mcap"
+CONFIG = ROOT / "config" / "sts.yaml"
+
+
+def _config_with(tmp_path: Path, old: str, new: str) -> Path:
+    text = CONFIG.read_text()
+    assert old in text
+    path = tmp_path / "changed.yaml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+def test_the_recording_keeps_what_a_replay_needs() -> None:
+    meta = read_metadata(LOG)
+    cfg = json.loads(meta["config_json"])
+    assert cfg["controller"]["trigger"] == "sync" and cfg["controller"]["kind"] == "adaptive"
+    assert "format: semiactive-damper-map" in meta["damper_map_text"]
+    assert "BO_ " in meta["dbc_text"]
+
+
+def test_the_recorded_log_replays_bit_identically() -> None:
+    result = run_replay(LOG)
+    rep = report(result)
+    assert rep["identical"], format_table(rep)
+    assert rep["cycles"] == {"recorded": 800, "replayed": 800, "compared": 800}
+    assert rep["differences"] == {
+        "duty": 0,
+        "current": 0,
+        "mode": 0,
+        "failsafe": 0,
+        "estimator_outputs": 0,
+    }
+    # every frame the daemon sent (commands with counters and CRCs, status frames) byte for byte
+    tx = rep["tx_frames"]
+    assert tx["compared"] == tx["replayed"] > 800 and tx["differing"] == 0
+    assert tx["recorded"] == tx["replayed"] + 1  # the failsafe command at stop
+    # the recording went through FAILSAFE (the IMU dropout) and back: more than one mode
+    assert {"ACTIVE", "FAILSAFE"} <= {c["mode"] for c in read_cycles(LOG)}
+
+
+def test_a_fresh_hil_recording_replays_bit_identically(tmp_path: Path) -> None:
+    # the recording path of today's daemon (not only the stored log): HIL lockstep, full car
+    cfg = load_config(builtin_config_path())
+    scenario = shortened(load_scenario(ROOT / "scenarios" / "faults" / "dropout.yaml"), 0.3)
+    run = run_virtual(cfg, scenario, "skyhook", tmp_path / "hil", lockstep=True)
+    (log,) = run.log_files
+    rep = report(run_replay(log))
+    assert rep["identical"], format_table(rep)
+    assert rep["cycles"]["compared"] == run.daemon["cycles"] == 300
+
+
+def test_a_changed_config_is_reported_different(tmp_path: Path) -> None:
+    changed = _config_with(tmp_path, "  kind: adaptive", "  kind: skyhook")
+    rep = report(run_replay(LOG, str(changed)))
+    assert not rep["identical"]
+    assert rep["controller"] == "skyhook"
+    assert rep["differences"]["duty"] > 0 and rep["tx_frames"]["differing"] > 0
+    assert rep["first_difference"]["fields"][:2] == ["duty", "current"]
+    assert rep["where"], "the differing stretches are listed"
+    changed_corners = [c for c in rep["corners"].values() if c["cycles_differing"]]
+    assert changed_corners
+    for c in changed_corners:
+        assert c["max_abs_current_change_a"] > 0.0
+        assert c["damper_force_change_rms_n"] > 0.0
+    total = sum(c["cycles_differing"] for c in rep["corners"].values())
+    assert total >= rep["differences"]["duty"]
+
+
+def test_cli_exit_codes_json_and_out(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["replay", str(LOG)]) == 0
+    assert "IDENTICAL" in capsys.readouterr().out
+    changed = _config_with(tmp_path, "  kind: adaptive", "  kind: groundhook")
+    out = tmp_path / "out"
+    code = main(["replay", str(LOG), "--config", str(changed), "--json", "--out", str(out)])
+    assert code == 1
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["identical"] is False and rep["controller"] == "groundhook"
+    assert json.loads((out / "replay.json").read_text()) == rep
+    assert "DIFFERENT" in (out / "replay.txt").read_text()
+    assert (out / "replay.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bad_inputs_are_one_line_errors_and_write_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    # a recording without the replay metadata (a daemon before replay existed)
+    old = tmp_path / "old.mcap"
+    rec = McapRecorder(old, {"vehicle": "x", "trigger": "sync", "rate_hz": "1000"})
+    rec.close()
+    # a truncated recording
+    cut = tmp_path / "cut.mcap"
+    data = LOG.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    rate = _config_with(tmp_path, "rate_hz: 1000", "rate_hz: 500")
+    a_file = tmp_path / "a-file"
+    a_file.write_text("keep")
+    cases = [
+        (["replay", str(old), "--out", str(out)], "holds no config"),
+        (["replay", str(tmp_path / "none.mcap"), "--out", str(out)], "file not found"),
+        (["replay", str(cut), "--out", str(out)], "cut.mcap"),
+        (["replay", str(LOG), "--config", str(rate), "--out", str(out)], "rate_hz 500"),
+        (["replay", str(LOG), "--out", str(a_file)], "not a directory"),
+    ]
+    for argv, message in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1, err
+        assert not out.exists()
+    assert a_file.read_text() == "keep"
+    with pytest.raises(ReplayError):
+        run_replay(old)
+
+
+def test_timer_frames_go_between_the_cycles_by_wall_clock() -> None:
+    # cycles start at wall 100.000 (t=0.0) and 100.001 (t=0.001); exec 100 us each
+    cycles = [
+        {"t": 0.0, "log_time_ns": 100_000_100_000, "exec_us": 100.0},
+        {"t": 0.001, "log_time_ns": 100_001_100_000, "exec_us": 100.0},
+    ]
+
+    def fr(ts: float) -> RecordedFrame:
+        return RecordedFrame(timestamp=ts, arbitration_id=1, data=b"")
+
+    frames = [fr(99.9995), fr(100.0004), fr(100.0012)]
+    order = list(_interleave(iter(frames), iter(cycles)))
+    kinds = [k for k, _ in order]
+    assert kinds == ["frame", "cycle", "frame", "cycle", "frame"]
+    t_first = order[0][1][1]  # type: ignore[index]
+    t_mid = order[2][1][1]  # type: ignore[index]
+    assert t_first == 0.0  # before the first cycle: clamped at the start
+    assert t_mid == pytest.approx(0.0004)
