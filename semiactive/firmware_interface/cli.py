@@ -67,6 +67,24 @@ def register(sub: Any) -> None:
     c.add_argument("--dbc", default="builtin:semiactive", help=_DBC_HELP)
     c.set_defaults(handler=_cmd_check)
 
+    dec = acts.add_parser(
+        "decode",
+        help="decode candump text (a file or stdin): signals and the counter/CRC verdict",
+        description="Decode candump output (log format '(ts) vcan0 123#DATA', or the screen "
+        "format '  vcan0  123   [8]  11 22 ..') like `cantools decode`, each message followed "
+        "by the receive path's verdict: ok, or why it would be rejected (crc, counter_repeat, "
+        "counter_jump, dlc, out_of_range, unknown_id, ...). Lines that are no frame (candump "
+        "-d's DROPCOUNT lines) are skipped and counted. Live: candump vcan0 | semiactive dbc "
+        "decode",
+    )
+    dec.add_argument(
+        "file", nargs="?", default="-", help="candump text file (default: - = standard input)"
+    )
+    dec.add_argument("--dbc", default="builtin:semiactive", help=_DBC_HELP)
+    dec.add_argument("--single-line", action="store_true", help="one line per frame")
+    dec.add_argument("--json", action="store_true", help="one JSON object per frame")
+    dec.set_defaults(handler=_cmd_decode)
+
 
 def _cmd_busload(args: argparse.Namespace) -> int:
     from semiactive.firmware_interface.busload import database_bus_load
@@ -185,5 +203,42 @@ def _cmd_check(args: argparse.Namespace) -> int:
     protected = sum(1 for s in db.specs if s.compiled.e2e is not None)
     print(
         f"{db.path}: OK ({len(db.specs)} messages, {n_sig} data signals, {protected} E2E protected)"
+    )
+    return 0
+
+
+def _cmd_decode(args: argparse.Namespace) -> int:
+    import sys
+    from pathlib import Path
+
+    from semiactive.firmware_interface.codec import load_database
+    from semiactive.firmware_interface.decode import run_decode
+
+    db = load_database(args.dbc)
+    if args.file == "-":
+        verdicts, reader = run_decode(
+            sys.stdin, db, sys.stdout, as_json=args.json, single_line=args.single_line
+        )
+    else:
+        path = Path(args.file)
+        if not path.is_file():
+            why = "is a directory" if path.is_dir() else "file not found"
+            raise UserError(f"{path}: {why}")
+        try:
+            with open(path, encoding="utf-8", errors="replace") as f:
+                verdicts, reader = run_decode(
+                    f, db, sys.stdout, as_json=args.json, single_line=args.single_line
+                )
+        except OSError as exc:
+            raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if reader.frames == 0 and reader.skipped_lines:
+        line, text = reader.first_skipped[0]
+        raise UserError(f"{args.file}: no candump frame in it (line {line}: {text!r})")
+    counts = ", ".join(f"{n} {v}" for v, n in sorted(verdicts.items()))
+    skipped = reader.describe_skipped()
+    print(
+        f"dbc decode: {reader.frames} frames ({counts or 'none'})"
+        + (f"; {skipped}" if skipped else ""),
+        file=sys.stderr,
     )
     return 0
