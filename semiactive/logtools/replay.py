@@ -10,11 +10,12 @@ write code as on the vehicle. Time comes from the log:
   daemon's clock (``cycle * dt``), exactly as live. With the recording's own config, map and DBC
   (stored in its metadata by the daemon, :func:`~semiactive.daemon.daemon.recorded_inputs`) the
   replayed commands are bit-identical to the recorded ones.
-* ``trigger: timer|imu``: each recorded cycle is run at its recorded time ``t`` (with its
-  recorded lateness and missed count), and the frames are put between the cycles by their bus
-  timestamp against the cycle's start on the same wall clock. The receive time of a frame is
-  estimated from that (the daemon did not record it), so a frame right at a validity limit may
-  be judged differently: small differences are possible there, and reported.
+* ``trigger: timer|imu``: the frames and cycles go in the log's own order (both are queued
+  to the log on the daemon's loop, a frame as it is received, a cycle's record when it ends),
+  each recorded cycle runs at its recorded time ``t`` with its recorded lateness and missed
+  count. A frame's receive time on the daemon's clock was not recorded: it is estimated from
+  the frame's log time (wall clock at receipt) against the cycle before it, so a frame right at
+  a validity limit (a stale timeout) may be judged differently; such differences are reported.
 
 The replay is open loop: the vehicle does not answer the replayed commands (the sensors are the
 recorded ones). So with another config the report gives where and how much the commands change,
@@ -43,8 +44,11 @@ from semiactive.daemon.daemon import Daemon
 from semiactive.daemon.logwriter import RunLog
 from semiactive.errors import UserError
 from semiactive.recording import (
+    TOPIC_CAN_RX,
+    TOPIC_CYCLE,
     RecordedFrame,
     RecordingError,
+    iter_mcap_json,
     read_cycles,
     read_events,
     read_frames,
@@ -377,11 +381,11 @@ def _drive(
             drain()
     else:
         notes.append(
-            f"trigger {cfg.controller.trigger}: frames are placed between the cycles by their "
-            "bus timestamps (receive times estimated, not recorded): differences right at a "
-            "validity limit are possible"
+            f"trigger {cfg.controller.trigger}: the frames' receive times on the daemon's clock "
+            "are estimated from their log times (not recorded): a frame right at a validity "
+            "limit may be judged differently"
         )
-        for kind, item in _interleave(read_frames(p, directions=["rx"]), read_cycles(p)):
+        for kind, item in _interleave(iter_mcap_json(p, [TOPIC_CAN_RX, TOPIC_CYCLE])):
             if kind == "frame":
                 assert isinstance(item, tuple)
                 fr, t_est = item
@@ -419,34 +423,50 @@ def _drive(
     )
 
 
+def _frame_of(payload: Mapping[str, Any]) -> RecordedFrame:
+    """A ``/can/rx`` record (the readers' JSON shape) as a frame."""
+    try:
+        return RecordedFrame(
+            timestamp=float(payload["timestamp"]),
+            arbitration_id=int(payload["id"]),
+            data=bytes.fromhex(str(payload["data"])),
+            is_extended=bool(payload.get("extended", False)),
+            is_fd=bool(payload.get("fd", False)),
+        )
+    except (KeyError, TypeError, ValueError):
+        raise RecordingError(f"bad frame record {dict(payload)!r}") from None
+
+
 def _interleave(
-    frames: Iterator[RecordedFrame], cycles: Iterator[dict[str, Any]]
+    records: Iterator[tuple[str, int, dict[str, Any]]],
 ) -> Iterator[tuple[str, tuple[RecordedFrame, float] | dict[str, Any]]]:
-    """Frames and timer/imu cycles in the order the daemon saw them (bus timestamp against the
-    cycle's start on the wall clock: its log time less its execution time), with each frame's
-    receive time on the daemon's clock estimated from the cycle before it."""
-    prev_t, prev_wall = 0.0, None
-    nxt = next(cycles, None)
-    dt_cap = math.inf
-    for fr in frames:
-        while nxt is not None and _wall_start(nxt) <= fr.timestamp:
-            if prev_wall is not None:
-                dt_cap = max(_f(nxt.get("t")) - prev_t, 0.0)
-            prev_t, prev_wall = _f(nxt.get("t")), _wall_start(nxt)
-            yield "cycle", nxt
-            nxt = next(cycles, None)
-        if prev_wall is None:
-            t_est = max(_f(nxt.get("t")) - (_wall_start(nxt) - fr.timestamp), 0.0) if nxt else 0.0
+    """Frames and timer/imu cycles in the order the daemon handled them -- the log's own
+    order: both are queued to the log on the loop, a frame as it is received, a cycle record at
+    the end of its cycle -- with each frame's receive time on the daemon's clock estimated from
+    its log time (wall clock at receipt) against the cycle before it (its start on the wall
+    clock: log time less execution time; frames before the first cycle against that one)."""
+    prev_t: float | None = None
+    prev_wall_ns = 0.0
+    early: list[tuple[RecordedFrame, int]] = []
+    for topic, log_time_ns, payload in records:
+        if topic == TOPIC_CYCLE:
+            payload.setdefault("log_time_ns", log_time_ns)
+            t = _f(payload.get("t"))
+            wall_ns = log_time_ns - _f(payload.get("exec_us") or 0.0) * 1e3
+            for fr, f_ns in early:
+                yield "frame", (fr, max(t - (wall_ns - f_ns) * 1e-9, 0.0))
+            early.clear()
+            prev_t, prev_wall_ns = t, wall_ns
+            yield "cycle", payload
+        elif prev_t is None:
+            early.append((_frame_of(payload), log_time_ns))
         else:
-            t_est = prev_t + min(max(fr.timestamp - prev_wall, 0.0), dt_cap)
-        yield "frame", (fr, t_est)
-    while nxt is not None:
-        yield "cycle", nxt
-        nxt = next(cycles, None)
-
-
-def _wall_start(rec: Mapping[str, Any]) -> float:
-    return int(rec.get("log_time_ns") or 0) * 1e-9 - _f(rec.get("exec_us") or 0.0) * 1e-6
+            yield (
+                "frame",
+                (_frame_of(payload), prev_t + max(log_time_ns - prev_wall_ns, 0.0) * 1e-9),
+            )
+    for fr, _ in early:
+        yield "frame", (fr, 0.0)
 
 
 # ---- report ---------------------------------------------------------------------------------

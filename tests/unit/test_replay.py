@@ -25,7 +25,7 @@ from semiactive.logtools.replay import (
     report,
     run_replay,
 )
-from semiactive.recording import McapRecorder, RecordedFrame, read_cycles, read_metadata
+from semiactive.recording import McapRecorder, read_cycles, read_metadata
 
 ROOT = Path(__file__).resolve().parents[2]
 LOG = ROOT / "tests" / "data" / "replay_lockstep.mcap"
@@ -142,21 +142,38 @@ def test_bad_inputs_are_one_line_errors_and_write_nothing(
         run_replay(old)
 
 
-def test_timer_frames_go_between_the_cycles_by_wall_clock() -> None:
-    # cycles start at wall 100.000 (t=0.0) and 100.001 (t=0.001); exec 100 us each
-    cycles = [
-        {"t": 0.0, "log_time_ns": 100_000_100_000, "exec_us": 100.0},
-        {"t": 0.001, "log_time_ns": 100_001_100_000, "exec_us": 100.0},
+def test_timer_frames_keep_the_log_order_and_get_their_receive_time() -> None:
+    # cycles start at wall 100.000 s (t=0.0) and 100.001 s (t=0.001); 100 us each
+    def cycle(t: float, end_ns: int) -> tuple[str, int, dict[str, object]]:
+        return ("/control/cycle", end_ns, {"t": t, "exec_us": 100.0})
+
+    def frame(ns: int) -> tuple[str, int, dict[str, object]]:
+        return ("/can/rx", ns, {"timestamp": ns * 1e-9, "id": 0x30, "data": "00"})
+
+    records = [
+        frame(99_999_500_000),
+        cycle(0.0, 100_000_100_000),
+        frame(100_000_400_000),
+        cycle(0.001, 100_001_100_000),
+        frame(100_001_200_000),
     ]
+    order = list(_interleave(iter(records)))
+    assert [k for k, _ in order] == ["frame", "cycle", "frame", "cycle", "frame"]
+    times = [item[1] for kind, item in order if kind == "frame"]  # type: ignore[index]
+    assert times[0] == pytest.approx(0.0)  # before the first cycle: clamped at the start
+    assert times[1] == pytest.approx(0.0004)
+    assert times[2] == pytest.approx(0.0012)
 
-    def fr(ts: float) -> RecordedFrame:
-        return RecordedFrame(timestamp=ts, arbitration_id=1, data=b"")
 
-    frames = [fr(99.9995), fr(100.0004), fr(100.0012)]
-    order = list(_interleave(iter(frames), iter(cycles)))
-    kinds = [k for k, _ in order]
-    assert kinds == ["frame", "cycle", "frame", "cycle", "frame"]
-    t_first = order[0][1][1]  # type: ignore[index]
-    t_mid = order[2][1][1]  # type: ignore[index]
-    assert t_first == 0.0  # before the first cycle: clamped at the start
-    assert t_mid == pytest.approx(0.0004)
+def test_a_real_time_hil_recording_replays(tmp_path: Path) -> None:
+    # trigger: timer, both sides on their own clocks: the frames' receive times are estimated
+    # (not recorded), so a frame landing within the estimate's error (tens of us) of a stale
+    # limit could be judged differently; measured 0 differences, allowed at most 2 cycles
+    cfg = load_config(builtin_config_path())
+    scenario = shortened(load_scenario(ROOT / "scenarios" / "faults" / "dropout.yaml"), 0.6)
+    run = run_virtual(cfg, scenario, "adaptive", tmp_path / "hil", lockstep=False)
+    (log,) = run.log_files
+    rep = report(run_replay(log))
+    assert rep["trigger"] == "timer"
+    assert rep["cycles"]["recorded"] == rep["cycles"]["replayed"] == run.daemon["cycles"] > 100
+    assert rep["differences"]["duty"] <= 2, format_table(rep)
