@@ -46,6 +46,7 @@ from semiactive.errors import UserError
 from semiactive.recording import (
     TOPIC_CAN_RX,
     TOPIC_CYCLE,
+    CycleRecord,
     RecordedFrame,
     RecordingError,
     iter_mcap_json,
@@ -158,8 +159,8 @@ class _Sink(RunLog):
         if direction == "tx":
             self.tx.append(msg)
 
-    def cycle(self, record: dict[str, Any], log_time_ns: int) -> None:
-        self.cycles.append(record)
+    def cycle(self, record: CycleRecord | Mapping[str, Any], log_time_ns: int) -> None:
+        self.cycles.append(record.as_json() if isinstance(record, CycleRecord) else dict(record))
 
     def event(self, kind: str, message: str, log_time_ns: int | None = None, **fields: Any) -> None:
         self.events.append({"kind": kind, "message": message, **fields})

@@ -49,9 +49,9 @@ def test_read_frames_reads_a_dash_d_log(tmp_path: Path) -> None:
     f = tmp_path / "d.log"
     f.write_text(DASH_D_LOG)
     frames = list(read_frames(f))
-    # the remote frame is not a data frame: read_frames keeps data frames
-    assert [fr.arbitration_id for fr in frames] == [0x101, 0x1ABCDEF0, 0x103, 0x104]
-    assert [fr.direction for fr in frames] == ["rx", "rx", "rx", "tx"]
+    assert [fr.arbitration_id for fr in frames] == [0x101, 0x1ABCDEF0, 0x102, 0x103, 0x104]
+    assert [fr.direction for fr in frames] == ["rx", "rx", "rx", "rx", "tx"]
+    assert frames[2].is_remote and frames[3].is_fd
     assert frames[0].timestamp == pytest.approx(1765770000.0001)
     assert len(list(read_frames(f, directions=["tx"]))) == 1
 
