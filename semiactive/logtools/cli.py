@@ -48,6 +48,10 @@ def register(sub: Any) -> None:
     r.add_argument("--json", action="store_true", help="print the report as JSON")
     r.set_defaults(handler=_cmd_replay)
 
+    from semiactive.logtools.commands import register_log
+
+    register_log(sub)
+
 
 def _cmd_replay(args: argparse.Namespace) -> int:
     from semiactive.logtools.replay import format_table, report, run_replay, write_outputs

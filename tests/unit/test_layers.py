@@ -44,7 +44,7 @@ ALLOWED: dict[str, set[str]] = {
     "analysis": CLI | {"damper_file", "standards"},
     "hil": CLI | {"daemon", "firmware_interface", "hil_sim", "recording"},
     # replay and the log tools: the daemon's cycle code on recorded frames
-    "logtools": BASE | {"atomic", "daemon", "recording"},
+    "logtools": BASE | {"atomic", "candump", "daemon", "recording"},
     # the batch layer above the vehicle: Dask, pyarrow (nothing below imports it)
     "campaign": CLI | {"control", "hil_sim"},
     "bench": {

@@ -1,0 +1,115 @@
+"""``semiactive log info|cat``: what a recording holds, its records; bad inputs write nothing."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from semiactive.cli import main
+from semiactive.logtools.commands import log_info
+from semiactive.recording import McapRecorder, read_cycles, read_events, read_frames
+
+ROOT = Path(__file__).resolve().parents[2]
+LOG = ROOT / "tests" / "data" / "replay_lockstep.mcap"
+DASH_D = """\
+(1765770000.000100) vcan0 030#0102030405060708
+DROPCOUNT: dropped 3 CAN frames on 'vcan0' socket (total drops 3)
+(1765770000.001100) vcan0 030#0102030405060709
+(1765770000.002100) vcan0 020#AA T
+"""
+
+
+def test_info_of_a_hil_recording() -> None:
+    info = log_info(LOG)
+    assert info["complete"] and not info["truncated"] and info["bytes_lost"] == 0
+    cycles = list(read_cycles(LOG))
+    assert info["cycles"] == len(cycles) == 800
+    assert info["channels"]["/can/rx"] == len(list(read_frames(LOG, directions=["rx"])))
+    assert info["channels"]["/events"] == len(list(read_events(LOG)))
+    # modes: share of cycles, counted from the cycle records
+    failsafe = sum(1 for c in cycles if c["mode"] == "FAILSAFE")
+    assert info["modes"]["FAILSAFE"]["cycles"] == failsafe > 0
+    assert sum(m["cycles"] for m in info["modes"].values()) == 800
+    assert [t["new"] for t in info["transitions"]] == [
+        "WAIT_SENSORS",
+        "ACTIVE",
+        "FAILSAFE",
+        "ACTIVE",
+    ]
+    assert any("IMU stale" in f for f in info["faults"])
+    assert info["replayable"] and info["recorded_by"]["trigger"] == "sync"
+    assert info["duration_s"] == pytest.approx(0.8, abs=0.2)
+
+
+def test_info_of_a_truncated_recording_says_what_is_lost(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cut = tmp_path / "cut.mcap"
+    data = LOG.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    assert main(["log", "info", str(cut)]) == 0
+    out = capsys.readouterr().out
+    assert "TRUNCATED" in out and "bytes readable" in out
+    info = log_info(cut)
+    assert info["truncated"] and 0 < info["bytes_readable"] < len(data) // 2
+    assert info["bytes_lost"] == len(data) // 2 - info["bytes_readable"]
+    assert 0 < info["cycles"] < 800
+
+
+def test_info_of_a_candump_dash_d_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "d.log"
+    f.write_text(DASH_D)
+    info = log_info(f)
+    assert info["frames"] == {"rx": 2, "tx": 1}
+    assert info["skipped"] == {"lines": 1, "dropcount_lines": 1, "frames_dropped": 3}
+    assert info["duration_s"] == pytest.approx(0.002, abs=1e-6)
+    assert main(["log", "info", str(f), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["ids"] == {"0x020": 1, "0x030": 2}
+
+
+def test_cat(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["log", "cat", str(LOG), "--channel", "/can/tx", "--limit", "2"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    tx = list(read_frames(LOG, directions=["tx"]))[:2]
+    assert lines == [
+        f"({f.timestamp:.6f}) tx {f.arbitration_id:03X}#{f.data.hex().upper()}" for f in tx
+    ]
+    assert main(["log", "cat", str(LOG), "--channel", "/control/cycle", "--json"]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [r["cycle"] for r in rows] == list(range(800))
+    assert rows[100]["duty"] == next(c for c in read_cycles(LOG) if c["cycle"] == 100)["duty"]
+    assert main(["log", "cat", str(LOG), "--channel", "/events", "--channel", "/can/rx"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert "mode INIT -> WAIT_SENSORS" in out[0]
+    assert len(out) == len(list(read_events(LOG))) + len(list(read_frames(LOG, directions=["rx"])))
+
+
+def test_bad_inputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cut = tmp_path / "cut.mcap"
+    data = LOG.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    not_mcap = tmp_path / "x.mcap"
+    not_mcap.write_bytes(b"hello, not an mcap file at all")
+    empty = tmp_path / "e.mcap"
+    rec = McapRecorder(empty, {})
+    rec.close()
+    cases = [
+        (["log", "cat", str(LOG), "--channel", "/nope"], "no channel /nope"),
+        (["log", "cat", str(cut), "--channel", "/events"], "--allow-truncated"),
+        (["log", "cat", str(LOG), "--channel", "/events", "--limit", "-1"], "--limit"),
+        (["log", "cat", str(tmp_path / "none.mcap"), "--channel", "/events"], "file not found"),
+        (["log", "info", str(tmp_path / "none.mcap")], "file not found"),
+        (["log", "info", str(not_mcap)], "x.mcap"),
+        (["log", "info", str(tmp_path / "none.log")], "file not found"),
+    ]
+    for argv, message in cases:
+        assert main(argv) == 2, argv
+        cap = capsys.readouterr()
+        assert message in cap.err and len(cap.err.strip().splitlines()) == 1, cap.err
+        assert cap.out == ""  # nothing printed before the error
+    assert main(["log", "cat", str(cut), "--channel", "/events", "--allow-truncated"]) == 0
+    assert "WAIT_SENSORS" in capsys.readouterr().out
+    assert main(["log", "info", str(empty)]) == 0
+    assert "0 cycles" in capsys.readouterr().out
