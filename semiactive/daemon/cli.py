@@ -26,6 +26,7 @@ _EPILOG = """\
 examples:
   semiactive run --check --config /etc/semiactive/vehicle.yaml
   semiactive run --config config/sts.yaml --bus virtual:test --log-dir /tmp/logs --duration 5
+  semiactive run --config config/sts.yaml --live            # Foxglove: ws://127.0.0.1:8765
 """
 
 
@@ -73,6 +74,24 @@ def register(sub: Any) -> None:
         help="cycle trigger override: timer (fixed rate), imu (each IMU frame), sync (each "
         "SYNC frame of the HIL node)",
     )
+    p.add_argument(
+        "--live",
+        nargs="?",
+        const="127.0.0.1:8765",
+        default=None,
+        metavar="HOST:PORT",
+        help="serve the log's channels live over the Foxglove WebSocket protocol (default off; "
+        "127.0.0.1:8765 when given without a value); open it in Foxglove: Open connection -> "
+        "ws://HOST:PORT",
+    )
+    p.add_argument(
+        "--live-rate",
+        type=positive_float,
+        default=100.0,
+        metavar="HZ",
+        help="--live: /control/cycle records sent per second (default 100; events, frames and "
+        "status are all sent)",
+    )
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     p.set_defaults(handler=_cmd_run)
 
@@ -108,4 +127,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
             f"bus {cfg.bus.interface}:{cfg.bus.channel}"
         )
         return 0
-    return run_cli(cfg, duration=args.duration, log_dir=args.log_dir)
+    live = None
+    if args.live is not None:
+        from semiactive.daemon.live import LiveView, parse_address
+
+        live = LiveView(
+            parse_address(args.live),
+            control_rate_hz=cfg.controller.rate_hz,
+            cycle_rate_hz=args.live_rate,
+        )
+    return run_cli(cfg, duration=args.duration, log_dir=args.log_dir, live=live)

@@ -39,7 +39,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import can
 
@@ -64,6 +64,9 @@ from semiactive.errors import UserError
 from semiactive.firmware_interface.codec import Database
 from semiactive.firmware_interface.frames import ControllerMode
 from semiactive.recording import CycleRecord
+
+if TYPE_CHECKING:  # imported by the CLI only with --live (the daemon's import path stays lean)
+    from semiactive.daemon.live import LiveView
 
 log = logging.getLogger("semiactive.daemon")
 
@@ -132,6 +135,8 @@ class RunSummary:
     """Of ``log_dropped``: still queued when ``logging.close_timeout`` ran out at stop."""
     log_close_seconds: float | None = None
     log_failed: str | None = None
+    live: dict[str, int] = field(default_factory=dict)
+    """``--live``: records queued, sent, dropped (queue full) by the live view."""
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -163,6 +168,12 @@ class RunSummary:
             )
             + (f", FAILED: {self.log_failed}" if self.log_failed else "")
             + ")"
+            + (
+                f"; live view: {self.live.get('sent', 0)} messages sent, "
+                f"{self.live.get('dropped', 0)} dropped"
+                if self.live
+                else ""
+            )
         )
 
 
@@ -226,7 +237,8 @@ class Daemon:
     ``bus_factory`` makes the bus from ``cfg.bus`` (default :func:`.bus.open_bus`);
     ``log_dir`` overrides ``cfg.logging.directory``; ``record=False`` disables the MCAP log;
     ``realtime=True`` applies ``cfg.realtime`` (SCHED_FIFO etc.; the CLI does, tests do not);
-    ``clock`` replaces the monotonic clock of the timer/imu triggers (replay: the log's times).
+    ``clock`` replaces the monotonic clock of the timer/imu triggers (replay: the log's times);
+    ``live`` (``--live``) serves the log's channels to Foxglove clients, off the loop.
     """
 
     def __init__(
@@ -239,6 +251,7 @@ class Daemon:
         realtime: bool = False,
         notifier: SdNotifier | None = None,
         clock: Callable[[], float] | None = None,
+        live: LiveView | None = None,
     ) -> None:
         from semiactive.control.pipeline import VehicleController
 
@@ -256,6 +269,7 @@ class Daemon:
         self.notifier = notifier or SdNotifier()
         self.summary = RunSummary()
         self.runlog: RunLog | None = None
+        self.live = live
         self.link = BusLink(
             cfg.bus,
             factory=bus_factory,
@@ -293,8 +307,11 @@ class Daemon:
 
     def _event(self, kind: str, message: str, level: int = logging.INFO, **fields: Any) -> None:
         log.log(level, "%s", message)
+        t_ns = time.time_ns()
         if self.runlog is not None:
-            self.runlog.event(kind, message, time.time_ns(), **fields)
+            self.runlog.event(kind, message, t_ns, **fields)
+        if self.live is not None:
+            self.live.event(kind, message, t_ns, **fields)
 
     def _publish_transitions(self, transitions: Sequence[Transition]) -> None:
         for t in transitions:
@@ -326,6 +343,8 @@ class Daemon:
     def _log_tx(self, msg: can.Message) -> None:
         if self.runlog is not None:
             self.runlog.frame("tx", msg, time.time_ns())
+        if self.live is not None:
+            self.live.frame("tx", msg, time.time_ns())
 
     # ---- receive --------------------------------------------------------------------------
 
@@ -337,6 +356,8 @@ class Daemon:
         self.summary.frames_received += 1
         if self.runlog is not None:
             self.runlog.frame("rx", msg, time.time_ns())
+        if self.live is not None:
+            self.live.frame("rx", msg, time.time_ns())
         try:
             sample = self.io.receive(msg, self.now())
         except Exception as exc:  # a receiver bug must not kill the daemon
@@ -410,7 +431,7 @@ class Daemon:
         self._last_cycle_ns = time.monotonic_ns()
         exec_ns = time.perf_counter_ns() - start
         self._cycle_hist.add(exec_ns)
-        if self.runlog is not None:
+        if self.runlog is not None or self.live is not None:
             got = inputs.imu
             fs = self.health.corner_failsafe
             record = CycleRecord(
@@ -432,7 +453,11 @@ class Daemon:
                 outputs=frames_io.corner_outputs(results) if results is not None else None,
             )
             # encoded by the log's writer thread (RunLog.cycle), not here on the cycle
-            self.runlog.cycle(record, time.time_ns())
+            t_ns = time.time_ns()
+            if self.runlog is not None:
+                self.runlog.cycle(record, t_ns)
+            if self.live is not None:
+                self.live.cycle(record, t_ns)
 
     def _cycle_error(self, exc: Exception) -> None:
         self.summary.cycle_errors += 1
@@ -507,7 +532,11 @@ class Daemon:
         self.link.attach(loop, self._stop)
         installed: list[int] = []
         try:
+            # the live view first: a port in use is refused before a log file is created
+            live_url = self.live.start() if self.live is not None else None
             self._start_log()
+            if live_url is not None:
+                self._event("live", f"live view (Foxglove WebSocket) on {live_url}")
             if self._realtime:
                 from semiactive.daemon.realtime import configure_realtime
 
@@ -675,6 +704,8 @@ class Daemon:
                 self._event("stop", "failsafe command sent")
         self._event("stop", f"stopping after {self.summary.cycles} cycles")
         self.link.close()
+        if self.live is not None:
+            self.live.close()
         self._fill_summary()
         if self.runlog is not None:
             rl = self.runlog
@@ -698,6 +729,8 @@ class Daemon:
         if self._ratekeeper is not None:
             s.lateness = self._ratekeeper.report()
         s.cycle_time = self._cycle_hist.summary()
+        if self.live is not None:
+            s.live = self.live.stats()
         if self.runlog is not None:
             s.log_files = [str(p) for p in self.runlog.files]
             s.log_records = self.runlog.written
@@ -719,9 +752,10 @@ def run_cli(
     *,
     duration: float | None,
     log_dir: str | None,
+    live: LiveView | None = None,
 ) -> int:
     """``semiactive run``: the daemon in this process with signals and the real-time set-up."""
-    daemon = Daemon(cfg, log_dir=log_dir, realtime=True)
+    daemon = Daemon(cfg, log_dir=log_dir, realtime=True, live=live)
     summary = asyncio.run(daemon.run(duration=duration, handle_signals=True))
     print(f"semiactive run: {summary.describe()}", file=sys.stderr)
     return 0

@@ -35,12 +35,14 @@ def run_virtual(
     kill_daemon_at: float | None = None,
     restart_daemon_after: float | None = None,
     progress: Progress | None = None,
+    live: Any = None,
 ) -> HilRun:
     """Daemon and node in this process on a fresh ``virtual`` bus channel.
 
     ``kill_daemon_at`` [s, simulated]: the daemon goes dead at that time (it stops sending and
     receiving at once, like a killed process: no failsafe command, no goodbye);
-    ``restart_daemon_after`` [s, simulated] later a new daemon is started on the bus.
+    ``restart_daemon_after`` [s, simulated] later a new daemon is started on the bus;
+    ``live``: a :class:`~semiactive.daemon.live.LiveView` for the (first) daemon.
     """
     channel = channel or f"hil-{os.getpid()}-{time.monotonic_ns()}"
     rcfg = run_config(cfg, controller, lockstep=lockstep, bus=f"virtual:{channel}")
@@ -58,6 +60,7 @@ def run_virtual(
             restart_daemon_after,
             progress,
             t0,
+            live,
         )
     )
 
@@ -90,7 +93,7 @@ class _KillableBus(can.BusABC):
 _Started = tuple[Daemon, asyncio.Event, tuple[asyncio.Task[RunSummary], dict[str, _KillableBus]]]
 
 
-async def _start_daemon(cfg: Config, log_dir: Path, run_name: str) -> _Started:
+async def _start_daemon(cfg: Config, log_dir: Path, run_name: str, live: Any = None) -> _Started:
     holder: dict[str, _KillableBus] = {}
 
     def factory(bus_cfg: BusConfig) -> can.BusABC:
@@ -98,7 +101,7 @@ async def _start_daemon(cfg: Config, log_dir: Path, run_name: str) -> _Started:
         holder["bus"] = wrapped
         return wrapped
 
-    daemon = Daemon(cfg, bus_factory=factory, log_dir=log_dir)
+    daemon = Daemon(cfg, bus_factory=factory, log_dir=log_dir, live=live)
     stop = asyncio.Event()
     ready = asyncio.Event()
     task = asyncio.get_running_loop().create_task(daemon.run(stop, ready=ready.set))
@@ -123,11 +126,12 @@ async def _run_virtual(
     restart_after: float | None,
     progress: Progress | None,
     t0: float,
+    live: Any = None,
 ) -> HilRun:
 
     from semiactive.hil_sim.node import LockstepClock, RealtimeClock, VehicleNodeCore
 
-    daemon, stop, (task, holder) = await _start_daemon(cfg, log_dir, "first")
+    daemon, stop, (task, holder) = await _start_daemon(cfg, log_dir, "first", live)
     daemons = [(daemon, stop, task, holder)]
     node_bus = can.Bus(channel=channel, interface="virtual")
     core = VehicleNodeCore(cfg, scenario, db=daemon.loaded.database)
