@@ -174,7 +174,9 @@ def test_sigkill_leaves_a_log_readable_up_to_its_last_chunk(
     notify.wait_for("READY=1")
     path = the_log(tmp_path)
     end = time.monotonic() + TIMEOUT
-    while path.stat().st_size < 40_000 and time.monotonic() < end:  # a few chunks written
+    # header, metadata (with the config, map and DBC a replay needs: ~50 kB) and schemas
+    start_size = path.stat().st_size
+    while path.stat().st_size < start_size + 40_000 and time.monotonic() < end:  # chunks
         time.sleep(0.1)
     proc.kill()
     proc.communicate(timeout=TIMEOUT)
