@@ -283,6 +283,7 @@ class Daemon:
         self._ratekeeper: Ratekeeper | None = None
         self._stop: asyncio.Event | None = None
         self._t0_ns = time.monotonic_ns()
+        self._t0_wall_ns = time.time_ns()
         self._clock = clock
         self.sync_clock = SyncClock(self.dt)
         self._stepped_last = False
@@ -354,12 +355,17 @@ class Daemon:
             self.io.note_error_frame(msg, self._event)
             return
         self.summary.frames_received += 1
+        # the receive time, read before the log's put (which may hand the GIL to the writer
+        # thread for milliseconds), next to the wall clock the log records: replay maps one to
+        # the other through the clock origin of the tick event
+        now = self.now()
+        t_ns = time.time_ns()
         if self.runlog is not None:
-            self.runlog.frame("rx", msg, time.time_ns())
+            self.runlog.frame("rx", msg, t_ns)
         if self.live is not None:
-            self.live.frame("rx", msg, time.time_ns())
+            self.live.frame("rx", msg, t_ns)
         try:
-            sample = self.io.receive(msg, self.now())
+            sample = self.io.receive(msg, now)
         except Exception as exc:  # a receiver bug must not kill the daemon
             self.summary.frames_rejected += 1
             if self._receive_errors_logged < 10:
@@ -553,6 +559,8 @@ class Daemon:
             if duration is not None:
                 loop.call_later(duration, self._stop.set)
             self._t0_ns = self._last_cycle_ns = time.monotonic_ns()
+            # the wall clock at the daemon clock's zero, for replay (log times are wall time)
+            self._t0_wall_ns = time.time_ns()
             self._start_trigger(loop)
             self.notifier.notify("READY=1", f"STATUS={self.health.mode.name}")
             if self.notifier.watchdog_interval:
@@ -614,12 +622,19 @@ class Daemon:
             self._ratekeeper = self._ticker.ratekeeper
             self.summary.tick_source = self._ticker.kind
             self._event(
-                "tick", text, logging.INFO if self._ticker.kind == "timerfd" else logging.WARNING
+                "tick",
+                text,
+                logging.INFO if self._ticker.kind == "timerfd" else logging.WARNING,
+                clock_origin_wall_ns=self._t0_wall_ns,
             )
             self._tasks.append(loop.create_task(self._overload_watch()))
             return
         self.summary.tick_source = self.trigger
-        self._event("tick", f"cycles triggered by each valid {self.trigger.upper()} frame")
+        self._event(
+            "tick",
+            f"cycles triggered by each valid {self.trigger.upper()} frame",
+            clock_origin_wall_ns=self._t0_wall_ns,
+        )
         if self.trigger == "imu":
             # Without IMU frames there are no cycles: a slow backup timer still runs one when
             # the IMU has been silent for longer than the amplifier's command timeout / 2, so

@@ -358,14 +358,29 @@ def _drive(
     n_tx_rec = 0
     tx_seen = 0
 
+    pending: list[dict[str, Any]] = []  # a recorded cycle read ahead of its replayed one
+    missing = 0  # replayed cycles whose record the log does not have (its queue dropped it)
+
     def drain() -> None:
-        nonlocal n_rec, n_new, n_tx_rec, tx_seen
+        nonlocal n_rec, n_new, n_tx_rec, tx_seen, missing
         for new in sink.cycles:
             n_new += 1
-            rec = next(recorded, None)
+            k = int(new["cycle"])
+            # pair by cycle number: a record the log dropped must not shift every later pair
+            while True:
+                rec = pending.pop() if pending else next(recorded, None)
+                if rec is None:
+                    break
+                n_rec += 1
+                if int(rec.get("cycle", -1)) >= k:
+                    break
             if rec is None:
                 continue
-            n_rec += 1
+            if int(rec.get("cycle", -1)) > k:
+                pending.append(rec)
+                n_rec -= 1
+                missing += 1
+                continue
             cmp.add(rec, new)
         sink.cycles.clear()
         for msg in sink.tx:
@@ -383,10 +398,12 @@ def _drive(
     else:
         notes.append(
             f"trigger {cfg.controller.trigger}: the frames' receive times on the daemon's clock "
-            "are estimated from their log times (not recorded): a frame right at a validity "
-            "limit may be judged differently"
+            "are taken from their log times (wall clock): a frame right at a validity limit "
+            "may be judged differently"
         )
-        for kind, item in _interleave(iter_mcap_json(p, [TOPIC_CAN_RX, TOPIC_CYCLE])):
+        origin = _clock_origin(p)
+        records = iter_mcap_json(p, [TOPIC_CAN_RX, TOPIC_CYCLE])
+        for kind, item in _interleave(records, origin):
             if kind == "frame":
                 assert isinstance(item, tuple)
                 fr, t_est = item
@@ -402,7 +419,12 @@ def _drive(
                 )
             drain()
     drain()
-    n_rec += sum(1 for _ in recorded)
+    n_rec += len(pending) + sum(1 for _ in recorded)
+    if missing:
+        notes.append(
+            f"{missing} replayed cycle(s) have no record in the log (dropped by its queue): "
+            "not compared"
+        )
     n_tx_rec += sum(1 for _ in rec_tx)
     if n_tx_rec > tx_seen:
         notes.append(
@@ -440,34 +462,53 @@ def _frame_of(payload: Mapping[str, Any]) -> RecordedFrame:
 
 def _interleave(
     records: Iterator[tuple[str, int, dict[str, Any]]],
+    origin_wall_ns: int | None = None,
 ) -> Iterator[tuple[str, tuple[RecordedFrame, float] | dict[str, Any]]]:
     """Frames and timer/imu cycles in the order the daemon handled them -- the log's own
     order: both are queued to the log on the loop, a frame as it is received, a cycle record at
-    the end of its cycle -- with each frame's receive time on the daemon's clock estimated from
-    its log time (wall clock at receipt) against the cycle before it (its start on the wall
-    clock: log time less execution time; frames before the first cycle against that one)."""
+    the end of its cycle -- each frame with its receive time on the daemon's clock.
+
+    That time is the frame's log time (wall clock at receipt) less ``origin_wall_ns`` (the wall
+    clock at the daemon clock's zero, in the ``tick`` event), held between the cycles it came
+    between. Without the origin (older logs) it is estimated from the cycle before (its start
+    on the wall clock: log time less execution time), which a loaded host makes less exact."""
     prev_t: float | None = None
     prev_wall_ns = 0.0
-    early: list[tuple[RecordedFrame, int]] = []
+    held: list[tuple[RecordedFrame, int]] = []
+
+    def receive_time(f_ns: int, t_next: float) -> float:
+        if origin_wall_ns is not None:
+            t = (f_ns - origin_wall_ns) * 1e-9
+        elif prev_t is not None:
+            t = prev_t + max(f_ns - prev_wall_ns, 0.0) * 1e-9
+        else:
+            t = t_next - (next_wall_ns - f_ns) * 1e-9
+        lo = prev_t if prev_t is not None else 0.0
+        return min(max(t, lo), max(t_next, lo))
+
+    next_wall_ns = 0.0
     for topic, log_time_ns, payload in records:
         if topic == TOPIC_CYCLE:
             payload.setdefault("log_time_ns", log_time_ns)
             t = _f(payload.get("t"))
-            wall_ns = log_time_ns - _f(payload.get("exec_us") or 0.0) * 1e3
-            for fr, f_ns in early:
-                yield "frame", (fr, max(t - (wall_ns - f_ns) * 1e-9, 0.0))
-            early.clear()
-            prev_t, prev_wall_ns = t, wall_ns
+            next_wall_ns = log_time_ns - _f(payload.get("exec_us") or 0.0) * 1e3
+            for fr, f_ns in held:
+                yield "frame", (fr, receive_time(f_ns, t))
+            held.clear()
+            prev_t, prev_wall_ns = t, next_wall_ns
             yield "cycle", payload
-        elif prev_t is None:
-            early.append((_frame_of(payload), log_time_ns))
         else:
-            yield (
-                "frame",
-                (_frame_of(payload), prev_t + max(log_time_ns - prev_wall_ns, 0.0) * 1e-9),
-            )
-    for fr, _ in early:
-        yield "frame", (fr, 0.0)
+            held.append((_frame_of(payload), log_time_ns))
+    for fr, f_ns in held:  # after the last cycle
+        yield "frame", (fr, receive_time(f_ns, math.inf))
+
+
+def _clock_origin(path: Path) -> int | None:
+    """The wall clock at the daemon clock's zero [ns] (the ``tick`` event), None if absent."""
+    for ev in read_events(path):
+        if ev.get("kind") == "tick" and ev.get("clock_origin_wall_ns") is not None:
+            return int(ev["clock_origin_wall_ns"])
+    return None
 
 
 # ---- report ---------------------------------------------------------------------------------

@@ -25,7 +25,7 @@ from semiactive.logtools.replay import (
     report,
     run_replay,
 )
-from semiactive.recording import McapRecorder, read_cycles, read_metadata
+from semiactive.recording import McapRecorder, iter_mcap_json, read_cycles, read_metadata
 
 ROOT = Path(__file__).resolve().parents[2]
 LOG = ROOT / "tests" / "data" / "replay_lockstep.mcap"
@@ -163,6 +163,15 @@ def test_timer_frames_keep_the_log_order_and_get_their_receive_time() -> None:
     assert times[0] == pytest.approx(0.0)  # before the first cycle: clamped at the start
     assert times[1] == pytest.approx(0.0004)
     assert times[2] == pytest.approx(0.0012)
+    # with the daemon clock's origin on the wall clock (the tick event): the log time less it,
+    # held between the cycles the frame came between
+    order = list(_interleave(iter(records), origin_wall_ns=99_999_990_000))
+    times = [item[1] for kind, item in order if kind == "frame"]  # type: ignore[index]
+    assert times == pytest.approx([0.0, 0.00041, 0.00121])
+    late = [cycle(0.0, 100_000_100_000), frame(100_005_000_000), cycle(0.001, 100_001_100_000)]
+    kinds_items = list(_interleave(iter(late), origin_wall_ns=99_999_990_000))
+    assert [k for k, _ in kinds_items] == ["cycle", "frame", "cycle"]
+    assert kinds_items[1][1][1] == pytest.approx(0.001)  # type: ignore[index]  # held before
 
 
 def test_a_real_time_hil_recording_replays(tmp_path: Path) -> None:
@@ -178,3 +187,35 @@ def test_a_real_time_hil_recording_replays(tmp_path: Path) -> None:
     # (a loaded machine misses deadlines: the count of cycles run varies, 160..760 seen)
     assert rep["cycles"]["recorded"] == rep["cycles"]["replayed"] == run.daemon["cycles"] > 10
     assert rep["differences"]["duty"] <= 2, format_table(rep)
+
+
+def test_a_cycle_record_the_log_dropped_does_not_shift_the_comparison(tmp_path: Path) -> None:
+    # the log's queue may drop records (counted by the daemon): rewrite the log without the
+    # record of cycle 400; the other 799 still compare equal, the gap is reported
+    meta = {k: v for k, v in read_metadata(LOG).items() if k != "format_version"}
+    out = tmp_path / "gap.mcap"
+    rec = McapRecorder(out, meta)
+    for topic, t_ns, payload in iter_mcap_json(
+        LOG, ["/can/rx", "/can/tx", "/control/cycle", "/events"]
+    ):
+        if topic == "/control/cycle":
+            if payload["cycle"] != 400:
+                rec.cycle(payload, t_ns)
+        elif topic == "/events":
+            fields = {k: v for k, v in payload.items() if k not in ("kind", "message")}
+            rec.event(payload["kind"], payload["message"], t_ns, **fields)
+        else:
+            rec.frame(
+                "rx" if topic == "/can/rx" else "tx",
+                payload["timestamp"],
+                payload["id"],
+                bytes.fromhex(payload["data"]),
+                is_extended=payload.get("extended", False),
+                log_time_ns=t_ns,
+            )
+    rec.close()
+    rep = report(run_replay(out))
+    assert rep["cycles"] == {"recorded": 799, "replayed": 800, "compared": 799}
+    assert rep["differences"]["duty"] == 0 and rep["tx_frames"]["differing"] == 0
+    assert not rep["identical"]
+    assert any("1 replayed cycle(s) have no record" in n for n in rep["notes"])
