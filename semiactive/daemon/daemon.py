@@ -431,6 +431,12 @@ class Daemon:
                     self.health.corner_failsafe,
                 )
             )
+            if self.runlog is not None or self.live is not None:
+                status, t_status = self._status_record(), time.time_ns()
+                if self.runlog is not None:
+                    self.runlog.status(status, t_status)
+                if self.live is not None:
+                    self.live.status(status, t_status)
 
         self.summary.cycles = n + 1
         self.summary.missed_deadlines += missed
@@ -464,6 +470,29 @@ class Daemon:
                 self.runlog.cycle(record, t_ns)
             if self.live is not None:
                 self.live.cycle(record, t_ns)
+
+    def _status_record(self) -> dict[str, Any]:
+        """The ``/status`` record: the run's counters so far (at the status frame period)."""
+        s = self.summary
+        runlog = self.runlog
+        return {
+            "mode": self.health.mode.name,
+            "cycles": s.cycles,
+            "missed_deadlines": s.missed_deadlines,
+            "frames_sent": s.frames_sent,
+            "frames_received": s.frames_received,
+            "frames_rejected": s.frames_rejected,
+            "error_frames": s.error_frames,
+            "send_failures": s.send_failures,
+            "bus_reopens": s.bus_reopens,
+            "cycle_errors": s.cycle_errors,
+            "log_records": runlog.written if runlog is not None else 0,
+            "log_dropped": runlog.dropped if runlog is not None else 0,
+            "rejections": {
+                f"{name}:{reason.value}": n
+                for (name, reason), n in self.io.receiver.rejections.items()
+            },
+        }
 
     def _cycle_error(self, exc: Exception) -> None:
         self.summary.cycle_errors += 1

@@ -165,6 +165,9 @@ class _Sink(RunLog):
     def event(self, kind: str, message: str, log_time_ns: int | None = None, **fields: Any) -> None:
         self.events.append({"kind": kind, "message": message, **fields})
 
+    def status(self, status: Mapping[str, Any], log_time_ns: int) -> None:
+        pass  # the replayed run's counters are not compared
+
 
 def _message(fr: RecordedFrame) -> can.Message:
     return can.Message(

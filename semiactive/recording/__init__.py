@@ -46,6 +46,7 @@ Readers accept MCAP and every format ``can.LogReader`` knows (candump ``.log``, 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -107,10 +108,14 @@ request)."""
 
 Encoding = Literal["protobuf", "json"]
 
-CHUNK_BYTES: dict[str, int] = {"protobuf": 64 * 1024, "json": 256 * 1024}
-"""Default chunk size [bytes, uncompressed] per encoding: about the same seconds of driving
-per chunk (a Protobuf record is ~4x smaller than its JSON), so what a SIGKILL loses (the chunk
-being filled) stays the same, well under a second of a 1 kHz run."""
+CHUNK_BYTES = 256 * 1024
+"""Default chunk size [bytes, uncompressed]: zstd compresses a chunk as one block, and
+smaller chunks compress worse (format 2 at 64 KiB: ~5 % larger files)."""
+CHUNK_SECONDS = 0.5
+"""Default longest span of log time in one chunk [s]: a chunk is finished and the file flushed
+when a message comes this long after the chunk's first, so a SIGKILLed writer loses at most
+about this much of the run (the chunk being filled) whatever the data rate."""
+
 
 _FRAME_SCHEMA = {
     "title": "semiactive.CanFrame",
@@ -148,20 +153,22 @@ def _compression() -> Any:
 class McapRecorder:
     """Writes one MCAP file in the format above. Not thread-safe; ``close()`` finishes the file.
 
-    Chunks are written as they fill (``chunk_size`` bytes, default :data:`CHUNK_BYTES`), so a
-    process killed mid-run leaves a file that :func:`read_frames` etc. read up to the last
-    complete chunk with ``allow_truncated=True``. ``encoding="json"`` writes format 1 (JSON).
+    Chunks are written as they fill (``chunk_size`` bytes) or span ``chunk_seconds`` of log
+    time, so a process killed mid-run leaves a file that :func:`read_frames` etc. read up to
+    the last complete chunk with ``allow_truncated=True``. ``encoding="json"`` writes format 1
+    (JSON).
     """
 
     def __init__(
         self,
         path: str | Path,
         metadata: Mapping[str, str] | None = None,
-        chunk_size: int | None = None,
+        chunk_size: int = CHUNK_BYTES,
         *,
         encoding: Encoding = "protobuf",
+        chunk_seconds: float = CHUNK_SECONDS,
     ) -> None:
-        from mcap.writer import Writer
+        from mcap.writer import IndexType, Writer
 
         from semiactive.recording import schemas
 
@@ -170,9 +177,13 @@ class McapRecorder:
         self.path = Path(path)
         self.encoding: Encoding = encoding
         self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-        if chunk_size is None:
-            chunk_size = CHUNK_BYTES[encoding]
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=_compression())
+        # format 2 has no message indexes (16 uncompressed bytes per message, a third of the
+        # file; optional in MCAP: readers, Foxglove included, fall back to the chunk indexes);
+        # format 1 is written as main wrote it (the benchmark's baseline)
+        index = IndexType.ALL if encoding == "json" else IndexType.CHUNK | IndexType.METADATA
+        self._writer = Writer(
+            self._file, chunk_size=chunk_size, compression=_compression(), index_types=index
+        )
         self._writer.start(profile=PROFILE, library="semiactive")
         version = FORMAT_VERSION if encoding == "protobuf" else "1"
         meta = {**(metadata or {}), "format_version": version}
@@ -204,6 +215,9 @@ class McapRecorder:
                     topic=topic, message_encoding="json", schema_id=sid
                 )
         self._sequence = 0
+        self._count_sequence = encoding == "json"
+        self._chunk_ns = int(chunk_seconds * 1e9)
+        self._chunk_start_ns: int | None = None
         self.closed = False
 
     @property
@@ -212,7 +226,17 @@ class McapRecorder:
         return self._file.tell()
 
     def _add(self, topic: str, data: bytes, log_time_ns: int) -> None:
-        self._sequence += 1
+        t0 = self._chunk_start_ns
+        if t0 is None:
+            self._chunk_start_ns = log_time_ns
+        elif abs(log_time_ns - t0) >= self._chunk_ns:
+            self._writer.flush()  # finish the chunk and hand it to the kernel (SIGKILL-safe)
+            self._chunk_start_ns = log_time_ns
+        # sequence 0 ("not used" in the MCAP spec): an increasing counter in every message
+        # header defeats zstd's matching of the headers (~10 % of a format-2 file); loss is
+        # counted by the writer (RunLog.dropped) and the frames' own counters
+        if self._count_sequence:
+            self._sequence += 1
         self._writer.add_message(
             channel_id=self._channels[topic],
             log_time=log_time_ns,
@@ -386,8 +410,8 @@ def _iter_decoded(
     """
     p = Path(path)
     _check_file(p)
-    wanted = set(topics)
-    scan = McapScan(p)
+    wanted = frozenset(topics)
+    scan = McapScan(p, topics=wanted)
     plans: dict[int, tuple[str, str, Decoder] | None] = {}
     for channel_id, log_time, data in scan.messages():
         if channel_id in plans:
@@ -456,24 +480,38 @@ def _frame_from_payload(payload: Mapping[str, Any], direction: Direction) -> Rec
     )
 
 
+def _slot_setters() -> tuple[Callable[[Any, Any], None], ...]:
+    names = [f.name for f in dataclasses.fields(RecordedFrame)]
+    return tuple(RecordedFrame.__dict__[n].__set__ for n in names)
+
+
+(_s_ts, _s_id, _s_data, _s_ext, _s_fd, _s_dir, _s_rtr, _s_err, _s_dlc, _s_brs, _s_esi) = (
+    _slot_setters()
+)
+_new = object.__new__
+
+
 def _frame(topic: str, kind: str, value: Any) -> RecordedFrame:
     direction: Direction = "rx" if topic == TOPIC_CAN_RX else "tx"
     if kind == "json":
         return _frame_from_payload(value, direction)
+    # filled through the slots: the frozen dataclass's __init__ (object.__setattr__ per field,
+    # keyword parsing) was two thirds of the cost of reading a frame
     data = value.data
-    return RecordedFrame(
-        timestamp=value.timestamp,
-        arbitration_id=value.id,
-        data=data,
-        is_extended=value.extended,
-        is_fd=value.fd,
-        direction=direction,
-        is_remote=value.remote,
-        is_error=value.error,
-        dlc=value.dlc if value.dlc != len(data) else None,
-        bitrate_switch=value.bitrate_switch,
-        error_state_indicator=value.error_state_indicator,
-    )
+    dlc = value.dlc
+    fr: RecordedFrame = _new(RecordedFrame)
+    _s_ts(fr, value.timestamp)
+    _s_id(fr, value.id)
+    _s_data(fr, data)
+    _s_ext(fr, value.extended)
+    _s_fd(fr, value.fd)
+    _s_dir(fr, direction)
+    _s_rtr(fr, value.remote)
+    _s_err(fr, value.error)
+    _s_dlc(fr, dlc if dlc != len(data) else None)
+    _s_brs(fr, value.bitrate_switch)
+    _s_esi(fr, value.error_state_indicator)
+    return fr
 
 
 def read_frames(

@@ -40,14 +40,37 @@ def test_info_of_a_hil_recording() -> None:
     ]
     assert any("IMU stale" in f for f in info["faults"])
     assert info["replayable"] and info["recorded_by"]["trigger"] == "sync"
-    assert info["duration_s"] == pytest.approx(0.8, abs=0.2)
+    # log time is the wall clock (a lockstep run goes faster than real time), control time is
+    # the daemon's: 800 cycles of 1 ms
+    assert 0.0 < info["duration_s"] < 60.0
+    assert info["control_time_s"] == pytest.approx(0.799)
+
+
+def _chunked_log(path: Path, cycles: int = 2000) -> None:
+    """A recording in small chunks (so a cut keeps some whole ones), with modes and events."""
+    rec = McapRecorder(path, {"vehicle": "test", "trigger": "timer"}, chunk_size=4096)
+    for i in range(cycles):
+        t_ns = 1_765_770_000_000_000_000 + i * 1_000_000
+        rec.frame("rx", t_ns * 1e-9, 0x030, bytes([i % 256]) * 7, log_time_ns=t_ns)
+        mode = "FAILSAFE" if 500 <= i < 600 else "ACTIVE"
+        rec.cycle({"cycle": i, "t": i * 1e-3, "mode": mode, "missed": i % 2}, t_ns + 1000)
+        if i in (500, 600):
+            old, new = ("ACTIVE", "FAILSAFE") if i == 500 else ("FAILSAFE", "ACTIVE")
+            rec.event("mode", f"mode {old} -> {new}", t_ns, old=old, new=new, reason="test")
+    rec.close()
 
 
 def test_info_of_a_truncated_recording_says_what_is_lost(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    whole = tmp_path / "whole.mcap"
+    _chunked_log(whole)
+    full = log_info(whole)
+    assert full["cycles"] == 2000 and full["drops"]["missed_deadlines"] == 1000
+    assert full["modes"]["FAILSAFE"]["cycles"] == 100
+    assert full["faults"] == {"FAILSAFE: test": 1}
     cut = tmp_path / "cut.mcap"
-    data = LOG.read_bytes()
+    data = whole.read_bytes()
     cut.write_bytes(data[: len(data) // 2])
     assert main(["log", "info", str(cut)]) == 0
     out = capsys.readouterr().out
@@ -55,7 +78,7 @@ def test_info_of_a_truncated_recording_says_what_is_lost(
     info = log_info(cut)
     assert info["truncated"] and 0 < info["bytes_readable"] < len(data) // 2
     assert info["bytes_lost"] == len(data) // 2 - info["bytes_readable"]
-    assert 0 < info["cycles"] < 800
+    assert 0 < info["cycles"] < 2000
 
 
 def test_info_of_a_candump_dash_d_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -87,8 +110,10 @@ def test_cat(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_bad_inputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    whole = tmp_path / "whole.mcap"
+    _chunked_log(whole)
     cut = tmp_path / "cut.mcap"
-    data = LOG.read_bytes()
+    data = whole.read_bytes()
     cut.write_bytes(data[: len(data) // 2])
     not_mcap = tmp_path / "x.mcap"
     not_mcap.write_bytes(b"hello, not an mcap file at all")
@@ -109,7 +134,7 @@ def test_bad_inputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         cap = capsys.readouterr()
         assert message in cap.err and len(cap.err.strip().splitlines()) == 1, cap.err
         assert cap.out == ""  # nothing printed before the error
-    assert main(["log", "cat", str(cut), "--channel", "/events", "--allow-truncated"]) == 0
-    assert "WAIT_SENSORS" in capsys.readouterr().out
+    assert main(["log", "cat", str(cut), "--channel", "/control/cycle", "--allow-truncated"]) == 0
+    assert "cycle 0 t=0.0000 ACTIVE" in capsys.readouterr().out
     assert main(["log", "info", str(empty)]) == 0
     assert "0 cycles" in capsys.readouterr().out

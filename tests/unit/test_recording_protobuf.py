@@ -15,6 +15,8 @@ from typing import Any
 import can
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from semiactive.recording import (
     FORMAT_VERSION,
@@ -22,6 +24,7 @@ from semiactive.recording import (
     CornerOutputs,
     CycleRecord,
     McapRecorder,
+    RecordedFrame,
     RecordingError,
     inspect,
     read_cycles,
@@ -101,6 +104,11 @@ def test_cycle_records_round_trip_with_the_chosen_float_widths(tmp_path: Path) -
     # absent outputs stay absent; a non-finite estimate reads back as None (format 1's null)
     assert "alpha" not in cycles[1] and cycles[2]["alpha"][1] is None
     assert read_metadata(path)["format_version"] == FORMAT_VERSION == "2"
+    # the struct encoder (no library fallback) writes the library's bytes
+    assert (
+        schemas._encode_cycle_record(written[3])
+        == schemas.cycle_message(written[3]).SerializeToString()
+    )
     # and back to a CycleRecord
     msg = pb.ControlCycle.FromString(schemas.encode_cycle(written[3]))
     assert schemas.cycle_record(msg).as_json() == {
@@ -250,6 +258,16 @@ def test_remote_error_and_fd_frames_keep_their_flags(tmp_path: Path) -> None:
     assert [f.arbitration_id for f in frames] == [0x123, 0x1ABCDE01]  # error frames skipped
     r, x = frames
     assert r.is_remote and r.data == b"" and r.dlc == 8 and r.length == 8
+    assert r == RecordedFrame(
+        timestamp=1.0,
+        arbitration_id=0x123,
+        data=b"",
+        is_extended=True,  # can.Message's default
+        is_remote=True,
+        dlc=8,
+        direction="rx",
+    )
+    assert hash(r) == hash(dataclasses.replace(r))
     assert x.is_extended and x.is_fd and x.bitrate_switch and x.error_state_indicator
     assert x.data == bytes(range(12)) and x.dlc is None and not x.is_remote
     [e] = [f for f in read_frames(path, include_error_frames=True) if f.is_error]
@@ -327,3 +345,43 @@ def test_not_an_mcap_is_one_clear_error(tmp_path: Path) -> None:
         inspect(tmp_path / "none.mcap")
     with pytest.raises(RecordingError, match="is a directory"):
         inspect(tmp_path)
+
+
+_floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+_opt = st.one_of(st.none(), _floats)
+_four = st.tuples(_floats, _floats, _floats, _floats)
+_est = st.tuples(_opt, _opt, _opt, _opt)
+_uint = st.integers(0, 2**63)
+
+
+@st.composite
+def cycle_records(draw: st.DrawFn) -> CycleRecord:
+    outputs = draw(st.one_of(st.none(), st.builds(CornerOutputs, *([_est] * len(OUTPUT_FIELDS)))))
+    return CycleRecord(
+        cycle=draw(_uint),
+        t=draw(_floats),
+        mode=draw(st.text(max_size=300)),
+        failsafe=draw(st.tuples(*([st.booleans()] * 4))),
+        heave_accel=draw(_opt),
+        roll_rate=draw(_opt),
+        pitch_rate=draw(_opt),
+        travel_in=draw(_four),
+        current=draw(_four),
+        duty=draw(_four),
+        sent=draw(st.booleans()),
+        lateness_us=draw(_opt),
+        missed=draw(st.integers(0, 2**32 - 1)),
+        sync_cycle=draw(st.one_of(st.none(), _uint)),
+        exec_us=draw(_floats),
+        outputs=outputs,
+    )
+
+
+@settings(max_examples=300, deadline=None)
+@given(record=cycle_records())
+def test_the_struct_encoder_writes_what_the_protobuf_library_writes(record: CycleRecord) -> None:
+    """encode_cycle packs CycleRecords itself (for speed): the message it writes is the one the
+    library builds, for any values (NaN, inf, out of float32 range, long modes, big ints)."""
+    fast = schemas.encode_cycle(record)
+    library = schemas.cycle_message(record).SerializeToString()
+    assert pb.ControlCycle.FromString(fast).SerializeToString() == library
