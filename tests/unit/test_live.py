@@ -187,6 +187,9 @@ def test_a_client_subscribes_and_decodes_every_channel(tmp_path: Path) -> None:
     rx_ids = {f.id for f in got["/can/rx"]}
     assert 0x030 in rx_ids and len(got["/can/rx"]) > 5 * len(cycles)
     assert {f.id for f in got["/can/tx"]} >= {0x020}
+    # /status: the run's counters at the status frame period, as in the log
+    counts = [st.cycles for st in got["/status"]]
+    assert len(counts) > 5 and counts == sorted(counts)
     # /events: every one after subscribing, the IMU dropout's failsafe among them
     texts = [e.message for e in got["/events"]]
     assert any("FAILSAFE" in t for t in texts)
