@@ -38,7 +38,7 @@ def test_info_of_a_hil_recording() -> None:
         "FAILSAFE",
         "ACTIVE",
     ]
-    assert any("IMU stale" in f for f in info["faults"])
+    assert any(f.startswith("FAILSAFE: IMU") for f in info["faults"])
     assert info["replayable"] and info["recorded_by"]["trigger"] == "sync"
     # log time is the wall clock (a lockstep run goes faster than real time), control time is
     # the daemon's: 800 cycles of 1 ms
