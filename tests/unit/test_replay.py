@@ -51,7 +51,10 @@ def test_the_recording_keeps_what_a_replay_needs() -> None:
 def test_the_recorded_log_replays_bit_identically() -> None:
     result = run_replay(LOG)
     rep = report(result)
-    assert rep["identical"], format_table(rep)
+    assert rep["identical"], (
+        format_table(rep) + "\n\nthe commands of the recorded drive changed; if that is meant, "
+        "regenerate the log: .venv/bin/python tests/data/make_replay_log.py"
+    )
     assert rep["cycles"] == {"recorded": 800, "replayed": 800, "compared": 800}
     assert rep["differences"] == {
         "duty": 0,
