@@ -166,7 +166,8 @@ def test_the_daemon_import_path_does_not_import_dask_or_pyarrow() -> None:
     code = (
         "import sys, semiactive.cli as c; c.build_parser(); import semiactive.daemon.cli;"
         "import semiactive.campaign, semiactive.campaign.cli;"
-        "print([m for m in ('dask', 'distributed', 'pyarrow', 'matplotlib') if m in sys.modules])"
+        "print([m for m in ('dask', 'distributed', 'pyarrow', 'matplotlib', 'foxglove',"
+        " 'semiactive.daemon.live', 'semiactive.logtools.replay') if m in sys.modules])"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], check=True, capture_output=True, text=True
