@@ -415,13 +415,13 @@ def _frame_line(fr: RecordedFrame, as_json: bool) -> str:
                 "id": fr.arbitration_id,
                 "extended": fr.is_extended,
                 "fd": fr.is_fd,
-                "remote": bool(getattr(fr, "is_remote", False)),
+                "remote": fr.is_remote,
                 "data": fr.data.hex(),
             }
         )
     ident = f"{fr.arbitration_id:08X}" if fr.is_extended else f"{fr.arbitration_id:03X}"
     sep = "##0" if fr.is_fd else "#"
-    body = "R" if getattr(fr, "is_remote", False) else fr.data.hex().upper()
+    body = f"R{fr.length or ''}" if fr.is_remote else fr.data.hex().upper()
     return f"({fr.timestamp:.6f}) {fr.direction} {ident}{sep}{body}"
 
 

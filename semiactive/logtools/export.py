@@ -43,9 +43,11 @@ def to_message(fr: RecordedFrame, timestamp: float, channel: str | None) -> can.
         is_extended_id=fr.is_extended,
         is_fd=fr.is_fd,
         is_rx=fr.direction == "rx",
-        is_remote_frame=bool(getattr(fr, "is_remote", False)),
-        dlc=len(fr.data),
-        data=fr.data,
+        is_remote_frame=fr.is_remote,
+        bitrate_switch=fr.bitrate_switch,
+        error_state_indicator=fr.error_state_indicator,
+        dlc=fr.length,
+        data=None if fr.is_remote else fr.data,
         channel=channel,
     )
 

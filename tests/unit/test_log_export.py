@@ -107,3 +107,27 @@ def test_bad_inputs_write_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert len(list(read_frames(existing))) == len(list(read_frames(src)))
     assert main(["log", "export", str(cut), "--format", "csv", "--allow-truncated"]) == 0
     assert 0 < len(list(read_frames(tmp_path / "cut.csv"))) < len(list(read_frames(src)))
+
+
+DASH_D = """\
+(1765770000.000100) vcan0 101#0102030405060708
+DROPCOUNT: dropped 3 CAN frames on 'vcan0' socket (total drops 3)
+(1765770000.000200) vcan0 1ABCDEF0#AABB
+(1765770000.000300) vcan0 102#R4
+(1765770000.000400) vcan0 103##1DEADBEEF00112233445566778899AABB
+(1765770000.000500) vcan0 104#11 T
+"""
+
+
+@pytest.mark.parametrize("fmt", ["asc", "blf"])
+def test_a_candump_dash_d_log_converts(tmp_path: Path, fmt: str) -> None:
+    # candump -d text (DROPCOUNT lines) to Vector formats: remote, FD (BRS) and tx frames kept
+    src = tmp_path / "d.log"
+    src.write_text(DASH_D)
+    out, n = export_file(src, fmt)
+    assert out == tmp_path / f"d.{fmt}" and n == 5
+    back = list(read_frames(out))
+    assert [f.arbitration_id for f in back] == [0x101, 0x1ABCDEF0, 0x102, 0x103, 0x104]
+    assert back[2].is_remote and back[2].length == 4
+    assert back[3].is_fd and back[3].bitrate_switch and len(back[3].data) == 16
+    assert [f.direction for f in back] == ["rx", "rx", "rx", "rx", "tx"]
