@@ -12,6 +12,7 @@ import contextlib
 import os
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +37,7 @@ def run_virtual(
     restart_daemon_after: float | None = None,
     progress: Progress | None = None,
     live: Any = None,
+    node_bus: Callable[[can.BusABC], Any] | None = None,
 ) -> HilRun:
     """Daemon and node in this process on a fresh ``virtual`` bus channel.
 
@@ -43,6 +45,8 @@ def run_virtual(
     receiving at once, like a killed process: no failsafe command, no goodbye);
     ``restart_daemon_after`` [s, simulated] later a new daemon is started on the bus;
     ``live``: a :class:`~semiactive.daemon.live.LiveView` for the (first) daemon.
+    ``node_bus`` wraps the node's bus (e.g. a man in the middle that adds forged frames: the
+    SecOC tests); it gets the bus and returns what the node sends to and receives from.
     """
     channel = channel or f"hil-{os.getpid()}-{time.monotonic_ns()}"
     rcfg = run_config(cfg, controller, lockstep=lockstep, bus=f"virtual:{channel}")
@@ -61,6 +65,7 @@ def run_virtual(
             progress,
             t0,
             live,
+            node_bus,
         )
     )
 
@@ -127,6 +132,7 @@ async def _run_virtual(
     progress: Progress | None,
     t0: float,
     live: Any = None,
+    wrap_node_bus: Callable[[can.BusABC], Any] | None = None,
 ) -> HilRun:
 
     from semiactive.hil_sim.node import LockstepClock, RealtimeClock, VehicleNodeCore
@@ -134,7 +140,10 @@ async def _run_virtual(
     daemon, stop, (task, holder) = await _start_daemon(cfg, log_dir, "first", live)
     daemons = [(daemon, stop, task, holder)]
     node_bus = can.Bus(channel=channel, interface="virtual")
-    core = VehicleNodeCore(cfg, scenario, db=daemon.loaded.database)
+    node_side: Any = wrap_node_bus(node_bus) if wrap_node_bus is not None else node_bus
+    core = VehicleNodeCore(
+        cfg, scenario, db=daemon.loaded.database, secoc_key=daemon.loaded.secoc_key
+    )
     loop = asyncio.get_running_loop()
     node_stop = threading.Event()
     events: dict[str, bool] = {"killed": False, "restart": False}
@@ -161,10 +170,10 @@ async def _run_virtual(
     every = 1 if (kill_at is not None) else max(1, round(0.5 / core.dt))
     clock: Any = (
         LockstepClock(
-            core, node_bus, reply_timeout=reply_timeout, progress=on_progress, progress_every=every
+            core, node_side, reply_timeout=reply_timeout, progress=on_progress, progress_every=every
         )
         if lockstep
-        else RealtimeClock(core, node_bus, progress=on_progress, progress_every=every)
+        else RealtimeClock(core, node_side, progress=on_progress, progress_every=every)
     )
     try:
         stats = await asyncio.to_thread(clock.run, node_stop)

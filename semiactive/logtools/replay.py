@@ -321,6 +321,14 @@ def run_replay(path: str | Path, config_file: str | None = None) -> ReplayResult
     notes: list[str] = []
     with tempfile.TemporaryDirectory(prefix="semiactive-replay-") as tmp:
         cfg = replay_config(p, meta, config_file, Path(tmp))
+        if cfg.security.authenticate:
+            # the key is never in the log, and the sent frames' freshness values come from the
+            # daemon's state file: neither can be rebuilt from the recording
+            raise ReplayError(
+                f"{config_file or p}: security.authenticate is set "
+                f"({', '.join(cfg.security.authenticate)}): replay of SecOC-authenticated "
+                "traffic is not supported"
+            )
         cfg = cfg.model_copy(update={"logging": cfg.logging.model_copy(update={"enabled": False})})
         state = {"t": 0.0}
         daemon = Daemon(cfg, record=False, clock=lambda: state["t"])

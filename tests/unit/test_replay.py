@@ -32,10 +32,10 @@ LOG = ROOT / "tests" / "data" / "replay_lockstep.mcap"
 CONFIG = ROOT / "config" / "sts.yaml"
 
 
-def _config_with(tmp_path: Path, old: str, new: str) -> Path:
+def _config_with(tmp_path: Path, old: str, new: str, name: str = "changed.yaml") -> Path:
     text = CONFIG.read_text()
     assert old in text
-    path = tmp_path / "changed.yaml"
+    path = tmp_path / name
     path.write_text(text.replace(old, new, 1))
     return path
 
@@ -127,6 +127,8 @@ def test_bad_inputs_are_one_line_errors_and_write_nothing(
     data = LOG.read_bytes()
     cut.write_bytes(data[: len(data) // 2])
     rate = _config_with(tmp_path, "rate_hz: 1000", "rate_hz: 500")
+    secoc = _config_with(tmp_path, "authenticate: []", "authenticate: [IMU]", "secoc.yaml")
+    secoc.write_text(secoc.read_text().replace("fd: false", "fd: true", 1))
     a_file = tmp_path / "a-file"
     a_file.write_text("keep")
     cases = [
@@ -135,6 +137,7 @@ def test_bad_inputs_are_one_line_errors_and_write_nothing(
         (["replay", str(cut), "--out", str(out)], "cut.mcap"),
         (["replay", str(LOG), "--config", str(rate), "--out", str(out)], "rate_hz 500"),
         (["replay", str(LOG), "--out", str(a_file)], "not a directory"),
+        (["replay", str(LOG), "--config", str(secoc), "--out", str(out)], "SecOC"),
     ]
     for argv, message in cases:
         assert main(argv) == 2, argv
