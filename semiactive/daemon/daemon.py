@@ -40,7 +40,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import can
 
@@ -67,6 +67,9 @@ from semiactive.firmware_interface.codec import Database
 from semiactive.firmware_interface.frames import BusHealth, ControllerMode
 from semiactive.firmware_interface.secoc import SecOCKey
 from semiactive.recording import CycleRecord
+
+if TYPE_CHECKING:  # imported by the CLI only with --live (the daemon's import path stays lean)
+    from semiactive.daemon.live import LiveView
 
 log = logging.getLogger("semiactive.daemon")
 
@@ -158,6 +161,8 @@ class RunSummary:
     """Of ``log_dropped``: still queued when ``logging.close_timeout`` ran out at stop."""
     log_close_seconds: float | None = None
     log_failed: str | None = None
+    live: dict[str, int] = field(default_factory=dict)
+    """``--live``: records queued, sent, dropped (queue full) by the live view."""
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -194,6 +199,12 @@ class RunSummary:
             )
             + (f", FAILED: {self.log_failed}" if self.log_failed else "")
             + ")"
+            + (
+                f"; live view: {self.live.get('sent', 0)} messages sent, "
+                f"{self.live.get('dropped', 0)} dropped"
+                if self.live
+                else ""
+            )
         )
 
 
@@ -239,6 +250,26 @@ def load_all(cfg: Config) -> Loaded:
     )
 
 
+def recorded_inputs(cfg: Config, loaded: Loaded) -> dict[str, str]:
+    """The recording metadata that lets ``semiactive replay`` rebuild this run's controller:
+    ``config_json`` (the effective config), ``damper_map_text`` and ``dbc_text`` (the files'
+    contents as loaded; empty where a file cannot be read back)."""
+    from semiactive.damper_file import damper_map_path
+    from semiactive.firmware_interface.codec import resolve_dbc
+
+    def text(path: Path) -> str:
+        try:
+            return path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError):
+            return ""
+
+    return {
+        "config_json": cfg.model_dump_json(),
+        "damper_map_text": text(damper_map_path(loaded.map_source)),
+        "dbc_text": text(resolve_dbc(loaded.dbc_source)),
+    }
+
+
 def describe_secoc(loaded: Loaded) -> str:
     """Which messages are SecOC-authenticated and where the key came from (never the key)."""
     names = loaded.cfg.security.authenticate
@@ -261,7 +292,9 @@ class Daemon:
 
     ``bus_factory`` makes the bus from ``cfg.bus`` (default :func:`.bus.open_bus`);
     ``log_dir`` overrides ``cfg.logging.directory``; ``record=False`` disables the MCAP log;
-    ``realtime=True`` applies ``cfg.realtime`` (SCHED_FIFO etc.; the CLI does, tests do not).
+    ``realtime=True`` applies ``cfg.realtime`` (SCHED_FIFO etc.; the CLI does, tests do not);
+    ``clock`` replaces the monotonic clock of the timer/imu triggers (replay: the log's times);
+    ``live`` (``--live``) serves the log's channels to Foxglove clients, off the loop.
     """
 
     def __init__(
@@ -273,6 +306,8 @@ class Daemon:
         record: bool | None = None,
         realtime: bool = False,
         notifier: SdNotifier | None = None,
+        clock: Callable[[], float] | None = None,
+        live: LiveView | None = None,
     ) -> None:
         from semiactive.control.pipeline import VehicleController
 
@@ -309,6 +344,7 @@ class Daemon:
         self.notifier = notifier or SdNotifier()
         self.summary = RunSummary()
         self.runlog: RunLog | None = None
+        self.live = live
         self.link = BusLink(
             cfg.bus,
             factory=bus_factory,
@@ -322,6 +358,8 @@ class Daemon:
         self._ratekeeper: Ratekeeper | None = None
         self._stop: asyncio.Event | None = None
         self._t0_ns = time.monotonic_ns()
+        self._t0_wall_ns = time.time_ns()
+        self._clock = clock
         self.sync_clock = SyncClock(self.dt)
         self._stepped_last = False
         self._cycle_hist = LatenessHistogram()
@@ -348,14 +386,19 @@ class Daemon:
         """The daemon's clock [s]: monotonic since start, or ``sync cycle * dt`` in sync mode."""
         if self.trigger == "sync":
             return self.sync_clock.now()
+        if self._clock is not None:
+            return self._clock()
         return (time.monotonic_ns() - self._t0_ns) * 1e-9
 
     # ---- events ---------------------------------------------------------------------------
 
     def _event(self, kind: str, message: str, level: int = logging.INFO, **fields: Any) -> None:
         log.log(level, "%s", message)
+        t_ns = time.time_ns()
         if self.runlog is not None:
-            self.runlog.event(kind, message, time.time_ns(), **fields)
+            self.runlog.event(kind, message, t_ns, **fields)
+        if self.live is not None:
+            self.live.event(kind, message, t_ns, **fields)
 
     def _publish_transitions(self, transitions: Sequence[Transition]) -> None:
         for t in transitions:
@@ -387,6 +430,8 @@ class Daemon:
     def _log_tx(self, msg: can.Message) -> None:
         if self.runlog is not None:
             self.runlog.frame("tx", msg, time.time_ns())
+        if self.live is not None:
+            self.live.frame("tx", msg, time.time_ns())
 
     # ---- receive --------------------------------------------------------------------------
 
@@ -400,9 +445,15 @@ class Daemon:
             self.summary.own_echoes += 1
             return
         self.summary.frames_received += 1
-        if self.runlog is not None:
-            self.runlog.frame("rx", msg, time.time_ns())
+        # the receive time, read before the log's put (which may hand the GIL to the writer
+        # thread for milliseconds), next to the wall clock the log records: replay maps one to
+        # the other through the clock origin of the tick event
         now = self.now()
+        t_ns = time.time_ns()
+        if self.runlog is not None:
+            self.runlog.frame("rx", msg, t_ns)
+        if self.live is not None:
+            self.live.frame("rx", msg, t_ns)
         try:
             sample = self.io.receive(msg, now)
         except Exception as exc:  # a receiver bug must not kill the daemon
@@ -555,8 +606,12 @@ class Daemon:
                     self.health.corner_failsafe,
                 )
             )
-            if self.runlog is not None:
-                self.runlog.status(self._status_record(), time.time_ns())
+            if self.runlog is not None or self.live is not None:
+                status, t_status = self._status_record(), time.time_ns()
+                if self.runlog is not None:
+                    self.runlog.status(status, t_status)
+                if self.live is not None:
+                    self.live.status(status, t_status)
         if n % self.health_period_cycles == 0:
             self.link.send(self._bus_health(t))
             self._note_loss(t)
@@ -566,7 +621,7 @@ class Daemon:
         self._last_cycle_ns = time.monotonic_ns()
         exec_ns = time.perf_counter_ns() - start
         self._cycle_hist.add(exec_ns)
-        if self.runlog is not None:
+        if self.runlog is not None or self.live is not None:
             got = inputs.imu
             fs = self.health.corner_failsafe
             record = CycleRecord(
@@ -588,7 +643,11 @@ class Daemon:
                 outputs=frames_io.corner_outputs(results) if results is not None else None,
             )
             # encoded by the log's writer thread (RunLog.cycle), not here on the cycle
-            self.runlog.cycle(record, time.time_ns())
+            t_ns = time.time_ns()
+            if self.runlog is not None:
+                self.runlog.cycle(record, t_ns)
+            if self.live is not None:
+                self.live.cycle(record, t_ns)
 
     def _status_record(self) -> dict[str, Any]:
         """The ``/status`` record: the run's counters so far (at the status frame period)."""
@@ -629,6 +688,22 @@ class Daemon:
         self.summary.cycle_errors += 1
         if self.summary.cycle_errors <= 10:  # the first few in full, then only counted
             log.exception("control step failed (failsafe currents this cycle): %s", exc)
+
+    # ---- offline drive (semiactive.logtools.replay) ---------------------------------------
+
+    def start_offline(self, bus: can.BusABC) -> None:
+        """Start without loop, trigger or bus link: ``bus`` takes what is sent. Then
+        :meth:`feed` each received frame and :meth:`tick` each timer cycle (replay)."""
+        self.link.bus = bus
+        self._publish_transitions(self.health.start())
+
+    def feed(self, msg: can.Message) -> None:
+        """One received frame, down the same path as a frame from the bus (sync: the cycle)."""
+        self._on_frame(msg)
+
+    def tick(self, lateness_ns: int | None, missed: int) -> None:
+        """One timer-triggered cycle, as :meth:`_on_tick` runs it."""
+        self._cycle(lateness_ns, missed, None)
 
     # ---- calibration reload ---------------------------------------------------------------
 
@@ -683,7 +758,11 @@ class Daemon:
         self.link.attach(loop, self._stop)
         installed: list[int] = []
         try:
+            # the live view first: a port in use is refused before a log file is created
+            live_url = self.live.start() if self.live is not None else None
             self._start_log()
+            if live_url is not None:
+                self._event("live", f"live view (Foxglove WebSocket) on {live_url}")
             if self._realtime:
                 from semiactive.daemon.realtime import configure_realtime
 
@@ -701,6 +780,8 @@ class Daemon:
             if duration is not None:
                 loop.call_later(duration, self._stop.set)
             self._t0_ns = self._last_cycle_ns = time.monotonic_ns()
+            # the wall clock at the daemon clock's zero, for replay (log times are wall time)
+            self._t0_wall_ns = time.time_ns()
             self._start_trigger(loop)
             self.notifier.notify("READY=1", f"STATUS={self.health.mode.name}")
             if self.notifier.watchdog_interval:
@@ -775,6 +856,9 @@ class Daemon:
             "dbc": self.loaded.dbc_source,
             "bus": f"{self.cfg.bus.interface}:{self.cfg.bus.channel}",
             "corners": ",".join(CORNERS),
+            # what a replay needs to run this recording's controller again (semiactive
+            # replay): the effective config and the texts of the map and DBC it loaded
+            **recorded_inputs(self.cfg, self.loaded),
             "secoc": describe_secoc(self.loaded),
         }
         self.runlog = RunLog(self.cfg.logging, meta, directory=self._log_dir)
@@ -804,12 +888,19 @@ class Daemon:
             self._ratekeeper = self._ticker.ratekeeper
             self.summary.tick_source = self._ticker.kind
             self._event(
-                "tick", text, logging.INFO if self._ticker.kind == "timerfd" else logging.WARNING
+                "tick",
+                text,
+                logging.INFO if self._ticker.kind == "timerfd" else logging.WARNING,
+                clock_origin_wall_ns=self._t0_wall_ns,
             )
             self._tasks.append(loop.create_task(self._overload_watch()))
             return
         self.summary.tick_source = self.trigger
-        self._event("tick", f"cycles triggered by each valid {self.trigger.upper()} frame")
+        self._event(
+            "tick",
+            f"cycles triggered by each valid {self.trigger.upper()} frame",
+            clock_origin_wall_ns=self._t0_wall_ns,
+        )
         if self.trigger == "imu":
             # Without IMU frames there are no cycles: a slow backup timer still runs one when
             # the IMU has been silent for longer than the amplifier's command timeout / 2, so
@@ -905,6 +996,8 @@ class Daemon:
                 self._event("stop", "failsafe command sent")
         self._event("stop", f"stopping after {self.summary.cycles} cycles")
         self.link.close()
+        if self.live is not None:
+            self.live.close()
         if self.freshness is not None and self._freshness_path is not None:
             self._record_freshness(self.freshness.final())
         self._fill_summary()
@@ -938,6 +1031,8 @@ class Daemon:
         if self._ratekeeper is not None:
             s.lateness = self._ratekeeper.report()
         s.cycle_time = self._cycle_hist.summary()
+        if self.live is not None:
+            s.live = self.live.stats()
         if self.runlog is not None:
             s.log_files = [str(p) for p in self.runlog.files]
             s.log_records = self.runlog.written
@@ -959,9 +1054,10 @@ def run_cli(
     *,
     duration: float | None,
     log_dir: str | None,
+    live: LiveView | None = None,
 ) -> int:
     """``semiactive run``: the daemon in this process with signals and the real-time set-up."""
-    daemon = Daemon(cfg, log_dir=log_dir, realtime=True)
+    daemon = Daemon(cfg, log_dir=log_dir, realtime=True, live=live)
     summary = asyncio.run(daemon.run(duration=duration, handle_signals=True))
     print(f"semiactive run: {summary.describe()}", file=sys.stderr)
     return 0
