@@ -213,6 +213,11 @@ def load_damper_map(path: str | Path) -> DamperMap:
     return _load_file(Path(path))
 
 
+def damper_map_path(ref: str | Path) -> Path:
+    """The file a damper map reference (``builtin:NAME`` or a path) is read from."""
+    return builtin_file(str(ref), _BUILTINS, "damper map", DamperMapError) or Path(ref)
+
+
 def _load_file(p: Path) -> DamperMap:
     # regular files only, opened without blocking: a FIFO at the map's path must not hang a
     # SIGHUP reload (and with it the daemon's stop), issue 14 item 11

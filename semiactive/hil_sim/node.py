@@ -98,7 +98,9 @@ class NodeStats:
     periods: int = 0
     sim_time: float = 0.0
     frames_sent: Counter[str] = field(default_factory=Counter)
-    """Frames per DBC message name (SYNC and the flood included)."""
+    """Frames handed to the bus per DBC message name (SYNC included, the flood as
+    ``<flood>``, the attacker's forged frames as ``<spoof>``), counted when sent: frames made
+    but never sent (the last period of a lockstep run, a stop) do not count."""
     faulted: Counter[str] = field(default_factory=Counter)
     """Frames a fault acted on, by ``"<kind> <MESSAGE>"`` (dropped, stuck, bad CRC, ...)."""
     commands_accepted: int = 0
@@ -251,6 +253,10 @@ class VehicleNodeCore:
         self._flood_credit = 0.0
         self._flood_seq = 0
         self._in_fallback = False
+        self._forged: set[int] = set()  # id() of this period's forged frames (``<spoof>``)
+        self._sent_names: dict[int, str] = {s.frame_id: s.name for s in self.db.specs}
+        # a SecOC variant counts as the message it carries (docs/security.md)
+        self._sent_names.update({x.frame_id: x.authentic_name for x in self.db.secured.values()})
 
     # ---- set-up ---------------------------------------------------------------------------
 
@@ -263,7 +269,7 @@ class VehicleNodeCore:
         for f in self.faults.faults:
             kind = getattr(f, "kind", "")
             target = getattr(f, "target", None)
-            if kind in ("bad_crc", "frozen_counter") and target is not None:
+            if kind in ("bad_crc", "frozen_counter", "spoof") and target is not None:
                 spec = self.db.spec_by_name(TARGET_FRAMES[target])
                 if spec.compiled.e2e is None:
                     raise ScenarioError(
@@ -426,8 +432,36 @@ class VehicleNodeCore:
                 self.stats.faulted[f"bad_crc {spec.name}"] += 1
         return self.encoder.frame(frame_id, payload, now)  # secured if SecOC is on for it
 
+    def _spoofed(self, target: str, real: Sample) -> list[can.Message]:
+        """The attacker's forged frames that go just before the real ``target`` frame: the
+        counter the real one is about to carry, a correct CRC, the forged heave acceleration."""
+        spoofs = self.faults.spoofs(target, self.t)
+        if not spoofs or not isinstance(real, ImuSample):
+            return []
+        out = []
+        spec = self.db.spec_by_name(TARGET_FRAMES[target])
+        counter = self.encoder.counter(ImuSample)
+        for f in spoofs:
+            if round((self.t - f.at) / self.dt) % f.every:
+                continue
+            forged = ImuSample(f.heave_accel, real.roll_rate, real.pitch_rate)
+            payload = spec.compiled.pack(binding_for(forged).to_values(forged), counter)
+            out.append(
+                can.Message(
+                    timestamp=self.t,
+                    arbitration_id=spec.frame_id,
+                    is_extended_id=False,
+                    data=payload,
+                    check=False,
+                )
+            )
+            self.stats.faulted[f"spoof {spec.name}"] += 1
+            self._forged.add(id(out[-1]))
+        return out
+
     def _frames(self) -> list[can.Message]:
         now = self.t
+        self._forged.clear()  # the last period's frames are sent (or dropped) by now
         # Sampled every period whatever is sent, exactly like the offline loop (same noise).
         self.sensors.update(now, self.plant)
         out: list[can.Message] = []
@@ -446,8 +480,8 @@ class VehicleNodeCore:
             stuck = self._apply_stuck(target, sample)
             if stuck is not sample:
                 self.stats.faulted[f"stuck {name}"] += 1
+            out.extend(self._spoofed(target, stuck))
             out.append(self._encode(target, stuck))
-            self.stats.frames_sent[name] += 1
         out.extend(self._flood(now))
         return out
 
@@ -473,7 +507,6 @@ class VehicleNodeCore:
                         check=False,
                     )
                 )
-            self.stats.frames_sent["<flood>"] += n
             self.stats.faulted[f"flood 0x{f.can_id:03X}"] += n
         return out
 
@@ -482,8 +515,14 @@ class VehicleNodeCore:
         if self.silent():
             return None
         self.stats.sync_sent += 1
-        self.stats.frames_sent["SYNC"] += 1
         return self.encoder.encode(SyncFrame(self.k), timestamp=self.t)
+
+    def sent(self, msg: can.Message) -> None:
+        """Count a frame the clock handed to the bus (``NodeStats.frames_sent``)."""
+        if id(msg) in self._forged:
+            self.stats.frames_sent["<spoof>"] += 1
+            return
+        self.stats.frames_sent[self._sent_names.get(msg.arbitration_id, "<flood>")] += 1
 
 
 # ---- clocks -------------------------------------------------------------------------------
@@ -491,9 +530,10 @@ class VehicleNodeCore:
 Progress = Callable[[VehicleNodeCore], None]
 
 
-def _send_all(bus: Any, frames: list[can.Message]) -> None:
+def _send_all(bus: Any, core: VehicleNodeCore, frames: list[can.Message]) -> None:
     for msg in frames:
         bus.send(msg)
+        core.sent(msg)
 
 
 class LockstepClock:
@@ -554,10 +594,10 @@ class LockstepClock:
         frames = core.start()
         first = True
         while not core.done and not (stop is not None and stop.is_set()):
-            _send_all(self.bus, frames)
+            _send_all(self.bus, core, frames)
             sync = core.sync_frame()
             if sync is not None:
-                self.bus.send(sync)
+                _send_all(self.bus, core, [sync])
                 if first:
                     self._first_reply(sync, stop)
                     first = False
@@ -585,9 +625,8 @@ class LockstepClock:
                     f"{self.startup_timeout:g} s: is the daemon running on this bus with "
                     "--trigger sync?"
                 )
-            self.bus.send(sync)
+            _send_all(self.bus, self.core, [sync])
             self.core.stats.sync_sent += 1
-            self.core.stats.frames_sent["SYNC"] += 1
 
 
 class RealtimeClock:
@@ -625,7 +664,7 @@ class RealtimeClock:
         st.clock = self.kind
         dt = core.dt
         t0 = time.monotonic()
-        _send_all(self.bus, core.start())
+        _send_all(self.bus, core, core.start())
         while not core.done and not (stop is not None and stop.is_set()):
             deadline = t0 + (core.k + 1) * dt
             self._drain_until(deadline)
@@ -639,7 +678,7 @@ class RealtimeClock:
             for _ in range(behind + 1):
                 if core.done:
                     break
-                _send_all(self.bus, core.step())
+                _send_all(self.bus, core, core.step())
                 if self.progress is not None and core.k % self.progress_every == 0:
                     self.progress(core)
         st.wall_time = time.monotonic() - t0

@@ -84,6 +84,8 @@ def command(core: VehicleNodeCore, enc: FrameEncoder, duty: float, cycle: int | 
         ({"kind": "amplifier_fault", "corner": "fl", "at": 0, "duration": 1}, "every channel"),
         ({"kind": "flood", "rate_hz": 1e6, "at": 0, "duration": 1}, "rate_hz"),
         ({"kind": "bus_silence", "at": -1, "duration": 1}, "faults.0.bus_silence.at"),
+        ({"kind": "spoof", "at": 0, "duration": 1, "every": 0}, "faults.0.spoof.every"),
+        ({"kind": "spoof", "at": 0, "duration": 1, "heave_accel": 60}, "spoof.heave_accel"),
     ],
 )
 def test_bad_fault_entries_are_refused_naming_the_key(fault: dict, message: str) -> None:
@@ -416,3 +418,69 @@ def test_substeps_refine_the_same_trajectory(cfg: Config) -> None:
     assert max(abs(x - y) for x, y in zip(a, b, strict=True)) < 0.02 * max(map(abs, a))  # same
     with pytest.raises(ValueError, match="substeps must be >= 1"):
         VehicleNodeCore(cfg, scenario(), substeps=0)
+
+
+class _CountingBus(_Bus):
+    """The answering fake bus that also counts the frames it was really handed, by message."""
+
+    def __init__(self, core: VehicleNodeCore) -> None:
+        super().__init__(core)
+        self.core = core
+        self.seen: dict[str, int] = {}
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        spec = self.core.db.spec_by_id(msg.arbitration_id)
+        name = spec.name if spec is not None else "<flood>"
+        self.seen[name] = self.seen.get(name, 0) + 1
+        super().send(msg, timeout)
+
+
+@pytest.mark.parametrize("clock", ["lockstep", "realtime"])
+def test_frames_sent_counts_exactly_the_frames_put_on_the_bus(cfg: Config, clock: str) -> None:
+    # issue 14.15: the lockstep clock counted the frames of the last period, never sent
+    flood = [{"kind": "flood", "at": 0.0, "duration": 0.05, "rate_hz": 2000, "can_id": 0x7E0}]
+    core = VehicleNodeCore(cfg, scenario(flood, t=0.03))
+    bus = _CountingBus(core)
+    if clock == "lockstep":
+        stats = LockstepClock(core, bus, reply_timeout=0.01).run()
+    else:
+        from semiactive.hil_sim.node import RealtimeClock
+
+        stats = RealtimeClock(core, bus).run()
+    assert stats.periods == 30
+    assert dict(stats.frames_sent) == bus.seen
+    assert bus.seen["IMU"] == (31 if clock == "realtime" else 30)
+
+
+def test_spoof_forges_the_next_counter_with_a_good_crc_before_the_real_frame(cfg: Config) -> None:
+    fault = {"kind": "spoof", "target": "imu", "at": 0.002, "duration": 0.003, "heave_accel": 49}
+    core = VehicleNodeCore(cfg, scenario([fault], t=0.01))
+    rx = FrameReceiver(core.db, cfg.safety, accept={ImuSample})
+    imu_id = core.db.spec_for(ImuSample).frame_id
+    outcomes = []
+    for frames in run_periods(core, 8):
+        for m in frames:
+            if m.arbitration_id == imu_id:
+                s = rx.receive(m, 0.0)
+                outcomes.append(s.heave_accel if s else rx.last_rejection.reason)  # type: ignore[union-attr]
+    forged = pytest.approx(49.0)
+    rep = RejectReason.COUNTER_REPEAT
+    # periods 2, 3, 4: the forged frame wins, the real one is a counter repeat
+    assert outcomes[2:8] == [forged, rep, forged, rep, forged, rep]
+    assert all(isinstance(x, float) and abs(x) < 5 for x in outcomes[:2] + outcomes[8:])
+    assert core.stats.faulted["spoof IMU"] == 3
+
+
+def test_spoof_needs_a_protected_target(cfg: Config) -> None:
+    with pytest.raises(ScenarioError, match="spoof"):
+        parse_scenario(
+            {
+                "name": "x",
+                "vehicle": "full",
+                "speed": 10.0,
+                "duration": 0.1,
+                "road": {"segments": [{"kind": "iso8608", "class": "B", "duration": 0.1}]},
+                "faults": [{"kind": "spoof", "target": "speed", "at": 0, "duration": 1}],
+            },
+            source="unit.yaml",
+        )
