@@ -7,8 +7,12 @@ test_hil_vcan.py), ``candump -L`` recording the wire, and:
   and a good CRC, before the real one): found by the counter pattern, FAILSAFE, recovery;
 * ``cansend`` on the daemon's own IDs (DAMPER_COMMAND 0x020, CONTROLLER_STATUS 0x200): a second
   sender, FAILSAFE; ``cangen`` flooding 0x7E0 into the daemon's socket: the kernel's drop count
-  (``SO_RXQ_OVFL``) in the exit summary and BUS_HEALTH; ``cangen`` on the IMU ID: two senders
-  by the rate check.
+  (``SO_RXQ_OVFL``) in the exit summary and BUS_HEALTH.
+
+The rate check (more frames of one message than its cycle time allows) is tested in-process
+(tests/unit/test_daemon_busmon.py): across processes its outcome depends on how fast the guest
+runs the lockstep clock against ``cangen``'s wall-clock gap (a first try here was 1.45x against
+the 1.5x bound, with half the frames lost to the socket queue), so it is no vcan test.
 
 Each run is a few thousand lockstep cycles (~40 ms each in the QEMU guest). Only behaviour is
 asserted (frames, modes, counts), never timing beyond the lockstep clock's own.
@@ -162,30 +166,3 @@ def test_vcan_cansend_on_own_ids_is_a_second_sender_and_a_flood_shows_socket_dro
     health = bus_health(db, frames)
     assert any(h.alarm is BusAlarm.FOREIGN_SENDER and h.foreign_frames >= 1 for h in health)
     assert health[-1].socket_drops == drops and health[-1].foreign_frames == 2
-
-
-def test_vcan_cangen_on_the_imu_id_is_two_senders_by_rate(
-    vcan0: str, cfg: Config, db: Database, tmp_path: Path
-) -> None:
-    # a crude second IMU sender (random payload, so mostly CRC errors): 1500 frames 1 ms apart
-    # on the wall clock. The rate check trips once 1500 IMU frames came within 1 s of the
-    # lockstep clock (the 1000 real ones and 500 of these): in the guest (~40 ms a cycle) tens
-    # arrive per cycle and about half were received in a first run (the daemon's socket queue
-    # overflows), natively (~1-3 ms a cycle) one or more per cycle for over a second.
-    actions = [
-        (
-            1.0,
-            lambda: _run(
-                "cangen", VCAN, "-I", "030", "-L", "7", "-g", "1", "-p", "10", "-n", "1500"
-            ),
-        ),
-    ]
-    dump = tmp_path / "candump.log"
-    with candump(dump):
-        o = process_run(cfg, _road(tmp_path, 4.0), tmp_path, actions=actions)
-    text = summary_of(o)
-    assert "two_senders IMU" in text, text
-    assert "final mode ACTIVE" in text, text
-    assert o.run.rejections.get("IMU:crc", 0) > 0
-    health = bus_health(db, read_candump(dump))
-    assert any(h.alarm is BusAlarm.TWO_SENDERS for h in health)
