@@ -24,6 +24,7 @@ from typing import Any
 
 import yaml
 
+from semiactive.atomic import write_text_atomic
 from semiactive.config import Config
 from semiactive.hil.runner import HilError, HilRun, Progress, run_config
 from semiactive.hil_sim.scenario import Scenario
@@ -37,7 +38,7 @@ def write_run_config(cfg: Config, path: Path) -> Path:
     data["dbc"] = cfg.resolve_ref(cfg.dbc, absolute=True)
     if cfg.security.key_file:  # the SecOC key file's path (never the key)
         data["security"]["key_file"] = str(cfg.resolve_path(cfg.security.key_file).resolve())
-    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    write_text_atomic(path, yaml.safe_dump(data, sort_keys=False))
     return path
 
 

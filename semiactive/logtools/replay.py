@@ -39,6 +39,7 @@ from typing import Any
 import can
 import numpy as np
 
+from semiactive.atomic import save_figure, write_text_atomic
 from semiactive.config import CORNERS, Config, ConfigError, load_config, parse_config
 from semiactive.daemon.daemon import Daemon
 from semiactive.daemon.logwriter import RunLog
@@ -95,11 +96,11 @@ def recording_config(path: Path, meta: Mapping[str, str], workdir: Path) -> Conf
     updates: dict[str, Any] = {}
     if meta.get("damper_map_text"):
         map_file = workdir / "damper_map.yaml"
-        map_file.write_text(meta["damper_map_text"], encoding="utf-8")
+        write_text_atomic(map_file, meta["damper_map_text"])
         vehicle_updates["damper_map"] = str(map_file)
     if meta.get("dbc_text"):
         dbc_file = workdir / "matrix.dbc"
-        dbc_file.write_text(meta["dbc_text"], encoding="utf-8")
+        write_text_atomic(dbc_file, meta["dbc_text"])
         updates["dbc"] = str(dbc_file)
     if vehicle_updates:
         updates["vehicle"] = cfg.vehicle.model_copy(update=vehicle_updates)
@@ -709,8 +710,6 @@ def plot(result: ReplayResult, target: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from semiactive.atomic import write_with
-
     c = result.comparison
     t = np.asarray(c.t, dtype=float)
     rec = np.asarray(c.current_rec, dtype=float).reshape(len(t), len(CORNERS))
@@ -729,15 +728,13 @@ def plot(result: ReplayResult, target: Path) -> Path:
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
     try:
-        return write_with(target, lambda p: fig.savefig(p, format="png", dpi=100))
+        return save_figure(fig, target, dpi=100)
     finally:
         plt.close(fig)
 
 
 def write_outputs(result: ReplayResult, rep: Mapping[str, Any], out: Path) -> Sequence[Path]:
     """``--out DIR``: replay.json, replay.txt and replay.png in ``out``."""
-    from semiactive.atomic import write_text_atomic
-
     if out.exists() and not out.is_dir():
         raise UserError(f"{out}: exists and is not a directory")
     try:

@@ -29,8 +29,9 @@ ALLOWED: dict[str, set[str]] = {
     "errors": set(),
     "config": {"errors"},
     "cli_args": set(),
-    "cli": BASE,
+    "cli": BASE | {"atomic"},
     "atomic": {"errors"},
+    "fileio": {"errors"},
     "standards": {"errors"},
     # control may use standards (docs/architecture.md; e.g. road models in an estimator)
     "control": BASE | {"standards"},
@@ -39,17 +40,18 @@ ALLOWED: dict[str, set[str]] = {
     "recording": {"candump", "errors"},
     # the SecOC key from a file or a systemd credential (docs/security.md)
     "keystore": BASE | {"firmware_interface"},
-    "damper_file": {"atomic", "config", "control"},
-    "hil_sim": CLI | {"control", "damper_file", "firmware_interface", "keystore", "standards"},
+    "damper_file": {"atomic", "config", "control", "fileio"},
+    "hil_sim": CLI
+    | {"atomic", "control", "damper_file", "firmware_interface", "keystore", "standards"},
     "daemon": CLI
     | {"atomic", "control", "damper_file", "firmware_interface", "keystore", "recording"},
     "calibration": CLI | {"atomic", "control", "damper_file", "firmware_interface", "recording"},
-    "analysis": CLI | {"damper_file", "standards"},
-    "hil": CLI | {"daemon", "firmware_interface", "hil_sim", "recording"},
+    "analysis": CLI | {"atomic", "damper_file", "standards"},
+    "hil": CLI | {"atomic", "daemon", "firmware_interface", "hil_sim", "recording"},
     # replay and the log tools: the daemon's cycle code on recorded frames
     "logtools": BASE | {"atomic", "candump", "daemon", "recording"},
     # the batch layer above the vehicle: Dask, pyarrow (nothing below imports it)
-    "campaign": CLI | {"control", "hil_sim"},
+    "campaign": CLI | {"atomic", "control", "hil_sim"},
     "bench": {
         "campaign",
         "config",

@@ -89,7 +89,10 @@ def test_bad_inputs_write_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[
         (["log", "export", str(tmp_path / "none.mcap"), "--format", "csv"], "file not found"),
         (["log", "export", str(cut), "--format", "csv"], "cut.mcap"),
         (["log", "export", str(src), "--format", "csv", "--out", str(tmp_path)], "directory"),
-        (["log", "export", str(src), "--format", "csv", "--out", str(src)], "input file"),
+        (
+            ["log", "export", str(src), "--format", "csv", "--out", str(src)],
+            "refusing to overwrite an input",
+        ),
         (
             ["log", "export", str(src), "--format", "csv", "--out", str(tmp_path / "x" / "a.csv")],
             "does not exist",
