@@ -13,9 +13,13 @@ Roll rate p is about +x, pitch rate q about +y. A corner at (x, y) then moves ve
 from __future__ import annotations
 
 import math
+import os
+import re
+import stat
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from types import UnionType
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union, get_args, get_origin
 
 import yaml
 from pydantic import (
@@ -49,8 +53,84 @@ class ConfigError(UserError):
     """A configuration file is missing, unreadable or invalid; ``str()`` is the user message."""
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+def _scalar_kind(annotation: Any) -> str | None:
+    """``"bool"``, ``"number"`` or None for a field's type, Optional/Annotated unwrapped."""
+    if annotation is bool:
+        return "bool"
+    if annotation in (int, float):
+        return "number"
+    args = [a for a in get_args(annotation) if a is not type(None)]
+    if get_origin(annotation) in (Union, UnionType) and len(args) == 1:
+        return _scalar_kind(args[0])
+    return None
+
+
+def _item_annotation(annotation: Any) -> Any:
+    """The item type of ``list[X]`` / ``tuple[X, ...]``, else None."""
+    if get_origin(annotation) in (list, tuple):
+        args = get_args(annotation)
+        return args[0] if args else None
+    return None
+
+
+def check_scalar(kind: str | None, value: Any) -> None:
+    """Refuse what YAML and pydantic's lax mode would silently convert: ``true`` as a number
+    (it would become 1), a number as a switch (``1`` as true), text as a number (``"1000"``)."""
+    if kind == "number" and isinstance(value, bool):
+        raise ValueError(f"must be a number, not {str(value).lower()}")
+    if kind == "number" and isinstance(value, str):
+        raise ValueError(f"must be a number, not text ({value!r})")
+    if kind == "bool" and not isinstance(value, bool):
+        raise ValueError(f"must be true or false (got {value!r})")
+
+
+class FieldProblem(ValueError):
+    """A model-level check's finding about one field: :func:`_format_errors` appends
+    ``field`` to the error's key path, so it reads like a field validator's."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(message)
+        self.field = field
+
+
+class StrictModel(BaseModel):
+    """Base of every model read from a user's YAML (config, scenario, faults): unknown keys
+    refused, no inf/nan, booleans never taken as numbers nor numbers as booleans, text never as
+    a number. Whole numbers stay accepted for floats and whole floats (``1e6``) for ints."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_silent_conversion(cls, data: Any) -> Any:
+        # a model-level hook (not a field one): pydantic forbids "before" validators on the
+        # discriminator fields of tagged unions (the scenario's road segments)
+        if not isinstance(data, Mapping):
+            return data
+        for name, field in cls.model_fields.items():
+            key = field.alias if field.alias is not None and field.alias in data else name
+            if key not in data:
+                continue
+            value = data[key]
+            try:
+                check_scalar(_scalar_kind(field.annotation), value)
+                item = _item_annotation(field.annotation)
+                if item is not None and isinstance(value, list | tuple):
+                    kind = _scalar_kind(item)
+                    for k, v in enumerate(value):
+                        try:
+                            check_scalar(kind, v)
+                        except ValueError as exc:
+                            raise FieldProblem(f"{key}.{k}", str(exc)) from None
+            except FieldProblem:
+                raise
+            except ValueError as exc:
+                raise FieldProblem(key, str(exc)) from None
+        return data
+
+
+class _Strict(StrictModel):
+    pass
 
 
 class CornerConfig(_Strict):
@@ -369,6 +449,14 @@ class Config(_Strict):
 
     source: str = Field("<memory>", exclude=True, description="where this config came from")
 
+    @model_validator(mode="after")
+    def _consistent(self) -> Config:
+        # the rules that tie sections together (rate, amplifier range, geometry); the first
+        # broken one is reported, naming its key (docs/daemon.md, "What --check checks")
+        for problem in config_problems(self):
+            raise problem
+        return self
+
     def resolve_path(self, value: str) -> Path:
         """A path given in this config, relative to the config file's directory."""
         p = Path(value)
@@ -388,6 +476,153 @@ class Config(_Strict):
             return value
         p = self.resolve_path(value)
         return str(p.resolve() if absolute else p)
+
+
+MIN_ROTATE_BYTES = 1024 * 1024
+"""Smallest ``logging.rotate_bytes``: four MCAP chunks (256 KiB each, semiactive.recording);
+below it a log at ~0.5 MB/s (issue 14) rotates every second or faster."""
+MIN_ROTATE_SECONDS = 1.0
+"""Smallest ``logging.rotate_seconds``."""
+MAX_CLOSE_TIMEOUT_S = 10.0
+"""Largest ``logging.close_timeout``: the shipped unit's TimeoutStopSec (systemd/)."""
+MAX_REOPEN_BACKOFF_S = 60.0
+"""Largest ``bus.reopen_backoff_max``: a bus back after a transient is used within a minute
+(and asyncio's timer cannot wait arbitrarily long)."""
+MAX_CLASSIC_BITRATE = 1_000_000
+"""Highest nominal (arbitration) bit rate of ISO 11898-1, classic and FD [bit/s]."""
+MAX_WINDOW_SAMPLES = 1_000_000
+"""Most samples of a sliding window (``adaptive.rms_window * rate_hz``): 8 MB per corner."""
+_BUS_KWARGS = frozenset({"interface", "channel", "bitrate", "fd"})
+
+
+def body_mode_period(corner: CornerConfig) -> float:
+    """Natural period of the sprung mass on its spring, 2 pi sqrt(ms / kp) [s] (quarter car,
+    tire rigid): the slowest motion a prediction horizon may extrapolate over."""
+    return 2.0 * math.pi * math.sqrt(corner.sprung_mass / corner.spring_stiffness)
+
+
+def amplifier_range(amp: AmplifierConfig, corner: CornerName) -> tuple[float, float]:
+    """Coil currents [A] the amplifier can drive on ``corner``: gain * duty + offset for duty in
+    [0, 1], clipped to [0, max_current] (semiactive.firmware_interface.amplifier)."""
+    ch = amp.corners[corner]
+    return max(0.0, ch.offset), min(amp.max_current, ch.gain + ch.offset)
+
+
+def config_problems(cfg: Config) -> list[FieldProblem]:
+    """Every cross-field rule ``cfg`` breaks (empty = consistent): physics, the control rate,
+    the amplifier's range. What needs the DBC or this host (bus capacity, CPUs) is checked by
+    the daemon (:func:`semiactive.daemon.daemon.prepare`)."""
+    out: list[FieldProblem] = []
+    ctl, amp, est = cfg.controller, cfg.amplifier, cfg.controller.estimator
+    rate = ctl.rate_hz
+    nyquist = 0.5 * rate
+
+    def bad(field: str, message: str) -> None:
+        out.append(FieldProblem(field, message))
+
+    # geometry (ISO 8855: x forward, y left): a swapped corner flips the sign of roll/pitch
+    c = cfg.vehicle.corners
+    for front, rear in (("fl", "rl"), ("fr", "rr")):
+        if not c[front].x > c[rear].x:  # type: ignore[index]
+            bad(f"vehicle.corners.{front}.x", f"must be ahead of {rear} (x forward)")
+    for left, right in (("fl", "fr"), ("rl", "rr")):
+        if not c[left].y > c[right].y:  # type: ignore[index]
+            bad(f"vehicle.corners.{left}.y", f"must be left of {right} (y left)")
+    # the rate: every filter below Nyquist, windows and horizons that fit it
+    for field, hz in (
+        ("controller.estimator.highpass_hz", est.highpass_hz),
+        ("controller.estimator.lowpass_hz", est.lowpass_hz),
+        ("controller.add_crossover_hz", ctl.add_crossover_hz),
+    ):
+        if not hz < nyquist:
+            bad(field, f"{hz:g} Hz must be below Nyquist of controller.rate_hz ({nyquist:g} Hz)")
+    samples = ctl.adaptive.rms_window * rate
+    if samples > MAX_WINDOW_SAMPLES:
+        bad(
+            "controller.adaptive.rms_window",
+            f"{ctl.adaptive.rms_window:g} s at {rate:g} Hz is {samples:.3g} samples "
+            f"(at most {MAX_WINDOW_SAMPLES})",
+        )
+    slowest = min(body_mode_period(k) for k in cfg.vehicle.corner_list())
+    for name in ("handling_lead", "velocity_lead", "tire_horizon"):
+        lead = getattr(ctl.adaptive, name)
+        if lead > slowest:
+            bad(
+                f"controller.adaptive.{name}",
+                f"{lead:g} s is longer than the body-mode period ({slowest:.3g} s): a "
+                "prediction that far ahead is not a prediction",
+            )
+    if not amp.command_timeout > 1.0 / rate:
+        bad(
+            "amplifier.command_timeout",
+            f"{amp.command_timeout:g} s is not longer than one control period "
+            f"({1.0 / rate:g} s at {rate:g} Hz): the amplifier would fall back between commands",
+        )
+    for k, step in enumerate(ctl.schedule):
+        if step.duration < 1.0 / rate:
+            bad(f"controller.schedule.{k}.duration", "shorter than one control period")
+    if ctl.onoff_max_damping < ctl.onoff_min_damping:
+        bad("controller.onoff_max_damping", "must be >= onoff_min_damping")
+    # the amplifier: four channels, each able to drive some current
+    missing = [k for k in CORNERS if k not in amp.corners]
+    if missing:
+        bad("amplifier.corners", f"corner {', '.join(missing)} missing (need fl, fr, rl, rr)")
+        return out
+    for corner in CORNERS:
+        lo, hi = amplifier_range(amp, corner)
+        if not hi > lo:
+            bad(
+                f"amplifier.corners.{corner}",
+                f"gain and offset leave no current between 0 and max_current {amp.max_current:g} A",
+            )
+    if out:
+        return out
+    # currents the controller commands must be ones the amplifier can drive
+    currents = [
+        ("safety.failsafe_current", cfg.safety.failsafe_current),
+        ("controller.passive_current", ctl.passive_current),
+        ("controller.constant_current", ctl.constant_current),
+        *((f"controller.schedule.{k}.current", s.current) for k, s in enumerate(ctl.schedule)),
+    ]
+    for field, current in currents:
+        for corner in CORNERS:
+            lo, hi = amplifier_range(amp, corner)
+            if not lo - 1e-9 <= current <= hi + 1e-9:
+                bad(
+                    field,
+                    f"{current:g} A is outside the amplifier's range on {corner} "
+                    f"({lo:g}..{hi:g} A: gain, offset, max_current)",
+                )
+                break
+    # bus, log, realtime
+    if cfg.bus.bitrate > MAX_CLASSIC_BITRATE:
+        bad("bus.bitrate", f"at most {MAX_CLASSIC_BITRATE} bit/s nominal (ISO 11898-1)")
+    if not cfg.bus.interface.strip() or not cfg.bus.channel.strip():
+        bad("bus.interface" if not cfg.bus.interface.strip() else "bus.channel", "is empty")
+    clash = sorted(_BUS_KWARGS & set(cfg.bus.options))
+    if clash:
+        bad(f"bus.options.{clash[0]}", f"set bus.{clash[0]} itself, not as an option")
+    if cfg.bus.reopen_backoff_max > MAX_REOPEN_BACKOFF_S:
+        bad("bus.reopen_backoff_max", f"at most {MAX_REOPEN_BACKOFF_S:g} s")
+    lg = cfg.logging
+    if lg.rotate_bytes < MIN_ROTATE_BYTES:
+        bad("logging.rotate_bytes", f"at least {MIN_ROTATE_BYTES} (1 MiB: four MCAP chunks)")
+    if lg.rotate_seconds < MIN_ROTATE_SECONDS:
+        bad("logging.rotate_seconds", f"at least {MIN_ROTATE_SECONDS:g} s")
+    if lg.close_timeout > MAX_CLOSE_TIMEOUT_S:
+        bad(
+            "logging.close_timeout",
+            f"at most {MAX_CLOSE_TIMEOUT_S:g} s (the unit's TimeoutStopSec)",
+        )
+    if not lg.directory.strip():
+        bad("logging.directory", "is empty")
+    cpus = cfg.realtime.cpu_affinity
+    for k, cpu in enumerate(cpus):
+        if cpu < 0:
+            bad(f"realtime.cpu_affinity.{k}", f"CPU numbers start at 0 (got {cpu})")
+        elif cpus.index(cpu) != k:
+            bad(f"realtime.cpu_affinity.{k}", f"CPU {cpu} listed twice")
+    return out
 
 
 def builtin_name(ref: str) -> str | None:
@@ -418,11 +653,16 @@ def _format_errors(source: str, err: ValidationError) -> str:
             msg = "unknown key"
         elif e["type"] == "missing":
             msg = "required key missing"
+        elif e["type"] == "finite_number":
+            msg = f"must be a finite number (got {e.get('input')})"
         elif "input" in e and e["type"] not in ("value_error",):
             inp = e["input"]
             if not isinstance(inp, Mapping | list):
                 msg = f"{msg} (got {inp!r})"
         msg = msg.removeprefix("Value error, ")
+        problem = e.get("ctx", {}).get("error")
+        if isinstance(problem, FieldProblem):
+            loc = f"{loc}.{problem.field}" if e["loc"] else problem.field
         lines.append(f"{source}: {loc}: {msg}")
     return "\n".join(lines)
 
@@ -452,30 +692,183 @@ def _check_finite(cfg: BaseModel, source: str, prefix: str = "") -> None:
                     _check_finite(v, source, f"{path}.{k}.")
 
 
-def read_text(path: Path, expected: str = "a YAML file", error: type[UserError] = UserError) -> str:
-    """A text file's contents; a missing, unreadable or not-a-file path is a one-line
-    ``error`` naming it (``expected`` says what it should have been)."""
+YAML_MAX_BYTES = 4 * 1024 * 1024
+"""Largest YAML file any command reads [bytes]. The biggest legitimate ones (a fitted damper map
+with a fine grid, a campaign) are well under 1 MiB; a 60 MB file took > 25 s to parse."""
+
+YAML_MAX_DEPTH = 32
+"""Deepest nesting of mappings/lists accepted (configs and maps need <= 5): deeper documents
+are refused before the parser's recursion or pydantic's is exhausted."""
+
+YAML_MAX_NODES = 1_000_000
+"""Most values a document may expand to (aliases counted at every use), so an alias bomb
+(``a: &a [1,1,..]``, ``b: [*a,*a,..]``, ...) is refused instead of validated for minutes."""
+
+
+def read_text(
+    path: Path,
+    expected: str = "a YAML file",
+    error: type[UserError] = UserError,
+    max_bytes: int = YAML_MAX_BYTES,
+) -> str:
+    """A text file's contents; a missing, unreadable, not-a-file, larger than ``max_bytes``
+    or not UTF-8 path is a one-line ``error`` naming it (``expected`` says what it should have
+    been). Never reads more than ``max_bytes + 1`` bytes (``/dev/zero`` stays harmless)."""
+    limit = f"the {max_bytes / 1024 / 1024:g} MiB limit for {expected}"
     try:
-        return path.read_text(encoding="utf-8")
+        with path.open("rb") as f:
+            info = os.fstat(f.fileno())
+            if stat.S_ISDIR(info.st_mode):
+                raise error(f"{path}: is a directory, expected {expected}")
+            if stat.S_ISREG(info.st_mode) and info.st_size > max_bytes:
+                raise error(f"{path}: {info.st_size} bytes, larger than {limit}")
+            data = f.read(max_bytes + 1)
     except FileNotFoundError:
         raise error(f"{path}: file not found") from None
     except IsADirectoryError:
         raise error(f"{path}: is a directory, expected {expected}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise error(f"{path}: cannot read: {exc}") from None
-
-
-def load_yaml(path: str | Path) -> Any:
-    """Read a YAML file, turning every failure into a :class:`ConfigError` naming the file."""
-    p = Path(path)
-    text = read_text(p, "a YAML file", ConfigError)
+    except OSError as exc:
+        raise error(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if len(data) > max_bytes:
+        raise error(f"{path}: larger than {limit}")
     try:
-        return yaml.safe_load(text)
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(
+            f"{path}: not UTF-8 text (byte {exc.start}: {data[exc.start : exc.start + 1]!r}), "
+            f"expected {expected}"
+        ) from None
+
+
+class _YamlRefused(Exception):
+    """A structural limit of the shared loader; ``mark`` (a yaml Mark or None) says where."""
+
+    def __init__(self, message: str, mark: Any = None) -> None:
+        super().__init__(message)
+        self.mark = mark
+
+
+_YAML_BASE: type[yaml.SafeLoader] = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+"""libyaml's parser where available (~10x faster, refuses > 1000 levels itself)."""
+
+_FLOAT_EXPONENT = r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9][0-9_]*)[eE][-+]?[0-9]+$"
+"""YAML 1.2 floats with an exponent that YAML 1.1 reads as text (``1e6``, ``1.5e3``, ``2e-3``)."""
+
+
+if TYPE_CHECKING:
+    _Checked = yaml.SafeLoader  # what the checks extend (typing only; the MRO picks the parser)
+else:
+    _Checked = object
+
+
+class _LoaderChecks(_Checked):
+    """Safe loader of every YAML the tool reads: duplicate keys refused, nesting and alias
+    expansion bounded, ``1e6`` / ``1e-3`` read as numbers (YAML 1.2; YAML 1.1 makes them text,
+    which then reached pydantic's lax number parsing)."""
+
+    _depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:  # pure-Python composer only
+        self._depth += 1
+        try:
+            if self._depth > YAML_MAX_DEPTH:
+                raise _YamlRefused(
+                    f"nested deeper than {YAML_MAX_DEPTH} levels", self.peek_event().start_mark
+                )
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[Any, Any] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.get(key)
+                except TypeError:  # an unhashable key: the base constructor says so
+                    continue
+                if first is not None:
+                    raise _YamlRefused(
+                        f"duplicate key {key!r} (first at line {first.line + 1})",
+                        key_node.start_mark,
+                    )
+                seen[key] = key_node.start_mark
+        return super().construct_mapping(node, deep=deep)
+
+    def get_single_data(self) -> Any:
+        node = self.get_single_node()
+        if node is None:
+            return None
+        _check_shape(node)
+        return self.construct_document(node)
+
+
+class _Loader(_LoaderChecks, _YAML_BASE):  # type: ignore[misc, valid-type]
+    """The shared loader on libyaml's parser (where the build has it)."""
+
+
+class _PyLoader(_LoaderChecks, yaml.SafeLoader):
+    """The shared loader on PyYAML's pure-Python parser (builds without libyaml)."""
+
+
+for _cls in (_Loader, _PyLoader):
+    _cls.add_implicit_resolver(
+        "tag:yaml.org,2002:float", re.compile(_FLOAT_EXPONENT), list("-+0123456789.")
+    )
+
+
+def _check_shape(root: Any) -> None:
+    """Depth and expanded size of a composed document, iteratively (no recursion to exhaust)."""
+    stack = [(root, 1)]
+    count = 0
+    while stack:
+        node, depth = stack.pop()
+        count += 1
+        if count > YAML_MAX_NODES:
+            raise _YamlRefused(f"more than {YAML_MAX_NODES} values (aliases expanded)")
+        if depth > YAML_MAX_DEPTH:
+            raise _YamlRefused(f"nested deeper than {YAML_MAX_DEPTH} levels", node.start_mark)
+        if isinstance(node, yaml.SequenceNode):
+            stack.extend((child, depth + 1) for child in node.value)
+        elif isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                stack.append((key, depth + 1))
+                stack.append((value, depth + 1))
+
+
+def parse_yaml(
+    text: str, source: str, error: type[UserError] = UserError, *, pure_python: bool = False
+) -> Any:
+    """Parse YAML ``text`` read from ``source`` with the shared safe loader; every failure
+    (syntax, duplicate key, too deep, too many values) is one line ``error`` naming the source
+    and, where known, the line and column. ``pure_python``: PyYAML's own parser (tests)."""
+    try:
+        loader = _PyLoader if pure_python else _Loader
+        return yaml.load(text, Loader=loader)
+    except _YamlRefused as exc:
+        mark = exc.mark
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise error(f"{source}: refused YAML{where}: {exc}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(f"{p}: invalid YAML{where}: {problem}") from None
+        raise error(f"{source}: invalid YAML{where}: {' '.join(str(problem).split())}") from None
+    except RecursionError:  # a parser without the depth hook: still one clear line
+        raise error(f"{source}: refused YAML: nested too deeply") from None
+
+
+def load_yaml(
+    path: str | Path, error: type[UserError] = ConfigError, expected: str = "a YAML file"
+) -> Any:
+    """Read a YAML file: the one loader of every YAML the tool reads (configs, scenarios,
+    damper maps, campaigns). Size (:data:`YAML_MAX_BYTES`), depth, alias expansion and
+    duplicate keys are checked; every failure is a one-line ``error`` naming the file."""
+    p = Path(path)
+    return parse_yaml(read_text(p, expected, error), str(p), error)
 
 
 def load_config(path: str | Path) -> Config:

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from semiactive.atomic import write_text_atomic
-from semiactive.config import BUILTIN_PREFIX, Config, builtin_file, read_text
+from semiactive.config import BUILTIN_PREFIX, Config, builtin_file, parse_yaml, read_text
 from semiactive.control.damper_map import DamperMap, DamperMapError
 from semiactive.control.damper_model import (
     DEFAULT_DAMPER_VARIANT,
@@ -124,16 +124,9 @@ def save_damper_map(
 
 
 def _safe_load(text: str, source: str) -> Any:
-    import yaml
-
-    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # C parser when available: ~10x faster
-    try:
-        return yaml.load(text, Loader=loader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise DamperMapError(f"{source}: invalid YAML{where}: {problem}") from None
+    # the shared loader (semiactive.config.parse_yaml): libyaml when available, duplicate
+    # keys, depth and alias expansion refused with a DamperMapError naming the file
+    return parse_yaml(text, source, DamperMapError)
 
 
 _REQUIRED = (

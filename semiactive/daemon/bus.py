@@ -38,8 +38,13 @@ def open_bus(cfg: BusConfig) -> can.BusABC:
         kwargs.pop("bitrate", None)
     try:
         return can.Bus(interface=cfg.interface, channel=cfg.channel, **kwargs)
-    except (can.CanError, OSError, ValueError, ImportError, TypeError) as exc:
-        raise BusOpenError(f"cannot open CAN bus {cfg.interface}:{cfg.channel}: {exc}") from exc
+    except Exception as exc:
+        # python-can's backends raise anything when their vendor library is missing (kvaser:
+        # NameError from canlib), besides CanError/OSError/ValueError/ImportError/TypeError
+        why = str(exc) if isinstance(exc, can.CanError | OSError | ValueError) else ""
+        if not why:
+            why = f"the {cfg.interface} driver is not usable here ({type(exc).__name__}: {exc})"
+        raise BusOpenError(f"cannot open CAN bus {cfg.interface}:{cfg.channel}: {why}") from exc
 
 
 class BusOpenError(UserError):

@@ -80,7 +80,8 @@ def register(sub: Any) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from semiactive.config import load_config
     from semiactive.daemon.bus import parse_bus_override
-    from semiactive.daemon.daemon import load_all, run_cli
+    from semiactive.daemon.daemon import Daemon, run_cli
+    from semiactive.daemon.sdnotify import SdNotifier
 
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
@@ -100,7 +101,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if updates:
         cfg = cfg.model_copy(update=updates)
     if args.check:
-        loaded = load_all(cfg)
+        # the very construction `run` does (calibration, DBC, controllers, frame codec, health,
+        # bus link, the host checks of the real-time set-up); only the bus is not opened and
+        # no log is started, so a config that passes here starts
+        loaded = Daemon(cfg, record=False, realtime=True, notifier=SdNotifier({})).loaded
         print(
             f"{args.config}: OK: vehicle {cfg.vehicle.name}, controller {cfg.controller.kind} "
             f"at {cfg.controller.rate_hz:g} Hz (trigger {cfg.controller.trigger}), "

@@ -44,7 +44,7 @@ from typing import Any
 import can
 
 from semiactive import __version__
-from semiactive.config import CORNERS, Config
+from semiactive.config import CORNERS, Config, ConfigError
 from semiactive.control.damper_map import DamperMap
 from semiactive.control.pipeline import CornerResult
 from semiactive.daemon import frames_io
@@ -191,6 +191,70 @@ def load_all(cfg: Config) -> Loaded:
     )
 
 
+MAX_BUS_LOAD_PCT = 100.0
+"""Worst-case load above which the bus cannot carry the matrix at the control rate [%]."""
+
+
+def startup_problems(cfg: Config, database: Database, *, realtime: bool) -> list[str]:
+    """What would stop or break ``semiactive run`` with ``cfg`` on this host although the config
+    itself is valid: the bus cannot carry the frames at ``controller.rate_hz`` (worst-case load
+    of the DBC's frames with DAMPER_COMMAND, and SYNC for ``trigger: sync``, sent once per
+    cycle), the safety counter step does not fit the DBC's counters, the CPUs of
+    ``realtime.cpu_affinity`` are not this process's (``realtime``: the run would pin them).
+    One line per problem naming the key; empty when the daemon can start."""
+    from semiactive.firmware_interface.busload import bus_load
+
+    out: list[str] = []
+    rate = cfg.controller.rate_hz
+    per_cycle = {"DAMPER_COMMAND"} | ({"SYNC"} if cfg.controller.trigger == "sync" else set())
+    rows = []
+    for m in sorted(database.dbc.messages, key=lambda m: m.frame_id):
+        cycle_ms = 1000.0 / rate if m.name in per_cycle else m.cycle_time
+        rows.append(
+            (
+                m.name,
+                m.frame_id,
+                m.length,
+                float(cycle_ms) if cycle_ms else None,
+                tuple(m.senders or ()),
+                bool(m.is_extended_frame),
+            )
+        )
+    data_bitrate = cfg.bus.options.get("data_bitrate", cfg.bus.bitrate)
+    if not isinstance(data_bitrate, int) or isinstance(data_bitrate, bool) or data_bitrate <= 0:
+        out.append(f"bus.options.data_bitrate: must be a whole number > 0 (got {data_bitrate!r})")
+        return out
+    try:
+        load = bus_load(rows, cfg.bus.bitrate, fd=cfg.bus.fd, data_bitrate=data_bitrate)
+    except ValueError as exc:
+        out.append(f"bus: {exc}")
+        return out
+    pct = load.total_pct if cfg.controller.trigger == "sync" else load.vehicle_pct
+    if pct > MAX_BUS_LOAD_PCT:
+        out.append(
+            f"controller.rate_hz: {rate:g} Hz needs {pct:.0f} % of the {cfg.bus.bitrate} bit/s "
+            f"bus (worst case, {database.path.name} frames; at most {MAX_BUS_LOAD_PCT:g} %)"
+        )
+    moduli = [s.compiled.e2e.counter_modulus for s in database.specs if s.compiled.e2e is not None]
+    if moduli and cfg.safety.counter_max_step >= min(moduli):
+        out.append(
+            f"safety.counter_max_step: {cfg.safety.counter_max_step} must be below the rolling "
+            f"counter's modulus ({min(moduli)}): a jump of a whole cycle reads as a repeat"
+        )
+    if realtime and cfg.realtime.cpu_affinity:
+        try:
+            allowed = sorted(os.sched_getaffinity(0))
+        except (AttributeError, OSError):
+            allowed = list(range(os.cpu_count() or 1))
+        foreign = [c for c in cfg.realtime.cpu_affinity if c not in allowed]
+        if foreign:
+            out.append(
+                f"realtime.cpu_affinity: CPU {', '.join(map(str, foreign))} not available to "
+                f"this process (it may use {', '.join(map(str, allowed))})"
+            )
+    return out
+
+
 def describe_map(dmap: Any) -> str:
     """One line naming a damper map by source and grids (reload messages, the journal)."""
     i, v = dmap.current_grid, dmap.velocity_grid
@@ -222,6 +286,9 @@ class Daemon:
 
         self.cfg = cfg
         self.loaded = load_all(cfg)
+        problems = startup_problems(cfg, self.loaded.database, realtime=realtime)
+        if problems:
+            raise ConfigError(f"{cfg.source}: {problems[0]}")
         self.rate_hz = float(cfg.controller.rate_hz)
         self.dt = 1.0 / self.rate_hz
         self.trigger = cfg.controller.trigger

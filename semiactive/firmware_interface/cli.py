@@ -6,6 +6,7 @@ import argparse
 import json
 from typing import Any
 
+from semiactive.cli_args import positive_float
 from semiactive.errors import UserError
 
 _DBC_HELP = "DBC file, or builtin:semiactive (the shipped matrix, default)"
@@ -41,7 +42,7 @@ def register(sub: Any) -> None:
     )
     b.add_argument(
         "--limit",
-        type=float,
+        type=positive_float,
         default=None,
         metavar="PCT",
         help="exit with status 1 when the total load exceeds PCT percent",

@@ -155,7 +155,22 @@ def _data_id(msg: Any) -> int | None:
     attr = attrs.get("E2EDataId")
     if attr is None or not attr.value:
         return None
-    return int(attr.value)
+    value = attr.value
+    if isinstance(value, str):
+        value = value.strip()
+        if not value.isdigit():
+            raise MatrixError(
+                f"message {msg.name}: E2EDataId must be a whole number (got {value!r})"
+            )
+    try:
+        data_id = int(value)
+    except (TypeError, ValueError):
+        raise MatrixError(
+            f"message {msg.name}: E2EDataId must be a whole number (got {value!r})"
+        ) from None
+    if not 0 <= data_id <= 0xFFFF:
+        raise MatrixError(f"message {msg.name}: E2EDataId must be 0..65535 (got {data_id})")
+    return data_id
 
 
 def _compile_all(dbc: Any) -> list[MessageSpec]:

@@ -124,6 +124,19 @@ def _signal(msg_name: str, sig: Any) -> _Sig:
         raise MatrixError(f"{where}: scale must be > 0 (got {sig.scale})")
     if sig.minimum is None or sig.maximum is None:
         raise MatrixError(f"{where}: needs a [min|max] range")
+    for what, value in (
+        ("scale", sig.scale),
+        ("offset", sig.offset),
+        ("minimum", sig.minimum),
+        ("maximum", sig.maximum),
+    ):
+        # a DBC number like 1e999 parses as inf: raw_bounds() would overflow converting it
+        if not math.isfinite(value):
+            raise MatrixError(f"{where}: {what} must be a finite number (got {value})")
+    lo_phys = sig.offset + sig.scale * (-(1 << (sig.length - 1)) if sig.is_signed else 0)
+    hi_phys = lo_phys + sig.scale * ((1 << sig.length) - 1)
+    if not (math.isfinite(lo_phys) and math.isfinite(hi_phys)):
+        raise MatrixError(f"{where}: scale {sig.scale} and offset {sig.offset} overflow")
     if isinstance(sig.scale, int) and isinstance(sig.offset, int):
         kind = "identity" if sig.scale == 1 and sig.offset == 0 else "int"
     else:

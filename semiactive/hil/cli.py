@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 import time
 from pathlib import Path
@@ -80,7 +81,7 @@ def register(sub: Any) -> None:
     run.add_argument(
         "--offline-check",
         action="store_true",
-        help="also run the offline simulation of the same scenario and print the % difference",
+        help="also run the offline simulation of the same scenario and print the %% difference",
     )
     run.add_argument(
         "--out",
@@ -158,6 +159,21 @@ def _check_bus(bus: str) -> str:
     return bus
 
 
+def output_dir(out: Path) -> Path:
+    """``--out``: create the directory (and parents) or say in one line why it cannot be one."""
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: is a file, expected a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(
+            f"--out {out}: cannot create the directory: {exc.strerror or exc}"
+        ) from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise UserError(f"--out {out}: directory not writable")
+    return out
+
+
 def _progress(enabled: bool) -> Any:
     if not enabled:
         return None
@@ -180,7 +196,7 @@ def _quiet_logging() -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from semiactive.config import builtin_config_path, load_config
-    from semiactive.hil.session import run_scenario
+    from semiactive.hil.session import check_controllers, run_scenario
     from semiactive.hil_sim.node_cli import shortened
     from semiactive.hil_sim.scenario import load_scenario, resolve_scenario_path
 
@@ -190,6 +206,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     path = resolve_scenario_path(args.scenario)
     scenario = shortened(load_scenario(path), args.duration)
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    check_controllers(cfg, controllers)  # every input checked before anything is created
+    output_dir(args.out)
     if not args.json:
         print(
             f"hil run: {scenario.name} ({scenario.total_duration:g} s, {scenario.vehicle} car, "
@@ -219,7 +237,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from semiactive.config import builtin_config_path, load_config
-    from semiactive.hil.session import run_scenario
+    from semiactive.hil.session import check_controllers, run_scenario
     from semiactive.hil.vcan import socketcan_status
     from semiactive.hil_sim.scenario import load_scenario, resolve_scenario_path
 
@@ -239,7 +257,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         why = f"bus {bus} as asked"
     cfg = load_config(args.config or builtin_config_path())
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    out: Path = args.out
+    check_controllers(cfg, controllers)
+    out: Path = output_dir(args.out)
     print(f"semiactive hil demo: {why}", file=sys.stderr)
     reports = []
     t0 = time.monotonic()

@@ -40,9 +40,9 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
-from semiactive.config import CornerName
+from semiactive.config import CornerName, StrictModel
 
 FrameTarget = Literal["imu", "travel", "speed", "wheel_load", "amplifier_status"]
 TARGET_FRAMES: dict[str, str] = {
@@ -60,8 +60,8 @@ CHANNEL_FAULTS: frozenset[str] = frozenset({"overcurrent", "open_coil"})
 """Amplifier faults of one channel (need a ``corner``); the others switch every channel off."""
 
 
-class _FaultBase(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+class _FaultBase(StrictModel):
+    # StrictModel: no inf/nan, no true-as-number or text-as-number (semiactive.config)
 
     at: Annotated[float, Field(ge=0)] = Field(description="start, scenario time [s]")
     duration: Annotated[float, Field(gt=0)] = Field(description="how long it lasts [s]")

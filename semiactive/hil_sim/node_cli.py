@@ -204,5 +204,8 @@ def _open_bus(text: str | None, cfg: Any) -> Any:
         )
     try:
         return can.Bus(interface=interface, channel=channel, **cfg.bus.options)
-    except (can.CanError, OSError, ValueError, ImportError, TypeError) as exc:
-        raise UserError(f"cannot open CAN bus {interface}:{channel}: {exc}") from None
+    except Exception as exc:
+        # NameError when its vendor library is missing)
+        why = str(exc) if isinstance(exc, can.CanError | OSError | ValueError) else ""
+        why = why or f"the {interface} driver is not usable here ({type(exc).__name__}: {exc})"
+        raise UserError(f"cannot open CAN bus {interface}:{channel}: {why}") from None

@@ -32,9 +32,9 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import ConfigDict, Field, ValidationError, model_validator
 
-from semiactive.config import ConfigError, _format_errors, load_yaml
+from semiactive.config import ConfigError, StrictModel, _format_errors, load_yaml
 from semiactive.hil_sim.faults import Fault
 from semiactive.standards.iso8608 import ROAD_CLASSES
 
@@ -42,6 +42,11 @@ FloatArray = npt.NDArray[np.float64]
 
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 """The repository's scenario directory (names given without a path resolve here)."""
+
+MAX_DURATION_S = 3600.0
+"""Longest simulated run [s]: an hour of driving (the HIL log of an hour is ~2 GB)."""
+MAX_ROAD_POINTS = 20_000_000
+"""Most road-profile points per track (160 MB of float64)."""
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
@@ -51,8 +56,11 @@ class ScenarioError(ConfigError):
     """A scenario file is missing, unreadable or invalid; ``str()`` is the user message."""
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+class _Strict(StrictModel):
+    # StrictModel: no inf/nan, no true-as-number or text-as-number (semiactive.config)
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, populate_by_name=True, allow_inf_nan=False
+    )
 
 
 class _Segment(_Strict):
@@ -193,6 +201,17 @@ class Scenario(_Strict):
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
+        if self.total_duration > MAX_DURATION_S:
+            raise ValueError(
+                f"the run lasts {self.total_duration:.3g} s, more than {MAX_DURATION_S:g} s "
+                "(an hour of driving; split it into several scenarios)"
+            )
+        points = self.road_length / self.road.dx
+        if points > MAX_ROAD_POINTS:
+            raise ValueError(
+                f"the road is {self.road_length:.3g} m at dx {self.road.dx:g} m: {points:.3g} "
+                f"profile points, more than {MAX_ROAD_POINTS:.0e}"
+            )
         for k, (seg, length) in enumerate(
             zip(self.road.segments, self.segment_lengths(), strict=True)
         ):

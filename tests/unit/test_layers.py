@@ -34,7 +34,7 @@ ALLOWED: dict[str, set[str]] = {
     "standards": {"errors"},
     # control may use standards (docs/architecture.md; e.g. road models in an estimator)
     "control": BASE | {"standards"},
-    "firmware_interface": BASE,
+    "firmware_interface": CLI,  # its `dbc` subcommands use the shared number types
     "recording": {"errors"},
     "damper_file": {"atomic", "config", "control"},
     "hil_sim": CLI | {"control", "damper_file", "firmware_interface", "standards"},
