@@ -495,6 +495,22 @@ MAX_WINDOW_SAMPLES = 1_000_000
 _BUS_KWARGS = frozenset({"interface", "channel", "bitrate", "fd"})
 
 
+MIN_FRAME_BITS = 47
+"""Shortest classic CAN frame: 11-bit ID, no data, no stuff bits, with the 3-bit interframe
+space (semiactive.firmware_interface.busload counts the worst case)."""
+
+MIN_CUTOFF_FRACTION = 1e-6
+"""Lowest filter corner as a fraction of the rate: a biquad's DC gain term 1 + a1 + a2 is
+~(2 pi f dt)^2, which must stay far above double precision (1e-16)."""
+
+
+def wheel_hop_hz(corner: CornerConfig) -> float:
+    """Wheel-hop natural frequency sqrt((kp + kt) / mu) / 2 pi [Hz] (quarter car, body still)."""
+    return math.sqrt((corner.spring_stiffness + corner.tire_stiffness) / corner.unsprung_mass) / (
+        2.0 * math.pi
+    )
+
+
 def body_mode_period(corner: CornerConfig) -> float:
     """Natural period of the sprung mass on its spring, 2 pi sqrt(ms / kp) [s] (quarter car,
     tire rigid): the slowest motion a prediction horizon may extrapolate over."""
@@ -528,7 +544,15 @@ def config_problems(cfg: Config) -> list[FieldProblem]:
     for left, right in (("fl", "fr"), ("rl", "rr")):
         if not c[left].y > c[right].y:  # type: ignore[index]
             bad(f"vehicle.corners.{left}.y", f"must be left of {right} (y left)")
-    # the rate: every filter below Nyquist, windows and horizons that fit it
+    # the rate: one frame per cycle must fit the bus at all (the DBC's real load is checked by
+    # the daemon), every filter below Nyquist, windows and horizons that fit it
+    if rate > cfg.bus.bitrate / MIN_FRAME_BITS:
+        bad(
+            "controller.rate_hz",
+            f"{rate:g} Hz: not even an empty CAN frame per cycle fits the "
+            f"{cfg.bus.bitrate} bit/s bus (at most {cfg.bus.bitrate / MIN_FRAME_BITS:.0f} Hz)",
+        )
+        return out
     for field, hz in (
         ("controller.estimator.highpass_hz", est.highpass_hz),
         ("controller.estimator.lowpass_hz", est.lowpass_hz),
@@ -536,6 +560,20 @@ def config_problems(cfg: Config) -> list[FieldProblem]:
     ):
         if not hz < nyquist:
             bad(field, f"{hz:g} Hz must be below Nyquist of controller.rate_hz ({nyquist:g} Hz)")
+        elif hz < MIN_CUTOFF_FRACTION * rate:
+            bad(
+                field,
+                f"{hz:g} Hz is below {MIN_CUTOFF_FRACTION:g} x controller.rate_hz: the digital "
+                "filter's coefficients would round to those of no filter",
+            )
+    for name, quarter in zip(CORNERS, cfg.vehicle.corner_list(), strict=True):
+        hop = wheel_hop_hz(quarter)
+        if not hop < nyquist:
+            bad(
+                f"vehicle.corners.{name}.unsprung_mass",
+                f"wheel-hop mode at {hop:.3g} Hz is not below Nyquist of controller.rate_hz "
+                f"({nyquist:g} Hz): the controller cannot see the wheel move",
+            )
     samples = ctl.adaptive.rms_window * rate
     if samples > MAX_WINDOW_SAMPLES:
         bad(
@@ -544,11 +582,11 @@ def config_problems(cfg: Config) -> list[FieldProblem]:
             f"(at most {MAX_WINDOW_SAMPLES})",
         )
     slowest = min(body_mode_period(k) for k in cfg.vehicle.corner_list())
-    for name in ("handling_lead", "velocity_lead", "tire_horizon"):
-        lead = getattr(ctl.adaptive, name)
+    for horizon in ("handling_lead", "velocity_lead", "tire_horizon"):
+        lead = getattr(ctl.adaptive, horizon)
         if lead > slowest:
             bad(
-                f"controller.adaptive.{name}",
+                f"controller.adaptive.{horizon}",
                 f"{lead:g} s is longer than the body-mode period ({slowest:.3g} s): a "
                 "prediction that far ahead is not a prediction",
             )

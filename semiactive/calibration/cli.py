@@ -317,7 +317,13 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         raise UserError(f"{output}: is a directory, expected the calibration file name")
     if not (output.parent if str(output.parent) else Path(".")).is_dir():
         raise UserError(f"{output}: directory {output.parent} does not exist")
-    result = calibrate(args.logs, cfg, db, options, progress=_progress_factory(show))
+    for log in args.logs:
+        _check_log_file(Path(log))
+    try:
+        result = calibrate(args.logs, cfg, db, options, progress=_progress_factory(show))
+    except OSError as exc:  # a log that vanished or cannot be read mid-way: one line
+        where = exc.filename or ", ".join(args.logs)
+        raise UserError(f"{where}: cannot read: {exc.strerror or exc}") from None
     refused = bool(result.problems) and not args.force
     summary = _fit_summary(result, output, written=not refused)
     if refused:
@@ -343,6 +349,18 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     else:
         print(_fit_text(result, output))
     return 0
+
+
+def _check_log_file(p: Path) -> None:
+    """A log must be a regular file: a FIFO or a device would block the reader or never end."""
+    import stat
+
+    try:
+        mode = p.stat().st_mode
+    except OSError:
+        return  # missing/unreadable: the reader says so (RecordingError) with its wording
+    if not stat.S_ISREG(mode) and not stat.S_ISDIR(mode):
+        raise UserError(f"{p}: not a regular file, expected a recording (.mcap or CAN log)")
 
 
 def _fit_summary(result: Any, output: Path, *, written: bool) -> dict[str, Any]:

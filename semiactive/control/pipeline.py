@@ -12,7 +12,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from semiactive.config import Config, ControllerConfig, CornerConfig
+from semiactive.config import CORNERS, Config, ConfigError, ControllerConfig, CornerConfig
 from semiactive.control.controllers import (
     Adaptive,
     AnyController,
@@ -178,10 +178,22 @@ class VehicleController:
         self.cfg = cfg
         self.dt = float(dt) if dt is not None else 1.0 / cfg.controller.rate_hz
         self.corners = cfg.vehicle.corner_list()
-        self.pipelines = [
-            CornerPipeline(c, cfg.controller, damper_map, self.dt, cfg.amplifier.coil_time_constant)
-            for c in self.corners
-        ]
+        self.pipelines: list[CornerPipeline] = []
+        for name, c in zip(CORNERS, self.corners, strict=True):
+            try:
+                pipe = CornerPipeline(
+                    c, cfg.controller, damper_map, self.dt, cfg.amplifier.coil_time_constant
+                )
+            except (ValueError, ArithmeticError) as exc:  # numpy's LinAlgError is a ValueError
+                # numbers the schema takes one by one but no design solves for (the Kalman
+                # gain's Riccati equation without a finite solution, an overflowing model)
+                est = cfg.controller.estimator.kind
+                raise ConfigError(
+                    f"{cfg.source}: vehicle.corners.{name}: the {cfg.controller.kind} controller "
+                    f"with the {est} estimator cannot be designed for this corner: "
+                    f"{' '.join(str(exc).split())}"
+                ) from None
+            self.pipelines.append(pipe)
         self._positions = [Position(float(c.x), float(c.y)) for c in self.corners]
         self._rates = BodyRateDifferentiator(cfg.controller.estimator.lowpass_hz, self.dt)
         self._dmap = damper_map

@@ -56,6 +56,9 @@ def parse_bus_override(text: str, base: BusConfig) -> BusConfig:
     interface, sep, channel = text.partition(":")
     if not sep or not interface or not channel:
         raise UserError(f"--bus {text!r}: expected INTERFACE:CHANNEL, e.g. socketcan:vcan0")
+    if interface not in can.interfaces.VALID_INTERFACES:
+        known = ", ".join(sorted(can.interfaces.VALID_INTERFACES))
+        raise UserError(f"--bus {text!r}: unknown python-can interface {interface!r} ({known})")
     return base.model_copy(update={"interface": interface, "channel": channel})
 
 

@@ -205,6 +205,9 @@ def startup_problems(cfg: Config, database: Database, *, realtime: bool) -> list
     from semiactive.firmware_interface.busload import bus_load
 
     out: list[str] = []
+    if cfg.bus.interface not in can.interfaces.VALID_INTERFACES:
+        known = ", ".join(sorted(can.interfaces.VALID_INTERFACES))
+        out.append(f"bus.interface: unknown python-can interface {cfg.bus.interface!r} ({known})")
     rate = cfg.controller.rate_hz
     per_cycle = {"DAMPER_COMMAND"} | ({"SYNC"} if cfg.controller.trigger == "sync" else set())
     rows = []

@@ -108,6 +108,11 @@ class Database:
         return self._by_id.get(frame_id)
 
 
+MAX_DBC_BYTES = 4 * 1024 * 1024
+"""Largest DBC file read [bytes] (the shipped matrix is ~10 kB; a huge file would take the
+parser minutes)."""
+
+
 def builtin_dbc_path(name: str = "semiactive") -> Path:
     """Path of a DBC shipped with the package (``builtin:semiactive``)."""
     return Path(__file__).resolve().parent.parent / "data" / f"{name}.dbc"
@@ -139,10 +144,15 @@ def load_database(spec: str = "builtin:semiactive") -> Database:
         raise UserError(f"{path}: DBC file not found")
     if not path.is_file():
         raise UserError(f"{path}: is a directory, expected a DBC file")
+    size = path.stat().st_size
+    if size > MAX_DBC_BYTES:
+        raise UserError(f"{path}: {size} bytes, larger than the {MAX_DBC_BYTES} byte DBC limit")
     try:
         dbc = cantools.database.load_file(str(path), database_format="dbc", strict=True)
     except Exception as exc:  # cantools raises many types (ParseError, Error, UnicodeError)
-        raise UserError(f"{path}: not a usable DBC: {exc}") from None
+        # the parser quotes the offending line: keep the message one printable line
+        text = "".join(c if c.isprintable() else "?" for c in " ".join(str(exc).split()))
+        raise UserError(f"{path}: not a usable DBC: {text[:300]}") from None
     try:
         specs = _compile_all(dbc)
     except MatrixError as exc:

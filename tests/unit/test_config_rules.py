@@ -44,10 +44,24 @@ RULES: list[tuple[str, str, Any, str, str]] = [
         "controller.estimator.highpass_hz",
         "Nyquist",
     ),
-    ("rate 1e12 Hz", "controller.rate_hz", 1e12, "controller.adaptive.rms_window", "samples"),
+    ("rate 1e12 Hz", "controller.rate_hz", 1e12, "controller.rate_hz", "not even an empty"),
     ("high-pass at 1 GHz", "controller.estimator.highpass_hz", 1e9, "highpass_hz", "Nyquist"),
     ("low-pass at Nyquist", "controller.estimator.lowpass_hz", 500.0, "lowpass_hz", "Nyquist"),
     ("ADD crossover", "controller.add_crossover_hz", 600.0, "add_crossover_hz", "Nyquist"),
+    (
+        "high-pass at 1e-300 Hz",
+        "controller.estimator.highpass_hz",
+        1e-300,
+        "controller.estimator.highpass_hz",
+        "round to those of no filter",
+    ),
+    (
+        "wheel hop above Nyquist",
+        "vehicle.corners.rr.unsprung_mass",
+        0.01,
+        "vehicle.corners.rr.unsprung_mass",
+        "wheel-hop mode at 890 Hz is not below Nyquist",
+    ),
     (
         "rate below the command timeout",
         "controller.rate_hz",
@@ -267,3 +281,16 @@ def test_check_builds_what_run_builds(tmp_path: Path) -> None:
     cfg = load_config(STS)
     daemon = Daemon(cfg, record=False, realtime=True)
     assert daemon.controller is not None and daemon.io is not None
+
+
+def test_unsolvable_kalman_design_is_a_config_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Each number plausible alone, the steady-state Riccati equation without a finite
+    solution: a one-line error naming the corner, not scipy's LinAlgError traceback."""
+    data = _with("controller.estimator.kind", "kalman")
+    data["vehicle"]["corners"]["fl"]["unsprung_mass"] = 6.2e13
+    rc, f = _check_file(tmp_path, data)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert f"{f}: vehicle.corners.fl: the adaptive controller with the kalman estimator" in err

@@ -117,7 +117,7 @@ def test_not_utf8_refused(tmp_path: Path) -> None:
 def test_directory_and_missing_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="is a directory, expected a YAML file"):
         load_yaml(tmp_path)
-    with pytest.raises(ConfigError, match="nope.yaml: file not found"):
+    with pytest.raises(ConfigError, match=r"nope\.yaml: file not found"):
         load_yaml(tmp_path / "nope.yaml")
 
 

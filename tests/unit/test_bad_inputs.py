@@ -1,0 +1,472 @@
+"""Issue 14 item 5 and its "Done when": every subcommand on malformed input (missing files,
+directories, empty files, binary garbage, deep nesting, duplicate keys, wrong types, huge
+numbers, inf/nan, unwritable outputs, unusable buses) exits 2 with ONE line naming the problem,
+never a traceback, and leaves no output behind.
+
+Table-driven: each case names the files it needs (made in a fresh directory, the working
+directory of the run), the command line, words the error line must contain and the outputs
+that must not exist afterwards. The CLI runs in-process (``semiactive.cli.main``); a few cases
+run as a subprocess to see exactly what a user sees.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+import yaml
+
+from semiactive.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+STS_TEXT = (ROOT / "config" / "sts.yaml").read_text()
+DBC_TEXT = (ROOT / "dbc" / "semiactive.dbc").read_text()
+BUMP_TEXT = (ROOT / "scenarios" / "bump.yaml").read_text()
+DEEP = "vehicle: " + "[" * 1000 + "]" * 1000 + "\n"
+GARBAGE = bytes(range(256)) * 8
+
+
+def _edit(text: str, old: str, new: str) -> str:
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+def _sts(old: str, new: str) -> str:
+    return _edit(STS_TEXT, old, new)
+
+
+def _bump(old: str, new: str) -> str:
+    return _edit(BUMP_TEXT, old, new)
+
+
+HEAVE = "IMU_HeaveAccel : 12|16@1- (0.002,0) [-50|50]"
+CONFIG_WITH_DBC = STS_TEXT.replace("dbc: builtin:semiactive", "dbc: matrix.dbc")
+
+
+@dataclass(frozen=True)
+class Case:
+    id: str
+    argv: list[str]
+    words: str
+    """Must appear in the error line (the problem, named)."""
+    files: dict[str, str | bytes] = field(default_factory=dict)
+    absent: tuple[str, ...] = ()
+    """Outputs that must not exist after the refusal."""
+
+
+def _files(**kw: str | bytes) -> dict[str, str | bytes]:
+    return {k.replace("__", "."): v for k, v in kw.items()}
+
+
+CASES: list[Case] = [
+    # --- config files, through every command that reads one --------------------------------
+    Case(
+        "config deep nesting",
+        ["run", "--check", "--config", "c.yaml"],
+        "nesting depth",
+        _files(c__yaml=DEEP),
+    ),
+    Case(
+        "config check deep",
+        ["config", "check", "c.yaml"],
+        "c.yaml: invalid YAML",
+        _files(c__yaml=DEEP),
+    ),
+    Case(
+        "config duplicate key",
+        ["run", "--check", "--config", "c.yaml"],
+        "duplicate key 'rate_hz'",
+        _files(c__yaml=_sts("  rate_hz: 1000\n", "  rate_hz: 1000\n  rate_hz: 100\n")),
+    ),
+    Case(
+        "config binary garbage",
+        ["run", "--check", "--config", "c.yaml"],
+        "not UTF-8 text",
+        _files(c__yaml=GARBAGE),
+    ),
+    Case(
+        "config empty",
+        ["run", "--check", "--config", "c.yaml"],
+        "expected a mapping",
+        _files(c__yaml=""),
+    ),
+    Case("config is a directory", ["run", "--check", "--config", "."], "is a directory"),
+    Case("config missing", ["run", "--check", "--config", "nope.yaml"], "file not found"),
+    Case(
+        "config 5 MB",
+        ["run", "--check", "--config", "c.yaml"],
+        "larger than the 4 MiB limit",
+        _files(c__yaml=STS_TEXT + ("#" + "x" * 1023 + "\n") * 5 * 1024),
+    ),
+    Case(
+        "config alias bomb",
+        ["config", "check", "c.yaml"],
+        "aliases expanded",
+        _files(
+            c__yaml="a0: &a0 ["
+            + ",".join(["1"] * 10)
+            + "]\n"
+            + "".join(f"a{i}: &a{i} [" + ",".join([f"*a{i - 1}"] * 10) + "]\n" for i in range(1, 9))
+        ),
+    ),
+    Case(
+        "cpu_affinity [-1]",
+        ["run", "--check", "--config", "c.yaml"],
+        "realtime.cpu_affinity.0",
+        _files(c__yaml=_sts("  gc_freeze: true", "  cpu_affinity: [-1]\n  gc_freeze: true")),
+    ),
+    Case(
+        "rate_hz 1e-300",
+        ["run", "--check", "--config", "c.yaml"],
+        "Nyquist",
+        _files(c__yaml=_sts("rate_hz: 1000", "rate_hz: 1e-300")),
+    ),
+    Case(
+        "rate_hz 1e12",
+        ["run", "--check", "--config", "c.yaml"],
+        "controller.rate_hz: 1e+12 Hz: not even an empty CAN frame",
+        _files(c__yaml=_sts("rate_hz: 1000", "rate_hz: 1e12")),
+    ),
+    Case(
+        "highpass_hz 1e9",
+        ["run", "--check", "--config", "c.yaml"],
+        "controller.estimator.highpass_hz: 1e+09 Hz must be below Nyquist",
+        _files(c__yaml=_sts("highpass_hz: 0.5", "highpass_hz: 1e9")),
+    ),
+    Case(
+        "rate_hz true",
+        ["run", "--check", "--config", "c.yaml"],
+        "controller.rate_hz: must be a number, not true",
+        _files(c__yaml=_sts("rate_hz: 1000", "rate_hz: true")),
+    ),
+    Case(
+        "fd 1",
+        ["run", "--check", "--config", "c.yaml"],
+        "bus.fd: must be true or false",
+        _files(c__yaml=_sts("fd: false", "fd: 1")),
+    ),
+    Case(
+        "failsafe 9 A",
+        ["run", "--check", "--config", "c.yaml"],
+        "safety.failsafe_current: 9 A is outside the amplifier's range",
+        _files(c__yaml=_sts("failsafe_current: 2.0", "failsafe_current: 9.0")),
+    ),
+    Case(
+        "rate beyond the bus",
+        ["run", "--check", "--config", "c.yaml"],
+        "of the 1000000 bit/s bus",
+        _files(c__yaml=_sts("rate_hz: 1000", "rate_hz: 9000")),
+    ),
+    Case(
+        "rotate_bytes 1",
+        ["run", "--check", "--config", "c.yaml"],
+        "logging.rotate_bytes",
+        _files(c__yaml=_sts("rotate_bytes: 268435456", "rotate_bytes: 1")),
+    ),
+    Case(
+        "sim run config deep",
+        ["sim", "run", "--scenario", "bump", "--config", "c.yaml"],
+        "nesting depth",
+        _files(c__yaml=DEEP),
+    ),
+    Case(
+        "analyze fallback deep",
+        ["analyze", "fallback", "--config", "c.yaml"],
+        "nesting depth",
+        _files(c__yaml=DEEP),
+    ),
+    # --- the bus ----------------------------------------------------------------------------
+    Case(
+        "run --bus kvaser:0",
+        ["run", "--config", "c.yaml", "--bus", "kvaser:0", "--no-log", "--duration", "0.1"],
+        "cannot open CAN bus kvaser:0",
+        _files(c__yaml=STS_TEXT),
+    ),
+    Case(
+        "run --bus nope:0",
+        ["run", "--check", "--config", "c.yaml", "--bus", "nope:0"],
+        "unknown python-can interface 'nope'",
+        _files(c__yaml=STS_TEXT),
+    ),
+    Case(
+        "sim node --bus kvaser:0",
+        ["sim", "node", "--scenario", "bump", "--bus", "kvaser:0", "--duration", "0.1"],
+        "cannot open CAN bus kvaser:0",
+    ),
+    Case(
+        "run --log-dir a file",
+        [
+            "run",
+            "--config",
+            "c.yaml",
+            "--bus",
+            "virtual:bad-inputs",
+            "--log-dir",
+            "afile",
+            "--duration",
+            "0.1",
+        ],
+        "cannot write logs to afile",
+        _files(c__yaml=STS_TEXT, afile="x"),
+    ),
+    # --- scenarios --------------------------------------------------------------------------
+    Case(
+        "scenario deep",
+        ["sim", "run", "--scenario", "s.yaml"],
+        "nesting depth",
+        _files(s__yaml=DEEP),
+    ),
+    Case(
+        "scenario speed .inf",
+        ["sim", "run", "--scenario", "s.yaml"],
+        "speed: must be a finite number",
+        _files(s__yaml=_bump("speed: 10.0", "speed: .inf")),
+    ),
+    Case(
+        "scenario duration 1e9",
+        ["sim", "run", "--scenario", "s.yaml"],
+        "more than 3600 s",
+        _files(s__yaml=_bump("duration: 3.0", "duration: 1e9")),
+    ),
+    Case(
+        "scenario speed 1e300 over the road",
+        ["sim", "run", "--scenario", "s.yaml"],
+        "profile points",
+        _files(
+            s__yaml=_bump("duration: 3.0", "duration: 3000.0").replace(
+                "length: 30.0", "length: 1.0e+300"
+            )
+        ),
+    ),
+    Case(
+        "scenario duplicate key",
+        ["sim", "run", "--scenario", "s.yaml"],
+        "duplicate key 'speed'",
+        _files(s__yaml=_bump("speed: 10.0", "speed: 10.0\nspeed: 1")),
+    ),
+    Case(
+        "scenario seed true",
+        ["sim", "run", "--scenario", "s.yaml"],
+        "seed: must be a number, not true",
+        _files(s__yaml=_bump("seed: 1", "seed: true")),
+    ),
+    Case(
+        "hil run scenario deep",
+        ["hil", "run", "--scenario", "s.yaml", "--out", "out"],
+        "nesting depth",
+        _files(s__yaml=DEEP),
+        absent=("out",),
+    ),
+    Case(
+        "sim compare scenario nan",
+        ["sim", "compare", "--scenario", "s.yaml", "--out", "out"],
+        "finite",
+        _files(s__yaml=_bump("speed: 10.0", "speed: .nan")),
+        absent=("out",),
+    ),
+    # --- calibration plans, maps and campaigns ----------------------------------------------
+    Case(
+        "calibrate plan config deep",
+        ["calibrate", "plan", "--config", "c.yaml", "-o", "p.yaml"],
+        "nesting depth",
+        _files(c__yaml=DEEP),
+        absent=("p.yaml",),
+    ),
+    Case(
+        "calibrate plan unwritable",
+        ["calibrate", "plan", "-o", "/proc/nope/p.yaml"],
+        "does not exist",
+    ),
+    Case(
+        "damper map deep",
+        ["calibrate", "plot", "m.yaml", "--out", "plots"],
+        "nesting depth",
+        _files(m__yaml=DEEP),
+        absent=("plots",),
+    ),
+    Case(
+        "damper map duplicate key",
+        ["calibrate", "diff", "m.yaml", "builtin:default"],
+        "duplicate key 'format'",
+        _files(m__yaml="format: a\nformat: b\n"),
+    ),
+    Case(
+        "campaign deep",
+        ["sim", "campaign", "plan", "k.yaml"],
+        "nesting depth",
+        _files(k__yaml=DEEP),
+    ),
+    Case(
+        "calibrate fit garbage mcap",
+        ["calibrate", "fit", "r.mcap", "--config", "c.yaml", "-o", "m.yaml"],
+        "not an MCAP file",
+        _files(r__mcap=GARBAGE, c__yaml=STS_TEXT),
+        absent=("m.yaml",),
+    ),
+    Case(
+        "calibrate fit a FIFO",
+        ["calibrate", "fit", "fifo.mcap", "--config", "c.yaml", "-o", "m.yaml"],
+        "not a regular file",
+        _files(c__yaml=STS_TEXT),
+        absent=("m.yaml",),
+    ),
+    # --- DBC edits --------------------------------------------------------------------------
+    Case(
+        "DBC max 1e999",
+        ["dbc", "check", "--dbc", "matrix.dbc"],
+        "IMU_HeaveAccel: maximum must be a finite number",
+        _files(matrix__dbc=_edit(DBC_TEXT, HEAVE, HEAVE.replace("[-50|50]", "[-50|1e999]"))),
+    ),
+    Case(
+        "DBC offset 1e999",
+        ["run", "--check", "--config", "c.yaml"],
+        "IMU_HeaveAccel: offset must be a finite number",
+        _files(
+            c__yaml=CONFIG_WITH_DBC,
+            matrix__dbc=_edit(DBC_TEXT, HEAVE, HEAVE.replace("(0.002,0)", "(0.002,1e999)")),
+        ),
+    ),
+    Case(
+        "DBC string E2EDataId",
+        ["dbc", "check", "--dbc", "matrix.dbc"],
+        "message IMU: E2EDataId must be a whole number (got 'abc')",
+        _files(
+            matrix__dbc=DBC_TEXT.replace('"E2EDataId" INT 0 65535;', '"E2EDataId" STRING ;')
+            .replace('BA_DEF_DEF_  "E2EDataId" 0;', 'BA_DEF_DEF_  "E2EDataId" "";')
+            .replace('BA_ "E2EDataId" BO_ 48 6704;', 'BA_ "E2EDataId" BO_ 48 "abc";')
+        ),
+    ),
+    Case(
+        "DBC binary garbage",
+        ["dbc", "check", "--dbc", "matrix.dbc"],
+        "not a usable DBC",
+        _files(matrix__dbc=GARBAGE),
+    ),
+    Case("dbc busload --limit nan", ["dbc", "busload", "--limit", "nan"], "finite number"),
+    # --- HIL outputs ------------------------------------------------------------------------
+    Case(
+        "hil run --out a file",
+        ["hil", "run", "--scenario", "bump", "--controllers", "passive", "--out", "afile"],
+        "--out afile: is a file",
+        _files(afile="x"),
+    ),
+    Case(
+        "hil run --out /proc/nope",
+        ["hil", "run", "--scenario", "bump", "--controllers", "passive", "--out", "/proc/nope"],
+        "--out /proc/nope: cannot create the directory",
+    ),
+    Case(
+        "hil demo --out a file",
+        ["hil", "demo", "--bus", "virtual", "--out", "afile"],
+        "--out afile: is a file",
+        _files(afile="x"),
+    ),
+    Case(
+        "hil run unknown controller",
+        ["hil", "run", "--scenario", "bump", "--controllers", "nope", "--out", "out"],
+        "unknown controller 'nope'",
+        absent=("out",),
+    ),
+]
+
+
+def _make(tmp: Path, files: dict[str, str | bytes]) -> None:
+    for name, content in files.items():
+        p = tmp / name
+        if isinstance(content, bytes):
+            p.write_bytes(content)
+        else:
+            p.write_text(content)
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_bad_input_is_one_line_and_exit_2(
+    case: Case, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    _make(tmp_path, case.files)
+    if "fifo.mcap" in case.argv:
+        os.mkfifo(tmp_path / "fifo.mcap")
+    before = set(os.listdir(tmp_path))
+    try:
+        rc = main(case.argv)
+    except SystemExit as exc:  # argparse's own refusals
+        rc = exc.code  # type: ignore[assignment]
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("usage:")]
+    assert rc == 2, err
+    assert "Traceback" not in err
+    assert lines, "no error message"
+    assert lines[-1].startswith("semiactive"), err
+    assert case.words in lines[-1], err
+    assert len([ln for ln in lines if "error" in ln]) == 1, err
+    for name in case.absent:
+        assert not (tmp_path / name).exists(), f"{name} left behind"
+    assert set(os.listdir(tmp_path)) == before, "a file was created next to the inputs"
+
+
+def test_every_help_page_renders(capsys: pytest.CaptureFixture[str]) -> None:
+    """`--help` of every subcommand, found by walking the parser (hil run's had a bare %)."""
+    import argparse
+
+    from semiactive.cli import build_parser
+
+    def leaves(p: argparse.ArgumentParser, path: list[str]) -> list[list[str]]:
+        subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+        if not subs:
+            return [path]
+        return [
+            leaf
+            for a in subs
+            for name, sp in a.choices.items()
+            for leaf in leaves(sp, [*path, name])
+        ]
+
+    commands = leaves(build_parser(), [])
+    assert ["hil", "run"] in commands and len(commands) > 20
+    for path in commands:
+        with pytest.raises(SystemExit) as info:
+            main([*path, "--help"])
+        assert info.value.code == 0, path
+        assert "usage: semiactive" in capsys.readouterr().out, path
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["hil", "run", "--help"],
+        ["run", "--check", "--config", "deep.yaml"],
+        ["sim", "run", "--scenario", "deep.yaml"],
+    ],
+    ids=["hil run --help", "run --check deep config", "sim run deep scenario"],
+)
+def test_as_a_user_sees_it(tmp_path: Path, argv: list[str]) -> None:
+    """A real process: exit status and stderr exactly as a shell gets them."""
+    (tmp_path / "deep.yaml").write_text(DEEP)
+    proc = subprocess.run(
+        [sys.executable, "-m", "semiactive.cli", *argv],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert "Traceback" not in proc.stderr
+    if argv[-1] == "--help":
+        assert proc.returncode == 0 and "%" in proc.stdout
+    else:
+        assert proc.returncode == 2
+        assert proc.stderr.strip().splitlines() == [
+            "semiactive: error: deep.yaml: invalid YAML at line 1, column 1009: "
+            "exceeded maximum nesting depth"
+        ]
+
+
+def test_scenario_case_files_are_otherwise_valid(tmp_path: Path) -> None:
+    """The scenario edits above break only what they name: the base file loads."""
+    from semiactive.hil_sim.scenario import parse_scenario
+
+    assert parse_scenario(yaml.safe_load(BUMP_TEXT)).speed == 10.0
