@@ -175,6 +175,10 @@ def specs_from_args(args: argparse.Namespace) -> list[Any]:
             + ", ".join(sorted(CONTROLLER_PRESETS))
         )
     _check_damper(args.damper)
+    from semiactive.campaign.spec_file import MAX_RUNS
+
+    if args.seeds > MAX_RUNS:
+        raise UserError(f"--seeds {args.seeds}: more than {MAX_RUNS} seeds")
     try:
         pert = Perturbation(
             latency=args.latency,

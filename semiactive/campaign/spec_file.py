@@ -55,7 +55,7 @@ from pydantic import (
     model_validator,
 )
 
-from semiactive.config import ConfigError, load_yaml
+from semiactive.config import ConfigError, FieldProblem, load_yaml
 
 MAX_RUNS = 1_000_000
 """A campaign larger than this is almost certainly a typo in a range."""
@@ -63,8 +63,38 @@ MAX_RUNS = 1_000_000
 VehicleKind = Literal["quarter", "full"]
 
 
+def _reject_bools(value: Any, where: str = "") -> None:
+    # YAML's true/false inside a numeric axis would run as 1/0 (seeds, currents, scales)
+    if isinstance(value, bool):
+        raise ValueError(f"{where}must be a number, not {str(value).lower()}")
+    if isinstance(value, list):
+        for k, v in enumerate(value):
+            _reject_bools(v, f"item {k}: ")
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            if k != "preset":
+                _reject_bools(v, f"{k}: ")
+
+
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_bool_numbers(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            for name in _NUMERIC_AXES & set(data):
+                try:
+                    _reject_bools(data[name])
+                except ValueError as exc:
+                    raise FieldProblem(name, str(exc)) from None
+        return data
+
+
+_NUMERIC_AXES = frozenset(
+    {"seed", "seeds", "setting", "currents", "dampings", "start", "stop", "step"}
+    | {"latency", "noise_scale", "sensor_rate_hz", "sprung_mass_scale", "map_scale"}
+)
 
 
 def _round(x: float) -> float:
@@ -105,6 +135,8 @@ class IntRange(_Strict):
     def _ordered(self) -> IntRange:
         if self.stop < self.start:
             raise ValueError(f"stop ({self.stop}) is below start ({self.start})")
+        if (self.stop - self.start) // self.step > MAX_RUNS:
+            raise ValueError(f"more than {MAX_RUNS} values: is the step right?")
         return self
 
     def values(self) -> list[int]:
@@ -189,6 +221,11 @@ class PerturbationAxes(_Strict):
                 continue
             if not math.isfinite(v) or v < 0 or (strict and v == 0):
                 raise ValueError(f"must be {'>' if strict else '>='} 0 (got {v})")
+            scale = info.field_name in ("sprung_mass_scale", "map_scale")
+            from semiactive.hil_sim.evaluate import MAX_SCALE
+
+            if scale and not 1.0 / MAX_SCALE <= v <= MAX_SCALE:
+                raise ValueError(f"must be within {1.0 / MAX_SCALE:g}..{MAX_SCALE:g} (got {v:g})")
         return axis
 
 
@@ -274,6 +311,8 @@ class FrontJob(_Strict):
     def _seeds(self) -> FrontJob:
         if isinstance(self.seeds, int) and self.seeds < 1:
             raise ValueError("seeds: a number of seeds must be >= 1")
+        if isinstance(self.seeds, int) and self.seeds > MAX_RUNS:
+            raise ValueError(f"seeds: more than {MAX_RUNS} seeds")
         return self
 
     def seed_values(self) -> list[int]:
@@ -436,6 +475,9 @@ def _format_errors(source: str, err: ValidationError) -> str:
             inp = e["input"]
             if not isinstance(inp, dict | list):
                 msg = f"{msg} (got {inp!r})"
+        problem = e.get("ctx", {}).get("error")
+        if isinstance(problem, FieldProblem):
+            path = f"{path}.{problem.field}" if path != "(top level)" else problem.field
         lines.append(f"{source}: {path}: {msg.removeprefix('Value error, ')}")
     return "\n".join(lines)
 

@@ -46,6 +46,10 @@ Row = dict[str, float | str]
 VEHICLES: tuple[VehicleKind, ...] = ("quarter", "full")
 
 
+MAX_SCALE = 100.0
+"""Largest factor (and 1 / smallest) of ``sprung_mass_scale`` and ``map_scale``."""
+
+
 @dataclass(frozen=True)
 class Perturbation:
     """What differs between the car the controller was designed for and the one it drives."""
@@ -73,6 +77,13 @@ class Perturbation:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"perturbation {name} must be > 0 (got {value})")
+            if not 1.0 / MAX_SCALE <= value <= MAX_SCALE:
+                # a hundredfold error is a different car, not a perturbation (and far beyond,
+                # the sensors' quantisation of the forces overflows)
+                raise ValueError(
+                    f"perturbation {name} must be within {1.0 / MAX_SCALE:g}..{MAX_SCALE:g} "
+                    f"(got {value:g})"
+                )
 
     def is_nominal(self) -> bool:
         return self == Perturbation()

@@ -43,6 +43,13 @@ def _bump(old: str, new: str) -> str:
     return _edit(BUMP_TEXT, old, new)
 
 
+CAMPAIGN_TEXT = (ROOT / "campaigns" / "robustness.yaml").read_text()
+
+
+def _campaign(old: str, new: str) -> str:
+    return _edit(CAMPAIGN_TEXT, old, new)
+
+
 HEAVE = "IMU_HeaveAccel : 12|16@1- (0.002,0) [-50|50]"
 CONFIG_WITH_DBC = STS_TEXT.replace("dbc: builtin:semiactive", "dbc: matrix.dbc")
 
@@ -313,6 +320,52 @@ CASES: list[Case] = [
         "not a regular file",
         _files(c__yaml=STS_TEXT),
         absent=("m.yaml",),
+    ),
+    Case(
+        "campaign seed range of 1e18",
+        ["sim", "campaign", "plan", "k.yaml"],
+        "jobs.1.seed: more than 1000000 values",
+        _files(
+            k__yaml=_campaign(
+                "seed: {start: 1, stop: 6}", "seed: {start: 1, stop: 1000000000000000000}"
+            )
+        ),
+    ),
+    Case(
+        "campaign 1e12 seeds",
+        ["sim", "campaign", "plan", "k.yaml"],
+        "seeds: more than 1000000 seeds",
+        _files(k__yaml=_campaign("seeds: 6", "seeds: 1e12")),
+    ),
+    Case(
+        "campaign seeds true",
+        ["sim", "campaign", "plan", "k.yaml"],
+        "jobs.0.seeds: must be a number, not true",
+        _files(k__yaml=_campaign("seeds: 6", "seeds: true")),
+    ),
+    Case(
+        "campaign setting true",
+        ["sim", "campaign", "plan", "k.yaml"],
+        "setting: item 0: must be a number, not true",
+        _files(k__yaml=_campaign("setting: [1.0, 1.35, 2.0]", "setting: [true]")),
+    ),
+    Case(
+        "campaign mass scale 1e300",
+        ["sim", "campaign", "plan", "k.yaml"],
+        "sprung_mass_scale: must be within 0.01..100",
+        _files(
+            k__yaml=_campaign("sprung_mass_scale: [0.8, 1.0, 1.2]", "sprung_mass_scale: [1.0e+300]")
+        ),
+    ),
+    Case(
+        "sim front 1e12 seeds",
+        ["sim", "front", "--scenario", "bump", "--seeds", "1000000000000"],
+        "more than 1000000 seeds",
+    ),
+    Case(
+        "sim front mass scale 1e-300",
+        ["sim", "front", "--scenario", "bump", "--seeds", "1", "--mass-scale", "1e-300"],
+        "must be within 0.01..100",
     ),
     # --- DBC edits --------------------------------------------------------------------------
     Case(

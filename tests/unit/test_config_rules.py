@@ -294,3 +294,9 @@ def test_unsolvable_kalman_design_is_a_config_error(
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1, err
     assert f"{f}: vehicle.corners.fl: the adaptive controller with the kalman estimator" in err
+
+
+def test_unknown_bus_interface(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc, f = _check_file(tmp_path, _with("bus.interface", "kvasr"))
+    err = capsys.readouterr().err
+    assert rc == 2 and f"{f}: bus.interface: unknown python-can interface 'kvasr'" in err

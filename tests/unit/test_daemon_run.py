@@ -485,14 +485,16 @@ def test_a_failed_bus_is_reopened_and_cycles_go_on(cfg: Config, tmp_path: Path) 
 
 
 def test_a_bus_that_cannot_be_opened_is_a_clear_error(cfg: Config, tmp_path: Path) -> None:
+    # a known interface on a channel that does not exist (an unknown interface name is
+    # refused when the Daemon is built: test_config_rules / test_bad_inputs)
     c = cfg.model_copy(
-        update={"bus": cfg.bus.model_copy(update={"interface": "no-such-interface"})}
+        update={"bus": cfg.bus.model_copy(update={"interface": "socketcan", "channel": "nosuch9"})}
     )
 
     async def main() -> None:
         await Daemon(c).run(asyncio.Event())
 
-    with pytest.raises(UserError, match="cannot open CAN bus no-such-interface"):
+    with pytest.raises(UserError, match="cannot open CAN bus socketcan:nosuch9"):
         run(main())
     # The log file of the aborted start is still a complete MCAP file.
     [path] = list((tmp_path / "logs").glob("*.mcap"))
