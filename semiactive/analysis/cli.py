@@ -27,6 +27,10 @@ STRUT_NAMES = ("Y1", "Y2", "Y3", "Y4", "Y5", "YS1", "YS2")
 _UNIT = {"comfort": "m/s^2", "tire": "N"}
 
 
+MAX_FRONT_POINTS = 10_000
+"""Most points of one Pareto front (each is an optimisation; more only exhausts memory)."""
+
+
 def _add_car_road(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("quarter car and road (defaults: thesis Table 3.1)")
     g.add_argument("--ms", type=positive_float, default=400.0, help="sprung mass [kg] (400)")
@@ -229,6 +233,8 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
     kps = _parse_kps(args.kp)
     if args.points < 2:
         raise UserError(f"--points must be at least 2, got {args.points}")
+    if args.points > MAX_FRONT_POINTS:
+        raise UserError(f"--points must be at most {MAX_FRONT_POINTS}, got {args.points}")
     model = _model(args)
     out = _out_dir(args.out)
     fronts = []

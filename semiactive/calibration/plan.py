@@ -56,6 +56,15 @@ class PlanStep:
     """How long it is held [s]."""
 
 
+MAX_CURRENTS = 200
+"""Most constant-current steps of one plan: at the default step length that is over an hour
+of driving, and finer than the amplifier's current resolution matters for the map."""
+
+
+MAX_STEP_SECONDS = 3600.0
+"""Longest step of a plan [s]."""
+
+
 def parse_currents(spec: str, max_current: float = 4.2) -> list[float]:
     """Currents [A] from ``START:STOP:STEP`` (STOP included) or a comma list ``0,1.26,3.36``."""
     text = spec.strip()
@@ -69,7 +78,14 @@ def parse_currents(spec: str, max_current: float = 4.2) -> list[float]:
                 raise PlanError(
                     f"--currents {spec!r}: STEP must be > 0 and STOP >= START (got {spec})"
                 )
+            if not all(math.isfinite(v) for v in parts):
+                raise PlanError(f"--currents {spec!r}: START, STOP and STEP must be finite")
             n = math.floor((stop - start) / step + 1e-9)
+            if n + 1 > MAX_CURRENTS:
+                raise PlanError(
+                    f"--currents {spec!r}: {n + 1} currents, more than {MAX_CURRENTS} "
+                    "(is the step right?)"
+                )
             values = [round(start + k * step, 6) for k in range(n + 1)]
         else:
             values = [float(p) for p in text.split(",") if p.strip()]
@@ -80,6 +96,8 @@ def parse_currents(spec: str, max_current: float = 4.2) -> list[float]:
         ) from None
     if len(values) < 2:
         raise PlanError(f"--currents {spec!r}: a map needs at least two currents")
+    if len(values) > MAX_CURRENTS:
+        raise PlanError(f"--currents {spec!r}: more than {MAX_CURRENTS} currents")
     bad = [v for v in values if not (math.isfinite(v) and 0.0 <= v <= max_current + 1e-9)]
     if bad:
         raise PlanError(
@@ -99,6 +117,12 @@ def build_plan(
         raise PlanError(f"--seconds must be > 0 (got {step_seconds:g})")
     if not (math.isfinite(quiet_seconds) and quiet_seconds >= 0):
         raise PlanError(f"--quiet-seconds must be >= 0 (got {quiet_seconds:g})")
+    for flag, seconds in (("--seconds", step_seconds), ("--quiet-seconds", quiet_seconds)):
+        if seconds > MAX_STEP_SECONDS:
+            raise PlanError(
+                f"{flag} {seconds:g}: a step longer than {MAX_STEP_SECONDS:g} s is not a "
+                "calibration step (the driver repeats the manoeuvre for its whole length)"
+            )
     steps = [PlanStep(float(currents[0]), float(quiet_seconds))] if quiet_seconds > 0 else []
     steps += [PlanStep(float(c), float(step_seconds)) for c in currents]
     return steps

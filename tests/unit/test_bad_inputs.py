@@ -289,6 +289,24 @@ CASES: list[Case] = [
         "does not exist",
     ),
     Case(
+        "calibrate plan 4e9 currents",
+        ["calibrate", "plan", "--currents", "0:4.2:1e-9", "-o", "p.yaml"],
+        "4200000001 currents, more than 200",
+        absent=("p.yaml",),
+    ),
+    Case(
+        "calibrate plan step of 1e300 s",
+        ["calibrate", "plan", "--seconds", "1e300", "-o", "p.yaml"],
+        "--seconds 1e+300: a step longer than 3600 s",
+        absent=("p.yaml",),
+    ),
+    Case(
+        "analyze pareto 1e9 points",
+        ["analyze", "pareto", "--points", "1000000000", "--out", "fronts"],
+        "--points must be at most 10000",
+        absent=("fronts",),
+    ),
+    Case(
         "damper map deep",
         ["calibrate", "plot", "m.yaml", "--out", "plots"],
         "nesting depth",
