@@ -495,6 +495,9 @@ MAX_WINDOW_SAMPLES = 1_000_000
 _BUS_KWARGS = frozenset({"interface", "channel", "bitrate", "fd"})
 
 
+MAX_CORNER_OFFSET_M = 10.0
+"""Largest |x| or |y| of a corner from the CoG [m] (an articulated bus is ~18 m long)."""
+
 MIN_FRAME_BITS = 47
 """Shortest classic CAN frame: 11-bit ID, no data, no stuff bits, with the 3-bit interframe
 space (semiactive.firmware_interface.busload counts the worst case)."""
@@ -538,6 +541,15 @@ def config_problems(cfg: Config) -> list[FieldProblem]:
 
     # geometry (ISO 8855: x forward, y left): a swapped corner flips the sign of roll/pitch
     c = cfg.vehicle.corners
+    for name, quarter in c.items():
+        for axis in ("x", "y"):
+            offset = getattr(quarter, axis)
+            if abs(offset) > MAX_CORNER_OFFSET_M:
+                bad(
+                    f"vehicle.corners.{name}.{axis}",
+                    f"{offset:g} m from the centre of gravity: a road vehicle's wheels are "
+                    f"within {MAX_CORNER_OFFSET_M:g} m",
+                )
     for front, rear in (("fl", "rl"), ("fr", "rr")):
         if not c[front].x > c[rear].x:  # type: ignore[index]
             bad(f"vehicle.corners.{front}.x", f"must be ahead of {rear} (x forward)")
@@ -730,9 +742,10 @@ def _check_finite(cfg: BaseModel, source: str, prefix: str = "") -> None:
                     _check_finite(v, source, f"{path}.{k}.")
 
 
-YAML_MAX_BYTES = 4 * 1024 * 1024
+YAML_MAX_BYTES = 1024 * 1024
 """Largest YAML file any command reads [bytes]. The biggest legitimate ones (a fitted damper map
-with a fine grid, a campaign) are well under 1 MiB; a 60 MB file took > 25 s to parse."""
+with a fine grid: the shipped one is 40 kB) are far below; a 60 MB file took > 25 s to parse,
+a 4 MiB one still ~5 s of CPU (and 450 MB) on this project's loader."""
 
 YAML_MAX_DEPTH = 32
 """Deepest nesting of mappings/lists accepted (configs and maps need <= 5): deeper documents

@@ -106,7 +106,7 @@ CASES: list[Case] = [
     Case(
         "config 5 MB",
         ["run", "--check", "--config", "c.yaml"],
-        "larger than the 4 MiB limit",
+        "larger than the 1 MiB limit",
         _files(c__yaml=STS_TEXT + ("#" + "x" * 1023 + "\n") * 5 * 1024),
     ),
     Case(

@@ -161,6 +161,7 @@ RULES: list[tuple[str, str, Any, str, str]] = [
         "amplifier.corners.fl",
         "no current",
     ),
+    ("corner 1000 km ahead", "vehicle.corners.fl.x", 1.478e6, "vehicle.corners.fl.x", "10 m"),
     ("front behind rear", "vehicle.corners.fl.x", -2.0, "vehicle.corners.fl.x", "ahead of rl"),
     ("left right of right", "vehicle.corners.rl.y", -1.0, "vehicle.corners.rl.y", "left of rr"),
     ("bitrate above 1 Mbit/s", "bus.bitrate", 2_000_000, "bus.bitrate", "ISO 11898-1"),

@@ -97,13 +97,13 @@ def test_file_over_the_size_limit_refused_without_parsing(tmp_path: Path) -> Non
         while out.tell() <= YAML_MAX_BYTES:
             out.write(line)
     t0 = time.perf_counter()
-    with pytest.raises(ConfigError, match=rf"^{f}: \d+ bytes, larger than the 4 MiB limit"):
+    with pytest.raises(ConfigError, match=rf"^{f}: \d+ bytes, larger than the 1 MiB limit"):
         load_yaml(f)
     assert time.perf_counter() - t0 < 5.0  # nothing parsed (the 60 MB file took > 25 s)
 
 
 def test_endless_device_read_bounded() -> None:
-    with pytest.raises(ConfigError, match="/dev/zero: larger than the 4 MiB limit"):
+    with pytest.raises(ConfigError, match="/dev/zero: larger than the 1 MiB limit"):
         load_yaml("/dev/zero")
 
 
