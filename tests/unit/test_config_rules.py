@@ -301,3 +301,20 @@ def test_unknown_bus_interface(tmp_path: Path, capsys: pytest.CaptureFixture[str
     rc, f = _check_file(tmp_path, _with("bus.interface", "kvasr"))
     err = capsys.readouterr().err
     assert rc == 2 and f"{f}: bus.interface: unknown python-can interface 'kvasr'" in err
+
+
+def test_bus_load_counts_the_secoc_variant_instead_of_its_pdu() -> None:
+    """With DAMPER_COMMAND authenticated, its 20-byte CAN FD variant goes out each cycle, not
+    the 8-byte classic frame: 3 kHz fits the bus without SecOC and does not with it."""
+    from semiactive.daemon.daemon import startup_problems
+    from semiactive.firmware_interface.codec import load_database
+
+    db = load_database()
+    fd = _with("bus.fd", True)
+    fd["controller"]["rate_hz"] = 3000.0
+    plain = parse_config(fd)
+    fd["security"] = {"authenticate": ["DAMPER_COMMAND"]}
+    secured = parse_config(fd)
+    assert startup_problems(plain, db, realtime=False) == []
+    [problem] = startup_problems(secured, db, realtime=False)
+    assert problem.startswith("controller.rate_hz: 3000 Hz needs")
