@@ -307,6 +307,16 @@ CASES: list[Case] = [
         absent=("fronts",),
     ),
     Case(
+        "analyze sweep --out /proc/nope",
+        ["analyze", "sweep", "--out", "/proc/nope"],
+        "--out /proc/nope: cannot create the directory",
+    ),
+    Case(
+        "analyze pareto --out /proc/nope",
+        ["analyze", "pareto", "--points", "3", "--out", "/proc/nope"],
+        "--out /proc/nope: cannot create the directory",
+    ),
+    Case(
         "damper map deep",
         ["calibrate", "plot", "m.yaml", "--out", "plots"],
         "nesting depth",
