@@ -754,6 +754,9 @@ def config_problems(cfg: Config) -> list[FieldProblem]:
         )
     if not lg.directory.strip():
         bad("logging.directory", "is empty")
+    for field, ref in (("dbc", cfg.dbc), ("vehicle.damper_map", cfg.vehicle.damper_map)):
+        if not ref.strip():
+            bad(field, "is empty (a file path relative to this config, or builtin:NAME)")
     cpus = cfg.realtime.cpu_affinity
     for k, cpu in enumerate(cpus):
         if cpu < 0:

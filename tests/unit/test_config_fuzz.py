@@ -141,5 +141,9 @@ def test_run_check_refuses_or_run_builds(tmp_path: Path, mutations: list[Any]) -
         _assert_runnable(f)
     else:
         assert rc == 2, (rc, message)
-        assert message.startswith(f"semiactive: error: {f}: "), message
+        # the config's own problems name it; a referenced file (dbc, damper_map) names itself
+        assert message.startswith("semiactive: error: "), message
+        # one line per problem (several keys wrong at once: several lines, each naming one)
+        more = message.splitlines()[1:]
+        assert all(line.startswith(f"{f}: ") for line in more), message
         assert "Traceback" not in message

@@ -172,6 +172,8 @@ RULES: list[tuple[str, str, Any, str, str]] = [
     ("rotate every ms", "logging.rotate_seconds", 0.001, "logging.rotate_seconds", "at least"),
     ("close timeout", "logging.close_timeout", 100.0, "logging.close_timeout", "TimeoutStopSec"),
     ("empty log directory", "logging.directory", "", "logging.directory", "empty"),
+    ("empty DBC reference", "dbc", "", "dbc", "is empty"),
+    ("empty damper map reference", "vehicle.damper_map", " ", "vehicle.damper_map", "is empty"),
     # booleans never numbers, numbers never booleans, text never numbers
     ("rate true", "controller.rate_hz", True, "controller.rate_hz", "must be a number"),
     ("bitrate true", "bus.bitrate", True, "bus.bitrate", "must be a number"),
