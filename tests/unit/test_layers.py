@@ -34,8 +34,10 @@ ALLOWED: dict[str, set[str]] = {
     "standards": {"errors"},
     # control may use standards (docs/architecture.md; e.g. road models in an estimator)
     "control": BASE | {"standards"},
-    "firmware_interface": CLI,  # its `dbc` subcommands use the shared number types
-    "recording": {"errors"},
+    # its `dbc` subcommands use the shared number types (cli_args)
+    "firmware_interface": CLI | {"candump"},
+    "candump": set(),
+    "recording": {"candump", "errors"},
     # the SecOC key from a file or a systemd credential (docs/security.md)
     "keystore": BASE | {"firmware_interface"},
     "damper_file": {"atomic", "config", "control"},
@@ -45,6 +47,8 @@ ALLOWED: dict[str, set[str]] = {
     "calibration": CLI | {"atomic", "control", "damper_file", "firmware_interface", "recording"},
     "analysis": CLI | {"damper_file", "standards"},
     "hil": CLI | {"daemon", "firmware_interface", "hil_sim", "recording"},
+    # replay and the log tools: the daemon's cycle code on recorded frames
+    "logtools": BASE | {"atomic", "candump", "daemon", "recording"},
     # the batch layer above the vehicle: Dask, pyarrow (nothing below imports it)
     "campaign": CLI | {"control", "hil_sim"},
     "bench": {
