@@ -17,8 +17,8 @@ from pathlib import Path
 from semiactive.errors import UserError
 
 MAX_READ_BYTES = 4 * 1024 * 1024
-"""Largest file :func:`read_regular_text` reads [bytes]: a damper map is a few hundred kB; the
-same 4 MiB as the other YAML loaders' limit."""
+"""Largest file :func:`read_regular_text` reads by default [bytes]: a damper map is a few
+hundred kB (configs, scenarios and plans go through ``config.read_text`` with its 1 MiB)."""
 
 _KINDS = {
     stat.S_IFIFO: "a FIFO",
@@ -32,6 +32,11 @@ _KINDS = {
 def file_kind(mode: int) -> str:
     """What an ``st_mode`` is, in words ("a FIFO", "a directory", ...)."""
     return _KINDS.get(stat.S_IFMT(mode), "not a regular file")
+
+
+def _limit(max_bytes: int, expected: str) -> str:
+    size = f"{max_bytes / 2**20:g} MiB" if max_bytes >= 2**20 else f"{max_bytes} bytes"
+    return f"the {size} limit for {expected}"
 
 
 def read_regular_bytes(
@@ -62,9 +67,7 @@ def read_regular_bytes(
         if not stat.S_ISREG(st.st_mode):
             raise error(f"{p}: is {file_kind(st.st_mode)}, expected {expected} (a regular file)")
         if st.st_size > max_bytes:
-            raise error(
-                f"{p}: {st.st_size} bytes, more than the {max_bytes} allowed for {expected}"
-            )
+            raise error(f"{p}: {st.st_size} bytes, larger than {_limit(max_bytes, expected)}")
         chunks: list[bytes] = []
         total = 0
         while True:
@@ -74,7 +77,7 @@ def read_regular_bytes(
                 break
             total += len(chunk)
             if total > max_bytes:  # grew while being read
-                raise error(f"{p}: more than the {max_bytes} bytes allowed for {expected}")
+                raise error(f"{p}: larger than {_limit(max_bytes, expected)}")
             chunks.append(chunk)
     except OSError as exc:
         raise error(f"{p}: cannot read: {exc.strerror or exc}") from None
@@ -96,5 +99,6 @@ def read_regular_text(
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise error(
-            f"{path}: cannot read: not UTF-8 text ({exc.reason} at byte {exc.start})"
+            f"{path}: not UTF-8 text (byte {exc.start}: {data[exc.start : exc.start + 1]!r}), "
+            f"expected {expected}"
         ) from None

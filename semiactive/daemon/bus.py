@@ -150,8 +150,13 @@ def open_bus(cfg: BusConfig) -> can.BusABC:
         if cfg.interface == "socketcan":
             return DropCountingSocketcanBus(channel=cfg.channel, **kwargs)
         return can.Bus(interface=cfg.interface, channel=cfg.channel, **kwargs)
-    except (can.CanError, OSError, ValueError, ImportError, TypeError) as exc:
-        raise BusOpenError(f"cannot open CAN bus {cfg.interface}:{cfg.channel}: {exc}") from exc
+    except Exception as exc:
+        # python-can's backends raise anything when their vendor library is missing (kvaser:
+        # NameError from canlib), besides CanError/OSError/ValueError/ImportError/TypeError
+        why = str(exc) if isinstance(exc, can.CanError | OSError | ValueError) else ""
+        if not why:
+            why = f"the {cfg.interface} driver is not usable here ({type(exc).__name__}: {exc})"
+        raise BusOpenError(f"cannot open CAN bus {cfg.interface}:{cfg.channel}: {why}") from exc
 
 
 class BusOpenError(UserError):
@@ -163,6 +168,9 @@ def parse_bus_override(text: str, base: BusConfig) -> BusConfig:
     interface, sep, channel = text.partition(":")
     if not sep or not interface or not channel:
         raise UserError(f"--bus {text!r}: expected INTERFACE:CHANNEL, e.g. socketcan:vcan0")
+    if interface not in can.interfaces.VALID_INTERFACES:
+        known = ", ".join(sorted(can.interfaces.VALID_INTERFACES))
+        raise UserError(f"--bus {text!r}: unknown python-can interface {interface!r} ({known})")
     return base.model_copy(update={"interface": interface, "channel": channel})
 
 

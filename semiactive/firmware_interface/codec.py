@@ -141,6 +141,11 @@ class Database:
             ) from None
 
 
+MAX_DBC_BYTES = 4 * 1024 * 1024
+"""Largest DBC file read [bytes] (the shipped matrix is ~10 kB; a huge file would take the
+parser minutes)."""
+
+
 def builtin_dbc_path(name: str = "semiactive") -> Path:
     """Path of a DBC shipped with the package (``builtin:semiactive``)."""
     return Path(__file__).resolve().parent.parent / "data" / f"{name}.dbc"
@@ -172,10 +177,15 @@ def load_database(spec: str = "builtin:semiactive") -> Database:
         raise UserError(f"{path}: DBC file not found")
     if not path.is_file():
         raise UserError(f"{path}: is a directory, expected a DBC file")
+    size = path.stat().st_size
+    if size > MAX_DBC_BYTES:
+        raise UserError(f"{path}: {size} bytes, larger than the {MAX_DBC_BYTES} byte DBC limit")
     try:
         dbc = cantools.database.load_file(str(path), database_format="dbc", strict=True)
     except Exception as exc:  # cantools raises many types (ParseError, Error, UnicodeError)
-        raise UserError(f"{path}: not a usable DBC: {exc}") from None
+        # the parser quotes the offending line: keep the message one printable line
+        text = "".join(c if c.isprintable() else "?" for c in " ".join(str(exc).split()))
+        raise UserError(f"{path}: not a usable DBC: {text[:300]}") from None
     try:
         specs = _compile_all(dbc)
         secured = _secured_layouts(dbc, specs)
@@ -189,7 +199,22 @@ def _data_id(msg: Any) -> int | None:
     attr = attrs.get("E2EDataId")
     if attr is None or not attr.value:
         return None
-    return int(attr.value)
+    value = attr.value
+    if isinstance(value, str):
+        value = value.strip()
+        if not value.isdigit():
+            raise MatrixError(
+                f"message {msg.name}: E2EDataId must be a whole number (got {value!r})"
+            )
+    try:
+        data_id = int(value)
+    except (TypeError, ValueError):
+        raise MatrixError(
+            f"message {msg.name}: E2EDataId must be a whole number (got {value!r})"
+        ) from None
+    if not 0 <= data_id <= 0xFFFF:
+        raise MatrixError(f"message {msg.name}: E2EDataId must be 0..65535 (got {data_id})")
+    return data_id
 
 
 def _compile_all(dbc: Any) -> list[MessageSpec]:

@@ -210,5 +210,9 @@ def _open_bus(text: str | None, cfg: Any) -> Any:
     try:
         # fd: SecOC-secured PDUs are CAN FD frames (config: bus.fd)
         return can.Bus(interface=interface, channel=channel, fd=cfg.bus.fd, **cfg.bus.options)
-    except (can.CanError, OSError, ValueError, ImportError, TypeError) as exc:
-        raise UserError(f"cannot open CAN bus {interface}:{channel}: {exc}") from None
+    except Exception as exc:
+        # python-can's backends raise anything when their vendor library is missing (kvaser:
+        # NameError from canlib), besides CanError/OSError/ValueError/ImportError/TypeError
+        why = str(exc) if isinstance(exc, can.CanError | OSError | ValueError) else ""
+        why = why or f"the {interface} driver is not usable here ({type(exc).__name__}: {exc})"
+        raise UserError(f"cannot open CAN bus {interface}:{channel}: {why}") from None

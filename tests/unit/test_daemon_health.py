@@ -276,7 +276,10 @@ def test_the_ramp_output_is_always_finite_and_never_steps_on_a_change_over(
         for i in range(4):
             assert math.isfinite(out[i])
             if src[i] != prev_src[i]:  # a change-over starts: at most one step
-                assert abs(out[i] - prev[i]) <= 0.1 + 1e-9
+                # (+ the rounding of a step taken from a current as large as 1e13 A: the
+                # generated demands are any float, the map's inverse gives [0, i_max])
+                ulp = math.ulp(max(abs(prev[i]), abs(out[i])))
+                assert abs(out[i] - prev[i]) <= 0.1 + 1e-9 + 2 * ulp
             if not src[i] and not ramp.ramping[i]:
                 assert out[i] == 2.0
         prev, prev_src = out, src

@@ -70,7 +70,7 @@ def test_devices_directories_and_big_files_are_refused(tmp_path: Path) -> None:
         load_damper_map(tmp_path)
     big = tmp_path / "big.yaml"
     big.write_bytes(b"#" * 2048)
-    with pytest.raises(DamperMapError, match="2048 bytes, more than the 1024 allowed for"):
+    with pytest.raises(DamperMapError, match="2048 bytes, larger than the 1024 bytes limit for"):
         read_regular_text(big, max_bytes=1024, error=DamperMapError)
     assert read_regular_text(big, max_bytes=4096) == "#" * 2048
 

@@ -27,7 +27,7 @@ ALLOWED: dict[str, set[str]] = {
     # the base: the package (its version), typed settings and the error type
     "__init__": set(),
     "errors": set(),
-    "config": {"errors"},
+    "config": {"errors", "fileio"},
     "cli_args": set(),
     "cli": BASE | {"atomic"},
     "atomic": {"errors"},
@@ -35,7 +35,8 @@ ALLOWED: dict[str, set[str]] = {
     "standards": {"errors"},
     # control may use standards (docs/architecture.md; e.g. road models in an estimator)
     "control": BASE | {"standards"},
-    "firmware_interface": BASE | {"candump"},
+    # its `dbc` subcommands use the shared number types (cli_args)
+    "firmware_interface": CLI | {"candump"},
     "candump": set(),
     "recording": {"candump", "errors"},
     # the SecOC key from a file or a systemd credential (docs/security.md)
