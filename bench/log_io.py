@@ -121,7 +121,7 @@ def _best_of(repeat: int, fn: Callable[[], object]) -> float:
 
 def encode_costs(cycles: list[CycleRecord], frames: list[Any], repeat: int) -> dict[str, Any]:
     """CPU per cycle record and per frame [us] to the bytes given to the MCAP writer."""
-    from semiactive.recording.schemas import CanFrame
+    from semiactive.recording.schemas import CanFrame, timestamp_ns
 
     def json_cycles() -> None:
         for r in cycles:
@@ -145,8 +145,9 @@ def encode_costs(cycles: list[CycleRecord], frames: list[Any], repeat: int) -> d
 
     def pb_frames() -> None:  # McapRecorder.frame, format 2
         for m in frames:
+            ts = float(m.timestamp)
             CanFrame(
-                timestamp=float(m.timestamp),
+                timestamp=ts if timestamp_ns(ts) is None else None,
                 id=int(m.arbitration_id),
                 extended=bool(m.is_extended_id),
                 remote=bool(m.is_remote_frame),

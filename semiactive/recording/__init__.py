@@ -225,7 +225,9 @@ class McapRecorder:
         """Bytes on disk so far (chunks not yet flushed are not counted)."""
         return self._file.tell()
 
-    def _add(self, topic: str, data: bytes, log_time_ns: int) -> None:
+    def _add(
+        self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
+    ) -> None:
         t0 = self._chunk_start_ns
         if t0 is None:
             self._chunk_start_ns = log_time_ns
@@ -240,7 +242,7 @@ class McapRecorder:
         self._writer.add_message(
             channel_id=self._channels[topic],
             log_time=log_time_ns,
-            publish_time=log_time_ns,
+            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
             sequence=self._sequence,
             data=data,
         )
@@ -272,10 +274,14 @@ class McapRecorder:
         length = len(payload) if dlc is None else int(dlc)
         t_ns = log_time_ns if log_time_ns is not None else int(timestamp * 1e9)
         if self.encoding == "protobuf":
-            from semiactive.recording.schemas import CanFrame
+            from semiactive.recording.schemas import CanFrame, timestamp_ns
 
+            # the bus timestamp goes in the MCAP publish_time (the time the message was on
+            # the bus), not in the message, when it reads back as the same float: ~8 % of a
+            # log (a float64 of wall time per frame does not compress)
+            bus_ns = timestamp_ns(timestamp)
             msg = CanFrame(
-                timestamp=timestamp,
+                timestamp=timestamp if bus_ns is None else None,
                 id=arbitration_id,
                 extended=is_extended,
                 remote=is_remote,
@@ -286,7 +292,7 @@ class McapRecorder:
                 dlc=length,
                 data=payload,
             )
-            self._add(topic, msg.SerializeToString(), t_ns)
+            self._add(topic, msg.SerializeToString(), t_ns, bus_ns)
             return
         record = {
             "timestamp": timestamp,
@@ -361,20 +367,19 @@ class McapRecorder:
 # ---------------------------------------------------------------------------------------------
 # Readers
 
-Decoder = Callable[[bytes], Any]
+Decoder = Callable[[bytes, int], Any]
+"""``decode(data, publish_time_ns) -> value`` for the messages of one channel."""
+DecoderFor = Callable[[ChannelInfo], "tuple[str, Decoder] | None"]
+"""``(kind, decoder)`` for a channel (kind ``json`` or ``protobuf``), None to skip it."""
 
 
-def _decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
-    """(kind, parse) for a channel: ``json`` -> dict, ``protobuf`` -> message; None if unknown."""
-    if info.message_encoding == "json":
-        return "json", json.loads
-    if info.message_encoding == "protobuf":
-        from semiactive.recording.schemas import BY_SCHEMA_NAME
+def _message_class(info: ChannelInfo) -> Any:
+    """The Protobuf class of a format-2 channel (None: not one this package knows)."""
+    if info.message_encoding != "protobuf":
+        return None
+    from semiactive.recording.schemas import BY_SCHEMA_NAME
 
-        cls = BY_SCHEMA_NAME.get(info.schema_name)
-        if cls is not None:
-            return "protobuf", cls.FromString
-    return None
+    return BY_SCHEMA_NAME.get(info.schema_name)
 
 
 def _check_file(path: Path) -> None:
@@ -399,33 +404,32 @@ def _raise_damage(scan: McapScan) -> None:
 def _iter_decoded(
     path: str | Path,
     topics: Iterable[str],
-    convert: Callable[[str, str, Any], Any],
+    decoder_for: DecoderFor,
     *,
     allow_truncated: bool,
 ) -> Iterator[tuple[str, int, Any]]:
-    """``(topic, log_time_ns, convert(topic, kind, decoded))`` for the messages on ``topics``.
-
-    ``kind`` is ``json`` (decoded: a dict) or ``protobuf`` (decoded: a message). A message
-    that does not decode counts as damage where it is (like a chunk failing its CRC).
+    """``(topic, log_time_ns, decoded)`` for the messages on ``topics``, each decoded by the
+    decoder ``decoder_for`` gives for its channel. A message that does not decode counts as
+    damage where it is (like a chunk failing its CRC).
     """
     p = Path(path)
     _check_file(p)
     wanted = frozenset(topics)
     scan = McapScan(p, topics=wanted)
     plans: dict[int, tuple[str, str, Decoder] | None] = {}
-    for channel_id, log_time, data in scan.messages():
+    for channel_id, log_time, publish_time, data in scan.messages():
         if channel_id in plans:
             plan = plans[channel_id]
         else:
             info = scan.channels[channel_id]
-            dec = _decoder(info) if info.topic in wanted else None
+            dec = decoder_for(info) if info.topic in wanted else None
             plan = (info.topic, dec[0], dec[1]) if dec is not None else None
             plans[channel_id] = plan
         if plan is None:
             continue
-        topic, kind, parse = plan
+        topic, kind, decode = plan
         try:
-            value = convert(topic, kind, parse(data))
+            value = decode(data, publish_time)
         except Exception as exc:  # json/protobuf/our converters on a damaged payload
             if allow_truncated:
                 return
@@ -440,21 +444,31 @@ def _iter_decoded(
         _raise_damage(scan)  # a footer without a data-end record before it
 
 
-def _json_shape(topic: str, kind: str, value: Any) -> dict[str, Any]:
-    """A decoded message as format 1's JSON record."""
-    if kind == "json":
-        if not isinstance(value, dict):
-            raise ValueError("a JSON record that is not an object")
-        return value
+def _json_object(data: bytes, publish_time_ns: int) -> dict[str, Any]:
+    value = json.loads(data)
+    if not isinstance(value, dict):
+        raise ValueError("a JSON record that is not an object")
+    return value
+
+
+def _json_shape_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
+    """A channel's messages as format 1's JSON records (format 2's converted)."""
+    if info.message_encoding == "json":
+        return "json", _json_object
+    cls = _message_class(info)
+    if cls is None:
+        return None
     from semiactive.recording import schemas
 
+    parse = cls.FromString
+    topic = info.topic
     if topic in (TOPIC_CAN_RX, TOPIC_CAN_TX):
-        return schemas.frame_dict(value)
+        return "protobuf", lambda data, pub: schemas.frame_dict(parse(data), pub)
     if topic == TOPIC_CYCLE:
-        return schemas.cycle_dict(value)
+        return "protobuf", _cycle_decoder_for(cls)
     if topic == TOPIC_EVENTS:
-        return schemas.event_dict(value)
-    return schemas.status_dict(value)
+        return "protobuf", lambda data, pub: schemas.event_dict(parse(data))
+    return "protobuf", lambda data, pub: schemas.status_dict(parse(data))
 
 
 def iter_mcap_json(
@@ -463,7 +477,7 @@ def iter_mcap_json(
     """Yield ``(topic, log_time_ns, payload)`` of the messages on ``topics``, in file order,
     each payload in format 1's JSON shape (format 2's Protobuf messages converted; frames' data
     in hex). Damage: see the module docstring."""
-    yield from _iter_decoded(path, topics, _json_shape, allow_truncated=allow_truncated)
+    yield from _iter_decoded(path, topics, _json_shape_decoder, allow_truncated=allow_truncated)
 
 
 def _frame_from_payload(payload: Mapping[str, Any], direction: Direction) -> RecordedFrame:
@@ -491,27 +505,40 @@ def _slot_setters() -> tuple[Callable[[Any, Any], None], ...]:
 _new = object.__new__
 
 
-def _frame(topic: str, kind: str, value: Any) -> RecordedFrame:
-    direction: Direction = "rx" if topic == TOPIC_CAN_RX else "tx"
-    if kind == "json":
-        return _frame_from_payload(value, direction)
-    # filled through the slots: the frozen dataclass's __init__ (object.__setattr__ per field,
-    # keyword parsing) was two thirds of the cost of reading a frame
-    data = value.data
-    dlc = value.dlc
-    fr: RecordedFrame = _new(RecordedFrame)
-    _s_ts(fr, value.timestamp)
-    _s_id(fr, value.id)
-    _s_data(fr, data)
-    _s_ext(fr, value.extended)
-    _s_fd(fr, value.fd)
-    _s_dir(fr, direction)
-    _s_rtr(fr, value.remote)
-    _s_err(fr, value.error)
-    _s_dlc(fr, dlc if dlc != len(data) else None)
-    _s_brs(fr, value.bitrate_switch)
-    _s_esi(fr, value.error_state_indicator)
-    return fr
+def _frame_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
+    direction: Direction = "rx" if info.topic == TOPIC_CAN_RX else "tx"
+    if info.message_encoding == "json":
+        return "json", lambda data, pub: _frame_from_payload(json.loads(data), direction)
+    cls = _message_class(info)
+    if cls is None:
+        return None
+    parse = cls.FromString
+    ns_per_s = 1_000_000_000
+
+    def decode(data: bytes, publish_time_ns: int) -> RecordedFrame:
+        # filled through the slots: the frozen dataclass's __init__ (object.__setattr__ per
+        # field, keyword parsing) was two thirds of the cost of reading a frame
+        value = parse(data)
+        payload = value.data
+        dlc = value.dlc
+        fr: RecordedFrame = _new(RecordedFrame)
+        _s_ts(
+            fr,
+            value.timestamp if value.HasField("timestamp") else publish_time_ns / ns_per_s,
+        )
+        _s_id(fr, value.id)
+        _s_data(fr, payload)
+        _s_ext(fr, value.extended)
+        _s_fd(fr, value.fd)
+        _s_dir(fr, direction)
+        _s_rtr(fr, value.remote)
+        _s_err(fr, value.error)
+        _s_dlc(fr, dlc if dlc != len(payload) else None)
+        _s_brs(fr, value.bitrate_switch)
+        _s_esi(fr, value.error_state_indicator)
+        return fr
+
+    return "protobuf", decode
 
 
 def read_frames(
@@ -529,7 +556,7 @@ def read_frames(
     dirs = set(directions)
     if p.suffix.lower() == ".mcap":
         topics = [t for d, t in (("rx", TOPIC_CAN_RX), ("tx", TOPIC_CAN_TX)) if d in dirs]
-        for _, _, fr in _iter_decoded(p, topics, _frame, allow_truncated=allow_truncated):
+        for _, _, fr in _iter_decoded(p, topics, _frame_decoder, allow_truncated=allow_truncated):
             if fr.is_error and not include_error_frames:
                 continue
             yield fr
@@ -579,21 +606,28 @@ def _read_can_log(p: Path, dirs: set[Direction], include_error: bool) -> Iterato
             stop()
 
 
-def _cycle(topic: str, kind: str, value: Any) -> dict[str, Any]:
-    if kind == "json":
-        if not isinstance(value, dict):
-            raise ValueError("a JSON record that is not an object")
-        return value
-    from semiactive.recording.schemas import cycle_dict
+def _cycle_decoder_for(cls: Any) -> Decoder:
+    from semiactive.recording import schemas
 
-    return cycle_dict(value)
+    if cls is schemas.ControlCycle:  # the struct fast path (falls back to the library)
+        decode_cycle = schemas.decode_cycle_dict
+        return lambda data, pub: decode_cycle(data)
+    parse = cls.FromString
+    return lambda data, pub: schemas.cycle_dict(parse(data))
+
+
+def _cycle_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
+    if info.message_encoding == "json":
+        return "json", _json_object
+    cls = _message_class(info)
+    return None if cls is None else ("protobuf", _cycle_decoder_for(cls))
 
 
 def read_cycles(path: str | Path, *, allow_truncated: bool = False) -> Iterator[dict[str, Any]]:
     """Control-cycle records of an MCAP recording (the :meth:`CycleRecord.as_json` shape), with
     ``log_time_ns`` added."""
     for _, log_time, payload in _iter_decoded(
-        path, [TOPIC_CYCLE], _cycle, allow_truncated=allow_truncated
+        path, [TOPIC_CYCLE], _cycle_decoder, allow_truncated=allow_truncated
     ):
         payload.setdefault("log_time_ns", log_time)
         yield payload
@@ -706,19 +740,18 @@ def inspect(path: str | Path) -> LogInspection:
     scan = McapScan(p)
     counts: dict[str, int] = {}
     bad: dict[str, int] = {}
-    decoders: dict[int, tuple[str, Callable[[str, str, Any], Any], str, Decoder] | None] = {}
+    decoders: dict[int, Decoder | None] = {}
     start: int | None = None
     end: int | None = None
-    for channel_id, log_time, data in scan.messages():
+    for channel_id, log_time, publish_time, data in scan.messages():
         info = scan.channels[channel_id]
         if channel_id not in decoders:
-            dec = _decoder(info)
-            decoders[channel_id] = (info.topic, _json_shape, dec[0], dec[1]) if dec else None
-        plan = decoders[channel_id]
-        if plan is not None:
-            topic, convert, kind, parse = plan
+            dec = _json_shape_decoder(info)
+            decoders[channel_id] = dec[1] if dec else None
+        decode = decoders[channel_id]
+        if decode is not None:
             try:
-                convert(topic, kind, parse(data))
+                decode(data, publish_time)
             except Exception:  # counted: the payload does not match its schema
                 bad[info.topic] = bad.get(info.topic, 0) + 1
                 continue

@@ -98,8 +98,9 @@ class McapScan:
     """Only messages on these topics are handed out (None: all); the others are still checked."""
     _skip: set[int] = field(default_factory=set)
 
-    def messages(self) -> Iterator[tuple[int, int, bytes]]:
-        """``(channel_id, log_time_ns, data)`` of every message readable, in file order."""
+    def messages(self) -> Iterator[tuple[int, int, int, bytes]]:
+        """``(channel_id, log_time_ns, publish_time_ns, data)`` of every message readable, in
+        file order."""
         p = self.path
         try:
             f = open(p, "rb")  # noqa: SIM115 - closed below (a generator: no with across yields)
@@ -130,7 +131,7 @@ class McapScan:
         self.damage = f"{why} at byte {offset} of {self.bytes_total}"
         self.truncated = truncated
 
-    def _walk(self, buf: mmap.mmap | bytes) -> Iterator[tuple[int, int, bytes]]:
+    def _walk(self, buf: mmap.mmap | bytes) -> Iterator[tuple[int, int, int, bytes]]:
         size = len(buf)
         head = bytes(buf[: len(MAGIC)])
         if head != MAGIC:
@@ -224,15 +225,17 @@ class McapScan:
         else:
             self._skip.discard(rid)
 
-    def _message(self, buf: mmap.mmap | bytes, start: int, end: int) -> tuple[int, int, bytes]:
+    def _message(self, buf: mmap.mmap | bytes, start: int, end: int) -> tuple[int, int, int, bytes]:
         if end - start < _MSG.size:
             raise _Bad("short message")
-        channel_id, _, log_time, _ = _MSG.unpack_from(buf, start)
+        channel_id, _, log_time, publish_time = _MSG.unpack_from(buf, start)
         if channel_id not in self.channels:
             raise _Bad(f"message on unknown channel {channel_id}")
-        return channel_id, log_time, bytes(buf[start + _MSG.size : end])
+        return channel_id, log_time, publish_time, bytes(buf[start + _MSG.size : end])
 
-    def _chunk(self, buf: mmap.mmap | bytes, start: int, end: int) -> list[tuple[int, int, bytes]]:
+    def _chunk(
+        self, buf: mmap.mmap | bytes, start: int, end: int
+    ) -> list[tuple[int, int, int, bytes]]:
         if end - start < _CHUNK.size + 4:
             raise _Bad("short chunk")
         _, _, usize, crc = _CHUNK.unpack_from(buf, start)
@@ -250,7 +253,7 @@ class McapScan:
             raise _Bad("chunk fails its CRC")
         # the chunk checks out: its records are parsed before any is handed out, so a damaged
         # chunk yields nothing (what is read is always a prefix of what was written)
-        out: list[tuple[int, int, bytes]] = []
+        out: list[tuple[int, int, int, bytes]] = []
         add = out.append
         pos, n = 0, len(data)
         unpack_rec = _REC.unpack_from
@@ -267,12 +270,12 @@ class McapScan:
             if op == OP_MESSAGE:
                 if length < _MSG.size:
                     raise _Bad("short message")
-                channel_id, _, log_time, _ = unpack_msg(data, s)
+                channel_id, _, log_time, publish_time = unpack_msg(data, s)
                 if channel_id in skip:
                     continue
                 if channel_id not in channels:
                     raise _Bad(f"message on unknown channel {channel_id}")
-                add((channel_id, log_time, data[s + _MSG.size : e]))
+                add((channel_id, log_time, publish_time, data[s + _MSG.size : e]))
             elif op in (OP_SCHEMA, OP_CHANNEL):
                 self._definition(op, data, s, e)
             else:

@@ -352,10 +352,41 @@ def status_dict(msg: Any) -> dict[str, Any]:
     return rec
 
 
-def frame_dict(msg: Any) -> dict[str, Any]:
-    """A ``CanFrame`` as format 1's JSON record (``data`` in hex) plus the flags it adds."""
+_NS_PER_S = 1_000_000_000
+_MAX_TIMESTAMP_S = 1.8e10  # 2^64 ns is 1.8447e10 s
+
+
+def timestamp_ns(timestamp: float) -> int | None:
+    """A bus timestamp [s] as the integer nanoseconds MCAP's ``publish_time`` holds, chosen so
+    that :func:`timestamp_from_ns` gives the same float64 back; None when none does (<= 0,
+    NaN, inf, past 2^64 ns, or a value finer than 1 ns): the frame then carries it in its
+    ``timestamp`` field. Python's int / int is correctly rounded, so the ns nearest the float's
+    exact value reads back as that float whenever a float64 step there is over 2 ns."""
+    if not 0.0 < timestamp < _MAX_TIMESTAMP_S:
+        return None
+    num, den = timestamp.as_integer_ratio()
+    ns = (num * _NS_PER_S + den // 2) // den
+    return ns if ns / _NS_PER_S == timestamp else None
+
+
+def timestamp_from_ns(publish_time_ns: int) -> float:
+    """The bus timestamp [s] a ``publish_time`` [ns] holds (see :func:`timestamp_ns`)."""
+    return publish_time_ns / _NS_PER_S
+
+
+def frame_timestamp(msg: Any, publish_time_ns: int) -> float:
+    """A ``CanFrame``'s bus timestamp [s]: its ``timestamp`` field if present, else the MCAP
+    message's ``publish_time``."""
+    if msg.HasField("timestamp"):
+        return float(msg.timestamp)
+    return publish_time_ns / _NS_PER_S
+
+
+def frame_dict(msg: Any, publish_time_ns: int) -> dict[str, Any]:
+    """A ``CanFrame`` as format 1's JSON record (``data`` in hex) plus the flags it adds; the
+    bus timestamp from the field or the message's ``publish_time`` [ns]."""
     return {
-        "timestamp": msg.timestamp,
+        "timestamp": msg.timestamp if msg.HasField("timestamp") else publish_time_ns / _NS_PER_S,
         "id": msg.id,
         "data": msg.data.hex(),
         "dlc": msg.dlc,
@@ -366,3 +397,177 @@ def frame_dict(msg: Any) -> dict[str, Any]:
         "bitrate_switch": msg.bitrate_switch,
         "error_state_indicator": msg.error_state_indicator,
     }
+
+
+# ---- decoding without the library (the readers' fast paths) ---------------------------------
+#
+# The readers build one dict per cycle and one RecordedFrame per frame; going through the
+# library's message (FromString, then one attribute or repeated-container access per field,
+# ~1 us per container) costs more than the dict. The fast decoders below read the wire bytes
+# with ``struct`` when they are laid out as the writers here (and the library) lay them out:
+# fields in number order, each at most once, per-corner arrays packed and four long. They
+# check every tag and length byte they pass; anything else (another order, unknown fields,
+# other lengths, a bool that is not 0 or 1, invalid UTF-8, cut short) returns None and the
+# caller decodes with the library, so what they return is what the library path returns
+# (tests/unit/test_recording_protobuf.py checks it over generated records and bytes).
+
+_CORNERS = struct.Struct("<BB4fBB4dBB4d")  # travel_in (8), current (9), duty (10)
+_CORNERS_TAGS = (0x42, 0x10, 0x4A, 0x20, 0x52, 0x20)
+_OUTPUTS_FAST = struct.Struct("<" + "H4f" * len(OUTPUT_FIELDS))
+_OUTPUTS_FAST_TAGS = tuple(tag | 16 << 8 for tag in _OUTPUT_TAG_BYTES)
+_FAST_OUTPUTS_HEAD = _OUTPUTS_HEAD  # field 16, length 12 * 18
+_unpack_f = _F32.unpack_from
+_unpack_d = _F64.unpack_from
+_unpack_corners = _CORNERS.unpack_from
+_unpack_outputs = _OUTPUTS_FAST.unpack_from
+
+
+def _uvarint(data: bytes, pos: int) -> tuple[int, int]:
+    """(value, position after) of the varint at ``pos`` (IndexError if cut short; a varint
+    longer than 10 bytes or over 64 bits: ValueError, the caller falls back)."""
+    b = data[pos]
+    if b < 0x80:
+        return b, pos + 1
+    value, shift = b & 0x7F, 7
+    while True:
+        pos += 1
+        b = data[pos]
+        value |= (b & 0x7F) << shift
+        if b < 0x80:
+            if value >> 64:
+                raise ValueError("varint over 64 bits")
+            return value, pos + 1
+        shift += 7
+        if shift > 63:
+            raise ValueError("varint too long")
+
+
+def _fast_cycle_dict(data: bytes) -> dict[str, Any] | None:
+    """:func:`cycle_dict` of the ``ControlCycle`` in ``data`` read with ``struct`` (None when
+    the bytes are not in the layout above: decode with the library then)."""
+    n = len(data)
+    if n < 6:
+        return None
+    pos = 0
+    cycle = 0
+    tag = data[0]
+    if tag == 0x08:
+        cycle, pos = _uvarint(data, 1)
+        tag = data[pos]
+    t = 0.0
+    if tag == 0x11:
+        (t,) = _unpack_d(data, pos + 1)
+        pos += 9
+        tag = data[pos]
+    mode = ""
+    if tag == 0x1A:
+        length = data[pos + 1]
+        if length >= 0x80:
+            return None
+        end = pos + 2 + length
+        if end > n:
+            return None
+        mode = data[pos + 2 : end].decode()
+        pos = end
+        tag = data[pos]
+    # failsafe: packed bools, one byte each only if every byte is a one-byte varint
+    if tag != 0x22 or data[pos + 1] != 4 or pos + 6 > n:
+        return None
+    fs = data[pos + 2 : pos + 6]
+    if int.from_bytes(fs, "little") & 0x80808080:
+        return None
+    failsafe = [b != 0 for b in fs]
+    pos += 6
+    heave = roll = pitch = None
+    tag = data[pos]
+    if tag == 0x2D:
+        (heave,) = _unpack_f(data, pos + 1)
+        pos += 5
+        tag = data[pos]
+    if tag == 0x35:
+        (roll,) = _unpack_f(data, pos + 1)
+        pos += 5
+        tag = data[pos]
+    if tag == 0x3D:
+        (pitch,) = _unpack_f(data, pos + 1)
+        pos += 5
+    c = _unpack_corners(data, pos)
+    if c[0] != 0x42 or c[1] != 0x10 or c[6] != 0x4A or c[7] != 0x20:
+        return None
+    if c[12] != 0x52 or c[13] != 0x20:
+        return None
+    pos += _CORNERS.size
+    sent = False
+    lateness = sync = None
+    missed = 0
+    exec_us = 0.0
+    tag = data[pos] if pos < n else 0
+    if tag == 0x58:
+        if data[pos + 1] != 1:
+            return None
+        sent = True
+        pos += 2
+        tag = data[pos] if pos < n else 0
+    if tag == 0x65:
+        (lateness,) = _unpack_f(data, pos + 1)
+        pos += 5
+        tag = data[pos] if pos < n else 0
+    if tag == 0x68:
+        missed, pos = _uvarint(data, pos + 1)
+        if missed >> 32:
+            return None
+        tag = data[pos] if pos < n else 0
+    if tag == 0x70:
+        sync, pos = _uvarint(data, pos + 1)
+        tag = data[pos] if pos < n else 0
+    if tag == 0x7D:
+        (exec_us,) = _unpack_f(data, pos + 1)
+        pos += 5
+    rec: dict[str, Any] = {
+        "cycle": cycle,
+        "t": t,
+        "mode": mode,
+        "failsafe": failsafe,
+        "heave_accel": heave,
+        "roll_rate": roll,
+        "pitch_rate": pitch,
+        "travel_in": list(c[2:6]),
+        "current": list(c[8:12]),
+        "duty": list(c[14:18]),
+        "sent": sent,
+        "lateness_us": lateness,
+        "missed": missed,
+        "sync_cycle": sync,
+        "exec_us": exec_us,
+    }
+    if pos == n:
+        return rec
+    if data[pos : pos + len(_FAST_OUTPUTS_HEAD)] != _FAST_OUTPUTS_HEAD:
+        return None
+    pos += len(_FAST_OUTPUTS_HEAD)
+    if pos + _OUTPUTS_FAST.size != n:
+        return None
+    v = _unpack_outputs(data, pos)
+    if v[0::5] != _OUTPUTS_FAST_TAGS:
+        return None
+    total = sum(v)
+    at = 1
+    for name in OUTPUT_FIELDS:
+        values: list[Any] = list(v[at : at + 4])
+        at += 5
+        if total != total:  # a NaN somewhere (or inf - inf): None where not finite
+            values = _none_for_nan(values)
+        rec[name] = values
+    return rec
+
+
+def decode_cycle_dict(data: bytes) -> dict[str, Any]:
+    """:func:`cycle_dict` of serialized ``ControlCycle`` bytes: read with ``struct`` when laid
+    out as the writer lays it out, else through the library (whose errors it raises)."""
+    try:
+        rec = _fast_cycle_dict(data)
+    except (IndexError, ValueError, struct.error):  # UnicodeDecodeError is a ValueError
+        rec = None
+    if rec is not None:
+        return rec
+    return cycle_dict(pb.ControlCycle.FromString(data))

@@ -36,7 +36,12 @@ DESCRIPTOR: _descriptor.FileDescriptor
 
 @_typing.final
 class CanFrame(_message.Message):
-    """One CAN or CAN FD frame on /can/rx (received) or /can/tx (sent)."""
+    """One CAN or CAN FD frame on /can/rx (received) or /can/tx (sent).
+    The bus timestamp (SocketCAN's receive/send time) is the MCAP message's publish_time [ns]
+    (the time the message was on the bus: what publish_time is for), and `timestamp` is then
+    absent. `timestamp` [s] is written only when the publish_time cannot give the same float64
+    back (publish_time / 1e9, correctly rounded): a timestamp <= 0, non-finite or past 2^64 ns.
+    """
 
     DESCRIPTOR: _descriptor.Descriptor
 
@@ -51,7 +56,7 @@ class CanFrame(_message.Message):
     DLC_FIELD_NUMBER: _builtins.int
     DATA_FIELD_NUMBER: _builtins.int
     timestamp: _builtins.float
-    """bus timestamp [s] (SocketCAN's receive/send time)"""
+    """bus timestamp [s] when not in publish_time (see above)"""
     id: _builtins.int
     """arbitration id (11 bits, or 29 with extended)"""
     extended: _builtins.bool
@@ -73,7 +78,7 @@ class CanFrame(_message.Message):
     def __init__(
         self,
         *,
-        timestamp: _builtins.float = ...,
+        timestamp: _builtins.float | None = ...,
         id: _builtins.int = ...,
         extended: _builtins.bool = ...,
         remote: _builtins.bool = ...,
@@ -84,9 +89,13 @@ class CanFrame(_message.Message):
         dlc: _builtins.int = ...,
         data: _builtins.bytes = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _Never  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal[
+        "_timestamp", b"_timestamp", "timestamp", b"timestamp"
+    ]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
     _ClearFieldArgType: _TypeAlias = _typing.Literal[
+        "_timestamp",
+        b"_timestamp",
         "bitrate_switch",
         b"bitrate_switch",
         "data",
@@ -109,7 +118,11 @@ class CanFrame(_message.Message):
         b"timestamp",
     ]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
-    def WhichOneof(self, oneof_group: _Never) -> None: ...
+    _WhichOneofReturnType__timestamp: _TypeAlias = _typing.Literal["timestamp"]  # noqa: Y015
+    _WhichOneofArgType__timestamp: _TypeAlias = _typing.Literal["_timestamp", b"_timestamp"]  # noqa: Y015
+    def WhichOneof(
+        self, oneof_group: _WhichOneofArgType__timestamp
+    ) -> _WhichOneofReturnType__timestamp | None: ...
 
 Global___CanFrame: _TypeAlias = CanFrame  # noqa: Y015
 

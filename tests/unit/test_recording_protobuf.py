@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import subprocess
 import sys
 import types
 import typing
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +29,7 @@ from semiactive.recording import (
     RecordedFrame,
     RecordingError,
     inspect,
+    iter_mcap_json,
     read_cycles,
     read_events,
     read_frames,
@@ -370,3 +373,136 @@ def test_the_struct_encoder_writes_what_the_protobuf_library_writes(record: Cycl
     fast = schemas.encode_cycle(record)
     library = schemas.cycle_message(record).SerializeToString()
     assert pb.ControlCycle.FromString(fast).SerializeToString() == library
+
+
+# ---- the readers' fast paths return what the library path returns ---------------------------
+
+
+def _library_cycle_dict(data: bytes) -> dict[str, Any] | type[Exception]:
+    try:
+        return schemas.cycle_dict(pb.ControlCycle.FromString(data))
+    except Exception as exc:  # the library's DecodeError on bytes that are not a message
+        return type(exc)
+
+
+def _fast_cycle_dict(data: bytes) -> dict[str, Any] | type[Exception]:
+    try:
+        return schemas.decode_cycle_dict(data)
+    except Exception as exc:
+        return type(exc)
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal values, keys in the same order, NaN equal to NaN and -0.0 not equal to 0.0."""
+    return repr(a) == repr(b)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    record=cycle_records(), flip=st.none() | st.tuples(st.integers(0, 10_000), st.integers(1, 255))
+)
+def test_the_fast_cycle_decoder_returns_what_the_library_path_returns(
+    record: CycleRecord, flip: tuple[int, int] | None
+) -> None:
+    """decode_cycle_dict reads the writer's layout with struct (and falls back to the library
+    for anything else): the same dict as ControlCycle.FromString + cycle_dict for any record
+    (NaN, inf, -0.0, None, extremes, long modes), also with one byte of it changed."""
+    data = schemas.encode_cycle(record)
+    if flip is not None:
+        at, mask = flip
+        damaged = bytearray(data)
+        damaged[at % len(damaged)] ^= mask
+        data = bytes(damaged)
+    assert _same(_fast_cycle_dict(data), _library_cycle_dict(data))
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    fields=st.fixed_dictionaries(
+        {},
+        optional={
+            "cycle": st.integers(0, 2**64 - 1),
+            "t": st.floats(width=64),
+            "mode": st.text(max_size=3),
+            "failsafe": st.lists(st.booleans(), max_size=5),
+            "heave_accel": st.floats(width=32),
+            "travel_in": st.lists(st.floats(width=32), max_size=5),
+            "current": st.lists(st.floats(width=64), min_size=3, max_size=5),
+            "duty": st.lists(st.floats(width=64), min_size=4, max_size=4),
+            "sent": st.booleans(),
+            "missed": st.integers(0, 2**32 - 1),
+            "sync_cycle": st.integers(0, 2**64 - 1),
+            "exec_us": st.floats(width=32),
+            "alpha": st.lists(st.floats(width=32), min_size=3, max_size=5),
+            "tire_force": st.lists(st.floats(width=32), min_size=4, max_size=4),
+        },
+    ),
+    tail=st.binary(max_size=8),
+)
+def test_the_fast_cycle_decoder_on_messages_the_writer_does_not_make(
+    fields: dict[str, Any], tail: bytes
+) -> None:
+    """Partial messages (fields absent, other lengths) as the library writes them, with
+    arbitrary bytes appended (unknown fields, damage): the fast path never returns anything
+    but what the library path returns (or raises what it raises)."""
+    data = schemas.cycle_message(fields).SerializeToString() + tail
+    assert _same(_fast_cycle_dict(data), _library_cycle_dict(data))
+
+
+def test_the_fast_cycle_decoder_takes_the_struct_path_for_what_the_daemon_writes() -> None:
+    """The fast path is not silently the fallback: the daemon's records decode without the
+    library (a ControlCycle that raises on parsing proves it is not called)."""
+    records = [_record(k, outputs=k % 4 != 0) for k in range(40)]
+    for r in records:
+        assert schemas._fast_cycle_dict(schemas.encode_cycle(r)) is not None
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    ts=st.one_of(
+        st.floats(width=64),
+        st.sampled_from([0.0, -0.0, 1e-300, 5e-324, 1e-10, 1.8e10, 1.9e10, 0.050565929123233]),
+    ),
+    us=st.integers(1, 17_000_000_000_000_000),
+)
+def test_the_bus_timestamp_in_publish_time_reads_back_as_the_same_float(ts: float, us: int) -> None:
+    """timestamp_ns gives the ns whose correctly rounded / 1e9 is the same float64, or None
+    (then the frame carries the field); SocketCAN's microsecond timestamps always fit, and so
+    does any float64 from 1e7 s on (its step is over 2 ns there: wall-clock time)."""
+    ns = schemas.timestamp_ns(ts)
+    if ns is not None:
+        assert schemas.timestamp_from_ns(ns).hex() == ts.hex()
+        assert 0 < ns < 2**64
+    elif 1e7 <= ts < 1.8e10:
+        pytest.fail(f"{ts!r} should fit in publish_time")
+    socketcan = us / 1e6  # struct timeval: whole microseconds
+    ns = schemas.timestamp_ns(socketcan)
+    assert ns is not None  # the nanosecond nearest the float's exact value
+    assert abs(Fraction(ns, 10**9) - Fraction(socketcan)) <= Fraction(1, 2 * 10**9)
+    assert schemas.timestamp_from_ns(ns).hex() == socketcan.hex()
+
+
+def test_frames_carry_the_bus_timestamp_in_publish_time_and_read_back_exactly(
+    tmp_path: Path,
+) -> None:
+    """A frame's bus timestamp is the MCAP publish_time (not a field: smaller logs) when it
+    reads back as the same float; otherwise the field. Every reader returns it bit for bit."""
+    from mcap.reader import make_reader
+
+    stamps = [1.7e9 + 0.000123, 12.345678, 0.0, -0.0, -1.5, 1e-12, 2e10, math.inf, math.nan]
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path)
+    for i, ts in enumerate(stamps):
+        rec.frame("rx", ts, 0x100 + i, bytes([i]), log_time_ns=1_000 + i)
+    rec.close()
+    got = [f.timestamp for f in read_frames(path)]
+    assert [t.hex() for t in got] == [t.hex() for t in stamps]
+    as_json = [p["timestamp"] for _, _, p in iter_mcap_json(path, ["/can/rx"])]
+    assert [t.hex() for t in as_json] == [t.hex() for t in stamps]
+    with path.open("rb") as f:
+        msgs = [(m.publish_time, m.log_time, m.data) for _, _, m in make_reader(f).iter_messages()]
+    has_field = [pb.CanFrame.FromString(d).HasField("timestamp") for _, _, d in msgs]
+    assert has_field == [False, False, True, True, True, True, True, True, True]
+    # the float nearest 1.7e9 s + 123 us is 24 ns after it (float64 steps of 238 ns there)
+    assert msgs[0][0] == 1_700_000_000_000_123_024 and msgs[1][0] == 12_345_678_000
+    assert [m[1] for m in msgs] == [1_000 + i for i in range(len(stamps))]  # log time kept
