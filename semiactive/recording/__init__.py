@@ -373,6 +373,14 @@ DecoderFor = Callable[[ChannelInfo], "tuple[str, Decoder] | None"]
 """``(kind, decoder)`` for a channel (kind ``json`` or ``protobuf``), None to skip it."""
 
 
+def schemas_module() -> Any:
+    """:mod:`.schemas` (imported on first use: the protobuf runtime is not needed to write
+    format 1)."""
+    from semiactive.recording import schemas
+
+    return schemas
+
+
 def _message_class(info: ChannelInfo) -> Any:
     """The Protobuf class of a format-2 channel (None: not one this package knows)."""
     if info.message_encoding != "protobuf":
@@ -512,30 +520,27 @@ def _frame_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
     cls = _message_class(info)
     if cls is None:
         return None
-    parse = cls.FromString
+    if cls is not schemas_module().CanFrame:
+        return None
+    fields_of = schemas_module().frame_fields
     ns_per_s = 1_000_000_000
 
     def decode(data: bytes, publish_time_ns: int) -> RecordedFrame:
         # filled through the slots: the frozen dataclass's __init__ (object.__setattr__ per
         # field, keyword parsing) was two thirds of the cost of reading a frame
-        value = parse(data)
-        payload = value.data
-        dlc = value.dlc
+        ts, ident, ext, rtr, err, fd, brs, esi, dlc, payload = fields_of(data)
         fr: RecordedFrame = _new(RecordedFrame)
-        _s_ts(
-            fr,
-            value.timestamp if value.HasField("timestamp") else publish_time_ns / ns_per_s,
-        )
-        _s_id(fr, value.id)
+        _s_ts(fr, publish_time_ns / ns_per_s if ts is None else ts)
+        _s_id(fr, ident)
         _s_data(fr, payload)
-        _s_ext(fr, value.extended)
-        _s_fd(fr, value.fd)
+        _s_ext(fr, ext)
+        _s_fd(fr, fd)
         _s_dir(fr, direction)
-        _s_rtr(fr, value.remote)
-        _s_err(fr, value.error)
+        _s_rtr(fr, rtr)
+        _s_err(fr, err)
         _s_dlc(fr, dlc if dlc != len(payload) else None)
-        _s_brs(fr, value.bitrate_switch)
-        _s_esi(fr, value.error_state_indicator)
+        _s_brs(fr, brs)
+        _s_esi(fr, esi)
         return fr
 
     return "protobuf", decode

@@ -270,9 +270,9 @@ class McapScan:
             if op == OP_MESSAGE:
                 if length < _MSG.size:
                     raise _Bad("short message")
+                if data[s] | data[s + 1] << 8 in skip:
+                    continue  # a channel not asked for: not unpacked further
                 channel_id, _, log_time, publish_time = unpack_msg(data, s)
-                if channel_id in skip:
-                    continue
                 if channel_id not in channels:
                     raise _Bad(f"message on unknown channel {channel_id}")
                 add((channel_id, log_time, publish_time, data[s + _MSG.size : e]))

@@ -416,6 +416,11 @@ _CORNERS_TAGS = (0x42, 0x10, 0x4A, 0x20, 0x52, 0x20)
 _OUTPUTS_FAST = struct.Struct("<" + "H4f" * len(OUTPUT_FIELDS))
 _OUTPUTS_FAST_TAGS = tuple(tag | 16 << 8 for tag in _OUTPUT_TAG_BYTES)
 _FAST_OUTPUTS_HEAD = _OUTPUTS_HEAD  # field 16, length 12 * 18
+if (
+    tuple(f.name for f in pb.CornerOutputs.DESCRIPTOR.fields) != OUTPUT_FIELDS
+    or len(OUTPUT_FIELDS) != 12
+):  # pragma: no cover - the unrolled decoder below names them in this order
+    raise ImportError("CornerOutputs fields changed: update _fast_cycle_dict")
 _unpack_f = _F32.unpack_from
 _unpack_d = _F64.unpack_from
 _unpack_corners = _CORNERS.unpack_from
@@ -444,7 +449,9 @@ def _uvarint(data: bytes, pos: int) -> tuple[int, int]:
 
 def _fast_cycle_dict(data: bytes) -> dict[str, Any] | None:
     """:func:`cycle_dict` of the ``ControlCycle`` in ``data`` read with ``struct`` (None when
-    the bytes are not in the layout above: decode with the library then)."""
+    the bytes are not in the layout above: decode with the library then). The values are
+    unpacked into locals and the lists built from them: a slice and a list() per array cost
+    twice as much."""
     n = len(data)
     if n < 6:
         return None
@@ -452,7 +459,11 @@ def _fast_cycle_dict(data: bytes) -> dict[str, Any] | None:
     cycle = 0
     tag = data[0]
     if tag == 0x08:
-        cycle, pos = _uvarint(data, 1)
+        b = data[1]
+        if b < 0x80:
+            cycle, pos = b, 2
+        else:
+            cycle, pos = _uvarint(data, 1)
         tag = data[pos]
     t = 0.0
     if tag == 0x11:
@@ -473,10 +484,9 @@ def _fast_cycle_dict(data: bytes) -> dict[str, Any] | None:
     # failsafe: packed bools, one byte each only if every byte is a one-byte varint
     if tag != 0x22 or data[pos + 1] != 4 or pos + 6 > n:
         return None
-    fs = data[pos + 2 : pos + 6]
-    if int.from_bytes(fs, "little") & 0x80808080:
+    f0, f1, f2, f3 = data[pos + 2 : pos + 6]
+    if (f0 | f1 | f2 | f3) & 0x80:
         return None
-    failsafe = [b != 0 for b in fs]
     pos += 6
     heave = roll = pitch = None
     tag = data[pos]
@@ -491,10 +501,10 @@ def _fast_cycle_dict(data: bytes) -> dict[str, Any] | None:
     if tag == 0x3D:
         (pitch,) = _unpack_f(data, pos + 1)
         pos += 5
-    c = _unpack_corners(data, pos)
-    if c[0] != 0x42 or c[1] != 0x10 or c[6] != 0x4A or c[7] != 0x20:
-        return None
-    if c[12] != 0x52 or c[13] != 0x20:
+    (g8, l8, x0, x1, x2, x3, g9, l9, c0, c1, c2, c3, g10, l10, d0, d1, d2, d3) = _unpack_corners(
+        data, pos
+    )
+    if (g8, l8, g9, l9, g10, l10) != _CORNERS_TAGS:
         return None
     pos += _CORNERS.size
     sent = False
@@ -527,13 +537,13 @@ def _fast_cycle_dict(data: bytes) -> dict[str, Any] | None:
         "cycle": cycle,
         "t": t,
         "mode": mode,
-        "failsafe": failsafe,
+        "failsafe": [f0 != 0, f1 != 0, f2 != 0, f3 != 0],
         "heave_accel": heave,
         "roll_rate": roll,
         "pitch_rate": pitch,
-        "travel_in": list(c[2:6]),
-        "current": list(c[8:12]),
-        "duty": list(c[14:18]),
+        "travel_in": [x0, x1, x2, x3],
+        "current": [c0, c1, c2, c3],
+        "duty": [d0, d1, d2, d3],
         "sent": sent,
         "lateness_us": lateness,
         "missed": missed,
@@ -551,13 +561,31 @@ def _fast_cycle_dict(data: bytes) -> dict[str, Any] | None:
     if v[0::5] != _OUTPUTS_FAST_TAGS:
         return None
     total = sum(v)
-    at = 1
-    for name in OUTPUT_FIELDS:
-        values: list[Any] = list(v[at : at + 4])
-        at += 5
-        if total != total:  # a NaN somewhere (or inf - inf): None where not finite
-            values = _none_for_nan(values)
-        rec[name] = values
+    if total != total:  # a NaN somewhere (or inf - inf): None where not finite
+        at = 1
+        for name in OUTPUT_FIELDS:
+            rec[name] = _none_for_nan(v[at : at + 4])
+            at += 5
+        return rec
+    (
+        _, a0, a1, a2, a3, _, b0, b1, b2, b3, _, e0, e1, e2, e3,
+        _, g0, g1, g2, g3, _, h0, h1, h2, h3, _, i0, i1, i2, i3,
+        _, j0, j1, j2, j3, _, k0, k1, k2, k3, _, m0, m1, m2, m3,
+        _, o0, o1, o2, o3, _, q0, q1, q2, q3, _, r0, r1, r2, r3,
+    ) = v  # fmt: skip
+    # the order of OUTPUT_FIELDS (a test checks it against the .proto's field numbers)
+    rec["sprung_accel"] = [a0, a1, a2, a3]
+    rec["travel"] = [b0, b1, b2, b3]
+    rec["sprung_velocity"] = [e0, e1, e2, e3]
+    rec["rattle_velocity"] = [g0, g1, g2, g3]
+    rec["rattle_accel"] = [h0, h1, h2, h3]
+    rec["unsprung_velocity"] = [i0, i1, i2, i3]
+    rec["unsprung_accel"] = [j0, j1, j2, j3]
+    rec["tire_force"] = [k0, k1, k2, k3]
+    rec["alpha_f"] = [m0, m1, m2, m3]
+    rec["alpha_s"] = [o0, o1, o2, o3]
+    rec["alpha"] = [q0, q1, q2, q3]
+    rec["force_demand"] = [r0, r1, r2, r3]
     return rec
 
 
@@ -571,3 +599,89 @@ def decode_cycle_dict(data: bytes) -> dict[str, Any]:
     if rec is not None:
         return rec
     return cycle_dict(pb.ControlCycle.FromString(data))
+
+
+FrameFields = tuple[float | None, int, bool, bool, bool, bool, bool, bool, int, bytes]
+"""``(timestamp or None, id, extended, remote, error, fd, bitrate_switch,
+error_state_indicator, dlc, data)`` of a ``CanFrame`` (timestamp None: absent)."""
+
+_FRAME_FLAG_TAGS = (0x18, 0x20, 0x28, 0x30, 0x38, 0x40)  # fields 3..8, varint bools
+
+
+def _fast_frame_fields(data: bytes) -> FrameFields | None:
+    """:func:`frame_fields` read byte by byte in the writer's layout (fields in number order,
+    bools as ``01``, dlc and data length one byte), None otherwise."""
+    n = len(data)
+    pos = 0
+    tag = data[0] if n else 0
+    ts = None
+    if tag == 0x09:
+        (ts,) = _unpack_d(data, 1)
+        pos = 9
+        tag = data[pos] if pos < n else 0
+    ident = 0
+    if tag == 0x10:
+        b = data[pos + 1]
+        if b < 0x80:
+            ident = b
+            pos += 2
+        else:
+            ident, pos = _uvarint(data, pos + 1)
+            if ident >> 32:
+                return None
+        tag = data[pos] if pos < n else 0
+    ext = rtr = err = fd = brs = esi = False
+    if 0x18 <= tag <= 0x40:  # a flag set (most frames have none)
+        flags = [False] * 6
+        for i, flag_tag in enumerate(_FRAME_FLAG_TAGS):
+            if tag == flag_tag:
+                if data[pos + 1] != 1:
+                    return None
+                flags[i] = True
+                pos += 2
+                tag = data[pos] if pos < n else 0
+        ext, rtr, err, fd, brs, esi = flags
+    dlc = 0
+    if tag == 0x48:
+        dlc = data[pos + 1]
+        if dlc >= 0x80:
+            return None
+        pos += 2
+        tag = data[pos] if pos < n else 0
+    payload = b""
+    if tag == 0x52:
+        length = data[pos + 1]
+        if length >= 0x80:
+            return None
+        pos += 2
+        payload = data[pos : pos + length]
+        pos += length
+    if pos != n:
+        return None
+    return ts, ident, ext, rtr, err, fd, brs, esi, dlc, payload
+
+
+def frame_fields(data: bytes) -> FrameFields:
+    """The fields of serialized ``CanFrame`` bytes: read directly when laid out as the writer
+    (and the library) lays them out, else through the library (whose errors it raises)."""
+    try:
+        got = _fast_frame_fields(data)
+    except IndexError:
+        got = None
+    except ValueError:  # a varint over 64 bits: the library decides
+        got = None
+    if got is not None:
+        return got
+    m = pb.CanFrame.FromString(data)
+    return (
+        m.timestamp if m.HasField("timestamp") else None,
+        m.id,
+        m.extended,
+        m.remote,
+        m.error,
+        m.fd,
+        m.bitrate_switch,
+        m.error_state_indicator,
+        m.dlc,
+        m.data,
+    )

@@ -506,3 +506,70 @@ def test_frames_carry_the_bus_timestamp_in_publish_time_and_read_back_exactly(
     # the float nearest 1.7e9 s + 123 us is 24 ns after it (float64 steps of 238 ns there)
     assert msgs[0][0] == 1_700_000_000_000_123_024 and msgs[1][0] == 12_345_678_000
     assert [m[1] for m in msgs] == [1_000 + i for i in range(len(stamps))]  # log time kept
+
+
+def _library_frame_fields(data: bytes) -> Any:
+    try:
+        m = pb.CanFrame.FromString(data)
+    except Exception as exc:
+        return type(exc)
+    ts = m.timestamp if m.HasField("timestamp") else None
+    flags = (m.extended, m.remote, m.error, m.fd, m.bitrate_switch, m.error_state_indicator)
+    return (ts, m.id, *flags, m.dlc, m.data)
+
+
+def _fast_frame_fields(data: bytes) -> Any:
+    try:
+        return schemas.frame_fields(data)
+    except Exception as exc:
+        return type(exc)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    frame=st.fixed_dictionaries(
+        {},
+        optional={
+            "timestamp": st.floats(width=64),
+            "id": st.integers(0, 2**32 - 1),
+            "extended": st.booleans(),
+            "remote": st.booleans(),
+            "error": st.booleans(),
+            "fd": st.booleans(),
+            "bitrate_switch": st.booleans(),
+            "error_state_indicator": st.booleans(),
+            "dlc": st.integers(0, 2**32 - 1),
+            "data": st.binary(max_size=200),
+        },
+    ),
+    tail=st.binary(max_size=6),
+    flip=st.none() | st.tuples(st.integers(0, 300), st.integers(1, 255)),
+)
+def test_the_fast_frame_decoder_returns_what_the_library_returns(
+    frame: dict[str, Any], tail: bytes, flip: tuple[int, int] | None
+) -> None:
+    """frame_fields reads the writer's CanFrame layout byte by byte (the library otherwise):
+    the same fields as the library for any frame (timestamp present or not, NaN, -0.0, big
+    ids and lengths, FD payloads), with bytes appended or one byte changed."""
+    data = pb.CanFrame(**frame).SerializeToString() + tail
+    if flip is not None and data:
+        damaged = bytearray(data)
+        damaged[flip[0] % len(damaged)] ^= flip[1]
+        data = bytes(damaged)
+    assert _same(_fast_frame_fields(data), _library_frame_fields(data))
+
+
+def test_the_fast_frame_decoder_takes_its_path_for_what_the_recorder_writes(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path)
+    rec.frame("rx", 1.7e9 + 0.5, 0x7FF, bytes(8), dlc=8, log_time_ns=1)
+    rec.frame("tx", 12.0, 0x18FF0001, bytes(64), is_extended=True, is_fd=True, log_time_ns=2)
+    rec.frame("rx", 13.0, 0x123, b"", is_remote=True, dlc=8, log_time_ns=3)
+    rec.close()
+    from semiactive.recording.scan import McapScan
+
+    payloads = [m[3] for m in McapScan(path, topics=frozenset({"/can/rx", "/can/tx"})).messages()]
+    assert len(payloads) == 3
+    assert all(schemas._fast_frame_fields(d) is not None for d in payloads)
