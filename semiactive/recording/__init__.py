@@ -367,8 +367,9 @@ class McapRecorder:
 # ---------------------------------------------------------------------------------------------
 # Readers
 
-Decoder = Callable[[bytes, int], Any]
-"""``decode(data, publish_time_ns) -> value`` for the messages of one channel."""
+Decoder = Callable[[bytes, int, int], Any]
+"""``decode(data, log_time_ns, publish_time_ns) -> value`` for the messages of one channel
+(None: skip the message)."""
 DecoderFor = Callable[[ChannelInfo], "tuple[str, Decoder] | None"]
 """``(kind, decoder)`` for a channel (kind ``json`` or ``protobuf``), None to skip it."""
 
@@ -415,44 +416,46 @@ def _iter_decoded(
     decoder_for: DecoderFor,
     *,
     allow_truncated: bool,
-) -> Iterator[tuple[str, int, Any]]:
-    """``(topic, log_time_ns, decoded)`` for the messages on ``topics``, each decoded by the
-    decoder ``decoder_for`` gives for its channel. A message that does not decode counts as
-    damage where it is (like a chunk failing its CRC).
+) -> Iterator[Any]:
+    """The messages on ``topics``, each decoded by the decoder ``decoder_for`` gives for its
+    channel (those it decodes to None skipped). A message that does not decode counts as
+    damage where it is (like a chunk failing its CRC). One loop over the scanner's chunks
+    (lists of messages): a generator level per message is a fifth of reading a frame.
     """
     p = Path(path)
     _check_file(p)
     wanted = frozenset(topics)
     scan = McapScan(p, topics=wanted)
     plans: dict[int, tuple[str, str, Decoder] | None] = {}
-    for channel_id, log_time, publish_time, data in scan.messages():
-        if channel_id in plans:
-            plan = plans[channel_id]
-        else:
-            info = scan.channels[channel_id]
-            dec = decoder_for(info) if info.topic in wanted else None
-            plan = (info.topic, dec[0], dec[1]) if dec is not None else None
-            plans[channel_id] = plan
-        if plan is None:
-            continue
-        topic, kind, decode = plan
-        try:
-            value = decode(data, publish_time)
-        except Exception as exc:  # json/protobuf/our converters on a damaged payload
-            if allow_truncated:
-                return
-            raise RecordingError(
-                f"{p}: corrupted MCAP: undecodable {kind} message on {topic} "
-                f"({type(exc).__name__}: {exc})"
-            ) from None
-        yield topic, log_time, value
+    for batch in scan.message_batches():
+        for channel_id, log_time, publish_time, data in batch:
+            if channel_id in plans:
+                plan = plans[channel_id]
+            else:
+                info = scan.channels[channel_id]
+                dec = decoder_for(info) if info.topic in wanted else None
+                plan = (info.topic, dec[0], dec[1]) if dec is not None else None
+                plans[channel_id] = plan
+            if plan is None:
+                continue
+            try:
+                value = plan[2](data, log_time, publish_time)
+            except Exception as exc:  # json/protobuf/our converters on a damaged payload
+                if allow_truncated:
+                    return
+                raise RecordingError(
+                    f"{p}: corrupted MCAP: undecodable {plan[1]} message on {plan[0]} "
+                    f"({type(exc).__name__}: {exc})"
+                ) from None
+            if value is not None:
+                yield value
     if scan.damage is not None and not allow_truncated:
         _raise_damage(scan)
     if not scan.data_end and scan.damage is None and not allow_truncated:
         _raise_damage(scan)  # a footer without a data-end record before it
 
 
-def _json_object(data: bytes, publish_time_ns: int) -> dict[str, Any]:
+def _json_object(data: bytes, log_time_ns: int, publish_time_ns: int) -> dict[str, Any]:
     value = json.loads(data)
     if not isinstance(value, dict):
         raise ValueError("a JSON record that is not an object")
@@ -471,12 +474,12 @@ def _json_shape_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
     parse = cls.FromString
     topic = info.topic
     if topic in (TOPIC_CAN_RX, TOPIC_CAN_TX):
-        return "protobuf", lambda data, pub: schemas.frame_dict(parse(data), pub)
+        return "protobuf", lambda data, log, pub: schemas.frame_dict(parse(data), pub)
     if topic == TOPIC_CYCLE:
         return "protobuf", _cycle_decoder_for(cls)
     if topic == TOPIC_EVENTS:
-        return "protobuf", lambda data, pub: schemas.event_dict(parse(data))
-    return "protobuf", lambda data, pub: schemas.status_dict(parse(data))
+        return "protobuf", lambda data, log, pub: schemas.event_dict(parse(data))
+    return "protobuf", lambda data, log, pub: schemas.status_dict(parse(data))
 
 
 def iter_mcap_json(
@@ -485,7 +488,16 @@ def iter_mcap_json(
     """Yield ``(topic, log_time_ns, payload)`` of the messages on ``topics``, in file order,
     each payload in format 1's JSON shape (format 2's Protobuf messages converted; frames' data
     in hex). Damage: see the module docstring."""
-    yield from _iter_decoded(path, topics, _json_shape_decoder, allow_truncated=allow_truncated)
+
+    def with_topic(info: ChannelInfo) -> tuple[str, Decoder] | None:
+        dec = _json_shape_decoder(info)
+        if dec is None:
+            return None
+        kind, decode = dec
+        topic = info.topic
+        return kind, lambda data, log, pub: (topic, log, decode(data, log, pub))
+
+    yield from _iter_decoded(path, topics, with_topic, allow_truncated=allow_truncated)
 
 
 def _frame_from_payload(payload: Mapping[str, Any], direction: Direction) -> RecordedFrame:
@@ -516,7 +528,7 @@ _new = object.__new__
 def _frame_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
     direction: Direction = "rx" if info.topic == TOPIC_CAN_RX else "tx"
     if info.message_encoding == "json":
-        return "json", lambda data, pub: _frame_from_payload(json.loads(data), direction)
+        return "json", lambda data, log, pub: _frame_from_payload(json.loads(data), direction)
     cls = _message_class(info)
     if cls is None:
         return None
@@ -525,7 +537,7 @@ def _frame_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
     fields_of = schemas_module().frame_fields
     ns_per_s = 1_000_000_000
 
-    def decode(data: bytes, publish_time_ns: int) -> RecordedFrame:
+    def decode(data: bytes, log_time_ns: int, publish_time_ns: int) -> RecordedFrame:
         # filled through the slots: the frozen dataclass's __init__ (object.__setattr__ per
         # field, keyword parsing) was two thirds of the cost of reading a frame
         ts, ident, ext, rtr, err, fd, brs, esi, dlc, payload = fields_of(data)
@@ -561,10 +573,13 @@ def read_frames(
     dirs = set(directions)
     if p.suffix.lower() == ".mcap":
         topics = [t for d, t in (("rx", TOPIC_CAN_RX), ("tx", TOPIC_CAN_TX)) if d in dirs]
-        for _, _, fr in _iter_decoded(p, topics, _frame_decoder, allow_truncated=allow_truncated):
-            if fr.is_error and not include_error_frames:
-                continue
-            yield fr
+        frames: Iterator[RecordedFrame] = _iter_decoded(
+            p, topics, _frame_decoder, allow_truncated=allow_truncated
+        )
+        if include_error_frames:
+            yield from frames
+        else:
+            yield from (fr for fr in frames if not fr.is_error)
         return
     yield from _read_can_log(p, dirs, include_error_frames)
 
@@ -616,14 +631,26 @@ def _cycle_decoder_for(cls: Any) -> Decoder:
 
     if cls is schemas.ControlCycle:  # the struct fast path (falls back to the library)
         decode_cycle = schemas.decode_cycle_dict
-        return lambda data, pub: decode_cycle(data)
+
+        def decode(data: bytes, log_time_ns: int, publish_time_ns: int) -> dict[str, Any]:
+            rec = decode_cycle(data)
+            rec["log_time_ns"] = log_time_ns  # not a field of ControlCycle
+            return rec
+
+        return decode
     parse = cls.FromString
-    return lambda data, pub: schemas.cycle_dict(parse(data))
+    return lambda data, log, pub: {**schemas.cycle_dict(parse(data)), "log_time_ns": log}
+
+
+def _json_cycle(data: bytes, log_time_ns: int, publish_time_ns: int) -> dict[str, Any]:
+    rec = _json_object(data, log_time_ns, publish_time_ns)
+    rec.setdefault("log_time_ns", log_time_ns)
+    return rec
 
 
 def _cycle_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
     if info.message_encoding == "json":
-        return "json", _json_object
+        return "json", _json_cycle
     cls = _message_class(info)
     return None if cls is None else ("protobuf", _cycle_decoder_for(cls))
 
@@ -631,11 +658,7 @@ def _cycle_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
 def read_cycles(path: str | Path, *, allow_truncated: bool = False) -> Iterator[dict[str, Any]]:
     """Control-cycle records of an MCAP recording (the :meth:`CycleRecord.as_json` shape), with
     ``log_time_ns`` added."""
-    for _, log_time, payload in _iter_decoded(
-        path, [TOPIC_CYCLE], _cycle_decoder, allow_truncated=allow_truncated
-    ):
-        payload.setdefault("log_time_ns", log_time)
-        yield payload
+    return _iter_decoded(path, [TOPIC_CYCLE], _cycle_decoder, allow_truncated=allow_truncated)
 
 
 def read_events(path: str | Path, *, allow_truncated: bool = False) -> Iterator[dict[str, Any]]:
@@ -756,7 +779,7 @@ def inspect(path: str | Path) -> LogInspection:
         decode = decoders[channel_id]
         if decode is not None:
             try:
-                decode(data, publish_time)
+                decode(data, log_time, publish_time)
             except Exception:  # counted: the payload does not match its schema
                 bad[info.topic] = bad.get(info.topic, 0) + 1
                 continue

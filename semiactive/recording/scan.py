@@ -54,6 +54,7 @@ record to skip (skipping it would silently drop, e.g., a chunk whose opcode bit 
 
 _REC = struct.Struct("<BQ")  # opcode, content length
 _MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_MSG_HEAD = struct.Struct("<BQHIQQ")  # a message record: opcode, length, then _MSG
 _U16 = struct.Struct("<H")
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
@@ -101,6 +102,12 @@ class McapScan:
     def messages(self) -> Iterator[tuple[int, int, int, bytes]]:
         """``(channel_id, log_time_ns, publish_time_ns, data)`` of every message readable, in
         file order."""
+        for batch in self.message_batches():
+            yield from batch
+
+    def message_batches(self) -> Iterator[list[tuple[int, int, int, bytes]]]:
+        """:meth:`messages` a chunk at a time (a list per chunk, or per message outside
+        chunks)."""
         p = self.path
         try:
             f = open(p, "rb")  # noqa: SIM115 - closed below (a generator: no with across yields)
@@ -131,7 +138,7 @@ class McapScan:
         self.damage = f"{why} at byte {offset} of {self.bytes_total}"
         self.truncated = truncated
 
-    def _walk(self, buf: mmap.mmap | bytes) -> Iterator[tuple[int, int, int, bytes]]:
+    def _walk(self, buf: mmap.mmap | bytes) -> Iterator[list[tuple[int, int, int, bytes]]]:
         size = len(buf)
         head = bytes(buf[: len(MAGIC)])
         if head != MAGIC:
@@ -168,11 +175,13 @@ class McapScan:
                 return
             try:
                 if op == OP_CHUNK:
-                    yield from self._chunk(buf, start, end)
+                    batch = self._chunk(buf, start, end)
+                    if batch:
+                        yield batch
                 elif op == OP_MESSAGE:
                     m = self._message(buf, start, end)
                     if m[0] not in self._skip:
-                        yield m
+                        yield [m]
                 elif op in (OP_SCHEMA, OP_CHANNEL):
                     self._definition(op, buf, start, end)
                 elif op == OP_METADATA:
@@ -259,9 +268,26 @@ class McapScan:
         unpack_rec = _REC.unpack_from
         unpack_msg = _MSG.unpack_from
         channels, skip = self.channels, self._skip
+        unpack_head = _MSG_HEAD.unpack_from
+        head_size = _MSG_HEAD.size
         while pos < n:
             if pos + 9 > n:
                 raise _Bad("record header cut short inside a chunk")
+            if data[pos] == OP_MESSAGE and pos + head_size <= n:
+                # the usual record: its header and the message's in one unpack
+                _, length, channel_id, _, log_time, publish_time = unpack_head(data, pos)
+                s = pos + 9
+                pos = e = s + length
+                if e > n:
+                    raise _Bad("record runs past the end of its chunk")
+                if length < _MSG.size:
+                    raise _Bad("short message")
+                if channel_id in skip:
+                    continue
+                if channel_id not in channels:
+                    raise _Bad(f"message on unknown channel {channel_id}")
+                add((channel_id, log_time, publish_time, data[s + _MSG.size : e]))
+                continue
             op, length = unpack_rec(data, pos)
             s = pos + 9
             pos = e = s + length
