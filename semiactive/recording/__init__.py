@@ -514,15 +514,57 @@ def _frame_from_payload(payload: Mapping[str, Any], direction: Direction) -> Rec
     )
 
 
-def _slot_setters() -> tuple[Callable[[Any, Any], None], ...]:
-    names = [f.name for f in dataclasses.fields(RecordedFrame)]
-    return tuple(RecordedFrame.__dict__[n].__set__ for n in names)
-
-
-(_s_ts, _s_id, _s_data, _s_ext, _s_fd, _s_dir, _s_rtr, _s_err, _s_dlc, _s_brs, _s_esi) = (
-    _slot_setters()
+_FRAME_FIELDS = (
+    "timestamp",
+    "arbitration_id",
+    "data",
+    "is_extended",
+    "is_fd",
+    "direction",
+    "is_remote",
+    "is_error",
+    "dlc",
+    "bitrate_switch",
+    "error_state_indicator",
 )
-_new = object.__new__
+if tuple(f.name for f in dataclasses.fields(RecordedFrame)) != _FRAME_FIELDS:  # pragma: no cover
+    raise ImportError("RecordedFrame's fields changed: update _FrameBuilder")
+
+
+class _FrameBuilder:
+    """Builds a :class:`RecordedFrame` at a third of the cost of its own ``__init__`` (a frozen
+    dataclass sets every field through ``object.__setattr__``): a plain class with the same
+    slots, filled positionally, whose instance then becomes a RecordedFrame by ``__class__``
+    assignment (allowed between classes of the same slot layout). What comes out is an
+    ordinary RecordedFrame: frozen, same equality and hash (a test checks)."""
+
+    __slots__ = RecordedFrame.__slots__
+
+    def __init__(
+        self,
+        timestamp: float,
+        arbitration_id: int,
+        data: bytes,
+        is_extended: bool,
+        is_fd: bool,
+        direction: Direction,
+        is_remote: bool,
+        is_error: bool,
+        dlc: int | None,
+        bitrate_switch: bool,
+        error_state_indicator: bool,
+    ) -> None:
+        self.timestamp = timestamp
+        self.arbitration_id = arbitration_id
+        self.data = data
+        self.is_extended = is_extended
+        self.is_fd = is_fd
+        self.direction = direction
+        self.is_remote = is_remote
+        self.is_error = is_error
+        self.dlc = dlc
+        self.bitrate_switch = bitrate_switch
+        self.error_state_indicator = error_state_indicator
 
 
 def _frame_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
@@ -538,22 +580,23 @@ def _frame_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
     ns_per_s = 1_000_000_000
 
     def decode(data: bytes, log_time_ns: int, publish_time_ns: int) -> RecordedFrame:
-        # filled through the slots: the frozen dataclass's __init__ (object.__setattr__ per
-        # field, keyword parsing) was two thirds of the cost of reading a frame
         ts, ident, ext, rtr, err, fd, brs, esi, dlc, payload = fields_of(data)
-        fr: RecordedFrame = _new(RecordedFrame)
-        _s_ts(fr, publish_time_ns / ns_per_s if ts is None else ts)
-        _s_id(fr, ident)
-        _s_data(fr, payload)
-        _s_ext(fr, ext)
-        _s_fd(fr, fd)
-        _s_dir(fr, direction)
-        _s_rtr(fr, rtr)
-        _s_err(fr, err)
-        _s_dlc(fr, dlc if dlc != len(payload) else None)
-        _s_brs(fr, brs)
-        _s_esi(fr, esi)
-        return fr
+        fr: Any = _FrameBuilder(
+            publish_time_ns / ns_per_s if ts is None else ts,
+            ident,
+            payload,
+            ext,
+            fd,
+            direction,
+            rtr,
+            err,
+            dlc if dlc != len(payload) else None,
+            brs,
+            esi,
+        )
+        fr.__class__ = RecordedFrame
+        frame: RecordedFrame = fr
+        return frame
 
     return "protobuf", decode
 

@@ -666,10 +666,8 @@ def frame_fields(data: bytes) -> FrameFields:
     (and the library) lays them out, else through the library (whose errors it raises)."""
     try:
         got = _fast_frame_fields(data)
-    except IndexError:
-        got = None
-    except ValueError:  # a varint over 64 bits: the library decides
-        got = None
+    except (IndexError, ValueError, struct.error):  # cut short, a varint over 64 bits
+        got = None  # the library decides
     if got is not None:
         return got
     m = pb.CanFrame.FromString(data)

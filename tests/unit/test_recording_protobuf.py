@@ -573,3 +573,21 @@ def test_the_fast_frame_decoder_takes_its_path_for_what_the_recorder_writes(
     payloads = [m[3] for m in McapScan(path, topics=frozenset({"/can/rx", "/can/tx"})).messages()]
     assert len(payloads) == 3
     assert all(schemas._fast_frame_fields(d) is not None for d in payloads)
+
+
+def test_frames_read_are_ordinary_frozen_recorded_frames(tmp_path: Path) -> None:
+    """The reader builds frames through a twin class (then __class__ = RecordedFrame): they
+    are RecordedFrames like any other: frozen, equal and hashed as constructed ones."""
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path)
+    rec.frame("tx", 1.7e9 + 0.25, 0x100, b"\x01\x02", log_time_ns=5)
+    rec.close()
+    [fr] = read_frames(path)
+    assert type(fr) is RecordedFrame
+    made = RecordedFrame(
+        timestamp=1.7e9 + 0.25, arbitration_id=0x100, data=b"\x01\x02", direction="tx"
+    )
+    assert fr == made and hash(fr) == hash(made) and {fr: 1}[made] == 1
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fr.arbitration_id = 5  # type: ignore[misc]
+    assert dataclasses.replace(fr, dlc=8).dlc == 8 and dataclasses.asdict(fr)["direction"] == "tx"
