@@ -27,9 +27,13 @@ format 2). Float widths per field are chosen in the .proto (decoded CAN signals 
 states float32, time and commands float64): what is read back equals what was written to within
 float32 rounding on those fields, far below one LSB of the CAN signals they come from.
 
-The frame's ``timestamp`` is its bus timestamp [s]; the MCAP ``log_time`` is nanoseconds on the
-writer's clock. The recorder is not thread-safe and not rate-limited: the daemon wraps it in its
-own queue and writer thread (:mod:`semiactive.daemon.logwriter`), which also does the encoding.
+A frame's bus timestamp [s] (``RecordedFrame.timestamp``) is, in format 2, the MCAP message's
+``publish_time`` [ns] (what it is for: the time the message was on the bus; Foxglove shows it
+as the message's publish time), and ``CanFrame.timestamp`` is absent; the field is written
+only for a timestamp the nanoseconds would not give back bit for bit (<= 0, NaN, inf, finer
+than 1 ns below ~1e7 s). The MCAP ``log_time`` is nanoseconds on the writer's clock. The
+recorder is not thread-safe and not rate-limited: the daemon wraps it in its own queue and
+writer thread (:mod:`semiactive.daemon.logwriter`), which also does the encoding.
 
 Damaged files (issue 14 item 10): a SIGKILLed writer leaves a file without summary and footer,
 cut anywhere. The readers (:mod:`.scan`, not ``mcap``'s own readers) read it record by record

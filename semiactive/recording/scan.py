@@ -54,7 +54,8 @@ record to skip (skipping it would silently drop, e.g., a chunk whose opcode bit 
 
 _REC = struct.Struct("<BQ")  # opcode, content length
 _MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
-_MSG_HEAD = struct.Struct("<BQHIQQ")  # a message record: opcode, length, then _MSG
+_MSG_HEAD = struct.Struct("<BQH")  # a message record: opcode, length, channel id
+_TIMES = struct.Struct("<QQ")  # a message's log and publish times
 _U16 = struct.Struct("<H")
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
@@ -269,13 +270,15 @@ class McapScan:
         unpack_msg = _MSG.unpack_from
         channels, skip = self.channels, self._skip
         unpack_head = _MSG_HEAD.unpack_from
-        head_size = _MSG_HEAD.size
+        unpack_times = _TIMES.unpack_from
+        head_size = _MSG_HEAD.size + _MSG.size - 2  # the whole message header is there
         while pos < n:
             if pos + 9 > n:
                 raise _Bad("record header cut short inside a chunk")
             if data[pos] == OP_MESSAGE and pos + head_size <= n:
-                # the usual record: its header and the message's in one unpack
-                _, length, channel_id, _, log_time, publish_time = unpack_head(data, pos)
+                # the usual record: opcode, length and channel in one unpack, the times only
+                # for a channel asked for
+                _, length, channel_id = unpack_head(data, pos)
                 s = pos + 9
                 pos = e = s + length
                 if e > n:
@@ -286,6 +289,7 @@ class McapScan:
                     continue
                 if channel_id not in channels:
                     raise _Bad(f"message on unknown channel {channel_id}")
+                log_time, publish_time = unpack_times(data, s + 6)
                 add((channel_id, log_time, publish_time, data[s + _MSG.size : e]))
                 continue
             op, length = unpack_rec(data, pos)

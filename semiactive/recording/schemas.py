@@ -533,7 +533,44 @@ def _fast_cycle_dict(data: bytes) -> dict[str, Any] | None:
     if tag == 0x7D:
         (exec_us,) = _unpack_f(data, pos + 1)
         pos += 5
-    rec: dict[str, Any] = {
+    if pos == n:  # no control step ran: no outputs
+        return {
+            "cycle": cycle,
+            "t": t,
+            "mode": mode,
+            "failsafe": [f0 != 0, f1 != 0, f2 != 0, f3 != 0],
+            "heave_accel": heave,
+            "roll_rate": roll,
+            "pitch_rate": pitch,
+            "travel_in": [x0, x1, x2, x3],
+            "current": [c0, c1, c2, c3],
+            "duty": [d0, d1, d2, d3],
+            "sent": sent,
+            "lateness_us": lateness,
+            "missed": missed,
+            "sync_cycle": sync,
+            "exec_us": exec_us,
+        }
+    if data[pos : pos + len(_FAST_OUTPUTS_HEAD)] != _FAST_OUTPUTS_HEAD:
+        return None
+    pos += len(_FAST_OUTPUTS_HEAD)
+    if pos + _OUTPUTS_FAST.size != n:
+        return None
+    v = _unpack_outputs(data, pos)
+    if v[0::5] != _OUTPUTS_FAST_TAGS:
+        return None
+    total = sum(v)
+    if total != total:  # a NaN somewhere (or inf - inf): None where not finite
+        v = tuple(None if x != x else x for x in v)
+    (
+        _, a0, a1, a2, a3, _, b0, b1, b2, b3, _, e0, e1, e2, e3,
+        _, g0, g1, g2, g3, _, h0, h1, h2, h3, _, i0, i1, i2, i3,
+        _, j0, j1, j2, j3, _, k0, k1, k2, k3, _, m0, m1, m2, m3,
+        _, o0, o1, o2, o3, _, q0, q1, q2, q3, _, r0, r1, r2, r3,
+    ) = v  # fmt: skip
+    # one dict display (sized once): the keys in cycle_dict's order, the outputs in the
+    # order of OUTPUT_FIELDS (checked at import against the .proto's CornerOutputs)
+    return {
         "cycle": cycle,
         "t": t,
         "mode": mode,
@@ -549,44 +586,19 @@ def _fast_cycle_dict(data: bytes) -> dict[str, Any] | None:
         "missed": missed,
         "sync_cycle": sync,
         "exec_us": exec_us,
+        "sprung_accel": [a0, a1, a2, a3],
+        "travel": [b0, b1, b2, b3],
+        "sprung_velocity": [e0, e1, e2, e3],
+        "rattle_velocity": [g0, g1, g2, g3],
+        "rattle_accel": [h0, h1, h2, h3],
+        "unsprung_velocity": [i0, i1, i2, i3],
+        "unsprung_accel": [j0, j1, j2, j3],
+        "tire_force": [k0, k1, k2, k3],
+        "alpha_f": [m0, m1, m2, m3],
+        "alpha_s": [o0, o1, o2, o3],
+        "alpha": [q0, q1, q2, q3],
+        "force_demand": [r0, r1, r2, r3],
     }
-    if pos == n:
-        return rec
-    if data[pos : pos + len(_FAST_OUTPUTS_HEAD)] != _FAST_OUTPUTS_HEAD:
-        return None
-    pos += len(_FAST_OUTPUTS_HEAD)
-    if pos + _OUTPUTS_FAST.size != n:
-        return None
-    v = _unpack_outputs(data, pos)
-    if v[0::5] != _OUTPUTS_FAST_TAGS:
-        return None
-    total = sum(v)
-    if total != total:  # a NaN somewhere (or inf - inf): None where not finite
-        at = 1
-        for name in OUTPUT_FIELDS:
-            rec[name] = _none_for_nan(v[at : at + 4])
-            at += 5
-        return rec
-    (
-        _, a0, a1, a2, a3, _, b0, b1, b2, b3, _, e0, e1, e2, e3,
-        _, g0, g1, g2, g3, _, h0, h1, h2, h3, _, i0, i1, i2, i3,
-        _, j0, j1, j2, j3, _, k0, k1, k2, k3, _, m0, m1, m2, m3,
-        _, o0, o1, o2, o3, _, q0, q1, q2, q3, _, r0, r1, r2, r3,
-    ) = v  # fmt: skip
-    # the order of OUTPUT_FIELDS (a test checks it against the .proto's field numbers)
-    rec["sprung_accel"] = [a0, a1, a2, a3]
-    rec["travel"] = [b0, b1, b2, b3]
-    rec["sprung_velocity"] = [e0, e1, e2, e3]
-    rec["rattle_velocity"] = [g0, g1, g2, g3]
-    rec["rattle_accel"] = [h0, h1, h2, h3]
-    rec["unsprung_velocity"] = [i0, i1, i2, i3]
-    rec["unsprung_accel"] = [j0, j1, j2, j3]
-    rec["tire_force"] = [k0, k1, k2, k3]
-    rec["alpha_f"] = [m0, m1, m2, m3]
-    rec["alpha_s"] = [o0, o1, o2, o3]
-    rec["alpha"] = [q0, q1, q2, q3]
-    rec["force_demand"] = [r0, r1, r2, r3]
-    return rec
 
 
 def decode_cycle_dict(data: bytes) -> dict[str, Any]:
