@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import struct
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -580,11 +581,18 @@ def _frame_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
         return None
     if cls is not schemas_module().CanFrame:
         return None
-    fields_of = schemas_module().frame_fields
+    fast = schemas_module()._fast_frame_fields
+    library = schemas_module().frame_fields
+    errors = (IndexError, ValueError, struct.error)
     ns_per_s = 1_000_000_000
 
     def decode(data: bytes, log_time_ns: int, publish_time_ns: int) -> RecordedFrame:
-        ts, ident, ext, rtr, err, fd, brs, esi, dlc, payload = fields_of(data)
+        # schemas.frame_fields inlined (a call less per frame)
+        try:
+            got = fast(data)
+        except errors:
+            got = None
+        ts, ident, ext, rtr, err, fd, brs, esi, dlc, payload = library(data) if got is None else got
         fr: Any = _FrameBuilder(
             publish_time_ns / ns_per_s if ts is None else ts,
             ident,
@@ -677,10 +685,18 @@ def _cycle_decoder_for(cls: Any) -> Decoder:
     from semiactive.recording import schemas
 
     if cls is schemas.ControlCycle:  # the struct fast path (falls back to the library)
-        decode_cycle = schemas.decode_cycle_dict
+        fast = schemas._fast_cycle_dict
+        library = schemas.decode_cycle_dict
+        errors = (IndexError, ValueError, struct.error)
 
         def decode(data: bytes, log_time_ns: int, publish_time_ns: int) -> dict[str, Any]:
-            rec = decode_cycle(data)
+            # schemas.decode_cycle_dict inlined (a call less per cycle)
+            try:
+                rec = fast(data)
+            except errors:
+                rec = None
+            if rec is None:
+                rec = library(data)  # the library's decoding, or its error
             rec["log_time_ns"] = log_time_ns  # not a field of ControlCycle
             return rec
 

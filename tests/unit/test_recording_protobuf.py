@@ -591,3 +591,22 @@ def test_frames_read_are_ordinary_frozen_recorded_frames(tmp_path: Path) -> None
     with pytest.raises(dataclasses.FrozenInstanceError):
         fr.arbitration_id = 5  # type: ignore[misc]
     assert dataclasses.replace(fr, dlc=8).dlc == 8 and dataclasses.asdict(fr)["direction"] == "tx"
+
+
+def test_the_readers_fall_back_to_the_library_for_other_layouts(tmp_path: Path) -> None:
+    """A partial cycle (no failsafe array) and a frame with a 200-byte payload are not in the
+    fast layouts: read_cycles / read_frames decode them with the library, same values."""
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path)
+    rec.cycle({"cycle": 3, "mode": "INIT", "alpha": [0.5, math.nan]}, log_time_ns=7)
+    rec.frame("rx", 2.5, 0x7FF, bytes(range(200)), log_time_ns=8)  # data length >= 0x80
+    rec.close()
+    from semiactive.recording.scan import McapScan
+
+    raw = [m[3] for m in McapScan(path).messages()]
+    assert schemas._fast_cycle_dict(raw[0]) is None and schemas._fast_frame_fields(raw[1]) is None
+    [cyc] = read_cycles(path)
+    expected = {**schemas.cycle_dict(pb.ControlCycle.FromString(raw[0])), "log_time_ns": 7}
+    assert _same(cyc, expected) and cyc["alpha"] == [0.5, None]
+    [fr] = read_frames(path)
+    assert fr.data == bytes(range(200)) and fr.timestamp == 2.5 and fr.arbitration_id == 0x7FF
