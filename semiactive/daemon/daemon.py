@@ -38,9 +38,9 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import can
 
@@ -50,6 +50,7 @@ from semiactive.control.damper_map import DamperMap
 from semiactive.control.pipeline import CornerResult
 from semiactive.daemon import frames_io, freshness
 from semiactive.daemon.bus import SEND_FAILURES_PER_SECOND_FOR_REOPEN, BusFactory, BusLink
+from semiactive.daemon.busmon import BusMonitor, Evidence
 from semiactive.daemon.health import HealthMonitor, Transition
 from semiactive.daemon.logwriter import RunLog
 from semiactive.daemon.ratekeeper import (
@@ -63,9 +64,12 @@ from semiactive.daemon.ratekeeper import (
 from semiactive.daemon.sdnotify import SdNotifier
 from semiactive.errors import UserError
 from semiactive.firmware_interface.codec import Database
-from semiactive.firmware_interface.frames import ControllerMode
+from semiactive.firmware_interface.frames import BusHealth, ControllerMode
 from semiactive.firmware_interface.secoc import SecOCKey
 from semiactive.recording import CycleRecord
+
+if TYPE_CHECKING:  # imported by the CLI only with --live (the daemon's import path stays lean)
+    from semiactive.daemon.live import LiveView
 
 log = logging.getLogger("semiactive.daemon")
 
@@ -73,6 +77,8 @@ STATS_INTERVAL_S = 60.0
 FRESHNESS_CHECK_S = 0.5
 """How often the SecOC freshness reserve is looked at (a reserve lasts 10 s at 1 kHz)."""
 """How often the running daemon logs its cycle/lateness statistics."""
+LOSS_EVENT_INTERVAL_S = 1.0
+"""Frames lost (socket drops, counter gaps): at most one ``loss`` event this often."""
 
 OVERLOAD_WINDOW_S = 5.0
 """Timer trigger: how often the share of missed deadlines is checked."""
@@ -118,6 +124,23 @@ class RunSummary:
     bus_failures: int = 0
     bus_reopens: int = 0
     error_frames: int = 0
+    own_echoes: int = 0
+    """Frames this daemon sent that came back to it (``receive_own_messages``): not received."""
+    rejections: dict[str, int] = field(default_factory=dict)
+    """Rejected frames by ``"MESSAGE:reason"`` (``<unknown>`` for IDs not in the DBC)."""
+    socket_drops: int = 0
+    """Frames the kernel dropped from the full receive queue (SocketCAN ``SO_RXQ_OVFL``)."""
+    frames_missed: dict[str, int] = field(default_factory=dict)
+    """Frames missed according to each protected message's rolling counter (and, in lockstep,
+    SYNC frames by the cycle numbers they skipped)."""
+    foreign_frames: int = 0
+    """Frames of the controller's own messages sent by another node."""
+    bus_alarms: int = 0
+    """Times the bus alarm was raised (FAILSAFE while it lasts)."""
+    bus_evidence: dict[str, int] = field(default_factory=dict)
+    """What raised or held the bus alarm, by ``"<kind> <MESSAGE>"``."""
+    heave_residual_ratio_max: float = 0.0
+    """Largest IMU heave residual over its plausibility bound seen (1 = the bound)."""
     backup_cycles: int = 0
     """imu trigger: cycles the backup timer ran because no IMU frame came."""
     cycle_errors: int = 0
@@ -138,6 +161,8 @@ class RunSummary:
     """Of ``log_dropped``: still queued when ``logging.close_timeout`` ran out at stop."""
     log_close_seconds: float | None = None
     log_failed: str | None = None
+    live: dict[str, int] = field(default_factory=dict)
+    """``--live``: records queued, sent, dropped (queue full) by the live view."""
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -154,7 +179,12 @@ class RunSummary:
         return (
             f"{self.cycles} cycles ({self.missed_deadlines} missed deadlines{lat_text}), "
             f"frames sent={self.frames_sent} received={self.frames_received} "
-            f"rejected={self.frames_rejected}, send failures {self.send_failures}, "
+            f"rejected={self.frames_rejected}{_counts(self.rejections)}, "
+            f"lost: {self.socket_drops} dropped by the socket queue, "
+            f"{sum(self.frames_missed.values())} missed by counter gaps"
+            f"{_counts(self.frames_missed)}, bus alarms {self.bus_alarms}"
+            f"{_counts(self.bus_evidence)} (foreign frames {self.foreign_frames}), "
+            f"send failures {self.send_failures}, "
             f"bus reopens {self.bus_reopens}, final mode {self.mode}; "
             f"log: {logs} ({self.log_records} records, {self.log_dropped} dropped"
             + (
@@ -169,7 +199,19 @@ class RunSummary:
             )
             + (f", FAILED: {self.log_failed}" if self.log_failed else "")
             + ")"
+            + (
+                f"; live view: {self.live.get('sent', 0)} messages sent, "
+                f"{self.live.get('dropped', 0)} dropped"
+                if self.live
+                else ""
+            )
         )
+
+
+def _counts(counts: dict[str, int]) -> str:
+    """`` (a 3, b 1)`` of the non-zero counts, "" if none."""
+    parts = [f"{k} {n}" for k, n in sorted(counts.items()) if n]
+    return f" ({', '.join(parts)})" if parts else ""
 
 
 @dataclass(frozen=True)
@@ -208,6 +250,26 @@ def load_all(cfg: Config) -> Loaded:
     )
 
 
+def recorded_inputs(cfg: Config, loaded: Loaded) -> dict[str, str]:
+    """The recording metadata that lets ``semiactive replay`` rebuild this run's controller:
+    ``config_json`` (the effective config), ``damper_map_text`` and ``dbc_text`` (the files'
+    contents as loaded; empty where a file cannot be read back)."""
+    from semiactive.damper_file import damper_map_path
+    from semiactive.firmware_interface.codec import resolve_dbc
+
+    def text(path: Path) -> str:
+        try:
+            return path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError):
+            return ""
+
+    return {
+        "config_json": cfg.model_dump_json(),
+        "damper_map_text": text(damper_map_path(loaded.map_source)),
+        "dbc_text": text(resolve_dbc(loaded.dbc_source)),
+    }
+
+
 def describe_secoc(loaded: Loaded) -> str:
     """Which messages are SecOC-authenticated and where the key came from (never the key)."""
     names = loaded.cfg.security.authenticate
@@ -230,7 +292,9 @@ class Daemon:
 
     ``bus_factory`` makes the bus from ``cfg.bus`` (default :func:`.bus.open_bus`);
     ``log_dir`` overrides ``cfg.logging.directory``; ``record=False`` disables the MCAP log;
-    ``realtime=True`` applies ``cfg.realtime`` (SCHED_FIFO etc.; the CLI does, tests do not).
+    ``realtime=True`` applies ``cfg.realtime`` (SCHED_FIFO etc.; the CLI does, tests do not);
+    ``clock`` replaces the monotonic clock of the timer/imu triggers (replay: the log's times);
+    ``live`` (``--live``) serves the log's channels to Foxglove clients, off the loop.
     """
 
     def __init__(
@@ -242,6 +306,8 @@ class Daemon:
         record: bool | None = None,
         realtime: bool = False,
         notifier: SdNotifier | None = None,
+        clock: Callable[[], float] | None = None,
+        live: LiveView | None = None,
     ) -> None:
         from semiactive.control.pipeline import VehicleController
 
@@ -263,12 +329,22 @@ class Daemon:
         self._warmup_left = 0
         self._last_cycle_t: float | None = None
         self._guard_logged = 0
+        self.busmon = BusMonitor(
+            self.loaded.database,
+            cfg,
+            self.loaded.damper_map,
+            frame_timestamps=self.trigger != "sync",
+        )
+        self._bus_alarm = ""
+        self._loss_seen = (0, 0)
+        self._loss_logged_at = -1e9
         self._log_dir = Path(log_dir) if log_dir is not None else None
         self._record = cfg.logging.enabled if record is None else record
         self._realtime = realtime
         self.notifier = notifier or SdNotifier()
         self.summary = RunSummary()
         self.runlog: RunLog | None = None
+        self.live = live
         self.link = BusLink(
             cfg.bus,
             factory=bus_factory,
@@ -282,6 +358,8 @@ class Daemon:
         self._ratekeeper: Ratekeeper | None = None
         self._stop: asyncio.Event | None = None
         self._t0_ns = time.monotonic_ns()
+        self._t0_wall_ns = time.time_ns()
+        self._clock = clock
         self.sync_clock = SyncClock(self.dt)
         self._stepped_last = False
         self._cycle_hist = LatenessHistogram()
@@ -289,6 +367,8 @@ class Daemon:
         self._receive_errors_logged = 0
         self._tasks: list[asyncio.Task[Any]] = []
         self.status_period_cycles = max(1, round(self.io.status_period_s * self.rate_hz))
+        health_period = self.loaded.database.spec_for(BusHealth).cycle_time or 0.1
+        self.health_period_cycles = max(1, round(health_period * self.rate_hz))
         self.freshness: freshness.FreshnessKeeper | None = None
         """SecOC freshness kept across restarts (daemon/freshness.py), None without a file."""
         self._freshness_path = freshness.state_path(cfg) if cfg.security.authenticate else None
@@ -306,14 +386,19 @@ class Daemon:
         """The daemon's clock [s]: monotonic since start, or ``sync cycle * dt`` in sync mode."""
         if self.trigger == "sync":
             return self.sync_clock.now()
+        if self._clock is not None:
+            return self._clock()
         return (time.monotonic_ns() - self._t0_ns) * 1e-9
 
     # ---- events ---------------------------------------------------------------------------
 
     def _event(self, kind: str, message: str, level: int = logging.INFO, **fields: Any) -> None:
         log.log(level, "%s", message)
+        t_ns = time.time_ns()
         if self.runlog is not None:
-            self.runlog.event(kind, message, time.time_ns(), **fields)
+            self.runlog.event(kind, message, t_ns, **fields)
+        if self.live is not None:
+            self.live.event(kind, message, t_ns, **fields)
 
     def _publish_transitions(self, transitions: Sequence[Transition]) -> None:
         for t in transitions:
@@ -345,6 +430,8 @@ class Daemon:
     def _log_tx(self, msg: can.Message) -> None:
         if self.runlog is not None:
             self.runlog.frame("tx", msg, time.time_ns())
+        if self.live is not None:
+            self.live.frame("tx", msg, time.time_ns())
 
     # ---- receive --------------------------------------------------------------------------
 
@@ -353,17 +440,32 @@ class Daemon:
             self.summary.error_frames += 1
             self.io.note_error_frame(msg, self._event)
             return
+        if not msg.is_rx:
+            # our own frame looped back (receive_own_messages): neither received nor a sender
+            self.summary.own_echoes += 1
+            return
         self.summary.frames_received += 1
+        # the receive time, read before the log's put (which may hand the GIL to the writer
+        # thread for milliseconds), next to the wall clock the log records: replay maps one to
+        # the other through the clock origin of the tick event
+        now = self.now()
+        t_ns = time.time_ns()
         if self.runlog is not None:
-            self.runlog.frame("rx", msg, time.time_ns())
+            self.runlog.frame("rx", msg, t_ns)
+        if self.live is not None:
+            self.live.frame("rx", msg, t_ns)
         try:
-            sample = self.io.receive(msg, self.now())
+            sample = self.io.receive(msg, now)
         except Exception as exc:  # a receiver bug must not kill the daemon
             self.summary.frames_rejected += 1
             if self._receive_errors_logged < 10:
                 self._receive_errors_logged += 1
                 log.error("frame 0x%x could not be decoded: %s", msg.arbitration_id, exc)
             return
+        rx = self.io.receiver
+        for evidence in self.busmon.frame(msg, now, sample, rx.last_rejection, rx.last_missed > 0):
+            if self.busmon.should_log(evidence, now):
+                self._evidence_event(evidence)
         if sample is None:
             return
         if self.trigger == "sync" and self.io.is_sync(sample):
@@ -371,6 +473,70 @@ class Daemon:
             self._cycle(None, 0, self.sync_clock.cycle)
         elif self.trigger == "imu" and self.io.is_imu(sample):
             self._cycle(None, 0, None)
+
+    def _evidence_event(self, ev: Evidence) -> None:
+        self._event(
+            "bus_alarm",
+            f"bus alarm ({ev.kind.name.lower()}): {ev.text}; FAILSAFE while it lasts",
+            logging.ERROR,
+            alarm=ev.kind.name.lower(),
+            frame=ev.message,
+            count=self.busmon.evidence[f"{ev.kind.name.lower()} {ev.message}"],
+        )
+
+    def _bus_alarm_now(self, t: float) -> str:
+        """The bus alarm for this cycle; an event when it clears."""
+        alarm = self.busmon.alarm(t)
+        if self._bus_alarm and not alarm:
+            self._event("bus_alarm", "bus alarm cleared: no more evidence", logging.WARNING)
+        self._bus_alarm = alarm
+        return alarm
+
+    def _note_loss(self, t: float) -> None:
+        """A ``loss`` event when frames were dropped or missed since the last one (<= 1/s)."""
+        drops = self.link.socket_drops
+        missed = self._frames_missed()
+        seen_drops, seen_missed = self._loss_seen
+        if (drops, missed) == (seen_drops, seen_missed) or (
+            t - self._loss_logged_at < LOSS_EVENT_INTERVAL_S
+        ):
+            return
+        self._loss_seen = (drops, missed)
+        self._loss_logged_at = t
+        by_msg = self._missed_by_message()
+        self._event(
+            "loss",
+            f"frames lost: {drops - seen_drops} dropped by the receive socket queue (full), "
+            f"{missed - seen_missed} missed by counter gaps; totals {drops} dropped, "
+            f"{missed} missed{_counts(by_msg)}",
+            logging.WARNING,
+            socket_drops=drops,
+            missed=missed,
+            missed_by_message=by_msg,
+        )
+
+    def _missed_by_message(self) -> dict[str, int]:
+        """Frames missed by counter gaps per message, and SYNC's by its cycle numbers."""
+        missed = self.io.receiver.missed_by_message()
+        if self.trigger == "sync":
+            missed["SYNC"] = self.sync_clock.missed
+        return missed
+
+    def _frames_missed(self) -> int:
+        return self.io.receiver.stats.missed + (
+            self.sync_clock.missed if self.trigger == "sync" else 0
+        )
+
+    def _bus_health(self, t: float) -> can.Message:
+        return self.io.encoder.encode(
+            BusHealth(
+                self.busmon.alarm_kind(t),
+                self.busmon.foreign_frames,
+                self.link.socket_drops,
+                self._frames_missed(),
+                self.io.receiver.stats.rejected,
+            )
+        )
 
     # ---- the cycle ------------------------------------------------------------------------
 
@@ -384,7 +550,9 @@ class Daemon:
 
         # read
         inputs = self.io.read_inputs(t)
-        transitions = self.health.update(inputs.health)
+        alarm = self._bus_alarm_now(t)
+        health_inputs = replace(inputs.health, bus_alarm=alarm) if alarm else inputs.health
+        transitions = self.health.update(health_inputs)
         if transitions:
             self._publish_transitions(transitions)
         if self.health.notes:
@@ -438,15 +606,22 @@ class Daemon:
                     self.health.corner_failsafe,
                 )
             )
-            if self.runlog is not None:
-                self.runlog.status(self._status_record(), time.time_ns())
+            if self.runlog is not None or self.live is not None:
+                status, t_status = self._status_record(), time.time_ns()
+                if self.runlog is not None:
+                    self.runlog.status(status, t_status)
+                if self.live is not None:
+                    self.live.status(status, t_status)
+        if n % self.health_period_cycles == 0:
+            self.link.send(self._bus_health(t))
+            self._note_loss(t)
 
         self.summary.cycles = n + 1
         self.summary.missed_deadlines += missed
         self._last_cycle_ns = time.monotonic_ns()
         exec_ns = time.perf_counter_ns() - start
         self._cycle_hist.add(exec_ns)
-        if self.runlog is not None:
+        if self.runlog is not None or self.live is not None:
             got = inputs.imu
             fs = self.health.corner_failsafe
             record = CycleRecord(
@@ -468,7 +643,11 @@ class Daemon:
                 outputs=frames_io.corner_outputs(results) if results is not None else None,
             )
             # encoded by the log's writer thread (RunLog.cycle), not here on the cycle
-            self.runlog.cycle(record, time.time_ns())
+            t_ns = time.time_ns()
+            if self.runlog is not None:
+                self.runlog.cycle(record, t_ns)
+            if self.live is not None:
+                self.live.cycle(record, t_ns)
 
     def _status_record(self) -> dict[str, Any]:
         """The ``/status`` record: the run's counters so far (at the status frame period)."""
@@ -510,6 +689,22 @@ class Daemon:
         if self.summary.cycle_errors <= 10:  # the first few in full, then only counted
             log.exception("control step failed (failsafe currents this cycle): %s", exc)
 
+    # ---- offline drive (semiactive.logtools.replay) ---------------------------------------
+
+    def start_offline(self, bus: can.BusABC) -> None:
+        """Start without loop, trigger or bus link: ``bus`` takes what is sent. Then
+        :meth:`feed` each received frame and :meth:`tick` each timer cycle (replay)."""
+        self.link.bus = bus
+        self._publish_transitions(self.health.start())
+
+    def feed(self, msg: can.Message) -> None:
+        """One received frame, down the same path as a frame from the bus (sync: the cycle)."""
+        self._on_frame(msg)
+
+    def tick(self, lateness_ns: int | None, missed: int) -> None:
+        """One timer-triggered cycle, as :meth:`_on_tick` runs it."""
+        self._cycle(lateness_ns, missed, None)
+
     # ---- calibration reload ---------------------------------------------------------------
 
     async def reload_calibration(self) -> bool:
@@ -531,6 +726,7 @@ class Daemon:
             )
             return False
         self.controller.set_damper_map(dmap)
+        self.busmon.heave.set_damper_map(dmap)
         self._map_text = describe_map(dmap)
         self.summary.reloads += 1
         self._event("reload", f"calibration reloaded: {self._map_text}", ok=True)
@@ -562,7 +758,11 @@ class Daemon:
         self.link.attach(loop, self._stop)
         installed: list[int] = []
         try:
+            # the live view first: a port in use is refused before a log file is created
+            live_url = self.live.start() if self.live is not None else None
             self._start_log()
+            if live_url is not None:
+                self._event("live", f"live view (Foxglove WebSocket) on {live_url}")
             if self._realtime:
                 from semiactive.daemon.realtime import configure_realtime
 
@@ -580,6 +780,8 @@ class Daemon:
             if duration is not None:
                 loop.call_later(duration, self._stop.set)
             self._t0_ns = self._last_cycle_ns = time.monotonic_ns()
+            # the wall clock at the daemon clock's zero, for replay (log times are wall time)
+            self._t0_wall_ns = time.time_ns()
             self._start_trigger(loop)
             self.notifier.notify("READY=1", f"STATUS={self.health.mode.name}")
             if self.notifier.watchdog_interval:
@@ -654,6 +856,9 @@ class Daemon:
             "dbc": self.loaded.dbc_source,
             "bus": f"{self.cfg.bus.interface}:{self.cfg.bus.channel}",
             "corners": ",".join(CORNERS),
+            # what a replay needs to run this recording's controller again (semiactive
+            # replay): the effective config and the texts of the map and DBC it loaded
+            **recorded_inputs(self.cfg, self.loaded),
             "secoc": describe_secoc(self.loaded),
         }
         self.runlog = RunLog(self.cfg.logging, meta, directory=self._log_dir)
@@ -683,12 +888,19 @@ class Daemon:
             self._ratekeeper = self._ticker.ratekeeper
             self.summary.tick_source = self._ticker.kind
             self._event(
-                "tick", text, logging.INFO if self._ticker.kind == "timerfd" else logging.WARNING
+                "tick",
+                text,
+                logging.INFO if self._ticker.kind == "timerfd" else logging.WARNING,
+                clock_origin_wall_ns=self._t0_wall_ns,
             )
             self._tasks.append(loop.create_task(self._overload_watch()))
             return
         self.summary.tick_source = self.trigger
-        self._event("tick", f"cycles triggered by each valid {self.trigger.upper()} frame")
+        self._event(
+            "tick",
+            f"cycles triggered by each valid {self.trigger.upper()} frame",
+            clock_origin_wall_ns=self._t0_wall_ns,
+        )
         if self.trigger == "imu":
             # Without IMU frames there are no cycles: a slow backup timer still runs one when
             # the IMU has been silent for longer than the amplifier's command timeout / 2, so
@@ -754,10 +966,21 @@ class Daemon:
                     if lat.get("samples")
                     else ""
                 )
-                + f", {s.frames_rejected} frames rejected, {s.log_dropped} log records dropped",
+                + f", {s.frames_rejected} frames rejected{_counts(s.rejections)}"
+                + f", {s.socket_drops} dropped by the socket queue"
+                + f", {sum(s.frames_missed.values())} missed by counter gaps"
+                + f"{_counts(s.frames_missed)}, bus alarms {s.bus_alarms}"
+                + f", {s.log_dropped} log records dropped",
                 cycles=s.cycles,
                 missed=s.missed_deadlines,
                 lateness=lat,
+                # not "rejections": hil.logread takes an event with that key for the final
+                # counts of a run (and sums them over events)
+                rejected_by=s.rejections,
+                socket_drops=s.socket_drops,
+                frames_missed=s.frames_missed,
+                bus_alarms=s.bus_alarms,
+                foreign_frames=s.foreign_frames,
             )
 
     def _shutdown(self) -> None:
@@ -773,6 +996,8 @@ class Daemon:
                 self._event("stop", "failsafe command sent")
         self._event("stop", f"stopping after {self.summary.cycles} cycles")
         self.link.close()
+        if self.live is not None:
+            self.live.close()
         if self.freshness is not None and self._freshness_path is not None:
             self._record_freshness(self.freshness.final())
         self._fill_summary()
@@ -795,9 +1020,19 @@ class Daemon:
     def _fill_summary(self) -> None:
         s = self.summary
         s.frames_rejected = self.io.rejected()
+        rx = self.io.receiver
+        s.rejections = {f"{m}:{r.value}": n for (m, r), n in sorted(rx.rejections.items())}
+        s.frames_missed = self._missed_by_message()
+        s.socket_drops = self.link.socket_drops
+        s.foreign_frames = self.busmon.foreign_frames
+        s.bus_alarms = self.busmon.alarms
+        s.bus_evidence = dict(self.busmon.evidence)
+        s.heave_residual_ratio_max = round(self.busmon.heave.residual_ratio_max, 4)
         if self._ratekeeper is not None:
             s.lateness = self._ratekeeper.report()
         s.cycle_time = self._cycle_hist.summary()
+        if self.live is not None:
+            s.live = self.live.stats()
         if self.runlog is not None:
             s.log_files = [str(p) for p in self.runlog.files]
             s.log_records = self.runlog.written
@@ -819,9 +1054,10 @@ def run_cli(
     *,
     duration: float | None,
     log_dir: str | None,
+    live: LiveView | None = None,
 ) -> int:
     """``semiactive run``: the daemon in this process with signals and the real-time set-up."""
-    daemon = Daemon(cfg, log_dir=log_dir, realtime=True)
+    daemon = Daemon(cfg, log_dir=log_dir, realtime=True, live=live)
     summary = asyncio.run(daemon.run(duration=duration, handle_signals=True))
     print(f"semiactive run: {summary.describe()}", file=sys.stderr)
     return 0

@@ -643,6 +643,9 @@ def _read_can_log(p: Path, dirs: set[Direction], include_error: bool) -> Iterato
     import can
 
     _check_file(p)
+    if p.suffix.lower() == ".log":
+        yield from _read_candump_log(p, dirs, include_error)
+        return
     try:
         reader = can.LogReader(str(p))
     except ValueError as exc:
@@ -650,27 +653,7 @@ def _read_can_log(p: Path, dirs: set[Direction], include_error: bool) -> Iterato
     except Exception as exc:
         raise RecordingError(f"{p}: cannot open log: {exc}") from None
     try:
-        for msg in reader:
-            if msg.is_error_frame and not include_error:
-                continue
-            direction: Direction = "rx" if msg.is_rx else "tx"
-            if direction not in dirs:
-                continue
-            remote = bool(msg.is_remote_frame)
-            data = b"" if remote else bytes(msg.data)
-            yield RecordedFrame(
-                timestamp=float(msg.timestamp),
-                arbitration_id=int(msg.arbitration_id),
-                data=data,
-                is_extended=bool(msg.is_extended_id),
-                is_fd=bool(msg.is_fd),
-                direction=direction,
-                is_remote=remote,
-                is_error=bool(msg.is_error_frame),
-                dlc=int(msg.dlc) if int(msg.dlc) != len(data) else None,
-                bitrate_switch=bool(msg.bitrate_switch),
-                error_state_indicator=bool(msg.error_state_indicator),
-            )
+        yield from _recorded_frames(reader, dirs, include_error)
     except RecordingError:
         raise
     except Exception as exc:
@@ -679,6 +662,50 @@ def _read_can_log(p: Path, dirs: set[Direction], include_error: bool) -> Iterato
         stop = getattr(reader, "stop", None)
         if stop is not None:
             stop()
+
+
+def _read_candump_log(
+    p: Path, dirs: set[Direction], include_error: bool
+) -> Iterator[RecordedFrame]:
+    """A candump ``.log``: lines that are no frame (``candump -d``'s DROPCOUNT) are skipped
+    (counted by :class:`~semiactive.candump.CandumpReader`); a file with none is an error."""
+    from semiactive.candump import CandumpReader
+
+    try:
+        with open(p, encoding="utf-8", errors="replace") as f:
+            reader = CandumpReader(f)
+            yield from _recorded_frames(reader, dirs, include_error)
+    except OSError as exc:
+        raise RecordingError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    if reader.frames == 0 and reader.skipped_lines:
+        line, text = reader.first_skipped[0]
+        raise RecordingError(f"{p}: not a candump log (line {line}: {text!r})")
+
+
+def _recorded_frames(
+    messages: Iterable[Any], dirs: set[Direction], include_error: bool
+) -> Iterator[RecordedFrame]:
+    for msg in messages:
+        if msg.is_error_frame and not include_error:
+            continue
+        direction: Direction = "rx" if msg.is_rx else "tx"
+        if direction not in dirs:
+            continue
+        remote = bool(msg.is_remote_frame)
+        data = b"" if remote else bytes(msg.data)
+        yield RecordedFrame(
+            timestamp=float(msg.timestamp),
+            arbitration_id=int(msg.arbitration_id),
+            data=data,
+            is_extended=bool(msg.is_extended_id),
+            is_fd=bool(msg.is_fd),
+            direction=direction,
+            is_remote=remote,
+            is_error=bool(msg.is_error_frame),
+            dlc=int(msg.dlc) if int(msg.dlc) != len(data) else None,
+            bitrate_switch=bool(msg.bitrate_switch),
+            error_state_indicator=bool(msg.error_state_indicator),
+        )
 
 
 def _cycle_decoder_for(cls: Any) -> Decoder:
