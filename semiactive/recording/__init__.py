@@ -28,7 +28,7 @@ states float32, time and commands float64): what is read back equals what was wr
 float32 rounding on those fields, far below one LSB of the CAN signals they come from.
 
 A frame's bus timestamp [s] (``RecordedFrame.timestamp``) is, in format 2, the MCAP message's
-``publish_time`` [ns] (what it is for: the time the message was on the bus; Foxglove shows it
+``publish_time`` [ns] (what it is for: the time the message was on the bus; MCAP tools show it
 as the message's publish time), and ``CanFrame.timestamp`` is absent; the field is written
 only for a timestamp the nanoseconds would not give back bit for bit (<= 0, NaN, inf, finer
 than 1 ns below ~1e7 s). The MCAP ``log_time`` is nanoseconds on the writer's clock. The
@@ -481,7 +481,9 @@ def _json_shape_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
     if topic in (TOPIC_CAN_RX, TOPIC_CAN_TX):
         return "protobuf", lambda data, log, pub: schemas.frame_dict(parse(data), pub)
     if topic == TOPIC_CYCLE:
-        return "protobuf", _cycle_decoder_for(cls)
+        if cls is schemas.ControlCycle:  # the struct fast path; no log_time_ns key here
+            return "protobuf", lambda data, log, pub: schemas.decode_cycle_dict(data)
+        return "protobuf", lambda data, log, pub: schemas.cycle_dict(parse(data))
     if topic == TOPIC_EVENTS:
         return "protobuf", lambda data, log, pub: schemas.event_dict(parse(data))
     return "protobuf", lambda data, log, pub: schemas.status_dict(parse(data))

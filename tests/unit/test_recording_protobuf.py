@@ -610,3 +610,16 @@ def test_the_readers_fall_back_to_the_library_for_other_layouts(tmp_path: Path) 
     assert _same(cyc, expected) and cyc["alpha"] == [0.5, None]
     [fr] = read_frames(path)
     assert fr.data == bytes(range(200)) and fr.timestamp == 2.5 and fr.arbitration_id == 0x7FF
+
+
+def test_iter_mcap_json_gives_cycles_without_log_time_ns(tmp_path: Path) -> None:
+    """iter_mcap_json yields the log time beside the payload (read_cycles adds it as a key):
+    its cycle payloads are the records as written, in both formats."""
+    for encoding in ("protobuf", "json"):
+        path = tmp_path / f"{encoding}.mcap"
+        rec = McapRecorder(path, encoding=encoding)
+        rec.cycle(_record(3), log_time_ns=9)
+        rec.close()
+        [(topic, t_ns, payload)] = iter_mcap_json(path, ["/control/cycle"])
+        assert (topic, t_ns) == ("/control/cycle", 9) and "log_time_ns" not in payload
+        assert [c["log_time_ns"] for c in read_cycles(path)] == [9]
