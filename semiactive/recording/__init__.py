@@ -27,9 +27,13 @@ format 2). Float widths per field are chosen in the .proto (decoded CAN signals 
 states float32, time and commands float64): what is read back equals what was written to within
 float32 rounding on those fields, far below one LSB of the CAN signals they come from.
 
-The frame's ``timestamp`` is its bus timestamp [s]; the MCAP ``log_time`` is nanoseconds on the
-writer's clock. The recorder is not thread-safe and not rate-limited: the daemon wraps it in its
-own queue and writer thread (:mod:`semiactive.daemon.logwriter`), which also does the encoding.
+A frame's bus timestamp [s] (``RecordedFrame.timestamp``) is, in format 2, the MCAP message's
+``publish_time`` [ns] (what it is for: the time the message was on the bus; MCAP tools show it
+as the message's publish time), and ``CanFrame.timestamp`` is absent; the field is written
+only for a timestamp the nanoseconds would not give back bit for bit (<= 0, NaN, inf, finer
+than 1 ns below ~1e7 s). The MCAP ``log_time`` is nanoseconds on the writer's clock. The
+recorder is not thread-safe and not rate-limited: the daemon wraps it in its own queue and
+writer thread (:mod:`semiactive.daemon.logwriter`), which also does the encoding.
 
 Damaged files (issue 14 item 10): a SIGKILLed writer leaves a file without summary and footer,
 cut anywhere. The readers (:mod:`.scan`, not ``mcap``'s own readers) read it record by record
@@ -48,6 +52,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import struct
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -225,7 +230,9 @@ class McapRecorder:
         """Bytes on disk so far (chunks not yet flushed are not counted)."""
         return self._file.tell()
 
-    def _add(self, topic: str, data: bytes, log_time_ns: int) -> None:
+    def _add(
+        self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
+    ) -> None:
         t0 = self._chunk_start_ns
         if t0 is None:
             self._chunk_start_ns = log_time_ns
@@ -240,7 +247,7 @@ class McapRecorder:
         self._writer.add_message(
             channel_id=self._channels[topic],
             log_time=log_time_ns,
-            publish_time=log_time_ns,
+            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
             sequence=self._sequence,
             data=data,
         )
@@ -272,10 +279,14 @@ class McapRecorder:
         length = len(payload) if dlc is None else int(dlc)
         t_ns = log_time_ns if log_time_ns is not None else int(timestamp * 1e9)
         if self.encoding == "protobuf":
-            from semiactive.recording.schemas import CanFrame
+            from semiactive.recording.schemas import CanFrame, timestamp_ns
 
+            # the bus timestamp goes in the MCAP publish_time (the time the message was on
+            # the bus), not in the message, when it reads back as the same float: ~8 % of a
+            # log (a float64 of wall time per frame does not compress)
+            bus_ns = timestamp_ns(timestamp)
             msg = CanFrame(
-                timestamp=timestamp,
+                timestamp=timestamp if bus_ns is None else None,
                 id=arbitration_id,
                 extended=is_extended,
                 remote=is_remote,
@@ -286,7 +297,7 @@ class McapRecorder:
                 dlc=length,
                 data=payload,
             )
-            self._add(topic, msg.SerializeToString(), t_ns)
+            self._add(topic, msg.SerializeToString(), t_ns, bus_ns)
             return
         record = {
             "timestamp": timestamp,
@@ -361,20 +372,28 @@ class McapRecorder:
 # ---------------------------------------------------------------------------------------------
 # Readers
 
-Decoder = Callable[[bytes], Any]
+Decoder = Callable[[bytes, int, int], Any]
+"""``decode(data, log_time_ns, publish_time_ns) -> value`` for the messages of one channel
+(None: skip the message)."""
+DecoderFor = Callable[[ChannelInfo], "tuple[str, Decoder] | None"]
+"""``(kind, decoder)`` for a channel (kind ``json`` or ``protobuf``), None to skip it."""
 
 
-def _decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
-    """(kind, parse) for a channel: ``json`` -> dict, ``protobuf`` -> message; None if unknown."""
-    if info.message_encoding == "json":
-        return "json", json.loads
-    if info.message_encoding == "protobuf":
-        from semiactive.recording.schemas import BY_SCHEMA_NAME
+def schemas_module() -> Any:
+    """:mod:`.schemas` (imported on first use: the protobuf runtime is not needed to write
+    format 1)."""
+    from semiactive.recording import schemas
 
-        cls = BY_SCHEMA_NAME.get(info.schema_name)
-        if cls is not None:
-            return "protobuf", cls.FromString
-    return None
+    return schemas
+
+
+def _message_class(info: ChannelInfo) -> Any:
+    """The Protobuf class of a format-2 channel (None: not one this package knows)."""
+    if info.message_encoding != "protobuf":
+        return None
+    from semiactive.recording.schemas import BY_SCHEMA_NAME
+
+    return BY_SCHEMA_NAME.get(info.schema_name)
 
 
 def _check_file(path: Path) -> None:
@@ -399,62 +418,75 @@ def _raise_damage(scan: McapScan) -> None:
 def _iter_decoded(
     path: str | Path,
     topics: Iterable[str],
-    convert: Callable[[str, str, Any], Any],
+    decoder_for: DecoderFor,
     *,
     allow_truncated: bool,
-) -> Iterator[tuple[str, int, Any]]:
-    """``(topic, log_time_ns, convert(topic, kind, decoded))`` for the messages on ``topics``.
-
-    ``kind`` is ``json`` (decoded: a dict) or ``protobuf`` (decoded: a message). A message
-    that does not decode counts as damage where it is (like a chunk failing its CRC).
+) -> Iterator[Any]:
+    """The messages on ``topics``, each decoded by the decoder ``decoder_for`` gives for its
+    channel (those it decodes to None skipped). A message that does not decode counts as
+    damage where it is (like a chunk failing its CRC). One loop over the scanner's chunks
+    (lists of messages): a generator level per message is a fifth of reading a frame.
     """
     p = Path(path)
     _check_file(p)
     wanted = frozenset(topics)
     scan = McapScan(p, topics=wanted)
     plans: dict[int, tuple[str, str, Decoder] | None] = {}
-    for channel_id, log_time, data in scan.messages():
-        if channel_id in plans:
-            plan = plans[channel_id]
-        else:
-            info = scan.channels[channel_id]
-            dec = _decoder(info) if info.topic in wanted else None
-            plan = (info.topic, dec[0], dec[1]) if dec is not None else None
-            plans[channel_id] = plan
-        if plan is None:
-            continue
-        topic, kind, parse = plan
-        try:
-            value = convert(topic, kind, parse(data))
-        except Exception as exc:  # json/protobuf/our converters on a damaged payload
-            if allow_truncated:
-                return
-            raise RecordingError(
-                f"{p}: corrupted MCAP: undecodable {kind} message on {topic} "
-                f"({type(exc).__name__}: {exc})"
-            ) from None
-        yield topic, log_time, value
+    for batch in scan.message_batches():
+        for channel_id, log_time, publish_time, data in batch:
+            if channel_id in plans:
+                plan = plans[channel_id]
+            else:
+                info = scan.channels[channel_id]
+                dec = decoder_for(info) if info.topic in wanted else None
+                plan = (info.topic, dec[0], dec[1]) if dec is not None else None
+                plans[channel_id] = plan
+            if plan is None:
+                continue
+            try:
+                value = plan[2](data, log_time, publish_time)
+            except Exception as exc:  # json/protobuf/our converters on a damaged payload
+                if allow_truncated:
+                    return
+                raise RecordingError(
+                    f"{p}: corrupted MCAP: undecodable {plan[1]} message on {plan[0]} "
+                    f"({type(exc).__name__}: {exc})"
+                ) from None
+            if value is not None:
+                yield value
     if scan.damage is not None and not allow_truncated:
         _raise_damage(scan)
     if not scan.data_end and scan.damage is None and not allow_truncated:
         _raise_damage(scan)  # a footer without a data-end record before it
 
 
-def _json_shape(topic: str, kind: str, value: Any) -> dict[str, Any]:
-    """A decoded message as format 1's JSON record."""
-    if kind == "json":
-        if not isinstance(value, dict):
-            raise ValueError("a JSON record that is not an object")
-        return value
+def _json_object(data: bytes, log_time_ns: int, publish_time_ns: int) -> dict[str, Any]:
+    value = json.loads(data)
+    if not isinstance(value, dict):
+        raise ValueError("a JSON record that is not an object")
+    return value
+
+
+def _json_shape_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
+    """A channel's messages as format 1's JSON records (format 2's converted)."""
+    if info.message_encoding == "json":
+        return "json", _json_object
+    cls = _message_class(info)
+    if cls is None:
+        return None
     from semiactive.recording import schemas
 
+    parse = cls.FromString
+    topic = info.topic
     if topic in (TOPIC_CAN_RX, TOPIC_CAN_TX):
-        return schemas.frame_dict(value)
+        return "protobuf", lambda data, log, pub: schemas.frame_dict(parse(data), pub)
     if topic == TOPIC_CYCLE:
-        return schemas.cycle_dict(value)
+        if cls is schemas.ControlCycle:  # the struct fast path; no log_time_ns key here
+            return "protobuf", lambda data, log, pub: schemas.decode_cycle_dict(data)
+        return "protobuf", lambda data, log, pub: schemas.cycle_dict(parse(data))
     if topic == TOPIC_EVENTS:
-        return schemas.event_dict(value)
-    return schemas.status_dict(value)
+        return "protobuf", lambda data, log, pub: schemas.event_dict(parse(data))
+    return "protobuf", lambda data, log, pub: schemas.status_dict(parse(data))
 
 
 def iter_mcap_json(
@@ -463,7 +495,16 @@ def iter_mcap_json(
     """Yield ``(topic, log_time_ns, payload)`` of the messages on ``topics``, in file order,
     each payload in format 1's JSON shape (format 2's Protobuf messages converted; frames' data
     in hex). Damage: see the module docstring."""
-    yield from _iter_decoded(path, topics, _json_shape, allow_truncated=allow_truncated)
+
+    def with_topic(info: ChannelInfo) -> tuple[str, Decoder] | None:
+        dec = _json_shape_decoder(info)
+        if dec is None:
+            return None
+        kind, decode = dec
+        topic = info.topic
+        return kind, lambda data, log, pub: (topic, log, decode(data, log, pub))
+
+    yield from _iter_decoded(path, topics, with_topic, allow_truncated=allow_truncated)
 
 
 def _frame_from_payload(payload: Mapping[str, Any], direction: Direction) -> RecordedFrame:
@@ -480,38 +521,98 @@ def _frame_from_payload(payload: Mapping[str, Any], direction: Direction) -> Rec
     )
 
 
-def _slot_setters() -> tuple[Callable[[Any, Any], None], ...]:
-    names = [f.name for f in dataclasses.fields(RecordedFrame)]
-    return tuple(RecordedFrame.__dict__[n].__set__ for n in names)
-
-
-(_s_ts, _s_id, _s_data, _s_ext, _s_fd, _s_dir, _s_rtr, _s_err, _s_dlc, _s_brs, _s_esi) = (
-    _slot_setters()
+_FRAME_FIELDS = (
+    "timestamp",
+    "arbitration_id",
+    "data",
+    "is_extended",
+    "is_fd",
+    "direction",
+    "is_remote",
+    "is_error",
+    "dlc",
+    "bitrate_switch",
+    "error_state_indicator",
 )
-_new = object.__new__
+if tuple(f.name for f in dataclasses.fields(RecordedFrame)) != _FRAME_FIELDS:  # pragma: no cover
+    raise ImportError("RecordedFrame's fields changed: update _FrameBuilder")
 
 
-def _frame(topic: str, kind: str, value: Any) -> RecordedFrame:
-    direction: Direction = "rx" if topic == TOPIC_CAN_RX else "tx"
-    if kind == "json":
-        return _frame_from_payload(value, direction)
-    # filled through the slots: the frozen dataclass's __init__ (object.__setattr__ per field,
-    # keyword parsing) was two thirds of the cost of reading a frame
-    data = value.data
-    dlc = value.dlc
-    fr: RecordedFrame = _new(RecordedFrame)
-    _s_ts(fr, value.timestamp)
-    _s_id(fr, value.id)
-    _s_data(fr, data)
-    _s_ext(fr, value.extended)
-    _s_fd(fr, value.fd)
-    _s_dir(fr, direction)
-    _s_rtr(fr, value.remote)
-    _s_err(fr, value.error)
-    _s_dlc(fr, dlc if dlc != len(data) else None)
-    _s_brs(fr, value.bitrate_switch)
-    _s_esi(fr, value.error_state_indicator)
-    return fr
+class _FrameBuilder:
+    """Builds a :class:`RecordedFrame` at a third of the cost of its own ``__init__`` (a frozen
+    dataclass sets every field through ``object.__setattr__``): a plain class with the same
+    slots, filled positionally, whose instance then becomes a RecordedFrame by ``__class__``
+    assignment (allowed between classes of the same slot layout). What comes out is an
+    ordinary RecordedFrame: frozen, same equality and hash (a test checks)."""
+
+    __slots__ = RecordedFrame.__slots__
+
+    def __init__(
+        self,
+        timestamp: float,
+        arbitration_id: int,
+        data: bytes,
+        is_extended: bool,
+        is_fd: bool,
+        direction: Direction,
+        is_remote: bool,
+        is_error: bool,
+        dlc: int | None,
+        bitrate_switch: bool,
+        error_state_indicator: bool,
+    ) -> None:
+        self.timestamp = timestamp
+        self.arbitration_id = arbitration_id
+        self.data = data
+        self.is_extended = is_extended
+        self.is_fd = is_fd
+        self.direction = direction
+        self.is_remote = is_remote
+        self.is_error = is_error
+        self.dlc = dlc
+        self.bitrate_switch = bitrate_switch
+        self.error_state_indicator = error_state_indicator
+
+
+def _frame_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
+    direction: Direction = "rx" if info.topic == TOPIC_CAN_RX else "tx"
+    if info.message_encoding == "json":
+        return "json", lambda data, log, pub: _frame_from_payload(json.loads(data), direction)
+    cls = _message_class(info)
+    if cls is None:
+        return None
+    if cls is not schemas_module().CanFrame:
+        return None
+    fast = schemas_module()._fast_frame_fields
+    library = schemas_module().frame_fields
+    errors = (IndexError, ValueError, struct.error)
+    ns_per_s = 1_000_000_000
+
+    def decode(data: bytes, log_time_ns: int, publish_time_ns: int) -> RecordedFrame:
+        # schemas.frame_fields inlined (a call less per frame)
+        try:
+            got = fast(data)
+        except errors:
+            got = None
+        ts, ident, ext, rtr, err, fd, brs, esi, dlc, payload = library(data) if got is None else got
+        fr: Any = _FrameBuilder(
+            publish_time_ns / ns_per_s if ts is None else ts,
+            ident,
+            payload,
+            ext,
+            fd,
+            direction,
+            rtr,
+            err,
+            dlc if dlc != len(payload) else None,
+            brs,
+            esi,
+        )
+        fr.__class__ = RecordedFrame
+        frame: RecordedFrame = fr
+        return frame
+
+    return "protobuf", decode
 
 
 def read_frames(
@@ -529,10 +630,13 @@ def read_frames(
     dirs = set(directions)
     if p.suffix.lower() == ".mcap":
         topics = [t for d, t in (("rx", TOPIC_CAN_RX), ("tx", TOPIC_CAN_TX)) if d in dirs]
-        for _, _, fr in _iter_decoded(p, topics, _frame, allow_truncated=allow_truncated):
-            if fr.is_error and not include_error_frames:
-                continue
-            yield fr
+        frames: Iterator[RecordedFrame] = _iter_decoded(
+            p, topics, _frame_decoder, allow_truncated=allow_truncated
+        )
+        if include_error_frames:
+            yield from frames
+        else:
+            yield from (fr for fr in frames if not fr.is_error)
         return
     yield from _read_can_log(p, dirs, include_error_frames)
 
@@ -606,24 +710,47 @@ def _recorded_frames(
         )
 
 
-def _cycle(topic: str, kind: str, value: Any) -> dict[str, Any]:
-    if kind == "json":
-        if not isinstance(value, dict):
-            raise ValueError("a JSON record that is not an object")
-        return value
-    from semiactive.recording.schemas import cycle_dict
+def _cycle_decoder_for(cls: Any) -> Decoder:
+    from semiactive.recording import schemas
 
-    return cycle_dict(value)
+    if cls is schemas.ControlCycle:  # the struct fast path (falls back to the library)
+        fast = schemas._fast_cycle_dict
+        library = schemas.decode_cycle_dict
+        errors = (IndexError, ValueError, struct.error)
+
+        def decode(data: bytes, log_time_ns: int, publish_time_ns: int) -> dict[str, Any]:
+            # schemas.decode_cycle_dict inlined (a call less per cycle)
+            try:
+                rec = fast(data)
+            except errors:
+                rec = None
+            if rec is None:
+                rec = library(data)  # the library's decoding, or its error
+            rec["log_time_ns"] = log_time_ns  # not a field of ControlCycle
+            return rec
+
+        return decode
+    parse = cls.FromString
+    return lambda data, log, pub: {**schemas.cycle_dict(parse(data)), "log_time_ns": log}
+
+
+def _json_cycle(data: bytes, log_time_ns: int, publish_time_ns: int) -> dict[str, Any]:
+    rec = _json_object(data, log_time_ns, publish_time_ns)
+    rec.setdefault("log_time_ns", log_time_ns)
+    return rec
+
+
+def _cycle_decoder(info: ChannelInfo) -> tuple[str, Decoder] | None:
+    if info.message_encoding == "json":
+        return "json", _json_cycle
+    cls = _message_class(info)
+    return None if cls is None else ("protobuf", _cycle_decoder_for(cls))
 
 
 def read_cycles(path: str | Path, *, allow_truncated: bool = False) -> Iterator[dict[str, Any]]:
     """Control-cycle records of an MCAP recording (the :meth:`CycleRecord.as_json` shape), with
     ``log_time_ns`` added."""
-    for _, log_time, payload in _iter_decoded(
-        path, [TOPIC_CYCLE], _cycle, allow_truncated=allow_truncated
-    ):
-        payload.setdefault("log_time_ns", log_time)
-        yield payload
+    return _iter_decoded(path, [TOPIC_CYCLE], _cycle_decoder, allow_truncated=allow_truncated)
 
 
 def read_events(path: str | Path, *, allow_truncated: bool = False) -> Iterator[dict[str, Any]]:
@@ -733,19 +860,18 @@ def inspect(path: str | Path) -> LogInspection:
     scan = McapScan(p)
     counts: dict[str, int] = {}
     bad: dict[str, int] = {}
-    decoders: dict[int, tuple[str, Callable[[str, str, Any], Any], str, Decoder] | None] = {}
+    decoders: dict[int, Decoder | None] = {}
     start: int | None = None
     end: int | None = None
-    for channel_id, log_time, data in scan.messages():
+    for channel_id, log_time, publish_time, data in scan.messages():
         info = scan.channels[channel_id]
         if channel_id not in decoders:
-            dec = _decoder(info)
-            decoders[channel_id] = (info.topic, _json_shape, dec[0], dec[1]) if dec else None
-        plan = decoders[channel_id]
-        if plan is not None:
-            topic, convert, kind, parse = plan
+            dec = _json_shape_decoder(info)
+            decoders[channel_id] = dec[1] if dec else None
+        decode = decoders[channel_id]
+        if decode is not None:
             try:
-                convert(topic, kind, parse(data))
+                decode(data, log_time, publish_time)
             except Exception:  # counted: the payload does not match its schema
                 bad[info.topic] = bad.get(info.topic, 0) + 1
                 continue

@@ -54,6 +54,8 @@ record to skip (skipping it would silently drop, e.g., a chunk whose opcode bit 
 
 _REC = struct.Struct("<BQ")  # opcode, content length
 _MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_MSG_HEAD = struct.Struct("<BQH")  # a message record: opcode, length, channel id
+_TIMES = struct.Struct("<QQ")  # a message's log and publish times
 _U16 = struct.Struct("<H")
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
@@ -98,8 +100,15 @@ class McapScan:
     """Only messages on these topics are handed out (None: all); the others are still checked."""
     _skip: set[int] = field(default_factory=set)
 
-    def messages(self) -> Iterator[tuple[int, int, bytes]]:
-        """``(channel_id, log_time_ns, data)`` of every message readable, in file order."""
+    def messages(self) -> Iterator[tuple[int, int, int, bytes]]:
+        """``(channel_id, log_time_ns, publish_time_ns, data)`` of every message readable, in
+        file order."""
+        for batch in self.message_batches():
+            yield from batch
+
+    def message_batches(self) -> Iterator[list[tuple[int, int, int, bytes]]]:
+        """:meth:`messages` a chunk at a time (a list per chunk, or per message outside
+        chunks)."""
         p = self.path
         try:
             f = open(p, "rb")  # noqa: SIM115 - closed below (a generator: no with across yields)
@@ -130,7 +139,7 @@ class McapScan:
         self.damage = f"{why} at byte {offset} of {self.bytes_total}"
         self.truncated = truncated
 
-    def _walk(self, buf: mmap.mmap | bytes) -> Iterator[tuple[int, int, bytes]]:
+    def _walk(self, buf: mmap.mmap | bytes) -> Iterator[list[tuple[int, int, int, bytes]]]:
         size = len(buf)
         head = bytes(buf[: len(MAGIC)])
         if head != MAGIC:
@@ -167,11 +176,13 @@ class McapScan:
                 return
             try:
                 if op == OP_CHUNK:
-                    yield from self._chunk(buf, start, end)
+                    batch = self._chunk(buf, start, end)
+                    if batch:
+                        yield batch
                 elif op == OP_MESSAGE:
                     m = self._message(buf, start, end)
                     if m[0] not in self._skip:
-                        yield m
+                        yield [m]
                 elif op in (OP_SCHEMA, OP_CHANNEL):
                     self._definition(op, buf, start, end)
                 elif op == OP_METADATA:
@@ -224,15 +235,17 @@ class McapScan:
         else:
             self._skip.discard(rid)
 
-    def _message(self, buf: mmap.mmap | bytes, start: int, end: int) -> tuple[int, int, bytes]:
+    def _message(self, buf: mmap.mmap | bytes, start: int, end: int) -> tuple[int, int, int, bytes]:
         if end - start < _MSG.size:
             raise _Bad("short message")
-        channel_id, _, log_time, _ = _MSG.unpack_from(buf, start)
+        channel_id, _, log_time, publish_time = _MSG.unpack_from(buf, start)
         if channel_id not in self.channels:
             raise _Bad(f"message on unknown channel {channel_id}")
-        return channel_id, log_time, bytes(buf[start + _MSG.size : end])
+        return channel_id, log_time, publish_time, bytes(buf[start + _MSG.size : end])
 
-    def _chunk(self, buf: mmap.mmap | bytes, start: int, end: int) -> list[tuple[int, int, bytes]]:
+    def _chunk(
+        self, buf: mmap.mmap | bytes, start: int, end: int
+    ) -> list[tuple[int, int, int, bytes]]:
         if end - start < _CHUNK.size + 4:
             raise _Bad("short chunk")
         _, _, usize, crc = _CHUNK.unpack_from(buf, start)
@@ -250,15 +263,35 @@ class McapScan:
             raise _Bad("chunk fails its CRC")
         # the chunk checks out: its records are parsed before any is handed out, so a damaged
         # chunk yields nothing (what is read is always a prefix of what was written)
-        out: list[tuple[int, int, bytes]] = []
+        out: list[tuple[int, int, int, bytes]] = []
         add = out.append
         pos, n = 0, len(data)
         unpack_rec = _REC.unpack_from
         unpack_msg = _MSG.unpack_from
         channels, skip = self.channels, self._skip
+        unpack_head = _MSG_HEAD.unpack_from
+        unpack_times = _TIMES.unpack_from
+        head_size = _MSG_HEAD.size + _MSG.size - 2  # the whole message header is there
         while pos < n:
             if pos + 9 > n:
                 raise _Bad("record header cut short inside a chunk")
+            if data[pos] == OP_MESSAGE and pos + head_size <= n:
+                # the usual record: opcode, length and channel in one unpack, the times only
+                # for a channel asked for
+                _, length, channel_id = unpack_head(data, pos)
+                s = pos + 9
+                pos = e = s + length
+                if e > n:
+                    raise _Bad("record runs past the end of its chunk")
+                if length < _MSG.size:
+                    raise _Bad("short message")
+                if channel_id in skip:
+                    continue
+                if channel_id not in channels:
+                    raise _Bad(f"message on unknown channel {channel_id}")
+                log_time, publish_time = unpack_times(data, s + 6)
+                add((channel_id, log_time, publish_time, data[s + _MSG.size : e]))
+                continue
             op, length = unpack_rec(data, pos)
             s = pos + 9
             pos = e = s + length
@@ -267,12 +300,12 @@ class McapScan:
             if op == OP_MESSAGE:
                 if length < _MSG.size:
                     raise _Bad("short message")
-                channel_id, _, log_time, _ = unpack_msg(data, s)
-                if channel_id in skip:
-                    continue
+                if data[s] | data[s + 1] << 8 in skip:
+                    continue  # a channel not asked for: not unpacked further
+                channel_id, _, log_time, publish_time = unpack_msg(data, s)
                 if channel_id not in channels:
                     raise _Bad(f"message on unknown channel {channel_id}")
-                add((channel_id, log_time, data[s + _MSG.size : e]))
+                add((channel_id, log_time, publish_time, data[s + _MSG.size : e]))
             elif op in (OP_SCHEMA, OP_CHANNEL):
                 self._definition(op, data, s, e)
             else:
