@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from semiactive.cli_args import positive_float
+from semiactive.cli_args import output_dir, positive_float
 from semiactive.errors import UserError
 
 if TYPE_CHECKING:
@@ -102,19 +102,6 @@ def _model(args: argparse.Namespace) -> CostModel:
     return CostModel(_car(args), _road(args))
 
 
-def _out_dir(text: str) -> Path:
-    out = Path(text)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out}: exists and is not a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(
-            f"--out {out}: cannot create the directory: {exc.strerror or exc}"
-        ) from None
-    return out
-
-
 def _progress(total: int, desc: str, quiet: bool) -> Any:
     from tqdm import tqdm
 
@@ -198,7 +185,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     kps = _parse_kps(args.kp)
     objectives = list(OBJECTIVES) if args.objective == "both" else [args.objective]
     model = _model(args)
-    out = _out_dir(args.out)
+    out = output_dir(Path(args.out))
     total = len(designs) * len(objectives) * len(kps)
     with _progress(total, "sweep", args.json) as bar:
         result = sweep(model, designs, objectives, kps, progress=lambda: bar.update(1))
@@ -241,7 +228,7 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
     if args.points > MAX_FRONT_POINTS:
         raise UserError(f"--points must be at most {MAX_FRONT_POINTS}, got {args.points}")
     model = _model(args)
-    out = _out_dir(args.out)
+    out = output_dir(Path(args.out))
     fronts = []
     with _progress(len(designs) * len(kps) * args.points, "pareto", args.json) as bar:
         for kp in kps:

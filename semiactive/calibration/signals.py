@@ -178,7 +178,7 @@ def read_log_signals(
         if len(fr.data) != length:
             stats.wrong_length[fr.arbitration_id] += 1
             continue
-        sample = receiver.receive(_can_message(fr), fr.timestamp)
+        sample = receiver.receive(fr.to_message(), fr.timestamp)
         if sample is None:
             continue
         stats.decoded[name] += 1
@@ -207,19 +207,6 @@ def read_log_signals(
         series["wheel_load"],
         series["amplifier"],
         stats,
-    )
-
-
-def _can_message(fr: RecordedFrame) -> Any:
-    import can
-
-    return can.Message(
-        timestamp=fr.timestamp,
-        arbitration_id=fr.arbitration_id,
-        data=fr.data,
-        is_extended_id=fr.is_extended,
-        is_fd=fr.is_fd,
-        is_rx=True,
     )
 
 

@@ -5,14 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from semiactive.atomic import write_text_atomic
-from semiactive.cli_args import positive_float
+from semiactive.cli_args import output_dir, positive_float
 from semiactive.errors import UserError
 
 _RUN_DESCRIPTION = """\
@@ -158,21 +157,6 @@ def _check_bus(bus: str) -> str:
     if not status.ok:
         raise UserError(f"--bus {bus}: {status.reason}; use --bus virtual")
     return bus
-
-
-def output_dir(out: Path) -> Path:
-    """``--out``: create the directory (and parents) or say in one line why it cannot be one."""
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out}: is a file, expected a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(
-            f"--out {out}: cannot create the directory: {exc.strerror or exc}"
-        ) from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise UserError(f"--out {out}: directory not writable")
-    return out
 
 
 def _progress(enabled: bool) -> Any:

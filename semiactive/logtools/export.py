@@ -35,23 +35,6 @@ def _writer(fmt: str, path: Path, channel: str) -> Any:
     raise UserError(f"--format {fmt}: unknown (choose from {', '.join(FORMATS)})")
 
 
-def to_message(fr: RecordedFrame, timestamp: float, channel: str | None) -> can.Message:
-    """A recorded frame as the ``can.Message`` the writers take."""
-    return can.Message(
-        timestamp=timestamp,
-        arbitration_id=fr.arbitration_id,
-        is_extended_id=fr.is_extended,
-        is_fd=fr.is_fd,
-        is_rx=fr.direction == "rx",
-        is_remote_frame=fr.is_remote,
-        bitrate_switch=fr.bitrate_switch,
-        error_state_indicator=fr.error_state_indicator,
-        dlc=fr.length,
-        data=None if fr.is_remote else fr.data,
-        channel=channel,
-    )
-
-
 def default_output(source: Path, fmt: str) -> Path:
     """``drive.mcap`` -> ``drive.log`` (etc.) next to it."""
     return source.with_suffix(FORMATS[fmt])
@@ -81,9 +64,7 @@ def export_frames(
             for fr in frames:
                 ts = fr.timestamp if fr.timestamp > 0.0 else last
                 last = max(last, ts)
-                writer.on_message_received(
-                    to_message(fr, ts, channel if fmt == "candump" else None)
-                )
+                writer.on_message_received(fr.to_message(ts, channel if fmt == "candump" else None))
                 count += 1
         finally:
             writer.stop()

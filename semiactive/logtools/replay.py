@@ -170,17 +170,6 @@ class _Sink(RunLog):
         pass  # the replayed run's counters are not compared
 
 
-def _message(fr: RecordedFrame) -> can.Message:
-    return can.Message(
-        timestamp=fr.timestamp,
-        arbitration_id=fr.arbitration_id,
-        data=fr.data,
-        is_extended_id=fr.is_extended,
-        is_fd=fr.is_fd,
-        is_rx=True,
-    )
-
-
 # ---- comparison -----------------------------------------------------------------------------
 
 
@@ -405,7 +394,7 @@ def _drive(
 
     if cfg.controller.trigger == "sync":
         for fr in read_frames(p, directions=["rx"]):
-            daemon.feed(_message(fr))
+            daemon.feed(fr.to_message())
             drain()
     else:
         notes.append(
@@ -420,7 +409,7 @@ def _drive(
                 assert isinstance(item, tuple)
                 fr, t_est = item
                 state["t"] = t_est
-                daemon.feed(_message(fr))
+                daemon.feed(fr.to_message())
             else:
                 assert isinstance(item, dict)
                 state["t"] = _f(item.get("t"))

@@ -167,3 +167,24 @@ class RecordedFrame:
     def length(self) -> int:
         """The frame's data length [bytes]: :attr:`dlc` if set, else ``len(data)``."""
         return self.dlc if self.dlc is not None else len(self.data)
+
+    def to_message(self, timestamp: float | None = None, channel: str | None = None) -> Any:
+        """The frame as the ``can.Message`` it was on the bus (every flag kept): what replay
+        and calibration feed a receiver, and what python-can's log writers take. ``timestamp``
+        [s] overrides the recorded one (an export's time base)."""
+        import can  # not at import: the recording format itself needs no CAN stack
+
+        return can.Message(
+            timestamp=self.timestamp if timestamp is None else timestamp,
+            arbitration_id=self.arbitration_id,
+            is_extended_id=self.is_extended,
+            is_fd=self.is_fd,
+            is_rx=self.direction == "rx",
+            is_remote_frame=self.is_remote,
+            is_error_frame=self.is_error,
+            bitrate_switch=self.bitrate_switch,
+            error_state_indicator=self.error_state_indicator,
+            dlc=self.length,
+            data=None if self.is_remote else self.data,
+            channel=channel,
+        )

@@ -28,7 +28,7 @@ ALLOWED: dict[str, set[str]] = {
     "__init__": set(),
     "errors": set(),
     "config": {"errors", "fileio"},
-    "cli_args": set(),
+    "cli_args": {"errors"},
     "cli": BASE | {"atomic"},
     "atomic": {"errors"},
     "fileio": {"errors"},
