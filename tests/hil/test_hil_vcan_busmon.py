@@ -158,7 +158,8 @@ def test_vcan_cansend_on_own_ids_is_a_second_sender_and_a_flood_shows_socket_dro
     assert "(foreign frames 2)" in text, text
     drops = int(re.search(r"lost: (\d+) dropped by the socket queue", text).group(1))  # type: ignore[union-attr]
     assert drops > 0, text
-    assert o.run.rejections["<unknown>:unknown_id"] + drops <= 5000
+    # the queue drops sensor frames too during the flood: only the received 0x7E0 are bounded
+    assert 0 < o.run.rejections["<unknown>:unknown_id"] <= 5000
     assert "final mode ACTIVE" in text, text
     frames = read_candump(dump)
     k = frames.index((CMD_ID, bytes.fromhex(FORGED_COMMAND)))
