@@ -15,7 +15,7 @@ vehicle:
   damper_map: builtin:default
 
 controller:
-  kind: adaptive
+  kind: clipped_optimal
   rate_hz: 1000
   trigger: timer
   passive_current: 2.0      # A, the thesis's "passive" run (section 5.4)

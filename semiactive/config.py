@@ -293,6 +293,67 @@ class AdaptiveConfig(_Strict):
         return self
 
 
+class ClippedOptimalConfig(_Strict):
+    """The default law ``clipped_optimal`` (docs/control.md, "The default controller"):
+    discrete LQR on the corner model with the coil lag as a state, clipped to the dissipative
+    set, the gain scheduled by the estimated road roughness, optional wheelbase preview."""
+
+    accel_weight: Positive = Field(1.0, description="weight of zs''^2 [1/(m/s^2)^2] (comfort)")
+    tire_weights: list[Positive] = Field(
+        default_factory=lambda: [1.0 / 300.0**2],
+        min_length=1,
+        max_length=8,
+        description="weights of Ftire^2 [1/N^2], one gain each, in the order of `roughness`",
+    )
+    roughness: list[NonNegative] = Field(
+        default_factory=lambda: [0.0],
+        min_length=1,
+        max_length=8,
+        description="estimated RMS(Ftire)/Fstat at which each tire weight's gain applies "
+        "fully (increasing; linear blend of the gains between, the end gains outside)",
+    )
+    travel_weight: NonNegative = Field(
+        1.0 / 0.03**2, description="weight of (zs - zu)^2 [1/m^2] (suspension travel)"
+    )
+    force_weight: Positive = Field(
+        0.01,
+        description="weight of the force demand u^2 as a fraction of accel_weight/ms^2 (the "
+        "demand is the lag input, not the force: a small price keeps the Riccati regular)",
+    )
+    model_coil_lag: bool = Field(
+        True,
+        description="design on the model with the first-order coil lag as a force state "
+        "(amplifier.coil_time_constant); false = the lag-free quarter car",
+    )
+    roughness_window: Positive = Field(
+        0.5, description="time constant of the running mean of (Ftire/Fstat)^2 [s]"
+    )
+    preview: bool = Field(
+        False,
+        description="full car: rear corners feed forward the road the front corners crossed, "
+        "delayed by wheelbase / VEHICLE_SPEED (no speed: no preview)",
+    )
+    preview_horizon: Positive = Field(
+        0.1, description="preview: longest look-ahead used [s] (at most wheelbase / speed)"
+    )
+    preview_step: Positive = Field(
+        0.005, description="preview: road sampled every this many seconds ahead [s]"
+    )
+    min_preview_speed: Positive = Field(
+        1.0, description="preview: slower than this [m/s] (or no speed) = no preview"
+    )
+
+    @model_validator(mode="after")
+    def _schedule(self) -> ClippedOptimalConfig:
+        if len(self.tire_weights) != len(self.roughness):
+            raise ValueError("tire_weights and roughness need the same number of entries")
+        if any(b <= a for a, b in zip(self.roughness, self.roughness[1:], strict=False)):
+            raise ValueError("roughness must be strictly increasing")
+        if self.preview_step > self.preview_horizon:
+            raise ValueError("preview_step must not exceed preview_horizon")
+        return self
+
+
 class ScheduleStep(_Strict):
     current: NonNegative = Field(description="coil current [A]")
     duration: Positive = Field(description="how long to hold it [s]")
@@ -313,7 +374,8 @@ class ControllerConfig(_Strict):
         "skyhook_groundhook",
         "skyhook_add",
         "lqr",
-    ] = "adaptive"
+        "clipped_optimal",
+    ] = "clipped_optimal"
     rate_hz: Positive = Field(1000.0, description="control cycle rate [Hz]")
     trigger: Literal["timer", "imu", "sync"] = "timer"
     passive_current: NonNegative = Field(2.0, description="current of 'passive' [A]")
@@ -351,6 +413,7 @@ class ControllerConfig(_Strict):
         "the first-order coil lag (amplifier.coil_time_constant), docs/control.md",
     )
     adaptive: AdaptiveConfig = Field(default_factory=AdaptiveConfig)
+    clipped_optimal: ClippedOptimalConfig = Field(default_factory=ClippedOptimalConfig)
     estimator: EstimatorConfig = Field(default_factory=EstimatorConfig)
 
     @model_validator(mode="after")

@@ -22,6 +22,9 @@ skyhook_groundhook     ``w F_sky + (1-w) F_gnd`` (hybrid, Ahmadian)             
 skyhook_add            1-sensor mixed skyhook-ADD (Savaresi & Spelta): d_max where
                        ``zs''^2 <= (2 pi f_c)^2 zs'^2`` else d_min                     -
 lqr                    clipped-optimal: ``-K x`` of the quarter-car LQR, clipped       -
+clipped_optimal        the default: discrete LQR with the coil lag as a state, clipped,
+                       gain scheduled by the road roughness, optional preview
+                       (:mod:`semiactive.control.clipped_optimal`)                    -
 =====================  =========================================================  ==========
 
 The adaptive law is the handling law Eq 4.8 (``-mu zu'' + kp (zs-zu)``) at alpha = 1 and R-S
@@ -503,9 +506,29 @@ class Adaptive(ForceController):
 AnyController = ForceController | CurrentController
 
 
-def make_controller(cfg: ControllerConfig, corner: CornerConfig, dt: float) -> AnyController:
-    """The controller ``cfg.kind`` for one corner, sampled every ``dt`` seconds."""
+def make_controller(
+    cfg: ControllerConfig,
+    corner: CornerConfig,
+    dt: float,
+    coil_time_constant: float = 0.010,
+    *,
+    preview_horizon: float = 0.0,
+) -> AnyController:
+    """The controller ``cfg.kind`` for one corner, sampled every ``dt`` seconds;
+    ``coil_time_constant`` [s] (``amplifier.coil_time_constant``) enters the design of
+    ``clipped_optimal``, ``preview_horizon`` [s] its preview taps (rear corners)."""
     kind = cfg.kind
+    if kind == "clipped_optimal":
+        from semiactive.control.clipped_optimal import ClippedOptimal
+
+        return ClippedOptimal(
+            corner,
+            cfg.clipped_optimal,
+            cfg.clipped_optimal.accel_weight,
+            dt,
+            coil_time_constant,
+            preview_horizon=preview_horizon,
+        )
     if kind == "passive":
         return ConstantCurrent("passive", cfg.passive_current)
     if kind == "constant_current":

@@ -67,7 +67,20 @@ class CornerEstimator:
     the coefficients another (this runs 4x per control cycle).
     """
 
-    __slots__ = ("_coef", "_hp", "_lp", "_state", "dt", "estimator", "ms", "mu")
+    __slots__ = (
+        "_coef",
+        "_coef_by_gap",
+        "_hp",
+        "_last",
+        "_lp",
+        "_max_gap",
+        "_since",
+        "_state",
+        "dt",
+        "estimator",
+        "ms",
+        "mu",
+    )
 
     def __init__(self, corner: CornerConfig, estimator: EstimatorConfig, dt: float) -> None:
         if not dt > 0.0:
@@ -78,15 +91,26 @@ class CornerEstimator:
         self.mu = float(corner.unsprung_mass)
         self._lp = LowpassDerivatives(estimator.lowpass_hz, dt)
         self._hp = Biquad1(highpass_integrator_biquad(estimator.highpass_hz, dt))
-        lp, hp = self._lp, self._hp
-        self._coef = (
+        self._coef = self._coefficients(1)
+        self._coef_by_gap: dict[int, tuple[float, ...]] = {1: self._coef}
+        self._max_gap = max_sample_gap(estimator.lowpass_hz, self.dt)
+        self._state: tuple[float, float, float, float, float, float] | None = None
+        self._since = 0
+        self._last: CornerState | None = None
+
+    def _coefficients(self, gap: int) -> tuple[float, ...]:
+        """The filters designed for a sample interval of ``gap`` cycles."""
+        lp = LowpassDerivatives(self.estimator.lowpass_hz, gap * self.dt)
+        hp = Biquad1(highpass_integrator_biquad(self.estimator.highpass_hz, gap * self.dt))
+        return (
             lp.a1, lp.a2, lp.g0, lp.g1, lp.g2, hp.b0, hp.b1, hp.b2, hp.a1, hp.a2, self.ms, self.mu
         )  # fmt: skip
-        self._state: tuple[float, float, float, float, float, float] | None = None
 
     def reset(self) -> None:
         """Forget all filter states (next sample primes them again)."""
         self._state = None
+        self._since = 0
+        self._last = None
 
     def _rest_state(
         self, sprung_accel: float, travel: float
@@ -97,13 +121,29 @@ class CornerEstimator:
         s1, s2 = self._hp.rest_state(sprung_accel)
         return wt, wt, wa, wa, s1, s2
 
-    def update(self, sprung_accel: float, travel: float) -> CornerState:
-        """One cycle: sprung acceleration [m/s^2] and travel [m] in, estimated state out."""
+    def update(self, sprung_accel: float, travel: float, fresh: bool = True) -> CornerState:
+        """One cycle: sprung acceleration [m/s^2] and travel [m] in, estimated state out.
+
+        ``fresh`` False: no new sample arrived this cycle (a slower sensor, a lost frame): the
+        last estimate is held, and the next fresh sample runs the filters designed for the
+        actual interval (so a 200 Hz staircase is not differentiated as steps at 1 kHz)."""
+        last = self._last
+        if not fresh and last is not None:
+            self._since += 1
+            return last
+        gap = self._since + 1
+        self._since = 0
+        coef = self._coef
+        if gap > 1:
+            gap = min(gap, self._max_gap)
+            coef = self._coef_by_gap.get(gap) or self._coef_by_gap.setdefault(
+                gap, self._coefficients(gap)
+            )
         state = self._state
         if state is None:
             state = self._rest_state(sprung_accel, travel)
         wt1, wt2, wa1, wa2, s1, s2 = state
-        a1, a2, g0, g1, g2, b0, b1, b2, c1, c2, ms, mu = self._coef
+        a1, a2, g0, g1, g2, b0, b1, b2, c1, c2, ms, mu = coef
         # travel: LP, s LP, s^2 LP (direct form II, shared states)
         wt = travel - a1 * wt1 - a2 * wt2
         rattle_velocity = g1 * (wt - wt2)
@@ -122,7 +162,7 @@ class CornerEstimator:
             b2 * sprung_accel - c2 * sprung_velocity,
         )
         unsprung_accel = accel_lp - rattle_accel
-        return CornerState(
+        out = CornerState(
             sprung_accel,
             travel,
             sprung_velocity,
@@ -132,6 +172,14 @@ class CornerEstimator:
             unsprung_accel,
             ms * accel_lp + mu * unsprung_accel,
         )
+        self._last = out
+        return out
+
+
+def max_sample_gap(cutoff_hz: float, dt: float) -> int:
+    """Longest sample interval [cycles] the ``cutoff_hz`` filters are designed for: the
+    low-pass corner stays below 0.4 of the Nyquist frequency (longer gaps use this design)."""
+    return max(1, int(0.2 / (cutoff_hz * dt)))
 
 
 class CornerPosition(Protocol):
@@ -175,18 +223,36 @@ class BodyRateDifferentiator:
     signals. The first sample primes the filter (no start-up spike).
     """
 
-    __slots__ = ("_lp", "_state")
+    __slots__ = ("_by_gap", "_cutoff", "_dt", "_last", "_lp", "_max_gap", "_since", "_state")
 
     def __init__(self, cutoff_hz: float, dt: float) -> None:
         self._lp = LowpassDerivatives(cutoff_hz, dt)
+        self._cutoff, self._dt = float(cutoff_hz), float(dt)
+        self._by_gap: dict[int, LowpassDerivatives] = {1: self._lp}
+        self._max_gap = max_sample_gap(cutoff_hz, dt)
         self._state: tuple[float, float, float, float] | None = None
+        self._since = 0
+        self._last = (0.0, 0.0)
 
     def reset(self) -> None:
         self._state = None
+        self._since = 0
 
-    def update(self, roll_rate: float, pitch_rate: float) -> tuple[float, float]:
-        """Rates in, (roll_accel, pitch_accel) out."""
+    def update(
+        self, roll_rate: float, pitch_rate: float, fresh: bool = True
+    ) -> tuple[float, float]:
+        """Rates in, (roll_accel, pitch_accel) out; ``fresh`` False holds the last output
+        and the next fresh sample is differentiated over the actual interval."""
+        if not fresh and self._state is not None:
+            self._since += 1
+            return self._last
+        gap = min(self._since + 1, self._max_gap)
+        self._since = 0
         lp = self._lp
+        if gap > 1:
+            lp = self._by_gap.get(gap) or self._by_gap.setdefault(
+                gap, LowpassDerivatives(self._cutoff, gap * self._dt)
+            )
         state = self._state
         if state is None:
             r = lp.rest_state(roll_rate)
@@ -198,4 +264,6 @@ class BodyRateDifferentiator:
         wp = pitch_rate - a1 * p1 - a2 * p2
         self._state = (wr, r1, wp, p1)
         g1 = lp.g1
-        return g1 * (wr - r2), g1 * (wp - p2)
+        out = (g1 * (wr - r2), g1 * (wp - p2))
+        self._last = out
+        return out

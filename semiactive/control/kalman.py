@@ -273,24 +273,29 @@ class KalmanEstimator:
         """Known-input damper force [N] of the coming cycle (map at the estimated state)."""
         return self._force
 
-    def update(self, sprung_accel: float, travel: float) -> CornerState:
-        """Correct the prediction with the sprung acceleration [m/s^2] and travel [m]."""
+    def update(self, sprung_accel: float, travel: float, fresh: bool = True) -> CornerState:
+        """Correct the prediction with the sprung acceleration [m/s^2] and travel [m].
+
+        ``fresh`` False: no new sample arrived this cycle, so there is nothing to correct with
+        (a held sample is not a measurement): the state is the model's prediction alone."""
         xp = self._xp
         if xp is None:
             # at rest with this travel: the spring force is balanced by fe on the body and
             # by the tire on the wheel, so both model accelerations are zero
             spring = float(self.corner.spring_stiffness) * travel - self._force
             xp = [travel, 0.0, spring / float(self.corner.tire_stiffness), 0.0, spring]
+            fresh = True
         _a, _b, k, ms, mu, kp, kt = self._coef
         q, vs, d, vu, fe = xp
         fd = self._force
-        e_acc = sprung_accel - (fd + fe - kp * q) / ms
-        e_tr = travel - q
-        q += k[0] * e_acc + k[1] * e_tr
-        vs += k[2] * e_acc + k[3] * e_tr
-        d += k[4] * e_acc + k[5] * e_tr
-        vu += k[6] * e_acc + k[7] * e_tr
-        fe += k[8] * e_acc + k[9] * e_tr
+        if fresh:
+            e_acc = sprung_accel - (fd + fe - kp * q) / ms
+            e_tr = travel - q
+            q += k[0] * e_acc + k[1] * e_tr
+            vs += k[2] * e_acc + k[3] * e_tr
+            d += k[4] * e_acc + k[5] * e_tr
+            vu += k[6] * e_acc + k[7] * e_tr
+            fe += k[8] * e_acc + k[9] * e_tr
         self._x = [q, vs, d, vu, fe]
         accel_s = (fd + fe - kp * q) / ms
         accel_u = (kp * q - fd - kt * d) / mu

@@ -19,6 +19,7 @@ from semiactive.control.controllers import (
     ForceController,
     make_controller,
 )
+from semiactive.control.clipped_optimal import ClippedOptimal
 from semiactive.control.damper_map import DamperMap
 from semiactive.control.estimator import (
     BodyRateDifferentiator,
@@ -28,8 +29,13 @@ from semiactive.control.estimator import (
     corner_accelerations,
 )
 from semiactive.control.kalman import KalmanEstimator
+from semiactive.control.preview import RoadPreview
 
 NAN = math.nan
+
+MODEL_BASED: tuple[str, ...] = ("lqr", "clipped_optimal")
+"""Controller kinds that feed back the corner model's states: they always run on the Kalman
+filter of that model, whatever ``estimator.kind`` says (docs/control.md, "Baselines")."""
 
 
 @dataclass(slots=True)
@@ -71,6 +77,7 @@ class CornerPipeline:
         "_commanded",
         "_force_law",
         "_map_velocity",
+        "_optimal",
         "controller",
         "corner",
         "dmap",
@@ -85,9 +92,13 @@ class CornerPipeline:
         damper_map: DamperMap,
         dt: float,
         coil_time_constant: float = 0.010,
+        *,
+        preview_horizon: float = 0.0,
     ) -> None:
         """``coil_time_constant`` [s] is the amplifier's (``amplifier.coil_time_constant``):
-        the ``kalman`` estimator predicts the coil current from the commands with it."""
+        the ``kalman`` estimator predicts the coil current from the commands with it, and the
+        ``clipped_optimal`` design models it. ``preview_horizon`` [s]: the preview taps of
+        ``clipped_optimal`` (a rear corner of a full car with ``preview: true``)."""
         self.corner = corner
         self.dt = float(dt)
         est_cfg = controller_cfg.estimator
@@ -95,7 +106,7 @@ class CornerPipeline:
         self._commanded = None
         # the clipped-optimal LQR feeds back the model's states: it always runs on the Kalman
         # filter of that model (docs/control.md, "Baselines")
-        if est_cfg.kind == "kalman" or controller_cfg.kind == "lqr":
+        if est_cfg.kind == "kalman" or controller_cfg.kind in MODEL_BASED:
             kf = KalmanEstimator(corner, est_cfg, dt, coil_time_constant)
             self.estimator = kf
             self._commanded = kf.commanded
@@ -107,7 +118,13 @@ class CornerPipeline:
         self._coil = 0.0
         if controller_cfg.coil_compensation == "inverse" and coil_time_constant > 0.0:
             self._coil_gain = -math.expm1(-self.dt / coil_time_constant)
-        self.controller: AnyController = make_controller(controller_cfg, corner, dt)
+        self.controller: AnyController = make_controller(
+            controller_cfg, corner, dt, coil_time_constant, preview_horizon=preview_horizon
+        )
+        self._optimal: ClippedOptimal | None = None
+        if isinstance(self.controller, ClippedOptimal):
+            self._optimal = self.controller
+            self.controller.bind_force_source(self.estimator)
         self.dmap = damper_map
         ctl = self.controller
         self._force_law = None
@@ -129,15 +146,24 @@ class CornerPipeline:
         self.estimator.reset()
         self.controller.reset()
 
-    def step(self, sprung_accel: float, travel: float, t: float) -> CornerResult:
-        """One cycle: corner sprung acceleration [m/s^2] and travel [m] at time ``t`` [s]."""
-        return self.step_with_map(sprung_accel, travel, t, self.dmap)
+    def step(
+        self, sprung_accel: float, travel: float, t: float, fresh: bool = True
+    ) -> CornerResult:
+        """One cycle: corner sprung acceleration [m/s^2] and travel [m] at time ``t`` [s];
+        ``fresh`` False if no new sensor sample arrived since the last cycle (the values are
+        the held last ones): the estimator then predicts instead of correcting."""
+        return self.step_with_map(sprung_accel, travel, t, self.dmap, fresh)
 
     def step_with_map(
-        self, sprung_accel: float, travel: float, t: float, dmap: DamperMap
+        self,
+        sprung_accel: float,
+        travel: float,
+        t: float,
+        dmap: DamperMap,
+        fresh: bool = True,
     ) -> CornerResult:
         """:meth:`step` with an explicit map (lets a vehicle use one map for all corners)."""
-        state = self.estimator.update(sprung_accel, travel)
+        state = self.estimator.update(sprung_accel, travel, fresh)
         law = self._force_law
         if law is not None:
             force = law(state, t)
@@ -161,6 +187,9 @@ class CornerPipeline:
         a = self._adaptive
         if a is not None:
             return CornerResult(state, a.alpha_f, a.alpha_s, a.alpha, force, current)
+        o = self._optimal
+        if o is not None:  # alpha: the gain blend, 0 = comfort end, 1 = road-holding end
+            return CornerResult(state, 0.0, o.roughness, o.blend, force, current)
         return CornerResult(state, 0.0, 0.0, 0.0, force, current)
 
 
@@ -172,17 +201,36 @@ class VehicleController:
     roll/pitch accelerations come from :class:`BodyRateDifferentiator`.
     """
 
-    __slots__ = ("_dmap", "_positions", "_rates", "cfg", "corners", "dt", "pipelines")
+    __slots__ = (
+        "_dmap",
+        "_positions",
+        "_front_kt",
+        "_preview_rear",
+        "_rates",
+        "cfg",
+        "corners",
+        "dt",
+        "pipelines",
+        "preview",
+    )
 
     def __init__(self, cfg: Config, damper_map: DamperMap, dt: float | None = None) -> None:
         self.cfg = cfg
         self.dt = float(dt) if dt is not None else 1.0 / cfg.controller.rate_hz
         self.corners = cfg.vehicle.corner_list()
         self.pipelines: list[CornerPipeline] = []
+        co = cfg.controller.clipped_optimal
+        with_preview = cfg.controller.kind == "clipped_optimal" and co.preview
         for name, c in zip(CORNERS, self.corners, strict=True):
+            rear = name in ("rl", "rr")
             try:
                 pipe = CornerPipeline(
-                    c, cfg.controller, damper_map, self.dt, cfg.amplifier.coil_time_constant
+                    c,
+                    cfg.controller,
+                    damper_map,
+                    self.dt,
+                    cfg.amplifier.coil_time_constant,
+                    preview_horizon=co.preview_horizon if (with_preview and rear) else 0.0,
                 )
             except (ValueError, ArithmeticError) as exc:  # numpy's LinAlgError is a ValueError
                 # numbers the schema takes one by one but no design solves for (the Kalman
@@ -197,6 +245,21 @@ class VehicleController:
         self._positions = [Position(float(c.x), float(c.y)) for c in self.corners]
         self._rates = BodyRateDifferentiator(cfg.controller.estimator.lowpass_hz, self.dt)
         self._dmap = damper_map
+        # wheelbase preview (docs/control.md, "Wheelbase preview"): fl -> rl, fr -> rr
+        self.preview: RoadPreview | None = None
+        self._preview_rear: list[ClippedOptimal] = []
+        self._front_kt = (float(self.corners[0].tire_stiffness), float(self.corners[1].tire_stiffness))
+        if with_preview:
+            fl, fr, rl, rr = self.corners
+            try:
+                self.preview = RoadPreview(
+                    (float(fl.x - rl.x), float(fr.x - rr.x)), self.dt, co.min_preview_speed
+                )
+            except ValueError as exc:
+                raise ConfigError(f"{cfg.source}: controller.clipped_optimal.preview: {exc}") from None
+            self._preview_rear = [
+                p.controller for p in self.pipelines[2:] if isinstance(p.controller, ClippedOptimal)
+            ]
 
     @property
     def damper_map(self) -> DamperMap:
@@ -213,6 +276,8 @@ class VehicleController:
         self._rates.reset()
         for p in self.pipelines:
             p.reset()
+        if self.preview is not None:
+            self.preview.reset()
 
     def step(
         self,
@@ -221,16 +286,42 @@ class VehicleController:
         pitch_rate: float,
         travel: Sequence[float],
         t: float,
+        speed: float | None = None,
+        fresh: bool = True,
     ) -> list[CornerResult]:
-        """One control cycle for the whole vehicle; results in the order fl, fr, rl, rr."""
+        """One control cycle for the whole vehicle; results in the order fl, fr, rl, rr.
+
+        ``speed`` [m/s] is the VEHICLE_SPEED sample (None = not known); only the wheelbase
+        preview uses it, and without a valid one there is no preview. ``fresh`` False: no new
+        IMU/travel sample since the last cycle (see :meth:`CornerPipeline.step`)."""
         pipelines = self.pipelines
         if len(travel) != len(pipelines):
             raise ValueError(f"expected {len(pipelines)} travels, got {len(travel)}")
-        roll_accel, pitch_accel = self._rates.update(roll_rate, pitch_rate)
+        roll_accel, pitch_accel = self._rates.update(roll_rate, pitch_rate, fresh)
         accels = corner_accelerations(heave_accel, roll_accel, pitch_accel, self._positions)
         dmap = self._dmap
-        # lengths checked above (zip's strict check costs more than a corner's arithmetic)
-        return [
-            p.step_with_map(a, tr, t, dmap)
-            for p, a, tr in zip(pipelines, accels, travel)  # noqa: B905
-        ]
+        preview = self.preview
+        if preview is None:
+            # lengths checked above (zip's strict check costs more than a corner's arithmetic)
+            return [
+                p.step_with_map(a, tr, t, dmap, fresh)
+                for p, a, tr in zip(pipelines, accels, travel)  # noqa: B905
+            ]
+        p_fl, p_fr, p_rl, p_rr = pipelines
+        r_fl = p_fl.step_with_map(accels[0], travel[0], t, dmap, fresh)
+        r_fr = p_fr.step_with_map(accels[1], travel[1], t, dmap, fresh)
+        s_fl, s_fr = r_fl.state, r_fr.state
+        kt_l, kt_r = self._front_kt
+        known = preview.update(
+            speed,
+            (s_fl.unsprung_velocity, -s_fl.tire_force / kt_l),
+            (s_fr.unsprung_velocity, -s_fr.tire_force / kt_r),
+        )
+        for side, ctl in enumerate(self._preview_rear):
+            if known:
+                ctl.set_preview(preview.rises(side, ctl.preview_step, ctl.preview_blocks))
+            else:
+                ctl.feedforward = 0.0
+        r_rl = p_rl.step_with_map(accels[2], travel[2], t, dmap, fresh)
+        r_rr = p_rr.step_with_map(accels[3], travel[3], t, dmap, fresh)
+        return [r_fl, r_fr, r_rl, r_rr]

@@ -34,6 +34,7 @@ from semiactive.firmware_interface.frames import (
     DamperCommand,
     ImuSample,
     Sample,
+    SpeedSample,
     SyncFrame,
     TravelSample,
 )
@@ -64,6 +65,9 @@ class CycleInputs:
     travel: tuple[float, float, float, float]
     usable: bool = True
     """IMU and TRAVEL samples young enough to control on (``safety.hold_periods``)."""
+    speed: float | None = None
+    """The newest VEHICLE_SPEED [m/s] while it is usable (``safety.hold_periods`` of its DBC
+    cycle time), else None: the wheelbase preview falls back to none without it."""
 
 
 class FrameIO:
@@ -221,8 +225,20 @@ class FrameIO:
         usable = bool(imu_h.usable) and bool(travel_h.usable)
         imu = r.latest(ImuSample) if usable else None
         return CycleInputs(
-            HealthInputs(imu_h, per_corner, amp_h, faults, fault_text), imu, travel, usable
+            HealthInputs(imu_h, per_corner, amp_h, faults, fault_text),
+            imu,
+            travel,
+            usable,
+            self._speed(now),
         )
+
+    def _speed(self, now: float) -> float | None:
+        """VEHICLE_SPEED [m/s] if a sample is young enough to use (never a health input: a
+        missing speed only switches the preview off)."""
+        sample = self.receiver.latest(SpeedSample)
+        if sample is None or not self._signal(SpeedSample, now).usable:
+            return None
+        return float(sample.speed)
 
     # ---- write guard ----------------------------------------------------------------------
 

@@ -13,7 +13,9 @@ Controller presets (:data:`CONTROLLER_PRESETS`) name what a user can pick:
   inverse map);
 * ``passive`` (the config's ``passive_current``, 2 A: the thesis's Table 5.1 baseline);
 * every other controller kind of :class:`~semiactive.config.ControllerConfig` under its own
-  name with the shipped settings, ``adaptive_literal`` (Eq 4.10/4.11 with both leads 0) and
+  name with the shipped settings (``clipped_optimal`` is the default law), ``adaptive_thesis``
+  (Eq 4.10/4.11 with the delay compensation of docs/control.md, the same as ``adaptive``),
+  ``adaptive_thesis_literal`` (Eq 4.10/4.11 with both leads 0; old name ``adaptive_literal``) and
   ``adaptive_kalman`` (Eq 4.10/4.11 on the Kalman estimator with the coil lag inverted, no
   leads: the derived alternative to the empirical leads).
 
@@ -202,9 +204,17 @@ def _adaptive_kalman(cfg: Config, setting: float | None) -> Config:
 
 _CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerConfig.model_fields["kind"].annotation)
 
+def _adaptive_thesis(cfg: Config, setting: float | None) -> Config:
+    """Eq 4.10/4.11 with the delay compensation of docs/control.md (the config's leads)."""
+    return with_controller(cfg, "adaptive")
+
+
 CONTROLLER_PRESETS: dict[str, Callable[[Config, float | None], Config]] = {
     **{k: _kind(k) for k in _CONTROLLER_KINDS if k not in ("current_schedule",)},
     "constant_current": _constant_current,
+    "adaptive_thesis": _adaptive_thesis,
+    "adaptive_thesis_literal": _adaptive_literal,
+    # the names of earlier rounds, kept for stored campaigns and scripts
     "adaptive_literal": _adaptive_literal,
     "adaptive_kalman": _adaptive_kalman,
 }
@@ -381,7 +391,7 @@ def evaluate(spec: RunSpec) -> Row:
                 row[f"seg{k}_{name}"] = value
     cmd = res.channels["current_command"]
     row["current_mean"] = float(np.mean(cmd))
-    if spec.controller.startswith("adaptive"):
+    if spec.controller.startswith("adaptive") or spec.controller == "clipped_optimal":
         row["alpha_mean"] = float(np.mean(res.channels["alpha"]))
     return row
 

@@ -48,7 +48,13 @@ DEFAULT_DAMPINGS: tuple[float, ...] = (
 )  # fmt: skip
 """Linear-damper emulations of the front [N s/m]: 500 to 8000, dense around the thesis's
 1500-2500 N s/m optimum (section 4.2)."""
-DEFAULT_CONTROLLERS: tuple[str, ...] = ("adaptive", "adaptive_literal", "skyhook", "groundhook")
+DEFAULT_CONTROLLERS: tuple[str, ...] = (
+    "clipped_optimal",
+    "adaptive_thesis",
+    "adaptive_thesis_literal",
+    "skyhook",
+    "groundhook",
+)
 """Controllers reported by default (any preset of ``evaluate.CONTROLLER_PRESETS`` may be named)."""
 
 

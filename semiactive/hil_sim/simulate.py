@@ -281,14 +281,24 @@ def simulate(
             cfg.vehicle.corner(corner), cfg.controller, dmap, dt, cfg.amplifier.coil_time_constant
         )
 
-        def control(tk: float) -> list[CornerResult]:
-            return [pipe.step(suite.heave_accel, suite.travel[0], tk)]
+        def control(tk: float, fresh: bool) -> list[CornerResult]:
+            return [pipe.step(suite.heave_accel, suite.travel[0], tk, fresh)]
 
     else:
         vc = VehicleController(cfg, dmap, dt)
+        # the VEHICLE_SPEED the car reports (the scenario's speed), for the wheelbase preview
+        speeds = scenario.speed_at(t).tolist()
 
-        def control(tk: float) -> list[CornerResult]:
-            return vc.step(suite.heave_accel, suite.roll_rate, suite.pitch_rate, suite.travel, tk)
+        def control(tk: float, fresh: bool) -> list[CornerResult]:
+            return vc.step(
+                suite.heave_accel,
+                suite.roll_rate,
+                suite.pitch_rate,
+                suite.travel,
+                tk,
+                speeds[round(tk / dt)],
+                fresh,
+            )
 
     tick = _progress(n, progress, f"{cfg.controller.kind} {kind}")
     chunk = 1000
@@ -312,7 +322,9 @@ def simulate(
             flags = update(tk, plant)
             if log is not None:
                 log.add(tk, flags, suite)
-            for r in control(tk):  # in the order of _RESULT_CHANNELS
+            # a cycle without a new IMU or travel sample holds the last ones (as the daemon
+            # does): the estimator is told, so it predicts instead of re-using them
+            for r in control(tk, bool(flags & (IMU | TRAVEL))):  # in _RESULT_CHANNELS order
                 record_result(
                     (r.current, r.force_demand, r.alpha, r.alpha_f, r.alpha_s, r.state.tire_force)
                 )

@@ -38,6 +38,7 @@ FORCE_KINDS = [
     "skyhook_groundhook",
     "skyhook_add",
     "lqr",
+    "clipped_optimal",
 ]
 
 
