@@ -1,7 +1,8 @@
-"""Time one full control cycle: ``VehicleController.step`` (4 corners: estimator, adaptive
-controller with alpha adaptation, inverse damper map) on realistic inputs.
+"""Time one full control cycle: ``VehicleController.step`` (4 corners: estimator, controller,
+inverse damper map) on realistic inputs, at 20 m/s.
 
-    .venv/bin/python bench/control_step.py [--calls N] [--kind KIND] [--estimator E] [--json]
+    .venv/bin/python bench/control_step.py [--calls N] [--kind KIND] [--preview]
+        [--estimator E] [--json]
 
 ``--estimator fig45|kalman`` picks ``estimator.kind`` (default fig45).
 
@@ -48,17 +49,22 @@ def _inputs(n: int, dt: float) -> list[tuple[float, float, float, list[float], f
     return out
 
 
-def run(calls: int, kind: str, estimator: str = "fig45") -> dict[str, float | int | str]:
+def run(
+    calls: int, kind: str, estimator: str = "fig45", preview: bool = False
+) -> dict[str, float | int | str]:
     base = load_config(builtin_config_path())
     est = base.controller.estimator.model_copy(update={"kind": estimator})
-    ctl = ControllerConfig(kind=kind, estimator=est)  # type: ignore[arg-type]
+    co = base.controller.clipped_optimal.model_copy(update={"preview": preview})
+    ctl = base.controller.model_copy(update={"kind": kind, "estimator": est, "clipped_optimal": co})
+    ControllerConfig.model_validate(ctl.model_dump())  # the kind must exist
     cfg = base.model_copy(update={"controller": ctl})
     vc = VehicleController(cfg, default_damper_map())
     inputs = _inputs(calls, vc.dt)
     step = vc.step
     perf = time.perf_counter_ns
+    speed = 20.0  # m/s: VEHICLE_SPEED for the preview (ignored without it)
     for h, r, p, tr, t in inputs[:2000]:  # warm-up
-        step(h, r, p, tr, t)
+        step(h, r, p, tr, t, speed)
     vc.reset()
     times = []
     gc.collect()
@@ -66,7 +72,7 @@ def run(calls: int, kind: str, estimator: str = "fig45") -> dict[str, float | in
     try:
         for h, r, p, tr, t in inputs:
             t0 = perf()
-            step(h, r, p, tr, t)
+            step(h, r, p, tr, t, speed)
             times.append(perf() - t0)
     finally:
         gc.enable()
@@ -77,7 +83,7 @@ def run(calls: int, kind: str, estimator: str = "fig45") -> dict[str, float | in
 
     return {
         "benchmark": "VehicleController.step",
-        "controller": kind,
+        "controller": kind + (" + preview" if preview else ""),
         "estimator": estimator,
         "calls": calls,
         "median_us": round(statistics.median(us), 2),
@@ -93,7 +99,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=20000, help="timed calls (default 20000)")
     parser.add_argument(
-        "--kind", default="adaptive", help="controller kind of ControllerConfig (default adaptive)"
+        "--kind",
+        default="clipped_optimal",
+        help="controller kind of ControllerConfig (default clipped_optimal, the default law; "
+        "the other settings are config/sts.yaml's)",
+    )
+    parser.add_argument(
+        "--preview", action="store_true", help="clipped_optimal with the wheelbase preview"
     )
     parser.add_argument(
         "--estimator", default="fig45", choices=("fig45", "kalman"), help="estimator.kind"
@@ -102,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.calls < 100:
         parser.error("--calls must be at least 100")
-    res = run(args.calls, args.kind, args.estimator)
+    res = run(args.calls, args.kind, args.estimator, args.preview)
     if args.json:
         print(json.dumps(res))
     else:

@@ -25,11 +25,22 @@ controller:
   onoff_max_damping: 4000
   linear_damping: 2500      # N s/m, kind linear: F = -c v through the inverse map
   coil_compensation: none   # none | inverse (exact inverse of the coil lag, docs/control.md)
-  estimator:
+  clipped_optimal:          # the default law (docs/control.md, "The default controller")
+    accel_weight: 1.0       # 1/(m/s^2)^2: zs''^2
+    tire_weights: [4.444444e-07, 2.777778e-06]   # 1/N^2: 1/(1500 N)^2 smooth, 1/(600 N)^2 rough
+    roughness: [0.2, 0.45]  # RMS(Ftire)/Fstat at which each gain applies (tune set)
+    travel_weight: 1111.1   # 1/m^2: 1/(3 cm)^2
+    force_weight: 1.0       # u^2 weight / (accel_weight / ms^2)
+    model_coil_lag: true    # the 10 ms coil lag (amplifier.coil_time_constant) in the design
+    roughness_window: 5.0   # s
+    preview: false          # full car: wheelbase preview for the rear corners (VEHICLE_SPEED)
+    preview_horizon: 0.1    # s, at most wheelbase / speed
+    preview_step: 0.005     # s
+  estimator:                # clipped_optimal and lqr always run on the kalman filter
     kind: fig45             # fig45 (section 4.3 filters) | kalman (docs/control.md)
     highpass_hz: 0.5        # before the integrator (section 4.3)
     lowpass_hz: 30.0        # before the differentiators
-  adaptive:                 # section 4.4.1
+  adaptive:                 # section 4.4.1 (presets adaptive_thesis, adaptive_thesis_literal)
     fast_threshold: 0.8
     fast_full: 1.0
     tau_f: 0.05

@@ -300,13 +300,13 @@ class ClippedOptimalConfig(_Strict):
 
     accel_weight: Positive = Field(1.0, description="weight of zs''^2 [1/(m/s^2)^2] (comfort)")
     tire_weights: list[Positive] = Field(
-        default_factory=lambda: [1.0 / 300.0**2],
+        default_factory=lambda: [1.0 / 1500.0**2, 1.0 / 600.0**2],
         min_length=1,
         max_length=8,
         description="weights of Ftire^2 [1/N^2], one gain each, in the order of `roughness`",
     )
     roughness: list[NonNegative] = Field(
-        default_factory=lambda: [0.0],
+        default_factory=lambda: [0.2, 0.45],
         min_length=1,
         max_length=8,
         description="estimated RMS(Ftire)/Fstat at which each tire weight's gain applies "
@@ -316,7 +316,7 @@ class ClippedOptimalConfig(_Strict):
         1.0 / 0.03**2, description="weight of (zs - zu)^2 [1/m^2] (suspension travel)"
     )
     force_weight: Positive = Field(
-        0.01,
+        1.0,
         description="weight of the force demand u^2 as a fraction of accel_weight/ms^2 (the "
         "demand is the lag input, not the force: a small price keeps the Riccati regular)",
     )
@@ -326,7 +326,9 @@ class ClippedOptimalConfig(_Strict):
         "(amplifier.coil_time_constant); false = the lag-free quarter car",
     )
     roughness_window: Positive = Field(
-        0.5, description="time constant of the running mean of (Ftire/Fstat)^2 [s]"
+        5.0,
+        description="time constant of the running mean of min(1, (Ftire/Fstat)^2) [s] (long: "
+        "a road class, not a single event, moves the gain)",
     )
     preview: bool = Field(
         False,

@@ -21,8 +21,8 @@ control) as far as the map reaches at the present rattle velocity (the inverse m
 (``x = [q, zs', d, zu']``).
 
 Road-adaptive gain: one gain per tire-force weight, precomputed; the gain actually used is
-blended linearly between them by the estimated road roughness ``rho = sqrt(mean (Ftire /
-Fstat)^2)`` (running mean with time constant ``roughness_window``), each gain applying fully at
+blended linearly between them by the estimated road roughness ``rho = sqrt(mean min(1, (Ftire /
+Fstat)^2))`` (running mean with time constant ``roughness_window``), each gain applying fully at
 its ``roughness`` entry: the thesis's alpha idea (more road holding when the tire force grows
 towards the static load, section 4.4.1) done with an optimal design instead of two laws.
 
@@ -282,18 +282,24 @@ class ClippedOptimal(ForceController):
     def force(self, state: CornerState, t: float) -> float:
         ftire = state.tire_force
         ms_ = self.mean_square
-        ms_ += self._ema_gain * (ftire * ftire * self._inv_fstat2 - ms_)
+        # (Ftire/Fstat)^2, at most 1: the tire cannot pull (Ftire >= -Fstat), and an impact's
+        # peak above the static load says little about the road's roughness
+        u2 = ftire * ftire * self._inv_fstat2
+        ms_ += self._ema_gain * ((u2 if u2 < 1.0 else 1.0) - ms_)
         self.mean_square = ms_
         rho = math.sqrt(ms_)
         self.roughness = rho
         k0, k1, k2, k3, k4 = self._gain(rho)
-        u = -(
-            k0 * state.travel
-            + k1 * state.sprung_velocity
-            + k2 * ftire
-            + k3 * state.unsprung_velocity
-            + (k4 * self._force_of() if self._lag else 0.0)
-        ) + self.feedforward
+        u = (
+            -(
+                k0 * state.travel
+                + k1 * state.sprung_velocity
+                + k2 * ftire
+                + k3 * state.unsprung_velocity
+                + (k4 * self._force_of() if self._lag else 0.0)
+            )
+            + self.feedforward
+        )
         # dissipative set: a semi-active damper cannot push along the rattle velocity
         return 0.0 if u * state.rattle_velocity > 0.0 else u
 

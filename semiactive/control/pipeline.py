@@ -13,13 +13,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from semiactive.config import CORNERS, Config, ConfigError, ControllerConfig, CornerConfig
+from semiactive.control.clipped_optimal import ClippedOptimal
 from semiactive.control.controllers import (
     Adaptive,
     AnyController,
     ForceController,
     make_controller,
 )
-from semiactive.control.clipped_optimal import ClippedOptimal
 from semiactive.control.damper_map import DamperMap
 from semiactive.control.estimator import (
     BodyRateDifferentiator,
@@ -203,8 +203,8 @@ class VehicleController:
 
     __slots__ = (
         "_dmap",
-        "_positions",
         "_front_kt",
+        "_positions",
         "_preview_rear",
         "_rates",
         "cfg",
@@ -248,7 +248,10 @@ class VehicleController:
         # wheelbase preview (docs/control.md, "Wheelbase preview"): fl -> rl, fr -> rr
         self.preview: RoadPreview | None = None
         self._preview_rear: list[ClippedOptimal] = []
-        self._front_kt = (float(self.corners[0].tire_stiffness), float(self.corners[1].tire_stiffness))
+        self._front_kt = (
+            float(self.corners[0].tire_stiffness),
+            float(self.corners[1].tire_stiffness),
+        )
         if with_preview:
             fl, fr, rl, rr = self.corners
             try:
@@ -256,7 +259,9 @@ class VehicleController:
                     (float(fl.x - rl.x), float(fr.x - rr.x)), self.dt, co.min_preview_speed
                 )
             except ValueError as exc:
-                raise ConfigError(f"{cfg.source}: controller.clipped_optimal.preview: {exc}") from None
+                raise ConfigError(
+                    f"{cfg.source}: controller.clipped_optimal.preview: {exc}"
+                ) from None
             self._preview_rear = [
                 p.controller for p in self.pipelines[2:] if isinstance(p.controller, ClippedOptimal)
             ]

@@ -30,7 +30,7 @@ ROAD_LEAK_TIME = 2.0
 class TrackMemory:
     """Road heights [m] of one wheel track against the distance [m], a ring of grid cells."""
 
-    __slots__ = ("_cells", "_n", "_prev_s", "_prev_z", "start", "front")
+    __slots__ = ("_cells", "_n", "_prev_s", "_prev_z", "front", "start")
 
     def __init__(self, length: float) -> None:
         self._n = max(16, math.ceil(length / GRID_STEP) + 4)
@@ -89,8 +89,8 @@ class RoadPreview:
     __slots__ = (
         "_leak",
         "_zu",
-        "dt",
         "distance",
+        "dt",
         "min_speed",
         "speed",
         "tracks",
@@ -98,9 +98,7 @@ class RoadPreview:
         "wheelbases",
     )
 
-    def __init__(
-        self, wheelbases: tuple[float, float], dt: float, min_speed: float = 1.0
-    ) -> None:
+    def __init__(self, wheelbases: tuple[float, float], dt: float, min_speed: float = 1.0) -> None:
         """``wheelbases`` [m]: front-to-rear axle distance on the left and the right side."""
         if not all(w > 0.0 for w in wheelbases):
             raise ValueError(f"preview needs positive wheelbases (got {wheelbases})")

@@ -658,7 +658,13 @@ class Daemon:
             imu = inputs.imu
             try:
                 results = self.controller.step(
-                    imu.heave_accel, imu.roll_rate, imu.pitch_rate, inputs.travel, t, inputs.speed
+                    imu.heave_accel,
+                    imu.roll_rate,
+                    imu.pitch_rate,
+                    inputs.travel,
+                    t,
+                    inputs.speed,
+                    inputs.fresh,
                 )
             except Exception as exc:  # a control-law bug must still leave a safe command
                 self._cycle_error(exc)

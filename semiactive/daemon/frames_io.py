@@ -47,7 +47,7 @@ _TIME_EPS = 1e-9
 """[s] Ages are differences of clocks counted in periods (lockstep: ``k * dt``): 10 periods
 must be 10 periods, not 10 periods + one rounding error."""
 
-_TRACKED = frozenset({ImuSample, TravelSample, AmplifierStatus, SyncFrame})
+_TRACKED = frozenset({ImuSample, TravelSample, AmplifierStatus, SyncFrame, SpeedSample})
 
 # CAN error-frame class bits (linux/can/error.h): the ones worth an event.
 _CAN_ERR_BUSOFF = 0x40
@@ -68,6 +68,9 @@ class CycleInputs:
     speed: float | None = None
     """The newest VEHICLE_SPEED [m/s] while it is usable (``safety.hold_periods`` of its DBC
     cycle time), else None: the wheelbase preview falls back to none without it."""
+    fresh: bool = True
+    """A new IMU or TRAVEL frame was accepted since the last cycle (False: the samples are
+    held ones, the estimator predicts instead of correcting)."""
 
 
 class FrameIO:
@@ -107,6 +110,8 @@ class FrameIO:
         valid (a frozen counter's occasional accepted frame does not clear them)."""
         self._last_valid: dict[str, float] = {}
         """Per message name: the last cycle time [s] it was valid at."""
+        self._seen = (-1, -1)
+        """Accepted IMU and TRAVEL frames at the last read (a change = a fresh sample)."""
         fs = cfg.safety.failsafe_current
         self.failsafe_duties = self.duties([fs] * len(CORNERS))
         """The duties of ``safety.failsafe_current`` on every corner (checked at start)."""
@@ -224,12 +229,16 @@ class FrameIO:
         fault_text = _fault_text(amp) if faults and amp is not None else ""
         usable = bool(imu_h.usable) and bool(travel_h.usable)
         imu = r.latest(ImuSample) if usable else None
+        seen = (r.accepted(ImuSample), r.accepted(TravelSample))
+        fresh = seen != self._seen
+        self._seen = seen
         return CycleInputs(
             HealthInputs(imu_h, per_corner, amp_h, faults, fault_text),
             imu,
             travel,
             usable,
             self._speed(now),
+            fresh,
         )
 
     def _speed(self, now: float) -> float | None:

@@ -204,6 +204,7 @@ def _adaptive_kalman(cfg: Config, setting: float | None) -> Config:
 
 _CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerConfig.model_fields["kind"].annotation)
 
+
 def _adaptive_thesis(cfg: Config, setting: float | None) -> Config:
     """Eq 4.10/4.11 with the delay compensation of docs/control.md (the config's leads)."""
     return with_controller(cfg, "adaptive")

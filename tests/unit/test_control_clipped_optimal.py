@@ -111,7 +111,9 @@ def test_preview_taps_lower_the_cost_of_a_known_bump() -> None:
         for j in range(n):
             u = -k @ x
             if preview:
-                rises = [zr[j + (m + 1) * per] - zr[j + m * per] for m in range(len(d.preview_taps))]
+                rises = [
+                    zr[j + (m + 1) * per] - zr[j + m * per] for m in range(len(d.preview_taps))
+                ]
                 u -= sum(tp * r for tp, r in zip(d.preview_taps, rises, strict=True))
             z = cz @ x
             cost += (W[0] * z[0] ** 2 + W[1] * z[1] ** 2 + W[2] * z[2] ** 2) * DT
@@ -288,5 +290,7 @@ def test_vehicle_without_speed_is_the_controller_without_preview() -> None:
     assert no_speed == plain
     # with a speed the rear corners differ once the front has covered the wheelbase
     late = 2.956 / 20.0 / DT + 50
-    assert any(a[2:] != b[2:] for a, b in zip(with_speed[int(late) :], plain[int(late) :], strict=True))
+    assert any(
+        a[2:] != b[2:] for a, b in zip(with_speed[int(late) :], plain[int(late) :], strict=True)
+    )
     assert all(a[:2] == b[:2] for a, b in zip(with_speed, plain, strict=True))

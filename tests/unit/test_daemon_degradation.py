@@ -62,8 +62,10 @@ def test_no_current_pulse_or_step_when_control_resumes(cfg: Config) -> None:
     for k in changes:
         if modes[k] == "FAILSAFE":
             # control paused at hold_periods, the mode changed at timeout_periods: from the
-            # pause until the failsafe current is reached
-            window = currents[k - pause - 2 : k + math.ceil(4.2 / ramp)]
+            # last controlled cycle (the law's own cycle-to-cycle changes before it are the
+            # law's: the clipped-optimal default drives the coil at its limits) until the
+            # failsafe current is reached
+            window = currents[k - pause - 1 : k + math.ceil(4.2 / ramp)]
         else:
             # through the estimator's warm-up into the first ramp steps (once the ramp has
             # caught up with the demand, the control law's own changes are the law's)

@@ -83,7 +83,7 @@ def test_a_fresh_hil_recording_replays_bit_identically(tmp_path: Path) -> None:
 
 
 def test_a_changed_config_is_reported_different(tmp_path: Path) -> None:
-    changed = _config_with(tmp_path, "  kind: adaptive", "  kind: skyhook")
+    changed = _config_with(tmp_path, "  kind: clipped_optimal", "  kind: skyhook")
     rep = report(run_replay(LOG, str(changed)))
     assert not rep["identical"]
     assert rep["controller"] == "skyhook"
@@ -103,7 +103,7 @@ def test_a_changed_config_is_reported_different(tmp_path: Path) -> None:
 def test_cli_exit_codes_json_and_out(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["replay", str(LOG)]) == 0
     assert "IDENTICAL" in capsys.readouterr().out
-    changed = _config_with(tmp_path, "  kind: adaptive", "  kind: groundhook")
+    changed = _config_with(tmp_path, "  kind: clipped_optimal", "  kind: groundhook")
     out = tmp_path / "out"
     code = main(["replay", str(LOG), "--config", str(changed), "--json", "--out", str(out)])
     assert code == 1
