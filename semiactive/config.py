@@ -425,6 +425,16 @@ class ControllerConfig(_Strict):
         return self
 
     @model_validator(mode="after")
+    def _one_lag_compensation(self) -> ControllerConfig:
+        co = self.clipped_optimal
+        if self.kind == "clipped_optimal" and co.model_coil_lag and self.coil_compensation != "none":
+            raise ValueError(
+                "clipped_optimal with model_coil_lag: true already designs for the coil lag: "
+                "coil_compensation must be none (or model_coil_lag: false)"
+            )
+        return self
+
+    @model_validator(mode="after")
     def _schedule_present(self) -> ControllerConfig:
         if self.kind == "current_schedule" and not self.schedule:
             raise ValueError("kind current_schedule needs a non-empty schedule")

@@ -170,7 +170,9 @@ def test_clipped_optimal_is_passive_at_every_step(
 
 
 def test_the_gain_is_blended_by_the_estimated_roughness() -> None:
-    cfg = ClippedOptimalConfig(tire_weights=[1e-6, 1e-5], roughness=[0.1, 0.3])
+    cfg = ClippedOptimalConfig(
+        tire_weights=[1e-6, 1e-5], roughness=[0.1, 0.3], roughness_window=0.5
+    )
     ctl = _ctl(cfg)
     g0, g1 = ctl._gains
     assert ctl._gain(0.05) == g0 and ctl.blend == 0.0
@@ -185,6 +187,12 @@ def test_the_gain_is_blended_by_the_estimated_roughness() -> None:
         ctl.force(s, 0.0)
     assert ctl.roughness == pytest.approx(0.25, rel=1e-3)
     assert ctl.blend == pytest.approx(0.75, rel=1e-2)
+    # an impact beyond the static load counts as the static load (the ratio is clipped at 1)
+    ctl.reset()
+    big = CornerState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3.0 * fstat)
+    for _ in range(5000):
+        ctl.force(big, 0.0)
+    assert ctl.roughness == pytest.approx(1.0, rel=1e-3)
 
 
 def test_schedule_config_errors_are_user_errors(tmp_path: Path) -> None:
@@ -198,6 +206,16 @@ def test_schedule_config_errors_are_user_errors(tmp_path: Path) -> None:
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(ConfigError, match="same number"):
         load_config(path)
+
+
+def test_the_coil_lag_is_compensated_once() -> None:
+    with pytest.raises(ValueError, match="coil_compensation must be none"):
+        ControllerConfig(kind="clipped_optimal", coil_compensation="inverse")
+    ControllerConfig(
+        kind="clipped_optimal",
+        coil_compensation="inverse",
+        clipped_optimal=ClippedOptimalConfig(model_coil_lag=False),
+    )
 
 
 def test_default_controller_is_clipped_optimal_on_the_kalman_filter() -> None:
@@ -294,3 +312,73 @@ def test_vehicle_without_speed_is_the_controller_without_preview() -> None:
         a[2:] != b[2:] for a, b in zip(with_speed[int(late) :], plain[int(late) :], strict=True)
     )
     assert all(a[:2] == b[:2] for a, b in zip(with_speed, plain, strict=True))
+
+
+# ---------------------------------------------------------------------------------------------
+# sensors as they come (issue 20 item 8)
+
+
+def test_kalman_does_not_correct_with_a_held_sample() -> None:
+    """Without a fresh sample the Kalman state is the prediction alone: whatever values come
+    with ``fresh=False`` change nothing."""
+    from semiactive.config import EstimatorConfig
+    from semiactive.control.kalman import KalmanEstimator
+
+    dmap = default_damper_map()
+    a = KalmanEstimator(CORNER, EstimatorConfig(), DT, TAU)
+    b = KalmanEstimator(CORNER, EstimatorConfig(), DT, TAU)
+    for k in range(50):
+        for est in (a, b):
+            est.update(0.3 * math.sin(0.1 * k), 0.005 * math.sin(0.05 * k))
+            est.commanded(1.0, dmap)
+    sa = a.update(5.0, 0.05, fresh=False)
+    sb = b.update(-5.0, -0.05, fresh=False)
+    assert a.state_vector == b.state_vector
+    assert sa.rattle_velocity == sb.rattle_velocity and sa.tire_force == sb.tire_force
+    c = a.update(5.0, 0.05, fresh=True)
+    assert c.travel != sa.travel  # a fresh sample is used
+
+
+def _rattle_errors(
+    estimator_kind: str, use_flags: bool, every: int = 5
+) -> tuple[float, float]:
+    """RMS errors of the estimated rattle velocity [m/s] and acceleration [m/s^2] against the
+    true ones, travel a 2 Hz
+    sinusoid of 2 cm sampled every ``every`` cycles (5: 200 Hz) and held at the 1 kHz control
+    rate."""
+    from semiactive.config import EstimatorConfig
+    from semiactive.control.estimator import CornerEstimator
+
+    est = CornerEstimator(CORNER, EstimatorConfig(kind=estimator_kind), DT)  # type: ignore[arg-type]
+    w = 2 * math.pi * 2.0
+    held = 0.0
+    errs = []
+    errs_a = []
+    for k in range(4000):
+        t = k * DT
+        fresh = k % every == 0
+        if fresh:
+            held = 0.02 * math.sin(w * t)
+        s = est.update(0.0, held, fresh or not use_flags)
+        if k > 1000:
+            # the estimate of a held sample refers to the sample's time (the last fresh one)
+            t_sample = (k - k % every) * DT if use_flags else t
+            errs.append(s.rattle_velocity - 0.02 * w * math.cos(w * t_sample))
+            errs_a.append(s.rattle_accel + 0.02 * w * w * math.sin(w * t_sample))
+    return (
+        math.sqrt(sum(e * e for e in errs) / len(errs)),
+        math.sqrt(sum(e * e for e in errs_a) / len(errs_a)),
+    )
+
+
+def test_fig45_differentiates_a_200_hz_sensor_over_its_interval() -> None:
+    """The staircase of a 200 Hz travel differentiated at 1 kHz has spikes of 5x the slope;
+    told which samples are fresh, the filters run at the sample interval and the rattle
+    velocity is as good as from a 1 kHz sensor (the error left is the 30 Hz low-pass lag)."""
+    told = _rattle_errors("fig45", use_flags=True)
+    blind = _rattle_errors("fig45", use_flags=False)
+    at_1khz = _rattle_errors("fig45", use_flags=True, every=1)
+    for i in (0, 1):  # velocity, acceleration
+        assert told[i] < 1.2 * at_1khz[i]
+        assert told[i] < blind[i]
+    assert told[1] < 0.5 * blind[1]  # the double derivative is where the staircase hurts
