@@ -58,6 +58,11 @@ from semiactive.standards.iso8608 import integrated_white_noise_gain, road_class
 FloatArray = npt.NDArray[np.float64]
 
 N_STATES = 5
+PRECOMPUTED_GAPS = 5
+"""Correction gains for samples up to this many cycles apart are computed at construction
+(``safety.hold_periods`` default: a 200 Hz sensor at 1 kHz); longer gaps on first use."""
+MAX_GAP = 50
+"""Longer gaps use this gap's gain (the filter has long forgotten the last sample anyway)."""
 STATE_NAMES: tuple[str, ...] = ("travel", "sprung_velocity", "tire_deflection", "unsprung_velocity",
                                 "force_error")  # fmt: skip
 
@@ -208,6 +213,8 @@ class KalmanEstimator:
 
     __slots__ = (
         "_coef",
+        "_gain_by_gap",
+        "_since",
         "_coil_gain",
         "_current",
         "_force",
@@ -249,10 +256,28 @@ class KalmanEstimator:
             tuple(float(v) for v in m.gain.ravel()),
             ms, mu, kp, kt,
         )  # fmt: skip
+        self._gain_by_gap: dict[int, tuple[float, ...]] = {1: self._coef[2]}
+        for gap in range(2, PRECOMPUTED_GAPS + 1):
+            self._gain_by_gap[gap] = self._gap_gain(gap)
         self.reset()
+
+    def _gap_gain(self, gap: int) -> tuple[float, ...]:
+        """Steady-state gain of the filter that corrects every ``gap`` cycles (samples every
+        ``gap dt``: the predictions in between compose to the model sampled at ``gap dt``)."""
+        m = kalman_model(self.corner, self.estimator, gap * self.dt)
+        return tuple(float(v) for v in m.gain.ravel())
+
+    def gain_for_gap(self, gap: int) -> tuple[float, ...]:
+        """The correction gain after ``gap`` cycles without a sample (computed once per gap;
+        gaps up to :data:`PRECOMPUTED_GAPS` at construction)."""
+        g = self._gain_by_gap.get(gap)
+        if g is None:
+            g = self._gain_by_gap[gap] = self._gap_gain(gap)
+        return g
 
     def reset(self) -> None:
         """Forget the state (the next sample restarts the filter at rest)."""
+        self._since = 0
         self._xp: list[float] | None = None
         self._x = [0.0] * N_STATES
         self._current = self.initial_current
@@ -277,7 +302,9 @@ class KalmanEstimator:
         """Correct the prediction with the sprung acceleration [m/s^2] and travel [m].
 
         ``fresh`` False: no new sample arrived this cycle, so there is nothing to correct with
-        (a held sample is not a measurement): the state is the model's prediction alone."""
+        (a held sample is not a measurement): the state is the model's prediction alone. The
+        next fresh sample corrects with the steady-state gain of a filter sampled at the
+        actual interval (:meth:`gain_for_gap`)."""
         xp = self._xp
         if xp is None:
             # at rest with this travel: the spring force is balanced by fe on the body and
@@ -288,7 +315,12 @@ class KalmanEstimator:
         _a, _b, k, ms, mu, kp, kt = self._coef
         q, vs, d, vu, fe = xp
         fd = self._force
-        if fresh:
+        if not fresh:
+            self._since += 1
+        else:
+            if self._since:
+                k = self.gain_for_gap(min(self._since + 1, MAX_GAP))
+                self._since = 0
             e_acc = sprung_accel - (fd + fe - kp * q) / ms
             e_tr = travel - q
             q += k[0] * e_acc + k[1] * e_tr

@@ -382,3 +382,25 @@ def test_fig45_differentiates_a_200_hz_sensor_over_its_interval() -> None:
         assert told[i] < 1.2 * at_1khz[i]
         assert told[i] < blind[i]
     assert told[1] < 0.5 * blind[1]  # the double derivative is where the staircase hurts
+
+
+def test_kalman_gain_after_a_gap_is_the_periodic_riccati_solution() -> None:
+    """Samples every 5 cycles: the time-varying Riccati recursion (predict every cycle,
+    correct every 5th) converges to the gain the estimator uses after a 5-cycle gap."""
+    from semiactive.config import EstimatorConfig
+    from semiactive.control.kalman import KalmanEstimator, kalman_model
+
+    est = EstimatorConfig()
+    kf = KalmanEstimator(CORNER, est, DT, TAU)
+    m = kalman_model(CORNER, est, DT)
+    p = np.eye(5)
+    k = None
+    for _ in range(3000):
+        for _ in range(5):
+            p = m.A @ p @ m.A.T + m.Q
+        s = m.C @ p @ m.C.T + m.R
+        k = p @ m.C.T @ np.linalg.inv(s)
+        p = (np.eye(5) - k @ m.C) @ p
+    assert k is not None
+    np.testing.assert_allclose(np.array(kf.gain_for_gap(5)).reshape(5, 2), k, rtol=2e-3, atol=1e-9)
+    assert kf.gain_for_gap(1) == tuple(float(v) for v in m.gain.ravel())
