@@ -24,7 +24,7 @@ import sys
 import time
 
 from semiactive.config import ControllerConfig, builtin_config_path, load_config
-from semiactive.control.pipeline import VehicleController
+from semiactive.control.pipeline import MODEL_BASED, VehicleController
 from semiactive.damper_file import default_damper_map
 
 TARGET_MEDIAN_US = 50.0
@@ -84,7 +84,8 @@ def run(
     return {
         "benchmark": "VehicleController.step",
         "controller": kind + (" + preview" if preview else ""),
-        "estimator": estimator,
+        # the model-based laws always run on the Kalman filter (pipeline.MODEL_BASED)
+        "estimator": "kalman" if kind in MODEL_BASED else estimator,
         "calls": calls,
         "median_us": round(statistics.median(us), 2),
         "p90_us": round(pct(0.90), 2),

@@ -427,7 +427,11 @@ class ControllerConfig(_Strict):
     @model_validator(mode="after")
     def _one_lag_compensation(self) -> ControllerConfig:
         co = self.clipped_optimal
-        if self.kind == "clipped_optimal" and co.model_coil_lag and self.coil_compensation != "none":
+        if (
+            self.kind == "clipped_optimal"
+            and co.model_coil_lag
+            and self.coil_compensation != "none"
+        ):
             raise ValueError(
                 "clipped_optimal with model_coil_lag: true already designs for the coil lag: "
                 "coil_compensation must be none (or model_coil_lag: false)"

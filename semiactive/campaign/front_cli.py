@@ -75,8 +75,9 @@ def add_front_arguments(p: argparse.ArgumentParser) -> None:
         type=_name_list,
         default=None,
         metavar="A,B,...",
-        help="controller presets to place against the front (default: "
-        "adaptive, adaptive_literal, skyhook, groundhook, and the baselines that exist)",
+        help="controller presets to place against the front (default: clipped_optimal, "
+        "adaptive_thesis, adaptive_thesis_literal, skyhook, groundhook, and the baselines "
+        "that exist)",
     )
     p.add_argument(
         "--current-step",

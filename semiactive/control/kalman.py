@@ -213,11 +213,11 @@ class KalmanEstimator:
 
     __slots__ = (
         "_coef",
-        "_gain_by_gap",
-        "_since",
         "_coil_gain",
         "_current",
         "_force",
+        "_gain_by_gap",
+        "_since",
         "_x",
         "_xp",
         "coil_time_constant",

@@ -296,7 +296,9 @@ def test_unsolvable_kalman_design_is_a_config_error(
     rc, f = _check_file(tmp_path, data)
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1, err
-    assert f"{f}: vehicle.corners.fl: the clipped_optimal controller with the kalman estimator" in err
+    assert (
+        f"{f}: vehicle.corners.fl: the clipped_optimal controller with the kalman estimator" in err
+    )
 
 
 def test_unknown_bus_interface(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -339,9 +339,7 @@ def test_kalman_does_not_correct_with_a_held_sample() -> None:
     assert c.travel != sa.travel  # a fresh sample is used
 
 
-def _rattle_errors(
-    estimator_kind: str, use_flags: bool, every: int = 5
-) -> tuple[float, float]:
+def _rattle_errors(estimator_kind: str, use_flags: bool, every: int = 5) -> tuple[float, float]:
     """RMS errors of the estimated rattle velocity [m/s] and acceleration [m/s^2] against the
     true ones, travel a 2 Hz
     sinusoid of 2 cm sampled every ``every`` cycles (5: 200 Hz) and held at the 1 kHz control

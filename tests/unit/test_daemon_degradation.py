@@ -269,3 +269,25 @@ def test_safe_duties_are_always_finite_duties(frame_io: FrameIO, currents: list[
     assert (problem is None) == fine
     if not fine:
         assert duties == frame_io.failsafe_duties
+
+
+def test_read_inputs_reports_the_speed_and_fresh_samples() -> None:
+    """VEHICLE_SPEED reaches the controller while usable (none before, none once stale); the
+    fresh flag says whether an IMU or TRAVEL frame was accepted since the last read."""
+    from semiactive.firmware_interface.frames import SpeedSample
+
+    io = FrameIO(load_database(), load_config(Path(__file__).parents[2] / "config" / "sts.yaml"))
+    enc = io.encoder
+    assert io.read_inputs(0.0).speed is None
+    for k in range(5):
+        t = 0.02 * k
+        io.receiver.receive(enc.encode(SpeedSample(15.0), t), t)
+    inputs = io.read_inputs(0.08)
+    assert inputs.speed == pytest.approx(15.0, abs=0.01)
+    # hold_periods (5) x 20 ms later the sample is no longer usable: no speed, no preview
+    assert io.read_inputs(0.08 + 0.02 * io.cfg.safety.hold_periods + 0.001).speed is None
+    io.receiver.receive(enc.encode(ImuSample(0.1, 0.0, 0.0), 0.2), 0.2)
+    assert io.read_inputs(0.2).fresh
+    assert not io.read_inputs(0.201).fresh
+    io.receiver.receive(enc.encode(TravelSample((0.0, 0.0, 0.0, 0.0)), 0.202), 0.202)
+    assert io.read_inputs(0.202).fresh
