@@ -1,27 +1,27 @@
-"""Ride and handling against the passive front (issue "Ride and handling against the passive
-front"): the targets of the adaptive controller, measured, never asserted in a test.
+"""Ride and handling on the road suite (issue 20): the targets of the default controller,
+measured on a suite set, never asserted in a test.
 
-For every damper variant, vehicle (quarter car, full car) and scenario (rough: ISO class A then
-C at 15 m/s; bump: 6 cm x 1.5 m at 10 m/s) it runs the passive front -- every constant current
-0-4.2 A in 0.1 A steps and every linear emulation 500-8000 N s/m -- and the controllers on the
-same --seeds road/noise seeds (default 6), through the campaign engine (Dask LocalCluster of
---workers processes; --store keeps the runs, so an interrupted benchmark resumes), and checks
-(means over seeds, seed-by-seed distances to each seed's front):
+For the chosen set (docs/suite.md: ``--set check`` is the held-out exam, ``--set tune`` the set
+parameters were chosen on), every damper variant and both vehicles, it runs each road's passive
+front and the controllers (``semiactive sim suite`` through the campaign engine; ``--store``
+keeps the runs so an interrupted benchmark resumes) and reports for the shipped default:
 
-  rough   adaptive comfort (Wk RMS) >= 10 % better than the front at equal RMS tire force,
-          and its tire force not worse than the front at equal comfort (gain >= 0);
-  bump    adaptive RMS tire force >= 15 % better than the front at equal Wk comfort, and no
-          end-stop contact;
-  robust  both margins keep their sign (> 0: beyond the front) with 5 ms latency, sensor noise
-          x0 and x10, IMU/travel at 200 Hz, sprung mass x0.8 and x1.2 (controller not told) and
-          the true damper 10 % off its map (x0.9, x1.1). Perturbations of the car itself
-          (mass, damper) get their own front (a passive damper feels them too); the others
-          are measured against the nominal front (constant currents do not see sensors).
+  never behind   on every road both gains >= -1 % (comfort at equal RMS tire force, tire force
+                 at equal Wk comfort; means over the set's seeds)
+  random         comfort gain >= 80 % of the clipped-optimal reference's (the full-state
+                 oracle of bench/ride_bound.py, same runs), tire-force gain >= 0
+  events         family mean >= +10 % comfort and >= +15 % tire force; no more end-stop time
+                 than the road's best passive front point (cost J of suite_report)
+  preview        full car, rear corners, random roads: >= +15 % comfort at equal tire force
+  one setting    no single passive setting better than the default on both suite-mean axes
+  robust         (controller not told) 5 ms latency, noise x10, 200 Hz sensors, sprung mass
+                 x0.8 / x1.2, damper x0.9 / x1.1 off its map: never behind relaxes to -3 %
 
-    .venv/bin/python bench/ride.py [--json] [--seeds N] [--dampers a,b] [--vehicles quarter,full]
-                                   [--robust-vehicles quarter] [--workers N] [--store DIR]
+    .venv/bin/python bench/ride.py [--set check|tune] [--json] [--seeds N] [--dampers a,b]
+        [--vehicles quarter,full] [--robust-vehicles quarter] [--no-robust] [--workers N]
+        [--store DIR] [--out DIR]
 
-Prints one table (and the same figures as JSON with --json); writes the front figures to --out.
+Prints one table (and the same figures as JSON with --json); writes figures to --out.
 Exit 0 whether or not the targets are met (a missed target is a finding, reported).
 """
 
@@ -29,23 +29,23 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import statistics
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 from semiactive.campaign.engine import run_specs
+from semiactive.campaign.suite_cli import default_controller, default_controllers
 from semiactive.control import damper_model
-from semiactive.hil_sim import front
-from semiactive.hil_sim.evaluate import CONTROLLER_PRESETS, Perturbation, RunSpec
-
-SUBJECT = "adaptive"
-"""The controller the targets are about (the shipped law)."""
+from semiactive.hil_sim import suite_report
+from semiactive.hil_sim.evaluate import CONTROLLER_PRESETS, Perturbation
+from semiactive.hil_sim.suite import load_suite
 
 ROBUSTNESS: tuple[tuple[str, Perturbation], ...] = (
     ("latency 5 ms", Perturbation(latency=0.005)),
-    ("noise x0", Perturbation(noise_scale=0.0)),
     ("noise x10", Perturbation(noise_scale=10.0)),
     ("sensors 200 Hz", Perturbation(sensor_rate_hz=200.0)),
     ("mass x0.8", Perturbation(sprung_mass_scale=0.8)),
@@ -53,166 +53,231 @@ ROBUSTNESS: tuple[tuple[str, Perturbation], ...] = (
     ("map x0.9", Perturbation(map_scale=0.9)),
     ("map x1.1", Perturbation(map_scale=1.1)),
 )
-
-SCENARIOS = ("rough", "bump")
+REFERENCE = "clipped_optimal_reference"
+NEVER_BEHIND = -1.0
+NEVER_BEHIND_ROBUST = -3.0
 
 
 @dataclass
-class Check:
-    scenario: str
-    vehicle: str
-    damper: str
-    condition: str
-    controller: str
-    comfort_gain: float
-    comfort_std: float
-    handling_gain: float
-    handling_std: float
-    end_stop_time: float
+class Target:
+    group: str
     target: str
-    met: bool
+    value: str
+    met: bool | None
+    """None: could not be measured (said in ``value``)."""
 
 
-def controllers() -> list[str]:
-    names = ["adaptive", "adaptive_literal", "adaptive_kalman", "skyhook", "groundhook"]
-    names += [k for k in ("skyhook_groundhook", "skyhook_add", "lqr") if k in CONTROLLER_PRESETS]
-    return names
+def _fmt(x: float) -> str:
+    return f"{x:+.1f}" if math.isfinite(x) else "nan"
 
 
-def all_specs(args: argparse.Namespace) -> list[RunSpec]:
-    seeds = list(range(1, args.seeds + 1))
-    specs: list[RunSpec] = []
-    for damper in args.dampers:
-        for vehicle in args.vehicles:
-            for scenario in SCENARIOS:
-                specs += front.front_specs(scenario, vehicle, damper, seeds, controllers())
-                for _, p in ROBUSTNESS:
-                    own_front = vehicle in args.robust_vehicles and damper in args.robust_dampers
-                    if p.changes_plant() and not own_front:
-                        continue  # a front of its own per perturbed car: CPU, see --help
-                    if p.changes_plant():
-                        specs += front.front_specs(
-                            scenario, vehicle, damper, seeds, [SUBJECT], perturbation=p
-                        )
-                    else:  # the nominal front's passive runs are shared
-                        specs += [
-                            RunSpec(scenario, vehicle, damper, SUBJECT, None, s, p) for s in seeds
-                        ]
-    # one copy of each run (the nominal passive runs appear once per group)
-    return list({s.key(): s for s in specs}.values())
-
-
-def _gain_check(rep: front.FrontReport, condition: str, name: str, robust: bool) -> Check | None:
-    d = rep.controllers.get(name)
-    if d is None:
-        return None
-    c, h = d.comfort_gain.mean, d.handling_gain.mean
-    if name != SUBJECT:
-        target, met = "(reported)", True
-    elif robust:
-        target, met = "comfort > 0 and Ftire > 0", c > 0.0 and h > 0.0
-    elif rep.scenario == "rough":
-        target, met = "comfort >= 10 %, Ftire >= 0", c >= 10.0 and h >= 0.0
-    else:
-        target = "Ftire >= 15 %, no end stop"
-        met = h >= 15.0 and not (d.end_stop_time.mean > 0.0)
-    return Check(
-        rep.scenario, rep.vehicle, rep.damper, condition, name, c, d.comfort_gain.std, h,
-        d.handling_gain.std, d.end_stop_time.mean, target, met,
-    )  # fmt: skip
-
-
-def checks(reports: list[front.FrontReport]) -> list[Check]:
-    labels = {p.label(): name for name, p in ROBUSTNESS}
-    out: list[Check] = []
-    for rep in reports:
-        if rep.part:
-            continue  # per-segment fronts are in the figures and the JSON
-        robust = rep.perturbation != "nominal"
-        condition = labels.get(rep.perturbation, rep.perturbation)
-        for name in rep.controllers if not robust else [SUBJECT]:
-            c = _gain_check(rep, condition, name, robust)
-            if c is not None:
-                out.append(c)
+def group_targets(g: suite_report.GroupSummary, subject: str, robust: bool) -> list[Target]:
+    label = suite_report.group_label(g)
+    out: list[Target] = []
+    bound = NEVER_BEHIND_ROBUST if robust else NEVER_BEHIND
+    gains = [(r.road, *r.gains(subject)) for r in g.roads]
+    gains = [x for x in gains if math.isfinite(x[1]) and math.isfinite(x[2])]
+    if not gains:
+        return [Target(label, "subject measured", f"no rows of {subject}", None)]
+    worst = min(gains, key=lambda x: min(x[1], x[2]))
+    behind = [x[0].split("/")[-1] for x in gains if min(x[1], x[2]) < bound]
+    out.append(
+        Target(
+            label,
+            f"never behind: both gains >= {bound:g} % on every road",
+            f"worst {worst[0].split('/')[-1]} {_fmt(worst[1])}/{_fmt(worst[2])}; "
+            f"{len(behind)} of {len(gains)} roads behind"
+            + (f" ({', '.join(behind[:6])})" if behind else ""),
+            not behind,
+        )
+    )
+    if robust:
+        return out
+    rand = [r for r in g.roads if r.family == "random"]
+    if rand:
+        sub = [r.gains(subject) for r in rand]
+        ref = [r.gains(REFERENCE) for r in rand]
+        c = statistics.fmean(x[0] for x in sub)
+        h = statistics.fmean(x[1] for x in sub)
+        if all(math.isfinite(x[0]) for x in ref):
+            rc = statistics.fmean(x[0] for x in ref)
+            frac = c / rc if rc > 0 else math.nan
+            out.append(
+                Target(
+                    label,
+                    "random: comfort >= 80 % of the clipped-optimal reference, Ftire >= 0",
+                    f"comfort {_fmt(c)} % vs reference {_fmt(rc)} % ({frac:.0%}), Ftire {_fmt(h)} %",
+                    bool(frac >= 0.8 and h >= 0.0),
+                )
+            )
+        else:
+            out.append(
+                Target(
+                    label,
+                    "random: comfort >= 80 % of the clipped-optimal reference, Ftire >= 0",
+                    f"comfort {_fmt(c)} %, Ftire {_fmt(h)} %; reference not run",
+                    None,
+                )
+            )
+    ev = [r for r in g.roads if r.family == "event"]
+    if ev:
+        sub = [r.gains(subject) for r in ev]
+        c = statistics.fmean(x[0] for x in sub)
+        h = statistics.fmean(x[1] for x in sub)
+        more_stop = [
+            r.road.split("/")[-1]
+            for r in ev
+            if subject in r.report.controllers
+            and r.report.controllers[subject].end_stop_time.mean
+            > (r.best_passive_end_stop if math.isfinite(r.best_passive_end_stop) else 0.0) + 1e-9
+        ]
+        out.append(
+            Target(
+                label,
+                "events: mean >= +10 % comfort, >= +15 % Ftire, no more end stop than the front",
+                f"{_fmt(c)} % / {_fmt(h)} %; more end-stop time on {len(more_stop)} roads"
+                + (f" ({', '.join(more_stop[:4])})" if more_stop else ""),
+                bool(c >= 10.0 and h >= 15.0 and not more_stop),
+            )
+        )
+    if g.vehicle == "full":
+        pv = subject + suite_report.FULL_CAR_ONLY_SUFFIX
+        vals = [
+            r.rear.controllers[pv].comfort_gain.mean
+            for r in rand
+            if r.rear is not None and pv in r.rear.controllers
+        ]
+        out.append(
+            Target(
+                label,
+                "preview: rear corners >= +15 % comfort at equal Ftire on random roads",
+                f"{_fmt(statistics.fmean(vals))} % ({pv})" if vals else f"{pv} not run",
+                bool(statistics.fmean(vals) >= 15.0) if vals else None,
+            )
+        )
+    dom = g.dominating.get(subject)
+    if dom is not None:
+        ax = g.controllers_axes[subject]
+        best = g.best_passive
+        out.append(
+            Target(
+                label,
+                "no single passive setting better on both suite-mean axes",
+                f"default Wk/Wk_min {ax.comfort:.3f} F/F_min {ax.handling:.3f}; best single "
+                f"setting {best.label if best else '-'} "
+                f"({best.comfort:.3f}, {best.handling:.3f}); {len(dom)} dominate"
+                if best
+                else "no passive settings",
+                not dom,
+            )
+        )
     return out
 
 
-def format_table(rows: list[Check], seeds: int) -> str:
-    head = (
-        f"{'scenario':8s} {'vehicle':8s} {'damper':8s} {'condition':15s} {'controller':19s}"
-        f" {'comfort gain %':>15s} {'Ftire gain %':>15s} {'end stop s':>10s}  target"
-    )
-    lines = [
-        f"distance to the passive front, mean ± std over {seeds} seeds "
-        "(+ = beyond the front; comfort at equal RMS tire force, tire force at equal Wk comfort)",
-        head,
-        "-" * len(head),
-    ]
-    for r in rows:
-        verdict = "" if r.target == "(reported)" else ("MET" if r.met else "MISSED")
-        lines.append(
-            f"{r.scenario:8s} {r.vehicle:8s} {r.damper:8s} {r.condition:15s} {r.controller:19s}"
-            f" {r.comfort_gain:+8.1f} ± {r.comfort_std:4.1f} {r.handling_gain:+8.1f} ± "
-            f"{r.handling_std:4.1f} {r.end_stop_time:10.3f}  "
-            f"{'' if r.target == '(reported)' else r.target + ': ' + verdict}"
-        )
-    subject = [r for r in rows if r.controller == SUBJECT]
-    met = sum(r.met for r in subject)
-    lines.append(f"targets met: {met} of {len(subject)}")
+def format_targets(targets: list[Target]) -> str:
+    lines = [f"{'group':34s} {'target':78s} verdict  value", "-" * 150]
+    for t in targets:
+        verdict = "n/a" if t.met is None else ("MET" if t.met else "MISSED")
+        lines.append(f"{t.group:34s} {t.target:78s} {verdict:7s}  {t.value}")
+    met = sum(1 for t in targets if t.met)
+    measured = sum(1 for t in targets if t.met is not None)
+    lines.append(f"targets met: {met} of {measured} measured ({len(targets) - measured} n/a)")
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     fitting = [k for k, v in damper_model.DAMPER_VARIANTS.items() if v.fits_thesis]
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--set", dest="suite_set", choices=("tune", "check"), default="check")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
-    p.add_argument("--seeds", type=int, default=6, help="road/noise seeds (default 6)")
+    p.add_argument("--seeds", type=int, default=None, help="first N seeds of the set (default all)")
     p.add_argument("--dampers", default=",".join(fitting),
-                   help="damper variants (default: every variant that fits thesis 5.3: "
-                   f"{', '.join(fitting)})")  # fmt: skip
+                   help=f"damper variants (default: those that fit thesis 5.3: {', '.join(fitting)})")  # fmt: skip
     p.add_argument("--vehicles", default="quarter,full")
+    p.add_argument("--roads", default="", help="only these road stems (comma-separated)")
+    p.add_argument("--controllers", default="", help="presets (default: sim suite's default)")
     p.add_argument("--robust-vehicles", default="quarter",
-                   help="vehicles whose mass/map perturbations get their own front (default "
-                   "quarter; each is a whole front more); latency, noise and sensor-rate "
-                   "perturbations run on every vehicle")  # fmt: skip
-    p.add_argument("--robust-dampers", default=damper_model.DEFAULT_DAMPER_VARIANT,
-                   help="damper variants whose mass/map perturbations get their own front "
-                   "(default: the default variant)")  # fmt: skip
+                   help="vehicles of the robustness runs (default quarter)")  # fmt: skip
+    p.add_argument("--robust-dampers", default=damper_model.DEFAULT_DAMPER_VARIANT)
+    p.add_argument("--no-robust", action="store_true", help="skip the robustness runs")
     p.add_argument("--workers", type=int, default=None, help="Dask worker processes")
-    p.add_argument("--store", type=Path, default=Path("bench-out/ride-store"),
-                   help="campaign table of the runs (resumes)")  # fmt: skip
-    p.add_argument("--out", type=Path, default=Path("bench-out/ride"), help="figures")
+    p.add_argument("--store", type=Path, default=None,
+                   help="campaign table of the runs (resumes; default bench-out/ride-SET)")  # fmt: skip
+    p.add_argument("--out", type=Path, default=None, help="figures (default bench-out/ride-SET)")
     args = p.parse_args(argv)
-    args.dampers = [d for d in args.dampers.split(",") if d]
-    args.vehicles = [v for v in args.vehicles.split(",") if v]
-    args.robust_vehicles = [v for v in args.robust_vehicles.split(",") if v]
-    args.robust_dampers = [v for v in args.robust_dampers.split(",") if v]
-    specs = all_specs(args)
+    store = args.store or Path(f"bench-out/ride-{args.suite_set}/store")
+    out = args.out or Path(f"bench-out/ride-{args.suite_set}")
+    suite = load_suite(args.suite_set)
+    roads = list(suite.roads)
+    if args.roads:
+        want = set(args.roads.split(","))
+        roads = [r for r in roads if r.name.split("/")[-1] in want]
+    seeds = list(suite.seeds)[: args.seeds] if args.seeds else list(suite.seeds)
+    subject = default_controller()
+    controllers = [c for c in args.controllers.split(",") if c] or default_controllers()
+    for c in (subject, REFERENCE):
+        if c in CONTROLLER_PRESETS and c not in controllers:
+            controllers.append(c)
+    dampers = [d for d in args.dampers.split(",") if d]
+    vehicles = [v for v in args.vehicles.split(",") if v]
+    specs = suite_report.suite_specs(
+        roads, seeds, vehicles=vehicles, dampers=dampers, controllers=controllers
+    )
+    if not args.no_robust:
+        rv = [v for v in args.robust_vehicles.split(",") if v]
+        rd = [d for d in args.robust_dampers.split(",") if d]
+        for _, pert in ROBUSTNESS:
+            specs += suite_report.suite_specs(
+                roads, seeds, vehicles=rv, dampers=rd, controllers=[subject], perturbation=pert
+            )
+    specs = list({s.key(): s for s in specs}.values())
+    print(f"{args.suite_set} set: {len(roads)} roads, {len(seeds)} seeds, {len(specs)} runs",
+          file=sys.stderr)  # fmt: skip
     t0 = time.monotonic()
+    c0 = time.process_time()
     progress = not args.json and sys.stderr.isatty()
-    rows = run_specs(specs, out=args.store, workers=args.workers, progress=progress)
+    rows = run_specs(specs, out=store, workers=args.workers, progress=progress)
     wall = time.monotonic() - t0
     failed = [r for r in rows if r.get("status") != "ok"]
-    reports = front.analyse(rows)
-    for rep in reports:
-        front.plot_front(rep, args.out / front.plot_name(rep))
-    table = checks(reports)
+    groups = suite_report.analyse_suite(rows, roads)
+    labels = {p.label(): name for name, p in ROBUSTNESS}
+    targets: list[Target] = []
+    for g in groups:
+        robust = g.perturbation != "nominal"
+        for t in group_targets(g, subject, robust):
+            if robust:
+                t.group = f"{t.group} ({labels.get(g.perturbation, g.perturbation)})"
+            targets.append(t)
+        if not robust:
+            label = suite_report.group_label(g)
+            suite_report.plot_gains(g, controllers, out / f"suite-gains-{label}.png")
+    cpu = sum(float(r.get("cpu_s", 0.0) or 0.0) for r in rows)
     result: dict[str, Any] = {
+        "set": args.suite_set,
+        "subject": subject,
+        "controllers": controllers,
+        "roads": [r.name for r in roads],
+        "seeds": seeds,
         "runs": len(rows),
         "failed": len(failed),
+        "errors": sorted({str(r.get("error")) for r in failed})[:10],
         "wall_s": round(wall, 1),
-        "seeds": args.seeds,
-        "checks": [vars(c) for c in table],
-        "targets_met": sum(c.met for c in table if c.controller == SUBJECT),
-        "targets": sum(1 for c in table if c.controller == SUBJECT),
-        "fronts": front.front_json(reports),
+        "run_cpu_s": round(cpu, 1),
+        "client_cpu_s": round(time.process_time() - c0, 1),
+        "targets": [asdict(t) for t in targets],
+        "groups": suite_report.suite_json(groups),
     }
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         print()
     else:
-        print(format_table(table, args.seeds))
-        print(f"{len(rows)} runs ({len(failed)} failed) in {wall:.0f} s; figures in {args.out}")
+        nominal = [g for g in groups if g.perturbation == "nominal"]
+        print(suite_report.format_suite(nominal, controllers))
+        print(format_targets(targets))
+        print(
+            f"{len(rows)} runs ({len(failed)} failed) in {wall:.0f} s wall, {cpu:.0f} s run CPU; "
+            f"figures in {out}"
+        )
     return 0
 
 

@@ -29,6 +29,9 @@ def extend(sim_sub: Any) -> None:
     add_campaign_command(sim_sub)
     if importlib.util.find_spec(FRONT_CLI) is not None:
         importlib.import_module(FRONT_CLI).add_front_command(sim_sub)
+    from semiactive.campaign.suite_cli import add_suite_command
+
+    add_suite_command(sim_sub)
 
 
 def add_campaign_command(sim_sub: Any) -> None:

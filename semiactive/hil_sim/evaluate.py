@@ -357,9 +357,21 @@ _POOL = {
 }
 
 
-def result_metrics(res: SimResult, corner: str, window: tuple[float, float]) -> dict[str, float]:
-    """Table 5.1 metrics over ``window`` [s], of one corner or pooled over all."""
-    names = res.corners if corner == "all" else (corner if res.vehicle == "full" else 0,)
+REAR_CORNERS: tuple[str, ...] = ("rl", "rr")
+"""The full car's rear corners: their pooled metrics are the ``rear_<metric>`` columns (the
+corners a wheelbase preview helps)."""
+
+
+def result_metrics(
+    res: SimResult, corner: str | tuple[str, ...], window: tuple[float, float]
+) -> dict[str, float]:
+    """Table 5.1 metrics over ``window`` [s], of one corner, pooled over all (``"all"``) or over
+    a tuple of corners."""
+    names: tuple[str | int, ...]
+    if isinstance(corner, tuple):
+        names = corner
+    else:
+        names = res.corners if corner == "all" else (corner if res.vehicle == "full" else 0,)
     per = [res.metrics(c, window).as_dict() for c in names]
     return {k: _pooled([p[k] for p in per], _POOL.get(k, "rms")) for k in per[0]}
 
@@ -372,6 +384,9 @@ def evaluate(spec: RunSpec) -> Row:
     row: Row = {}
     whole = result_metrics(res, spec.corner, scenario.metrics_window())
     row.update(whole)
+    if res.vehicle == "full" and spec.corner == "all":
+        rear = result_metrics(res, REAR_CORNERS, scenario.metrics_window())
+        row.update({f"rear_{name}": value for name, value in rear.items()})
     windows = segment_windows(scenario)
     if len(windows) > 1:
         for k, w in enumerate(windows):
