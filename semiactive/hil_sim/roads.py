@@ -12,9 +12,11 @@ Two ways to make a random ISO 8608 road, both reproducible from a ``numpy.random
 * :func:`spectral_track` - a sum of cosines with random phases and the amplitudes of the
   two-slope PSD (Eq 2.24), done as one inverse real FFT; its Welch PSD follows the ISO line.
 
-:func:`bump_track` is the cosine bump of Eq 2.28. :func:`concatenate` joins segments with each
-one shifted to start at the height where the previous one ended, so a class transition (A for
-20 s then C) does not put a step into the road.
+:func:`bump_track` is the cosine bump of Eq 2.28 (negative height: a pothole),
+:func:`step_track` a kerb step with a half-cosine ramp, :func:`sine_track` a washboard; a
+``profile`` segment is a measured road read by :mod:`semiactive.hil_sim.road_files`.
+:func:`concatenate` joins segments with each one shifted to start at the height where the
+previous one ended, so a class transition (A for 20 s then C) does not put a step into the road.
 """
 
 from __future__ import annotations
@@ -26,7 +28,14 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from semiactive.hil_sim.scenario import BumpSegment, Iso8608Segment, Scenario
+from semiactive.hil_sim.scenario import (
+    BumpSegment,
+    Iso8608Segment,
+    ProfileSegment,
+    Scenario,
+    SineSegment,
+    StepSegment,
+)
 from semiactive.standards import iso8608
 
 FloatArray = npt.NDArray[np.float64]
@@ -201,6 +210,51 @@ def bump_track(
     return RoadTrack(heights, dx)
 
 
+def step_track(
+    height: float,
+    ramp: float,
+    start: float,
+    length: float,
+    dx: float = DEFAULT_DX,
+) -> RoadTrack:
+    """Kerb step on level road: ``z = h (1 - cos(pi (x - x0) / Lr)) / 2`` on the ramp, ``h``
+    after it [m] (``height`` h, ``ramp`` Lr [m], ``start`` x0 [m]; negative h: a step down).
+
+    The half-cosine ramp keeps height and slope continuous, the way a tyre's contact patch
+    envelops the edge of a kerb (its length is of the order of the ramp).
+    """
+    if not ramp > 0.0:
+        raise ValueError(f"ramp length must be > 0 m (got {ramp})")
+    if start < 0.0 or start + ramp > length + 1e-9:
+        raise ValueError(
+            f"step ramp from {start:g} m to {start + ramp:g} m does not fit a {length:g} m segment"
+        )
+    x = np.arange(_n_samples(length, dx)) * dx
+    phase = np.clip((x - start) / ramp, 0.0, 1.0)
+    return RoadTrack(0.5 * height * (1.0 - np.cos(math.pi * phase)), dx)
+
+
+def sine_track(
+    amplitude: float,
+    wavelength: float,
+    start: float,
+    length: float,
+    dx: float = DEFAULT_DX,
+) -> RoadTrack:
+    """Washboard on level road: ``z = A sin(2 pi (x - x0) / lambda)`` for ``x >= x0`` [m].
+
+    It starts at zero height (continuous with the level road before it); at the speed ``V``
+    it excites the car at ``V / lambda`` Hz.
+    """
+    if not wavelength > 0.0:
+        raise ValueError(f"wavelength must be > 0 m (got {wavelength})")
+    x = np.arange(_n_samples(length, dx)) * dx
+    heights = np.where(
+        x >= start, amplitude * np.sin(2.0 * math.pi * (x - start) / wavelength), 0.0
+    )
+    return RoadTrack(np.asarray(heights, dtype=float), dx)
+
+
 def concatenate(segments: Sequence[RoadTrack]) -> RoadTrack:
     """Join segments end to start, each shifted to begin where the previous one ended."""
     if not segments:
@@ -238,11 +292,22 @@ def scenario_tracks(scenario: Scenario) -> tuple[RoadTrack, RoadTrack]:
                 if spec.tracks == "identical"
                 else make(gd0, length, np.random.default_rng(seeds[2 * k + 1]), dx=dx)
             )
-        elif isinstance(seg, BumpSegment):
-            bump = bump_track(seg.height, seg.bump_length, seg.at, length, dx)
+        elif isinstance(seg, BumpSegment | StepSegment | SineSegment):
+            if isinstance(seg, BumpSegment):
+                event = bump_track(seg.height, seg.bump_length, seg.at, length, dx)
+            elif isinstance(seg, StepSegment):
+                event = step_track(seg.height, seg.ramp, seg.at, length, dx)
+            else:
+                wavelength = seg.wavelength or scenario.speed / float(seg.frequency or 1.0)
+                event = sine_track(seg.amplitude, wavelength, seg.at, length, dx)
             flat = flat_track(length, dx)
-            lt = bump if seg.tracks in ("both", "left") else flat
-            rt = bump if seg.tracks in ("both", "right") else flat
+            lt = event if seg.tracks in ("both", "left") else flat
+            rt = event if seg.tracks in ("both", "right") else flat
+        elif isinstance(seg, ProfileSegment):
+            road = scenario.profile_road(k)
+            zl, zr = road.heights(seg.start, _n_samples(length, dx), dx)
+            lt = RoadTrack(seg.scale * zl, dx)
+            rt = RoadTrack(seg.scale * zr, dx)
         else:
             lt = rt = flat_track(length, dx)
         left.append(lt)

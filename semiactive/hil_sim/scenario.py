@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -37,6 +37,9 @@ from pydantic import ConfigDict, Field, ValidationError, model_validator
 from semiactive.config import ConfigError, StrictModel, _format_errors, load_yaml
 from semiactive.hil_sim.faults import Fault
 from semiactive.standards.iso8608 import ROAD_CLASSES
+
+if TYPE_CHECKING:
+    from semiactive.hil_sim.road_files import FileRoad
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -112,7 +115,84 @@ class BumpSegment(_Segment):
     tracks: Literal["both", "left", "right"] = "both"
 
 
-RoadSegment = Annotated[Iso8608Segment | FlatSegment | BumpSegment, Field(discriminator="kind")]
+class StepSegment(_Segment):
+    """Level road with a kerb step of ``height`` at ``at``, ramped over ``ramp`` metres.
+
+    The ramp is a half cosine, ``z = h (1 - cos(pi (x - at) / ramp)) / 2``, so height and slope
+    are continuous; after it the road stays ``height`` higher (negative: a step down).
+    """
+
+    kind: Literal["step"]
+    height: float = Field(description="step height [m] (+ = up a kerb, - = down)")
+    ramp: Positive = Field(
+        0.1, description="ramp length [m] (a real tyre envelops a kerb over ~0.1-0.2 m)"
+    )
+    at: NonNegative = Field(0.0, description="ramp start from the segment start [m]")
+    tracks: Literal["both", "left", "right"] = "both"
+
+    @model_validator(mode="after")
+    def _nonzero(self) -> StepSegment:
+        if self.height == 0.0:
+            raise ValueError("a step needs a non-zero height")
+        return self
+
+
+class SineSegment(_Segment):
+    """Washboard: ``z = amplitude sin(2 pi (x - at) / wavelength)`` from ``at`` to the end.
+
+    ``frequency`` [Hz] instead of ``wavelength`` means ``wavelength = speed / frequency`` at the
+    scenario's ``speed`` (with a speed profile the frequency then drifts with the speed).
+    """
+
+    kind: Literal["sine"]
+    amplitude: Positive = Field(description="amplitude [m] (half the peak-to-peak height)")
+    wavelength: Positive | None = Field(None, description="wavelength along the road [m]")
+    frequency: Positive | None = Field(None, description="temporal frequency at `speed` [Hz]")
+    at: NonNegative = Field(0.0, description="washboard start from the segment start [m]")
+    tracks: Literal["both", "left", "right"] = "both"
+
+    @model_validator(mode="after")
+    def _one_period(self) -> SineSegment:
+        if (self.wavelength is None) == (self.frequency is None):
+            raise ValueError("give exactly one of wavelength [m] or frequency [Hz]")
+        return self
+
+
+class ProfileSegment(_Strict):
+    """A measured road from a file (:mod:`semiactive.hil_sim.road_files`).
+
+    ``file`` is relative to the scenario file. The segment covers the file's road from
+    ``start`` [m] for ``length`` [m] or ``duration`` [s] (default: to the end of the file).
+    OpenCRG: the left and right wheel tracks run at ``v = offset +- track_width / 2``.
+    """
+
+    kind: Literal["profile"]
+    file: str = Field(min_length=1, description="road file, relative to the scenario file")
+    format: Literal["opencrg", "csv"]
+    offset: float = Field(
+        0.0, description="OpenCRG: lateral offset v [m] of the car's centre line (+ = left)"
+    )
+    track_width: Positive = Field(
+        1.58, description="OpenCRG: lateral distance between the wheel tracks [m] (the car's)"
+    )
+    scale: Positive = Field(1.0, description="factor on the file's elevations")
+    start: NonNegative = Field(0.0, description="where in the file the segment starts [m]")
+    length: Positive | None = Field(None, description="segment length [m] (default: the file)")
+    duration: Positive | None = Field(None, description="segment duration at the speed [s]")
+
+    @model_validator(mode="after")
+    def _extent(self) -> ProfileSegment:
+        if self.length is not None and self.duration is not None:
+            raise ValueError("give at most one of length [m] or duration [s]")
+        if self.format == "csv" and self.offset != 0.0:
+            raise ValueError("offset applies to OpenCRG files only (a CSV holds the tracks)")
+        return self
+
+
+RoadSegment = Annotated[
+    Iso8608Segment | FlatSegment | BumpSegment | StepSegment | SineSegment | ProfileSegment,
+    Field(discriminator="kind"),
+]
 
 
 class RoadSpec(_Strict):
@@ -176,6 +256,34 @@ class SpeedPoint(_Strict):
     speed: Positive = Field(description="forward speed [m/s]")
 
 
+SUITE_FAMILIES = ("random", "event", "manoeuvre", "mixed")
+"""Road families of the suite (docs/suite.md)."""
+
+
+class SuiteCase(_Strict):
+    """The (kind, speed, size) a suite road instantiates; the split rule keeps them disjoint."""
+
+    kind: str = Field(min_length=1, description="road type, e.g. iso8608-B, bump, kerb-up")
+    speed: Positive = Field(description="speed of the case [m/s] (one of its set's speeds)")
+    size: str | None = Field(None, description="event size label, e.g. 0.06x1.5; null: none")
+
+
+class SuiteInfo(_Strict):
+    """What a scenario is in the road suite (scenarios/suite/, docs/suite.md)."""
+
+    family: Literal["random", "event", "manoeuvre", "mixed"]
+    vehicles: list[Literal["quarter", "full"]]
+    case: SuiteCase
+
+    @model_validator(mode="after")
+    def _vehicle_sets(self) -> SuiteInfo:
+        if self.vehicles not in (["quarter", "full"], ["full"]):
+            raise ValueError("vehicles must be [quarter, full] or [full]")
+        if self.family == "manoeuvre" and self.vehicles != ["full"]:
+            raise ValueError("a manoeuvre (pitch/roll, one-sided) is for the full car: [full]")
+        return self
+
+
 class Scenario(_Strict):
     name: str = "scenario"
     description: str = ""
@@ -195,6 +303,10 @@ class Scenario(_Strict):
         default_factory=list,
         description="faults on the timeline (semiactive.hil_sim.faults), acted out by the "
         "vehicle node of HIL runs; the offline simulation ignores them",
+    )
+
+    suite: SuiteInfo | None = Field(
+        None, description="the scenario's place in the road suite (scenarios/suite/)"
     )
 
     source: str = Field("<memory>", exclude=True)
@@ -220,6 +332,23 @@ class Scenario(_Strict):
                     f"road.segments.{k}: bump from {seg.at:g} m to "
                     f"{seg.at + seg.bump_length:g} m does not fit the {length:g} m segment"
                 )
+            if isinstance(seg, StepSegment) and seg.at + seg.ramp > length + 1e-9:
+                raise ValueError(
+                    f"road.segments.{k}: step ramp from {seg.at:g} m to "
+                    f"{seg.at + seg.ramp:g} m does not fit the {length:g} m segment"
+                )
+            if isinstance(seg, SineSegment) and seg.at >= length:
+                raise ValueError(
+                    f"road.segments.{k}: washboard start {seg.at:g} m is not inside the "
+                    f"{length:g} m segment"
+                )
+            if isinstance(seg, ProfileSegment):
+                available = self.profile_road(k).length - seg.start
+                if length > available + 1e-9:
+                    raise ValueError(
+                        f"road.segments.{k}: {length:g} m from {seg.start:g} m is longer than "
+                        f"the file's road ({self.profile_road(k).length:g} m)"
+                    )
         end = self.metrics.end if self.metrics.end is not None else self.total_duration
         if end > self.total_duration + 1e-9:
             raise ValueError(
@@ -233,11 +362,38 @@ class Scenario(_Strict):
         return self
 
     def segment_lengths(self) -> list[float]:
-        """Length of each road segment [m] (durations converted at the scenario speed)."""
-        return [
-            s.length if s.length is not None else float(s.duration or 0.0) * self.speed
-            for s in self.road.segments
-        ]
+        """Length of each road segment [m] (durations converted at the scenario speed; a
+        profile without either runs to the end of its file)."""
+        out = []
+        for k, s in enumerate(self.road.segments):
+            if s.length is not None:
+                out.append(s.length)
+            elif s.duration is not None:
+                out.append(s.duration * self.speed)
+            else:  # a ProfileSegment without an extent
+                assert isinstance(s, ProfileSegment)
+                out.append(self.profile_road(k).length - s.start)
+        return out
+
+    def profile_path(self, seg: ProfileSegment) -> Path:
+        """The file of a profile segment: absolute, or relative to the scenario file."""
+        path = Path(seg.file).expanduser()
+        if path.is_absolute() or self.source == "<memory>":
+            return path
+        return Path(self.source).parent / path
+
+    def profile_road(self, k: int) -> FileRoad:
+        """The measured road of profile segment ``k`` (read once per file version)."""
+        from semiactive.hil_sim.road_files import load_road_file
+
+        seg = self.road.segments[k]
+        assert isinstance(seg, ProfileSegment)
+        try:
+            return load_road_file(
+                self.profile_path(seg), seg.format, offset=seg.offset, track_width=seg.track_width
+            )
+        except ScenarioError as exc:
+            raise ScenarioError(f"{self.source}: road.segments.{k}: {exc}") from None
 
     @property
     def road_length(self) -> float:
