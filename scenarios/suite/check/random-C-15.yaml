@@ -1,0 +1,11 @@
+# ISO 8608 class C (spectral, Eq 2.24) for 20 s at 15 m/s
+name: random-C-15
+description: "ISO 8608 class C (spectral, Eq 2.24) for 20 s at 15 m/s"
+vehicle: quarter
+speed: 15            # m/s
+seed: 201               # the suite runs every seed of its set
+road:
+  segments:
+    - {kind: iso8608, class: C, duration: 20}
+metrics: {start: 1}
+suite: {family: random, vehicles: [quarter, full], case: {kind: iso8608-C, speed: 15, size: null}}

@@ -1,0 +1,11 @@
+# ISO 8608 class B (spectral, Eq 2.24) for 20 s at 20 m/s
+name: random-B-20
+description: "ISO 8608 class B (spectral, Eq 2.24) for 20 s at 20 m/s"
+vehicle: quarter
+speed: 20            # m/s
+seed: 101               # the suite runs every seed of its set
+road:
+  segments:
+    - {kind: iso8608, class: B, duration: 20}
+metrics: {start: 1}
+suite: {family: random, vehicles: [quarter, full], case: {kind: iso8608-B, speed: 20, size: null}}
