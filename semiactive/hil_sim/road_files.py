@@ -490,29 +490,42 @@ def _text_rows(path: Path, body: str, n_ch: int, width: int, first_line: int) ->
     return out
 
 
-def _binary_rows(path: Path, data: bytes, n_ch: int, dtype: str, size: int) -> FloatArray:
+def _binary_rows(
+    path: Path, data: bytes, n_ch: int, dtype: str, size: int, expected: int | None
+) -> FloatArray:
+    """Rows of a KRBI/KDBI data block; ``expected`` cross sections if the header says so."""
     if len(data) % size:
         raise ScenarioError(
             f"{path}: the binary data ({len(data)} bytes) are not a whole number of "
             f"{size}-byte values (truncated?)"
         )
     values = np.frombuffer(data, dtype=dtype).astype(float)
-    n_rows = values.size // n_ch
+    if expected is not None:
+        n_rows = expected
+        if values.size < n_rows * n_ch:
+            raise ScenarioError(
+                f"{path}: the binary data hold {values.size // n_ch} cross sections of "
+                f"{n_ch} values, $ROAD_CRG says {expected} (truncated?)"
+            )
+    else:
+        n_rows = values.size // n_ch
+        # the last 80-byte record is padded with NaN: whole rows of NaN inside it are padding
+        pad_values = 80 // size
+        while (
+            n_rows
+            and np.isnan(values[(n_rows - 1) * n_ch : n_rows * n_ch]).all()
+            and values.size - (n_rows - 1) * n_ch <= pad_values
+        ):
+            n_rows -= 1
     rest = values[n_rows * n_ch :]
-    rows = values[: n_rows * n_ch].reshape(n_rows, n_ch)
-    # the last 80-byte record is padded with NaN: whole rows of NaN inside it are padding too
-    pad_values = 80 // size
-    while n_rows and np.isnan(rows[-1]).all() and (values.size - (n_rows - 1) * n_ch) <= pad_values:
-        n_rows -= 1
-        rows = rows[:n_rows]
     if not np.isnan(rest).all():
         raise ScenarioError(
-            f"{path}: {rest.size} values after the last whole row of {n_ch} are not NaN "
-            "padding (truncated or wrong channel count?)"
+            f"{path}: {rest.size} values after the last cross section are not NaN padding "
+            "(truncated, or a wrong channel count or REFERENCE_LINE_END_U?)"
         )
     if n_rows > MAX_ROAD_POINTS:
         raise ScenarioError(f"{path}: {n_rows} cross sections, more than {MAX_ROAD_POINTS:.0e}")
-    return rows
+    return values[: n_rows * n_ch].reshape(n_rows, n_ch)
 
 
 def _fill_nans(path: Path, z: FloatArray, mode: int, offset: float) -> FloatArray:
@@ -600,13 +613,35 @@ def read_opencrg(path: Path) -> CrgGrid:
     if np.any(np.diff(v_sorted) < 1e-6):
         raise ScenarioError(f"{path}: $KD_Definition: two long sections at the same v")
 
+    expected: int | None = None  # cross sections from REFERENCE_LINE_START_U/END_U/INCREMENT
+    if "u" not in kinds:
+        if "REFERENCE_LINE_INCREMENT" not in road:
+            raise ScenarioError(f"{path}: $ROAD_CRG: REFERENCE_LINE_INCREMENT is required")
+        inc = road["REFERENCE_LINE_INCREMENT"]
+        if not inc > 0.0:
+            raise ScenarioError(f"{path}: $ROAD_CRG: REFERENCE_LINE_INCREMENT must be > 0")
+        u0 = road.get("REFERENCE_LINE_START_U", 0.0)
+        end = road.get("REFERENCE_LINE_END_U")
+        if end is not None:
+            expected = round((end - u0) / inc) + 1
+            if abs((end - u0) / inc + 1 - expected) > 1e-6 or expected < 1:
+                raise ScenarioError(
+                    f"{path}: $ROAD_CRG: u from {u0:g} to {end:g} m is not a whole number of "
+                    f"{inc:g} m increments"
+                )
+
     how, width = _DATA_FORMATS[hdr.data_format]
     body = blob[hdr.data_offset :]
     n_ch = len(hdr.channels)
     if how == "text":
         rows = _text_rows(path, body.decode("latin-1"), n_ch, width, hdr.data_line)
+        if expected is not None and rows.shape[0] != expected:
+            raise ScenarioError(
+                f"{path}: $ROAD_CRG: u from {u0:g} to {end:g} m every {inc:g} m is "
+                f"{expected} cross sections, the data hold {rows.shape[0]}"
+            )
     else:
-        rows = _binary_rows(path, body, n_ch, how, width)
+        rows = _binary_rows(path, body, n_ch, how, width, expected)
     n_rows = rows.shape[0]
     if n_rows < 2:
         raise ScenarioError(f"{path}: a road needs at least two cross sections, found {n_rows}")
@@ -618,20 +653,6 @@ def read_opencrg(path: Path) -> CrgGrid:
             k = int(bad[0]) + 2 if bad.size else int(np.flatnonzero(np.isnan(u))[0]) + 1
             raise ScenarioError(f"{path}: reference line u does not increase at cross section {k}")
     else:
-        if "REFERENCE_LINE_INCREMENT" not in road:
-            raise ScenarioError(f"{path}: $ROAD_CRG: REFERENCE_LINE_INCREMENT is required")
-        inc = road["REFERENCE_LINE_INCREMENT"]
-        if not inc > 0.0:
-            raise ScenarioError(f"{path}: $ROAD_CRG: REFERENCE_LINE_INCREMENT must be > 0")
-        u0 = road.get("REFERENCE_LINE_START_U", 0.0)
-        end = road.get("REFERENCE_LINE_END_U")
-        if end is not None:
-            expected = round((end - u0) / inc) + 1
-            if abs((end - u0) / inc + 1 - expected) > 1e-6 or expected != n_rows:
-                raise ScenarioError(
-                    f"{path}: $ROAD_CRG: u from {u0:g} to {end:g} m every {inc:g} m is "
-                    f"{(end - u0) / inc + 1:g} cross sections, the data hold {n_rows}"
-                )
         u = u0 + inc * np.arange(n_rows)
 
     z = rows[:, [long_idx[i] for i in order]]
