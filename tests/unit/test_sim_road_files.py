@@ -427,8 +427,8 @@ def test_bad_opencrg_binary_and_tracks(tmp_path: Path) -> None:
     f.write_bytes(f.read_bytes()[:-8] + struct.pack(">d", 5.0))  # padding that is not NaN
     with pytest.raises(ScenarioError, match="6 values after the last cross section are not NaN"):
         read_opencrg(f)
-    _binary_file(f, "KDBI", [-1.0, 1.0], [[0.0, 0.0], [1.0, 1.0]], end_u=0.75)
-    with pytest.raises(ScenarioError, match="hold 5 cross sections of 2 values, .* says 4"):
+    _binary_file(f, "KDBI", [-1.0, 1.0], [[0.0, 0.0], [1.0, 1.0]], end_u=2.0)
+    with pytest.raises(ScenarioError, match=r"hold 5 cross sections of 2 values, .* says 9"):
         read_opencrg(f)
     _binary_file(f, "KDBI", [-1.0, 1.0], [[0.0, 0.0], [1.0, 1.0]], end_u=0.3)
     with pytest.raises(ScenarioError, match="not a whole number of 0.25 m increments"):
