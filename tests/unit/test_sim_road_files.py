@@ -446,7 +446,10 @@ def test_bad_opencrg_binary_and_tracks(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match="cross section 2 has no valid elevation"):
         read_opencrg(f)
     _binary_file(f, "KDBI", [-0.5, 0.5], [[0.0, 0.0], [1.0, 1.0]])
-    with pytest.raises(ScenarioError, match=r"wheel track at v = 0.79 m is outside .* -0.5 .. 0.5"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"track at v = 0.79 m is outside the road's long sections \(-0.5 .. 0.5 m\)",
+    ):
         load_road_file(f, "opencrg")
 
 
