@@ -1,4 +1,4 @@
-"""config/cars/: three cars (Table 4.1, lighter, heavier), each laden and unladen (issue 20 item 2)."""
+"""config/cars/: the Table 4.1 car, a lighter and a heavier car, laden and unladen (issue 20)."""
 
 from __future__ import annotations
 

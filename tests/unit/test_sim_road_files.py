@@ -185,7 +185,10 @@ def test_a_file_road_reproduces_its_elevation(tmp_path: Path, fmt: str) -> None:
     left, right = _sine(x), -0.5 * _sine(x + 0.3)
     if fmt == "csv":
         f = tmp_path / "road.csv"
-        lines = [f"{float(a)!r},{float(b)!r},{float(c)!r}" for a, b, c in zip(x, left, right)]
+        lines = [
+            f"{float(a)!r},{float(b)!r},{float(c)!r}"
+            for a, b, c in zip(x, left, right, strict=True)
+        ]
         f.write_text("\n".join(lines) + "\n")
         seg = {"format": "csv"}
     else:
@@ -431,7 +434,7 @@ def test_bad_opencrg_binary_and_tracks(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match=r"hold 5 cross sections of 2 values, .* says 9"):
         read_opencrg(f)
     _binary_file(f, "KDBI", [-1.0, 1.0], [[0.0, 0.0], [1.0, 1.0]], end_u=0.3)
-    with pytest.raises(ScenarioError, match="not a whole number of 0.25 m increments"):
+    with pytest.raises(ScenarioError, match=r"not a whole number of 0.25 m increments"):
         read_opencrg(f)
     _binary_file(f, "KDBI", [0.0], [[0.0], [1.0]])
     with pytest.raises(ScenarioError, match="at least two long sections needed, found 1"):
@@ -468,7 +471,7 @@ def test_scenario_names_the_segment_and_the_file(tmp_path: Path) -> None:
     )
     f.write_text("0,0\n1,0\n2,0\n")
     too_long = {**data["road"]["segments"][0], "start": 0.5, "length": 2.0}  # type: ignore[index]
-    with pytest.raises(ScenarioError, match="2 m from 0.5 m is longer than the file's road"):
+    with pytest.raises(ScenarioError, match=r"2 m from 0.5 m is longer than the file.s road"):
         parse_scenario({**data, "road": {"segments": [too_long]}}, source=str(tmp_path / "s.yaml"))
     with pytest.raises(ScenarioError, match="offset applies to OpenCRG files only"):
         parse_scenario(
