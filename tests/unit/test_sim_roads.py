@@ -91,3 +91,59 @@ def test_class_transition_is_continuous_and_4x_rougher() -> None:
     ratio = np.std(np.diff(h[k:])) / np.std(np.diff(h[:k]))
     assert ratio == pytest.approx(4.0, rel=0.15)
     assert not np.array_equal(left.heights, right.heights)  # independent tracks
+
+
+def test_kerb_step_is_continuous_and_holds_its_height() -> None:
+    track = roads.step_track(0.1, 0.2, start=1.0, length=3.0, dx=0.01)
+    assert track.height(0.99) == 0.0
+    assert track.height(1.1) == pytest.approx(0.05)  # half-way up the half-cosine ramp
+    assert track.height(1.2) == pytest.approx(0.1) and track.height(3.0) == pytest.approx(0.1)
+    slope = np.diff(track.heights) / 0.01
+    # peak slope h pi / (2 Lr); a 1 cm chord of the 20 cm ramp reads 0.4 % low
+    assert slope.max() == pytest.approx(0.1 * np.pi / (2 * 0.2), rel=5e-3)
+    assert abs(slope[0]) < 1e-12 and abs(slope[-1]) < 1e-12
+    down = roads.step_track(-0.12, 0.15, start=0.5, length=2.0)
+    assert down.heights[-1] == pytest.approx(-0.12)
+    with pytest.raises(ValueError, match="does not fit"):
+        roads.step_track(0.1, 0.2, start=2.9, length=3.0)
+
+
+def test_washboard_sine_and_its_frequency_at_the_speed() -> None:
+    track = roads.sine_track(0.005, 0.8, start=0.4, length=4.0, dx=0.01)
+    x = np.arange(track.heights.size) * 0.01
+    want = np.where(x >= 0.4, 0.005 * np.sin(2 * np.pi * (x - 0.4) / 0.8), 0.0)
+    np.testing.assert_allclose(track.heights, want, atol=1e-15)
+    sc = parse_scenario(
+        {
+            "speed": 12.0,
+            "road": {
+                "segments": [
+                    {"kind": "flat", "length": 3.0},
+                    {"kind": "sine", "amplitude": 0.005, "frequency": 10.0, "duration": 1.0},
+                ]
+            },
+        }
+    )
+    left, right = roads.scenario_tracks(sc)
+    z = left.heights[300:]
+    # 10 Hz at 12 m/s: wavelength 1.2 m, ten periods in 12 m
+    x = np.arange(z.size) * left.dx
+    np.testing.assert_allclose(z, 0.005 * np.sin(2 * np.pi * x / 1.2), atol=1e-12)
+    np.testing.assert_array_equal(left.heights, right.heights)
+
+
+@pytest.mark.parametrize("kind", ["bump", "step", "sine"])
+def test_one_sided_events(kind: str) -> None:
+    seg = {
+        "bump": {"kind": "bump", "height": -0.05, "bump_length": 0.8, "at": 1.0},
+        "step": {"kind": "step", "height": 0.1, "at": 1.0},
+        "sine": {"kind": "sine", "amplitude": 0.01, "wavelength": 2.0, "at": 1.0},
+    }[kind]
+    for side in ("left", "right"):
+        sc = parse_scenario(
+            {"speed": 10.0, "road": {"segments": [{**seg, "length": 5.0, "tracks": side}]}}
+        )
+        left, right = roads.scenario_tracks(sc)
+        hit, level = (left, right) if side == "left" else (right, left)
+        assert np.abs(hit.heights).max() > 0.0
+        assert not level.heights.any()

@@ -55,6 +55,108 @@ def test_shipped_scenarios_match_the_thesis() -> None:
             {"road": {"segments": [{"kind": "bump", "length": 2.0, "at": 1.0}]}},
             "does not fit the 2 m segment",
         ),
+        (
+            {"road": {"segments": [{"kind": "step", "height": 0.0, "length": 5}]}},
+            "a step needs a non-zero height",
+        ),
+        (
+            {"road": {"segments": [{"kind": "step", "height": 0.1, "at": 4.95, "length": 5}]}},
+            "step ramp from 4.95 m to 5.05 m does not fit the 5 m segment",
+        ),
+        (
+            {"road": {"segments": [{"kind": "sine", "amplitude": 0.01, "length": 5}]}},
+            "give exactly one of wavelength [m] or frequency [Hz]",
+        ),
+        (
+            {
+                "road": {
+                    "segments": [
+                        {
+                            "kind": "sine",
+                            "amplitude": 0.01,
+                            "wavelength": 1,
+                            "frequency": 2,
+                            "length": 5,
+                        }
+                    ]
+                }
+            },
+            "give exactly one of wavelength [m] or frequency [Hz]",
+        ),
+        (
+            {
+                "road": {
+                    "segments": [
+                        {"kind": "sine", "amplitude": 0.01, "wavelength": 1, "at": 5, "length": 5}
+                    ]
+                }
+            },
+            "washboard start 5 m is not inside the 5 m segment",
+        ),
+        (
+            {
+                "road": {
+                    "segments": [{"kind": "sine", "amplitude": -0.01, "wavelength": 1, "length": 5}]
+                }
+            },
+            "amplitude: Input should be greater than 0",
+        ),
+        (
+            {
+                "road": {
+                    "segments": [
+                        {
+                            "kind": "profile",
+                            "file": "r.csv",
+                            "format": "csv",
+                            "length": 1,
+                            "duration": 1,
+                        }
+                    ]
+                }
+            },
+            "give at most one of length [m] or duration [s]",
+        ),
+        (
+            {
+                "suite": {
+                    "family": "event",
+                    "vehicles": ["quarter"],
+                    "case": {"kind": "bump", "speed": 10},
+                }
+            },
+            "vehicles must be [quarter, full] or [full]",
+        ),
+        (
+            {
+                "suite": {
+                    "family": "manoeuvre",
+                    "vehicles": ["quarter", "full"],
+                    "case": {"kind": "slalom", "speed": 10},
+                }
+            },
+            "a manoeuvre (pitch/roll, one-sided) is for the full car: [full]",
+        ),
+        (
+            {
+                "suite": {
+                    "family": "bumpy",
+                    "vehicles": ["full"],
+                    "case": {"kind": "x", "speed": 10},
+                }
+            },
+            "suite.family: Input should be 'random', 'event', 'manoeuvre' or 'mixed'",
+        ),
+        (
+            {
+                "suite": {
+                    "family": "event",
+                    "vehicles": ["full"],
+                    "case": {"kind": "x", "speed": 10, "colour": 1},
+                }
+            },
+            "suite.case.colour: unknown key",
+        ),
         ({"metrics": {"start": 5.0}}, "metrics.end must be after metrics.start"),
         ({"metrics": {"end": 99.0}}, "after the end of the run"),
         (
