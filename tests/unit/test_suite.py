@@ -137,27 +137,27 @@ def test_bad_suites(tmp_path: Path) -> None:
     root = tmp_path / "suite"
     shutil.copytree(SUITE_DIR, root)
     (root / "suite.yaml").write_text("sets:\n  tune: {seeds: [1, 1]}\n  check: {seeds: [2]}\n")
-    with pytest.raises(ScenarioError, match="sets.tune.seeds: seeds must be unique"):
+    with pytest.raises(ScenarioError, match=r"sets.tune.seeds: seeds must be unique"):
         load_suite("tune", root)
     (root / "suite.yaml").write_text("sets:\n  tune: {seeds: [1]}\n  exam: {seeds: [2]}\n")
     with pytest.raises(ScenarioError, match="unknown set 'exam'"):
         load_suite("tune", root)
     (root / "suite.yaml").write_text("sets:\n  tune: {seeds: [1]}\n")
-    with pytest.raises(ScenarioError, match="sets.check: required key missing"):
+    with pytest.raises(ScenarioError, match=r"sets.check: required key missing"):
         load_suite("check", root)
     (root / "suite.yaml").write_text("sets:\n  tune: {seeds: [1]}\n  check: {seeds: [2]}\n")
     assert load_suite("tune", root).seeds == (1,)
     bump = root / "tune" / "bump-0.04x1.0-20.yaml"
     text = bump.read_text()
     bump.write_text(text.replace("case: {kind: bump, speed: 20", "case: {kind: bump, speed: 12"))
-    with pytest.raises(ScenarioError, match="suite.case.speed 12 m/s is not the scenario's speed"):
+    with pytest.raises(ScenarioError, match=r"suite.case.speed 12 m/s is not the scenario.s speed"):
         load_suite("tune", root)
     bump.write_text(
         text.replace("vehicle: quarter", "vehicle: full").replace("[quarter, full]", "[full]")
     )
     load_suite("tune", root)  # a full-car-only event is allowed
     bump.write_text(text.replace("[quarter, full]", "[full]"))
-    with pytest.raises(ScenarioError, match="vehicle 'quarter' is not one of suite.vehicles"):
+    with pytest.raises(ScenarioError, match=r"vehicle .quarter. is not one of suite.vehicles"):
         load_suite("tune", root)
     bump.write_text("\n".join(line for line in text.splitlines() if not line.startswith("suite:")))
     with pytest.raises(ScenarioError, match="suite: required key missing"):
