@@ -22,7 +22,7 @@ import numpy as np
 
 from semiactive.hil_sim import roads
 from semiactive.hil_sim.road_files import write_opencrg
-from semiactive.standards import iso8608
+from semiactive.hil_sim.scenario import parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1] / "scenarios" / "suite"
 
@@ -263,11 +263,19 @@ def measured(set_name: str, speed: float, road_class: str, seed: int, fmt: str) 
 def write_measured(
     root: Path, set_name: str, road_class: str, seed: int, fmt: str, length: float
 ) -> None:
-    """Left/right tracks: independent spectral class profiles (seed, seed + 1) at 5 cm."""
+    """Left/right tracks of an ISO 8608 ``road_class`` road as the suite's random roads make
+    them (spectral, Eq 2.24, independent tracks from ``seed``), sampled every 5 cm."""
     dx = 0.05
-    gd0 = iso8608.road_class_gd0(road_class)
-    left = roads.spectral_track(gd0, length, np.random.default_rng(seed), dx=dx).heights
-    right = roads.spectral_track(gd0, length, np.random.default_rng(seed + 1), dx=dx).heights
+    spec = {
+        "speed": 10.0,
+        "seed": seed,
+        "road": {
+            "dx": dx,
+            "segments": [{"kind": "iso8608", "class": road_class, "length": length}],
+        },
+    }
+    left_track, right_track = roads.scenario_tracks(parse_scenario(spec))
+    left, right = left_track.heights, right_track.heights
     path = root / "roads" / f"{set_name}-measured-{road_class}.{'csv' if fmt == 'csv' else 'crg'}"
     path.parent.mkdir(parents=True, exist_ok=True)
     distance = np.arange(left.size) * dx
@@ -288,8 +296,8 @@ def write_measured(
             z,
             "KRBI",
             comment=f"semiactive road suite, set {set_name}: SYNTHETIC, not measured.\n"
-            f"ISO 8608 class {road_class} (thesis Eq 2.24, spectral), left seed {seed}, right "
-            f"seed {seed + 1};\nreference line: the mean of the two. bench/make_suite.py",
+            f"ISO 8608 class {road_class} (thesis Eq 2.24, spectral), independent tracks from seed "
+            f"{seed};\nreference line: the mean of the two. bench/make_suite.py",
         )
 
 
