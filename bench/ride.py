@@ -106,7 +106,8 @@ def group_targets(g: suite_report.GroupSummary, subject: str, robust: bool) -> l
                 Target(
                     label,
                     "random: comfort >= 80 % of the clipped-optimal reference, Ftire >= 0",
-                    f"comfort {_fmt(c)} % vs reference {_fmt(rc)} % ({frac:.0%}), Ftire {_fmt(h)} %",
+                    f"comfort {_fmt(c)} % vs reference {_fmt(rc)} % ({frac:.0%}), "
+                    f"Ftire {_fmt(h)} %",
                     bool(frac >= 0.8 and h >= 0.0),
                 )
             )
@@ -191,18 +192,28 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", dest="suite_set", choices=("tune", "check"), default="check")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument("--seeds", type=int, default=None, help="first N seeds of the set (default all)")
-    p.add_argument("--dampers", default=",".join(fitting),
-                   help=f"damper variants (default: those that fit thesis 5.3: {', '.join(fitting)})")  # fmt: skip
+    p.add_argument(
+        "--dampers",
+        default=",".join(fitting),
+        help=f"damper variants (default: the fits of thesis 5.3: {', '.join(fitting)})",
+    )
     p.add_argument("--vehicles", default="quarter,full")
     p.add_argument("--roads", default="", help="only these road stems (comma-separated)")
     p.add_argument("--controllers", default="", help="presets (default: sim suite's default)")
-    p.add_argument("--robust-vehicles", default="quarter",
-                   help="vehicles of the robustness runs (default quarter)")  # fmt: skip
+    p.add_argument(
+        "--robust-vehicles",
+        default="quarter",
+        help="vehicles of the robustness runs (default quarter)",
+    )
     p.add_argument("--robust-dampers", default=damper_model.DEFAULT_DAMPER_VARIANT)
     p.add_argument("--no-robust", action="store_true", help="skip the robustness runs")
     p.add_argument("--workers", type=int, default=None, help="Dask worker processes")
-    p.add_argument("--store", type=Path, default=None,
-                   help="campaign table of the runs (resumes; default bench-out/ride-SET)")  # fmt: skip
+    p.add_argument(
+        "--store",
+        type=Path,
+        default=None,
+        help="campaign table (resumes; default bench-out/ride-SET/store)",
+    )
     p.add_argument("--out", type=Path, default=None, help="figures (default bench-out/ride-SET)")
     args = p.parse_args(argv)
     store = args.store or Path(f"bench-out/ride-{args.suite_set}/store")
@@ -231,8 +242,10 @@ def main(argv: list[str] | None = None) -> int:
                 roads, seeds, vehicles=rv, dampers=rd, controllers=[subject], perturbation=pert
             )
     specs = list({s.key(): s for s in specs}.values())
-    print(f"{args.suite_set} set: {len(roads)} roads, {len(seeds)} seeds, {len(specs)} runs",
-          file=sys.stderr)  # fmt: skip
+    print(
+        f"{args.suite_set} set: {len(roads)} roads, {len(seeds)} seeds, {len(specs)} runs",
+        file=sys.stderr,
+    )
     t0 = time.monotonic()
     c0 = time.process_time()
     progress = not args.json and sys.stderr.isatty()

@@ -49,28 +49,94 @@ def default_controllers() -> list[str]:
 
 def add_suite_arguments(p: argparse.ArgumentParser) -> None:
     """The options that define a suite run (shared with bench/ride.py)."""
-    p.add_argument("--set", dest="suite_set", choices=("tune", "check"), default="tune",
-                   help="tune: the roads, speeds, sizes and seeds parameters may be chosen on; "
-                   "check: the held-out set that only reports (docs/suite.md); default tune")  # fmt: skip
-    p.add_argument("--roads", type=_name_list, default=None, metavar="A,B,...",
-                   help="only these roads of the set (file stems, e.g. random-B-20)")  # fmt: skip
-    p.add_argument("--seeds", type=count, default=None, metavar="N",
-                   help="the first N seeds of the set (default: all of them, >= 6)")  # fmt: skip
-    p.add_argument("--vehicles", type=_name_list, default=["quarter", "full"], metavar="V,..",
-                   help="quarter, full (default both; a road runs on the vehicles it is made for)")  # fmt: skip
-    p.add_argument("--dampers", type=_name_list, default=["thesis"], metavar="D,..",
-                   help="true damper variants of the plant (default thesis)")  # fmt: skip
-    p.add_argument("--cars", type=_name_list, default=None, metavar="FILE,..",
-                   help="vehicle configs (default: the shipped config/sts.yaml, the Table 4.1 car)")  # fmt: skip
-    p.add_argument("--controllers", type=_name_list, default=None, metavar="A,B,..",
-                   help="controller presets (default: the shipped default, its _preview variant on "
-                   "the full car, and the baselines that exist)")  # fmt: skip
+    p.add_argument(
+        "--set",
+        dest="suite_set",
+        choices=("tune", "check"),
+        default="tune",
+        help="tune: the roads, speeds, sizes and seeds parameters may be chosen on; "
+        "check: the held-out set that only reports (docs/suite.md); "
+        "default tune",
+    )
+    p.add_argument(
+        "--roads",
+        type=_name_list,
+        default=None,
+        metavar="A,B,...",
+        help="only these roads of the set (file stems, e.g. random-B-20)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=count,
+        default=None,
+        metavar="N",
+        help="the first N seeds of the set (default: all of them, >= 6)",
+    )
+    p.add_argument(
+        "--vehicles",
+        type=_name_list,
+        default=["quarter", "full"],
+        metavar="V,..",
+        help="quarter, full (default both; a road runs on the vehicles it is made for)",
+    )
+    p.add_argument(
+        "--dampers",
+        type=_name_list,
+        default=["thesis"],
+        metavar="D,..",
+        help="true damper variants of the plant (default thesis)",
+    )
+    p.add_argument(
+        "--cars",
+        type=_name_list,
+        default=None,
+        metavar="FILE,..",
+        help="vehicle configs (default: the shipped config/sts.yaml, the Table 4.1 car)",
+    )
+    p.add_argument(
+        "--controllers",
+        type=_name_list,
+        default=None,
+        metavar="A,B,..",
+        help="controller presets (default: the shipped default, its _preview variant on "
+        "the full car, and the baselines that exist)",
+    )
     g = p.add_argument_group("perturbations (the controller is not told)")
-    g.add_argument("--latency", type=non_negative_float, default=0.0, metavar="S")
-    g.add_argument("--noise-scale", type=non_negative_float, default=1.0, metavar="K")
-    g.add_argument("--sensor-rate", type=positive_float, default=None, metavar="HZ")
-    g.add_argument("--mass-scale", type=positive_float, default=1.0, metavar="K")
-    g.add_argument("--map-scale", type=positive_float, default=1.0, metavar="K")
+    g.add_argument(
+        "--latency",
+        type=non_negative_float,
+        default=0.0,
+        metavar="S",
+        help="delay between sampling and actuation [s]",
+    )
+    g.add_argument(
+        "--noise-scale",
+        type=non_negative_float,
+        default=1.0,
+        metavar="K",
+        help="factor on every sensor's noise (0 = noise-free)",
+    )
+    g.add_argument(
+        "--sensor-rate",
+        type=positive_float,
+        default=None,
+        metavar="HZ",
+        help="IMU and travel sample rate [Hz] (default 1000)",
+    )
+    g.add_argument(
+        "--mass-scale",
+        type=positive_float,
+        default=1.0,
+        metavar="K",
+        help="factor on the plant's sprung mass (the front gets it too)",
+    )
+    g.add_argument(
+        "--map-scale",
+        type=positive_float,
+        default=1.0,
+        metavar="K",
+        help="true damper force / the controller's map (front too)",
+    )
 
 
 def add_suite_command(sim_sub: Any) -> None:
@@ -89,8 +155,13 @@ def add_suite_command(sim_sub: Any) -> None:
     )
     add_suite_arguments(p)
     add_engine_arguments(p)
-    p.add_argument("--out", type=Path, default=Path("sim-out/suite"), metavar="DIR",
-                   help="directory for the figures (default ./sim-out/suite)")  # fmt: skip
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("sim-out/suite"),
+        metavar="DIR",
+        help="directory for the figures (default ./sim-out/suite)",
+    )
     p.add_argument("--no-plots", action="store_true", help="do not write figures")
     p.add_argument("--json", action="store_true", help="print JSON (no progress bar)")
     p.set_defaults(handler=cmd_suite)

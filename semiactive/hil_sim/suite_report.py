@@ -9,7 +9,7 @@ variant and car, and each controller its two gains against it (front.analyse, se
 **The single best passive setting** is chosen as a production damper is tuned: one setting
 for every road, by the declared cost
 
-    J(s) = 1/2 * mean_roads( Wk(s, road) / Wk_min(road) ) + 1/2 * mean_roads( F(s, road) / F_min(road) )
+    J(s) = 1/2 mean_roads(Wk(s, road) / Wk_min(road)) + 1/2 mean_roads(F(s, road) / F_min(road))
 
 where ``Wk`` is the Wk-weighted RMS sprung acceleration, ``F`` the RMS dynamic tire force (means
 over seeds), and ``Wk_min``/``F_min`` the best value any passive setting reaches on that road.
@@ -137,8 +137,9 @@ def _best_end_stop(rep: front.FrontReport, rows: Sequence[Mapping[str, Any]]) ->
     f_min = min(p.handling.mean for p in rep.passive)
     best = min(
         pts,
-        key=lambda p: COST_WEIGHT * p.comfort.mean / wk_min
-        + (1.0 - COST_WEIGHT) * p.handling.mean / f_min,
+        key=lambda p: (
+            COST_WEIGHT * p.comfort.mean / wk_min + (1.0 - COST_WEIGHT) * p.handling.mean / f_min
+        ),
     )
     times = [
         float(r.get("end_stop_time", math.nan))
@@ -270,7 +271,9 @@ def format_suite(groups: Sequence[GroupSummary], controllers: Sequence[str]) -> 
         for n in names:
             w = g.worst.get(n)
             cells.append(f"{w[1]:+.1f} {w[0].split('/')[-1][:9]}" if w else "-")
-        lines.append(f"{'worst road (min gain)':28s} {'':9s} " + " ".join(f"{x:>17s}" for x in cells))
+        lines.append(
+            f"{'worst road (min gain)':28s} {'':9s} " + " ".join(f"{x:>17s}" for x in cells)
+        )
         if g.roads and g.roads[0].rear is not None:
             cells = []
             for n in names:
@@ -378,7 +381,8 @@ def plot_gains(group: GroupSummary, controllers: Sequence[str], path: Path) -> P
             ax.bar(x + (k - (len(names) - 1) / 2) * width, [v[col] for v in g], width,
                    label=n, color=f"C{k % 10}")  # fmt: skip
     for ax, title in zip(
-        axes, ("comfort gain at equal tire force [%]", "tire-force gain at equal comfort [%]"),
+        axes,
+        ("comfort gain at equal tire force [%]", "tire-force gain at equal comfort [%]"),
         strict=True,
     ):
         ax.axhline(0.0, color="k", lw=0.8)

@@ -33,21 +33,42 @@ def _passive_curve(i: float, scale: float) -> tuple[float, float]:
     return comfort, handling
 
 
-def _rows(road: SuiteRoad, scale: float, ctl: dict[str, tuple[float, float]]) -> list[dict[str, Any]]:
+def _rows(
+    road: SuiteRoad, scale: float, ctl: dict[str, tuple[float, float]]
+) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     for seed in SEEDS:
         base = {
-            "scenario": str(road.path), "vehicle": "quarter", "damper": "thesis", "config": "",
-            "seed": seed, "status": "ok", "end_stop_time": 0.0,
-        }  # fmt: skip
+            "scenario": str(road.path),
+            "vehicle": "quarter",
+            "damper": "thesis",
+            "config": "",
+            "seed": seed,
+            "status": "ok",
+            "end_stop_time": 0.0,
+        }
         for k in range(43):
             i = round(0.1 * k, 10)
             c, h = _passive_curve(i, scale)
-            rows.append({**base, "controller": "constant_current", "setting": i,
-                         "accel_wk_rms": c, "tire_force_rms": h})  # fmt: skip
+            rows.append(
+                {
+                    **base,
+                    "controller": "constant_current",
+                    "setting": i,
+                    "accel_wk_rms": c,
+                    "tire_force_rms": h,
+                }
+            )
         for name, (c, h) in ctl.items():
-            rows.append({**base, "controller": name, "setting": None,
-                         "accel_wk_rms": c * scale, "tire_force_rms": h * scale})  # fmt: skip
+            rows.append(
+                {
+                    **base,
+                    "controller": name,
+                    "setting": None,
+                    "accel_wk_rms": c * scale,
+                    "tire_force_rms": h * scale,
+                }
+            )
     return rows
 
 
@@ -88,12 +109,22 @@ def test_perturbed_controllers_get_their_own_group() -> None:
     c2, h2 = _passive_curve(2.0, 1.0)
     rows = _rows(road, 1.0, {"ctl": (0.95 * c2, h2)})
     for seed in SEEDS:
-        rows.append({
-            "scenario": str(road.path), "vehicle": "quarter", "damper": "thesis", "config": "",
-            "seed": seed, "status": "ok", "end_stop_time": 0.0, "controller": "ctl",
-            "setting": None, "accel_wk_rms": 1.2 * c2, "tire_force_rms": h2,
-            "perturbation_latency": 0.005,
-        })  # fmt: skip
+        rows.append(
+            {
+                "scenario": str(road.path),
+                "vehicle": "quarter",
+                "damper": "thesis",
+                "config": "",
+                "seed": seed,
+                "status": "ok",
+                "end_stop_time": 0.0,
+                "controller": "ctl",
+                "setting": None,
+                "accel_wk_rms": 1.2 * c2,
+                "tire_force_rms": h2,
+                "perturbation_latency": 0.005,
+            }
+        )
     groups = suite_report.analyse_suite(rows, [road])
     by = {g.perturbation: g for g in groups}
     assert set(by) == {"nominal", "latency=0.005"}
@@ -101,17 +132,26 @@ def test_perturbed_controllers_get_their_own_group() -> None:
     assert by["nominal"].roads[0].gains("ctl")[0] == pytest.approx(5.0, abs=1e-9)
     text = suite_report.format_suite(groups, ["ctl"])
     assert "random-C-12" in text and "single best passive setting" in text
-    js = suite_report.suite_json(groups)
-    assert js[0]["roads"][0]["gains"]["ctl"][0] == pytest.approx(5.0, abs=1e-9)
+    js = {g["perturbation"]: g for g in suite_report.suite_json(groups)}
+    assert js["nominal"]["roads"][0]["gains"]["ctl"][0] == pytest.approx(5.0, abs=1e-9)
 
 
-def test_suite_specs_respect_vehicles_and_preview_suffix() -> None:
+def test_suite_specs_respect_vehicles_and_preview_suffix(monkeypatch: pytest.MonkeyPatch) -> None:
+    from semiactive.hil_sim import evaluate
+
+    for name in ("ctl", "ctl_preview"):
+        monkeypatch.setitem(
+            evaluate.CONTROLLER_PRESETS, name, evaluate.CONTROLLER_PRESETS["skyhook"]
+        )
     q = _road("random-A-28", "random")
     f = _road("onesided-bump-12", "manoeuvre", ("full",))
     specs = suite_report.suite_specs(
-        [q, f], [101, 102], vehicles=["quarter", "full"], dampers=["thesis"],
+        [q, f],
+        [101, 102],
+        vehicles=["quarter", "full"],
+        dampers=["thesis"],
         controllers=["ctl", "ctl_preview"],
-    )  # fmt: skip
+    )
     quarter = [s for s in specs if s.vehicle == "quarter"]
     assert {s.scenario for s in quarter} == {str(q.path)}
     assert not any(s.controller == "ctl_preview" for s in quarter)
@@ -124,9 +164,12 @@ def test_suite_specs_respect_vehicles_and_preview_suffix() -> None:
 def test_every_real_suite_road_is_a_campaign_spec() -> None:
     suite = load_suite("tune")
     specs = suite_report.suite_specs(
-        suite.roads, suite.seeds[:1], vehicles=["quarter", "full"], dampers=["thesis"],
+        suite.roads,
+        suite.seeds[:1],
+        vehicles=["quarter", "full"],
+        dampers=["thesis"],
         controllers=["passive"],
-    )  # fmt: skip
+    )
     assert {s.scenario for s in specs} == {str(r.path) for r in suite.roads}
 
 
@@ -155,5 +198,5 @@ def test_sim_suite_help_explains(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         main(["sim", "suite", "--help"])
     assert exc.value.code == 0
-    out = capsys.readouterr().out
+    out = " ".join(capsys.readouterr().out.split())
     assert "--set" in out and "check" in out and "single best passive setting" in out
