@@ -61,6 +61,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from semiactive.atomic import atomic_path
 from semiactive.hil_sim.scenario import MAX_ROAD_POINTS, ScenarioError
 
 FloatArray = npt.NDArray[np.float64]
@@ -720,4 +721,5 @@ def write_opencrg(
         pad = (-flat.size * width) % 80 // width
         flat = np.concatenate([flat, np.full(pad, math.nan)])
         out += flat.astype(how).tobytes()
-    path.write_bytes(out)
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
+        fh.write(out)

@@ -37,6 +37,7 @@ ALLOWED: dict[tuple[str, str], str] = {
     ("campaign/store.py", "open"): "opens the temporary path of an atomic_path block",
     ("analysis/pareto.py", "open"): "opens the temporary path of an atomic_path block",
     ("analysis/sweep.py", "open"): "opens the temporary path of an atomic_path block",
+    ("hil_sim/road_files.py", "open"): "opens the temporary path of an atomic_path block",
 }
 
 
