@@ -39,8 +39,11 @@ _DEMO_DESCRIPTION = """\
 The newcomer's tour: the controller daemon drives the simulated vehicle over a CAN bus (vcan0
 if this machine has it, else python-can's virtual bus) through the rough-road (ISO 8608 class A
 then C) and speed-bump scenarios of the thesis, once with the passive damper (2 A) and once
-with the adaptive controller, in lockstep. Prints the comfort/handling tables against passive
-and leaves the MCAP logs and PNG plots in --out, saying how to open them.
+with the shipped controller, in lockstep. Prints the comfort/handling tables against passive,
+then each run's distance to the passive front of that road (every constant current 0-4.2 A
+and linear emulation 500-8000 N s/m, simulated offline on the same road: the best passive
+setting a user could pick, beside the 2 A column), and leaves the MCAP logs and PNG plots in
+--out, saying how to open them.
 """
 
 
@@ -120,6 +123,12 @@ def register(sub: Any) -> None:
         help="default passive,adaptive; passive,skyhook,groundhook,adaptive for the thesis set",
     )
     demo.add_argument("--config", default=None, metavar="FILE", help="default config/sts.yaml")
+    demo.add_argument(
+        "--no-front",
+        action="store_true",
+        help="skip the distances to the passive front of each road (58 offline runs per road: "
+        "every constant current 0-4.2 A and linear emulation 500-8000 N s/m)",
+    )
     demo.set_defaults(handler=_cmd_demo)
 
 
@@ -224,6 +233,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from semiactive.config import builtin_config_path, load_config
     from semiactive.hil.session import check_controllers, run_scenario
     from semiactive.hil.vcan import socketcan_status
+    from semiactive.hil_sim.compare import format_front_distances, front_report
+    from semiactive.hil_sim.front import front_json
     from semiactive.hil_sim.scenario import load_scenario, resolve_scenario_path
 
     _quiet_logging()
@@ -267,8 +278,15 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             progress=_progress(True),
         )
         print(cmp.format())
+        entry = cmp.as_json()
+        view = cmp.comparison()
+        if view is not None and not args.no_front:
+            # the yardstick of issue 20: the best passive setting for this road, not only 2 A
+            report = front_report(view, str(path), args.config, progress=sys.stderr.isatty())
+            print(format_front_distances(report))
+            entry["front"] = front_json([report])[0]
         print(flush=True)
-        reports.append(cmp.as_json())
+        reports.append(entry)
     summary = out / "summary.json"
     write_text_atomic(summary, json.dumps(reports, indent=2))
     logs = sorted(out.glob("*/*/*.mcap"))

@@ -170,26 +170,28 @@ def front_report(
     *,
     progress: bool = False,
 ) -> FrontReport:
-    """The passive front on the comparison's own road and noise (the scenario's seed) and each
-    compared controller's distance to it (``sim front`` does the same over many seeds)."""
+    """The passive front on the comparison's own road (the scenario's seed) and each compared
+    run's distance to it (``sim front`` does the same over many seeds).
+
+    Only the passive settings are simulated here; the compared runs are measured as they are
+    (offline results of ``sim compare``, or the daemon's HIL runs read back from its logs), so
+    the 2 A column and every controller sit against the best passive setting for that road.
+    """
     from semiactive.hil_sim import front
     from semiactive.hil_sim.evaluate import run_row
 
-    controllers = [c for c in cmp.results if c != "passive"] + ["passive"]
-    specs = front.front_specs(
-        scenario_ref,
-        cmp.vehicle,
-        "default",
-        [cmp.scenario.seed],
-        controllers,
-        config=config_ref,
-    )
+    seed = cmp.scenario.seed
+    specs = front.front_specs(scenario_ref, cmp.vehicle, "default", [seed], [], config=config_ref)
     specs = [dataclasses.replace(s, corner=cmp.corner) for s in specs]
     tick = _bar(len(specs), progress)
-    rows = []
+    rows: list[dict[str, Any]] = []
     for s in specs:
-        rows.append(run_row(s))
+        rows.append(dict(run_row(s)))
         tick()
+    common = {"scenario": scenario_ref, "vehicle": cmp.vehicle, "damper": "default"}
+    for name, res in cmp.results.items():
+        measured = res.metrics(cmp.corner).as_dict()
+        rows.append({**common, **measured, "controller": name, "seed": seed, "status": "ok"})
     (report,) = front.analyse(rows, parts=[""])
     return report
 
