@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,7 +34,15 @@ SETTLE_S = 3.0  # s after it: body mode ~1.1-1.5 Hz at zeta ~0.3 has decayed to 
 EVENT_METRICS_START = 0.5  # s
 RANDOM_S = 20.0
 RANDOM_METRICS_START = 1.0
-KERB_RAMP_M = 0.15  # m: the order of a tyre's contact patch length, which envelops the edge
+WHEEL_RADIUS_M = 0.33  # m: a 17-inch passenger-car wheel (235/50 R17: 0.33 m)
+
+
+def kerb_ramp(height: float) -> float:
+    """Horizontal distance [m] over which the centre of a wheel of radius R rolling onto (or
+    off) a square step of height h rises: sqrt(2 R h - h^2), the geometric filter of the tyre;
+    the point-contact tyre model is given that ramp instead of the square edge."""
+    h = abs(height)
+    return round(math.sqrt(2.0 * WHEEL_RADIUS_M * h - h * h), 3)
 
 
 @dataclass
@@ -146,16 +155,17 @@ def kerb(height: float, speed: float) -> Road:
     up = height > 0
     what = "kerb-up" if up else "kerb-down"
     size = f"{abs(height):.2f}"
+    ramp = kerb_ramp(height)
     return _event(
         f"{what}-{size}-{speed:g}",
         what,
         speed,
         size,
-        KERB_RAMP_M,
-        f"{{kind: step, height: {height:g}, ramp: {KERB_RAMP_M:g}, at: {{at}}, "
-        f"length: {{length}}}}",
-        f"kerb step {'up' if up else 'down'} {abs(height) * 100:g} cm (half-cosine ramp "
-        f"{KERB_RAMP_M:g} m) at {speed:g} m/s, at t = {LEAD_S:g} s, both tracks",
+        ramp,
+        f"{{kind: step, height: {height:g}, ramp: {ramp:g}, at: {{at}}, length: {{length}}}}",
+        f"kerb step {'up' if up else 'down'} {abs(height) * 100:g} cm at {speed:g} m/s, at t = "
+        f"{LEAD_S:g} s, both tracks; half-cosine ramp {ramp:g} m = sqrt(2 R h - h^2), the rise "
+        f"of the centre of a {WHEEL_RADIUS_M:g} m wheel",
     )
 
 
