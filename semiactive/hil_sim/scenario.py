@@ -1,7 +1,8 @@
 """Simulation scenarios: YAML in, typed and validated :class:`Scenario` out.
 
 A scenario says what the simulated car drives over and how: the vehicle model, the road as a
-list of segments (ISO 8608 classes, level road, cosine bumps; thesis section 2.6), the speed,
+list of segments (ISO 8608 classes, level road, cosine bumps and potholes of thesis section 2.6,
+kerb steps, washboard sines, measured roads from OpenCRG or CSV files), the speed,
 the duration, manoeuvres (longitudinal/lateral acceleration that pitch and roll the body, e.g.
 the periodic accelerating and braking of section 5.3), the random seed and the metrics window.
 Errors use the style of :mod:`semiactive.config`: one line per problem naming the file and the
@@ -161,7 +162,8 @@ class SineSegment(_Segment):
 class ProfileSegment(_Strict):
     """A measured road from a file (:mod:`semiactive.hil_sim.road_files`).
 
-    ``file`` is relative to the scenario file. The segment covers the file's road from
+    ``file`` is relative to the scenario file (to the working directory for a scenario that
+    was not read from a file). The segment covers the file's road from
     ``start`` [m] for ``length`` [m] or ``duration`` [s] (default: to the end of the file).
     OpenCRG: the left and right wheel tracks run at ``v = offset +- track_width / 2``.
     """

@@ -3,7 +3,10 @@ split rule (no shared case, seed, speed or size; every road type in both)."""
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -167,3 +170,23 @@ def test_bad_suites(tmp_path: Path) -> None:
         f.unlink()
     with pytest.raises(ScenarioError, match="no scenario files"):
         load_suite("tune", root)
+
+
+def test_the_committed_suite_is_what_its_generator_writes(tmp_path: Path) -> None:
+    """bench/make_suite.py and scenarios/suite/ agree (a rule change is made in the script and
+    the files rewritten, never one without the other)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    res = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "make_suite.py"), "--root", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+        env=env,
+    )
+    assert res.returncode == 0, res.stderr
+    written = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
+    shipped = sorted(p.relative_to(SUITE_DIR) for p in SUITE_DIR.rglob("*") if p.is_file())
+    assert written == shipped
+    for rel in written:
+        assert (tmp_path / rel).read_bytes() == (SUITE_DIR / rel).read_bytes(), rel
