@@ -372,9 +372,15 @@ class Scenario(_Strict):
                 out.append(s.length)
             elif s.duration is not None:
                 out.append(s.duration * self.speed)
-            else:  # a ProfileSegment without an extent
+            else:  # a ProfileSegment without an extent: to the end of its file
                 assert isinstance(s, ProfileSegment)
-                out.append(self.profile_road(k).length - s.start)
+                rest = self.profile_road(k).length - s.start
+                if not rest > 0.0:
+                    raise ScenarioError(
+                        f"{self.source}: road.segments.{k}: start {s.start:g} m is not before "
+                        f"the end of the file's road ({self.profile_road(k).length:g} m)"
+                    )
+                out.append(rest)
         return out
 
     def profile_path(self, seg: ProfileSegment) -> Path:

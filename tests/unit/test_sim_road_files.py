@@ -473,6 +473,9 @@ def test_scenario_names_the_segment_and_the_file(tmp_path: Path) -> None:
     too_long = {**data["road"]["segments"][0], "start": 0.5, "length": 2.0}  # type: ignore[index]
     with pytest.raises(ScenarioError, match=r"2 m from 0.5 m is longer than the file.s road"):
         parse_scenario({**data, "road": {"segments": [too_long]}}, source=str(tmp_path / "s.yaml"))
+    beyond = {**data["road"]["segments"][0], "start": 2.0}  # type: ignore[index]
+    with pytest.raises(ScenarioError, match=r"start 2 m is not before the end of the file's"):
+        parse_scenario({**data, "road": {"segments": [beyond]}}, source=str(tmp_path / "s.yaml"))
     with pytest.raises(ScenarioError, match="offset applies to OpenCRG files only"):
         parse_scenario(
             {**data, "road": {"segments": [{**too_long, "length": 1.0, "offset": 0.2}]}},
