@@ -311,8 +311,9 @@ def cycle_record(msg: Any) -> CycleRecord:
 
 
 def encode_event(kind: str, message: str, fields: Mapping[str, Any]) -> bytes:
-    """An ``Event``: the other fields as a JSON object (non-JSON values as their str)."""
-    extra = json.dumps(dict(fields), separators=(",", ":"), default=str) if fields else ""
+    """An ``Event``: the other fields as a JSON object (non-JSON values as their str); ``{}``
+    when there are none, as the .proto says (every ``fields_json`` parses as an object)."""
+    extra = json.dumps(dict(fields), separators=(",", ":"), default=str)
     return bytes(pb.Event(kind=kind, message=message, fields_json=extra).SerializeToString())
 
 

@@ -623,3 +623,22 @@ def test_iter_mcap_json_gives_cycles_without_log_time_ns(tmp_path: Path) -> None
         [(topic, t_ns, payload)] = iter_mcap_json(path, ["/control/cycle"])
         assert (topic, t_ns) == ("/control/cycle", 9) and "log_time_ns" not in payload
         assert [c["log_time_ns"] for c in read_cycles(path)] == [9]
+
+
+def test_an_event_without_fields_has_an_empty_json_object(tmp_path: Path) -> None:
+    """``fields_json`` is ``{}``, never "": every event's field parses with json.loads (issue
+    22 item 4: a `waiting` event had "")."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path)
+    rec.event("waiting", "waiting for sensors", 1)
+    rec.event("mode", "a -> b", 2, old="a")
+    rec.close()
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        texts = [msg.fields_json for _, _, _, msg in reader.iter_decoded_messages()]
+    assert texts == ["{}", '{"old":"a"}']
+    assert [json.loads(t) for t in texts] == [{}, {"old": "a"}]
+    assert [e["kind"] for e in read_events(path)] == ["waiting", "mode"]
