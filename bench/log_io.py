@@ -92,10 +92,18 @@ def onto_driving_time(items: list[tuple[Any, ...]], seconds: float) -> list[tupl
     return out
 
 
-def write_log(path: Path, items: list[tuple[Any, ...]], encoding: str) -> float:
-    """Write the items as the daemon's writer thread does; returns the CPU time [s]."""
+def write_log(
+    path: Path, items: list[tuple[Any, ...]], encoding: str, *, message_index: bool = True
+) -> float:
+    """Write the items as the daemon's writer thread does; returns the CPU time [s].
+    ``message_index=False``: format 2 without message indexes (as before issue 22)."""
     t0 = time.process_time()
-    rec = McapRecorder(path, {"source": "bench/log_io.py"}, encoding=encoding)  # type: ignore[arg-type]
+    rec = McapRecorder(
+        path,
+        {"source": "bench/log_io.py"},
+        encoding=encoding,  # type: ignore[arg-type]
+        message_index=message_index,
+    )
     for item in items:
         kind = item[0]
         if kind == "frame":
@@ -263,12 +271,23 @@ def run(seconds: float, scenario: str, repeat: int) -> dict[str, Any]:
             info = inspect(path)
             assert info.channels["/control/cycle"] == len(cycles), info
             out[encoding] = res
+        # format 2 as written before issue 22 (no message indexes, statistics, summary offsets)
+        path = Path(d) / "protobuf_no_index.mcap"
+        write_log(path, items, "protobuf", message_index=False)
+        out["protobuf_no_index"] = {
+            "bytes": path.stat().st_size,
+            "bytes_per_s": path.stat().st_size / driving,
+            "read": read_rate(path, read_frames, read_cycles, repeat),
+        }
     j, p = out["json"], out["protobuf"]
     out["ratios"] = {
         "size": j["bytes_per_s"] / p["bytes_per_s"],
         "encode": j["cycle_us"] / p["cycle_us"],
         "read": p["read"]["records_per_s"] / j["read_main"]["records_per_s"],
         "read_same_reader": p["read"]["records_per_s"] / j["read"]["records_per_s"],
+        "size_vs_no_index": p["bytes_per_s"] / out["protobuf_no_index"]["bytes_per_s"],
+        "read_no_index": out["protobuf_no_index"]["read"]["records_per_s"]
+        / j["read_main"]["records_per_s"],
     }
     out["targets"] = TARGETS
     out["met"] = {k: out["ratios"][k] >= v for k, v in TARGETS.items()}
@@ -322,6 +341,12 @@ def table(r: dict[str, Any]) -> str:
         f"{k} {x[k]:.2f}x {'>=' if r['met'][k] else '<'} {v:g}x "
         f"{'met' if r['met'][k] else 'MISSED'}"
         for k, v in TARGETS.items()
+    )
+    n = r["protobuf_no_index"]
+    lines.append(
+        f"format 2 without message indexes (before issue 22): {n['bytes_per_s'] / 1e3:.1f} kB/s; "
+        f"with them {x['size_vs_no_index']:.3f}x the size; read ratio without "
+        f"{x['read_no_index']:.2f}x, with {x['read']:.2f}x"
     )
     lines.append(f"targets: {verdict}")
     return "\n".join(lines)

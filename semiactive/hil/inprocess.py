@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import os
 import threading
 import time
@@ -23,6 +24,9 @@ from semiactive.daemon.daemon import Daemon, RunSummary
 from semiactive.hil.runner import HilError, HilRun, Progress, run_config
 from semiactive.hil_sim.scenario import Scenario
 
+
+_CHANNEL_NUMBERS = itertools.count(1)
+"""Numbers the virtual bus channels of this process's HIL runs."""
 
 def run_virtual(
     cfg: Config,
@@ -48,7 +52,9 @@ def run_virtual(
     ``node_bus`` wraps the node's bus (e.g. a man in the middle that adds forged frames: the
     SecOC tests); it gets the bus and returns what the node sends to and receives from.
     """
-    channel = channel or f"hil-{os.getpid()}-{time.monotonic_ns()}"
+    # short (an interface name canplayer takes, < 16 characters, for `log export`) and unique
+    # in this process (a virtual bus channel is per process)
+    channel = channel or f"hil{os.getpid()}-{next(_CHANNEL_NUMBERS)}"
     rcfg = run_config(cfg, controller, lockstep=lockstep, bus=f"virtual:{channel}")
     log_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()

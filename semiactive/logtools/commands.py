@@ -78,7 +78,8 @@ def register_log(sub: Any) -> None:
         "--can-channel",
         default=None,
         metavar="NAME",
-        help="interface name in candump lines (default: the recording's bus channel, or can0)",
+        help="interface name in candump lines, 1-15 characters as canplayer requires (default: "
+        "the recording's SocketCAN channel, or can0)",
     )
     e.add_argument(
         "--allow-truncated",
@@ -372,13 +373,13 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from semiactive.logtools.export import export_file
+    from semiactive.logtools.export import default_channel, export_file
 
     src = Path(args.file)
     channel = args.can_channel
     if channel is None:
         bus = read_metadata(src).get("bus", "") if _is_mcap(src) else ""
-        channel = bus.partition(":")[2] or "can0"
+        channel = default_channel(bus)
     out, n = export_file(
         src,
         args.format,

@@ -9,7 +9,8 @@ end), so a bad input or a truncated recording leaves nothing behind.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+import heapq
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -17,10 +18,43 @@ import can
 
 from semiactive.atomic import write_with
 from semiactive.errors import UserError
-from semiactive.recording import RecordedFrame, read_frames
+from semiactive.recording import RecordedFrame, read_frames_with_log_time
 
 FORMATS: dict[str, str] = {"candump": ".log", "asc": ".asc", "blf": ".blf", "csv": ".csv"}
 """Export format -> file suffix (python-can picks its reader by suffix)."""
+
+
+IFNAMSIZ = 16
+"""Linux's interface name buffer, the NUL included: canplayer refuses a log line whose
+interface name has IFNAMSIZ characters or more ("log interface name '...' too long!",
+can-utils canplayer.c), and reads the name as one whitespace-free token."""
+
+
+def interface_name_ok(name: str) -> bool:
+    """Whether canplayer (and the kernel: ``dev_valid_name``) takes ``name`` as an interface
+    name: 1 to 15 characters, no whitespace, no ``/`` or ``:``, not ``.`` or ``..``."""
+    return (
+        0 < len(name.encode()) < IFNAMSIZ
+        and name not in (".", "..")
+        and not any(c.isspace() or c in "/:" for c in name)
+    )
+
+
+def check_interface_name(name: str) -> None:
+    """A UserError unless ``name`` is an interface name canplayer accepts."""
+    if not interface_name_ok(name):
+        raise UserError(
+            f"--can-channel {name!r}: not an interface name canplayer accepts "
+            f"(1-{IFNAMSIZ - 1} characters, no spaces, '/' or ':')"
+        )
+
+
+def default_channel(bus: str) -> str:
+    """The interface name for a recording's ``bus`` metadata (``socketcan:vcan0``): its
+    channel when canplayer accepts it as an interface name, else ``can0`` (a ``virtual`` bus's
+    channel is no interface)."""
+    kind, _, name = bus.partition(":")
+    return name if kind == "socketcan" and interface_name_ok(name) else "can0"
 
 
 def _writer(fmt: str, path: Path, channel: str) -> Any:
@@ -40,30 +74,68 @@ def default_output(source: Path, fmt: str) -> Path:
     return source.with_suffix(FORMATS[fmt])
 
 
+REORDER_WINDOW_S = 1.0
+"""How far [s] a frame may come, in the log's order, before one with an earlier time: the
+frames are written in time order within this window (a sent frame's log time and the next
+received frame's bus timestamp, taken by the kernel before the daemon read it, can be out of
+order by a cycle or so); python-can's writers clamp a time that runs backwards."""
+
+
+def frame_times(
+    pairs: Iterable[tuple[RecordedFrame, int | None]],
+) -> Iterator[tuple[float, RecordedFrame]]:
+    """Each frame with its own time [s]: the bus timestamp, or for a sent frame without one
+    (0: the daemon logs it before the kernel stamps it) its MCAP log time; a frame with neither
+    gets the time of the frame before it."""
+    last = 0.0
+    for fr, log_ns in pairs:
+        if fr.timestamp > 0.0:
+            ts = fr.timestamp
+        elif log_ns is not None and log_ns > 0:
+            ts = log_ns / 1e9
+        else:
+            ts = last
+        last = ts
+        yield ts, fr
+
+
+def time_ordered(
+    timed: Iterable[tuple[float, RecordedFrame]], window_s: float = REORDER_WINDOW_S
+) -> Iterator[tuple[float, RecordedFrame]]:
+    """``timed`` sorted by time within ``window_s`` (equal times keep the log's order), with a
+    bounded buffer: a frame leaves once one ``window_s`` later has come."""
+    heap: list[tuple[float, int, RecordedFrame]] = []
+    for seq, (ts, fr) in enumerate(timed):
+        heapq.heappush(heap, (ts, seq, fr))
+        while heap[0][0] < ts - window_s:
+            t, _, f = heapq.heappop(heap)
+            yield t, f
+    while heap:
+        t, _, f = heapq.heappop(heap)
+        yield t, f
+
+
 def export_frames(
-    frames: Iterable[RecordedFrame],
+    frames: Iterable[RecordedFrame | tuple[RecordedFrame, int | None]],
     target: Path,
     fmt: str,
     *,
     channel: str = "can0",
 ) -> int:
-    """Write ``frames`` to ``target`` in ``fmt`` (atomically); returns the number written.
-
-    A frame without a timestamp of its own (0: the daemon's sent frames carry none before the
-    kernel's) gets the one of the frame before it, so the file's times never run backwards.
-    """
+    """Write ``frames`` (or ``(frame, log_time_ns)`` pairs) to ``target`` in ``fmt``
+    (atomically), each at its own time (:func:`frame_times`) in time order; returns the number
+    written."""
     if fmt not in FORMATS:
         raise UserError(f"--format {fmt}: unknown (choose from {', '.join(FORMATS)})")
+    check_interface_name(channel)
     count = 0
+    pairs = (f if isinstance(f, tuple) else (f, None) for f in frames)
 
     def write(tmp: Path) -> None:
         nonlocal count
         writer = _writer(fmt, tmp, channel)
-        last = 0.0
         try:
-            for fr in frames:
-                ts = fr.timestamp if fr.timestamp > 0.0 else last
-                last = max(last, ts)
+            for ts, fr in time_ordered(frame_times(pairs)):
                 writer.on_message_received(fr.to_message(ts, channel if fmt == "candump" else None))
                 count += 1
         finally:
@@ -93,8 +165,12 @@ def export_file(
         raise UserError(f"{out}: is a directory, expected a file name")
     if out.exists() and not force:
         raise UserError(f"{out}: exists (--force to replace it)")
+    check_interface_name(channel)
     n = export_frames(
-        read_frames(source, allow_truncated=allow_truncated), out, fmt, channel=channel
+        read_frames_with_log_time(source, allow_truncated=allow_truncated),
+        out,
+        fmt,
+        channel=channel,
     )
     if progress is not None:
         progress(f"{n} frames -> {out}")

@@ -102,6 +102,7 @@ __all__ = [
     "read_cycles",
     "read_events",
     "read_frames",
+    "read_frames_with_log_time",
     "read_metadata",
     "read_status",
 ]
@@ -161,7 +162,8 @@ class McapRecorder:
     Chunks are written as they fill (``chunk_size`` bytes) or span ``chunk_seconds`` of log
     time, so a process killed mid-run leaves a file that :func:`read_frames` etc. read up to
     the last complete chunk with ``allow_truncated=True``. ``encoding="json"`` writes format 1
-    (JSON).
+    (JSON). ``message_index=False`` leaves out the message indexes, statistics and summary
+    offsets (smaller; Foxglove's indexed reader then refuses the file: docs/recording.md).
     """
 
     def __init__(
@@ -172,6 +174,7 @@ class McapRecorder:
         *,
         encoding: Encoding = "protobuf",
         chunk_seconds: float = CHUNK_SECONDS,
+        message_index: bool = True,
     ) -> None:
         from mcap.writer import IndexType, Writer
 
@@ -182,10 +185,16 @@ class McapRecorder:
         self.path = Path(path)
         self.encoding: Encoding = encoding
         self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-        # format 2 has no message indexes (16 uncompressed bytes per message, a third of the
-        # file; optional in MCAP: readers, Foxglove included, fall back to the chunk indexes);
-        # format 1 is written as main wrote it (the benchmark's baseline)
-        index = IndexType.ALL if encoding == "json" else IndexType.CHUNK | IndexType.METADATA
+        # every index mcap writes (docs/recording.md "Indexes"): Foxglove's indexed reader
+        # (@mcap/core McapIndexedReader) refuses a chunk index without message indexes, and
+        # the statistics record carries the per-channel counts tools show.
+        # message_index=False: the chunk and metadata indexes only (what format 2 wrote before
+        # issue 22; the benchmark's "before")
+        index = (
+            IndexType.ALL
+            if encoding == "json" or message_index
+            else IndexType.CHUNK | IndexType.METADATA
+        )
         self._writer = Writer(
             self._file, chunk_size=chunk_size, compression=_compression(), index_types=index
         )
@@ -639,6 +648,39 @@ def read_frames(
             yield from (fr for fr in frames if not fr.is_error)
         return
     yield from _read_can_log(p, dirs, include_error_frames)
+
+
+def read_frames_with_log_time(
+    path: str | Path,
+    *,
+    directions: Iterable[Direction] = ("rx", "tx"),
+    allow_truncated: bool = False,
+    include_error_frames: bool = False,
+) -> Iterator[tuple[RecordedFrame, int | None]]:
+    """:func:`read_frames` with each frame's MCAP ``log_time`` [ns] (None for a log of another
+    format): the time of a sent frame, which has no bus timestamp of its own in the log (the
+    daemon logs it as it hands it to the kernel, with ``timestamp`` 0)."""
+    p = Path(path)
+    dirs = set(directions)
+    if p.suffix.lower() != ".mcap":
+        for fr in _read_can_log(p, dirs, include_error_frames):
+            yield fr, None
+        return
+
+    def timed(info: ChannelInfo) -> tuple[str, Decoder] | None:
+        dec = _frame_decoder(info)
+        if dec is None:
+            return None
+        kind, decode = dec
+        return kind, lambda data, log, pub: (decode(data, log, pub), log)
+
+    topics = [t for d, t in (("rx", TOPIC_CAN_RX), ("tx", TOPIC_CAN_TX)) if d in dirs]
+    pairs: Iterator[tuple[RecordedFrame, int]] = _iter_decoded(
+        p, topics, timed, allow_truncated=allow_truncated
+    )
+    for pair in pairs:
+        if include_error_frames or not pair[0].is_error:
+            yield pair
 
 
 def _read_can_log(p: Path, dirs: set[Direction], include_error: bool) -> Iterator[RecordedFrame]:

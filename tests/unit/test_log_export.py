@@ -7,8 +7,13 @@ from pathlib import Path
 import pytest
 
 from semiactive.cli import main
-from semiactive.logtools.export import FORMATS, export_file
-from semiactive.recording import McapRecorder, RecordedFrame, read_frames
+from semiactive.logtools.export import FORMATS, default_channel, export_file, interface_name_ok
+from semiactive.recording import (
+    McapRecorder,
+    RecordedFrame,
+    read_frames,
+    read_frames_with_log_time,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 HIL_LOG = ROOT / "tests" / "data" / "replay_lockstep.mcap"
@@ -54,14 +59,40 @@ def test_round_trip(tmp_path: Path, fmt: str, source: str) -> None:
     assert n == len(written) == len(back) > 0
     assert [_key(f, fmt) for f in back] == [_key(f, fmt) for f in written]
     # times: relative to the first frame (ASC keeps only those), to the format's microsecond;
-    # a sent frame without a timestamp of its own carries the one of the frame before it
-    expected, last = [], 0.0
-    for f in written:
-        last = max(last, f.timestamp if f.timestamp > 0 else last)
-        expected.append(last)
-    t0, b0 = expected[0], back[0].timestamp
-    for want, got in zip(expected, back, strict=True):
-        assert got.timestamp - b0 == pytest.approx(want - t0, abs=2e-6)
+    # each frame at its own time: the bus timestamp, or a sent frame's MCAP log time
+    timed = [
+        (f.timestamp if f.timestamp > 0 else log_ns / 1e9, f)
+        for f, log_ns in read_frames_with_log_time(src)
+    ]
+    timed.sort(key=lambda p: p[0])  # written in time order (stable: the log's order on ties)
+    assert [_key(f, fmt) for f in back] == [_key(f, fmt) for _, f in timed]
+    t0, b0 = timed[0][0], back[0].timestamp
+    for (want, _), got in zip(timed, back, strict=True):
+        assert got.timestamp - b0 == pytest.approx(want - t0, abs=1.001e-6)
+
+
+@pytest.mark.parametrize("fmt", ["candump", "blf", "csv"])
+def test_sent_frames_keep_their_own_log_time(tmp_path: Path, fmt: str) -> None:
+    """A timer-triggered daemon logs its sent frames with bus timestamp 0 and their own MCAP
+    log time; with no received frame first they were all exported at 0.000000, elsewhere at
+    the time of the last received frame (issue 22 item 3)."""
+    src = tmp_path / "timer.mcap"
+    rec = McapRecorder(src, {"bus": "socketcan:can0"})
+    t0_ns = 1_765_770_000_123_456_789
+    want = []
+    for i in range(50):
+        t = t0_ns + i * 1_000_317  # a sent command every ~1 ms, first
+        rec.frame("tx", 0.0, 0x020, bytes(8), log_time_ns=t)
+        want.append(t / 1e9)
+        if i % 10 == 9:  # now and then a received frame, stamped by the kernel before
+            bus = (t + 400_000) / 1e9
+            rec.frame("rx", bus, 0x030, bytes(7), log_time_ns=t + 500_000)
+            want.append(bus)
+    rec.close()
+    out, n = export_file(src, fmt, tmp_path / f"out{FORMATS[fmt]}")
+    back = [f.timestamp for f in read_frames(out)]
+    assert n == len(back) == len(want) == 55
+    assert back == pytest.approx(sorted(want), abs=1.001e-6)
 
 
 def test_cli_candump_export_default_name_and_channel(
@@ -74,6 +105,55 @@ def test_cli_candump_export_default_name_and_channel(
     first = out.read_text().splitlines()[0]
     assert first.startswith("(1765770000.000000) vcan3 030#00010203040506 R")
     assert "-> " + str(out) in capsys.readouterr().err
+
+
+def test_hil_logs_export_interface_names_canplayer_takes(tmp_path: Path) -> None:
+    """canplayer refuses a log interface name of 16 characters or more (IFNAMSIZ, can-utils
+    canplayer.c): a HIL (virtual bus) recording exports as can0, a SocketCAN one keeps its
+    interface, and --can-channel takes only names canplayer takes (issue 22 item 6)."""
+    for bus, want in [
+        ("virtual:hil-1234567-98765432101234", "can0"),
+        ("socketcan:vcan0", "vcan0"),
+        ("socketcan:a-sixteen-chars-x", "can0"),
+        ("", "can0"),
+    ]:
+        assert default_channel(bus) == want, bus
+    for name, ok in [
+        ("can0", True),
+        ("x" * 15, True),
+        ("x" * 16, False),
+        ("", False),
+        ("can 0", False),
+        ("a/b", False),
+        ("a:b", False),
+        ("..", False),
+    ]:
+        assert interface_name_ok(name) is ok, name
+    src = tmp_path / "hil.mcap"
+    rec = McapRecorder(src, {"bus": "virtual:hil-1234567-98765432101234"})
+    rec.frame("rx", 1765770000.5, 0x030, bytes(7))
+    rec.close()
+    assert main(["log", "export", str(src), "--format", "candump"]) == 0
+    line = (tmp_path / "hil.log").read_text().split()
+    assert line[1] == "can0" and interface_name_ok(line[1])
+    bad = tmp_path / "bad.log"
+    assert (
+        main(
+            [
+                "log",
+                "export",
+                str(src),
+                "--format",
+                "candump",
+                "--out",
+                str(bad),
+                "--can-channel",
+                "a-name-of-16-chr",
+            ]
+        )
+        == 2
+    )
+    assert not bad.exists()
 
 
 def test_bad_inputs_write_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

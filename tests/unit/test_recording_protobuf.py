@@ -642,3 +642,44 @@ def test_an_event_without_fields_has_an_empty_json_object(tmp_path: Path) -> Non
     assert texts == ["{}", '{"old":"a"}']
     assert [json.loads(t) for t in texts] == [{}, {"old": "a"}]
     assert [e["kind"] for e in read_events(path)] == ["waiting", "mode"]
+
+
+def test_every_chunk_has_the_message_indexes_foxglove_needs(tmp_path: Path) -> None:
+    """Foxglove's indexed reader (@mcap/core McapIndexedReader) refuses a chunk index without
+    message indexes (issue 22 item 1): every chunk lists each of its channels' messages, and
+    the statistics count every message (the interop tier reads the file with the real client).
+    """
+    from mcap.reader import make_reader
+
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path, chunk_size=4096)  # several chunks
+    n = 0
+    for i in range(400):
+        rec.frame("rx", 1.0 + i * 1e-3, 0x30, bytes([i % 256]) * 8, log_time_ns=10 + i * 1000)
+        rec.frame("tx", 0.0, 0x40, b"\x00" * 8, log_time_ns=11 + i * 1000)
+        n += 2
+        if i % 50 == 0:
+            rec.event("waiting", "w", 12 + i * 1000)
+            n += 1
+    rec.close()
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        assert len(summary.chunk_indexes) > 3
+        indexed = 0
+        for ci in summary.chunk_indexes:
+            assert ci.message_index_length > 0 and ci.message_index_offsets
+            for offset in ci.message_index_offsets.values():
+                fh.seek(offset)
+                head = fh.read(15)
+                assert head[0] == 0x07  # a MessageIndex record
+                entries_len = int.from_bytes(head[11:15], "little")
+                indexed += entries_len // 16
+        assert indexed == n == summary.statistics.message_count
+        counts = {
+            summary.channels[c].topic: k
+            for c, k in summary.statistics.channel_message_counts.items()
+        }
+        assert counts == {"/can/rx": 400, "/can/tx": 400, "/events": 8}
+    assert sum(1 for _ in read_frames(path)) == 800
