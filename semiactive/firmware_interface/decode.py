@@ -103,8 +103,15 @@ def _value_text(name: str, value: Any, units: dict[str, str]) -> str:
 def format_decoded(d: Decoded, *, single_line: bool = False) -> str:
     """cantools decode's layout, with the verdict after the message."""
     head = d.line.strip()
+    ident = d.msg.arbitration_id
+    # every line ends in the verdict, as --json has it (error, unknown and extended frames too)
+    if d.msg.is_error_frame:
+        return f"{head} :: error frame (error class 0x{ident:x}) [{d.verdict}]"
     if d.name is None:
-        return f"{head} :: Unknown frame id {d.msg.arbitration_id} (0x{d.msg.arbitration_id:x})"
+        ext = ", extended" if d.msg.is_extended_id else ""
+        return f"{head} :: Unknown frame id {ident} (0x{ident:x}{ext}) [{d.verdict}]"
+    if d.msg.is_remote_frame:
+        return f"{head} :: {d.name}: remote frame ({d.msg.dlc} bytes requested) [{d.verdict}]"
     if "error" in d.units and not d.signals:
         return f"{head} :: {d.name}: cannot decode: {d.units['error']} [{d.verdict}]"
     parts = [_value_text(k, v, d.units) for k, v in d.signals.items()]

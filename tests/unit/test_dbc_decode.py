@@ -79,3 +79,28 @@ def test_bad_inputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert message in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_the_text_output_gives_every_frame_its_verdict() -> None:
+    """Error frames, unknown and extended ids and remote frames end in their verdict like any
+    other frame, as --json has it (issue 22 item 5: they printed none)."""
+    text = "\n".join(
+        [
+            "(100.000000) vcan0 20000080#0000000000000000",  # error frame, class 0x80
+            "(100.001000) vcan0 7FF#00",  # not in the matrix
+            "(100.002000) vcan0 1ABCDE00#0102",  # extended id
+            "(100.003000) vcan0 030#R",  # remote frame of IMU
+        ]
+    )
+    for single_line in (False, True):
+        out = io.StringIO()
+        run_decode(io.StringIO(text), load_database(), out, single_line=single_line)
+        lines = out.getvalue().splitlines()
+        assert lines == [
+            "(100.000000) vcan0 20000080#0000000000000000 :: error frame (error class 0x80) "
+            "[error_frame]",
+            "(100.001000) vcan0 7FF#00 :: Unknown frame id 2047 (0x7ff) [unknown_id]",
+            "(100.002000) vcan0 1ABCDE00#0102 :: Unknown frame id 448585216 (0x1abcde00, "
+            "extended) [extended_id]",
+            "(100.003000) vcan0 030#R :: IMU: remote frame (0 bytes requested) [remote_frame]",
+        ]
