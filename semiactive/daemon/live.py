@@ -1,7 +1,7 @@
 """``semiactive run --live``: the log's channels served live over the Foxglove WebSocket protocol.
 
 A Foxglove client (the app's "Open connection" -> ``ws://127.0.0.1:8765``, or any client of the
-``foxglove.sdk.v1`` subprotocol) sees the same channels as the MCAP log, with the same Protobuf
+``foxglove.sdk.v1`` or ``foxglove.websocket.v1`` subprotocol: :mod:`.live_shim`) sees the same channels as the MCAP log, with the same Protobuf
 schemas (:mod:`semiactive.recording.schemas`): ``/can/rx``, ``/can/tx``, ``/control/cycle``
 (decimated to ``cycle_rate_hz``, 100 Hz by default), ``/events`` (every one) and ``/status``.
 
@@ -97,6 +97,7 @@ class LiveView:
         """Messages handed to the server (it may still drop them for a lagging client)."""
         self.errors = 0
         self._server: Any = None
+        self._shim: Any = None
         self._context: Any = None
         self._channels: dict[str, Any] = {}
         self._thread: threading.Thread | None = None
@@ -110,17 +111,29 @@ class LiveView:
 
         from semiactive.recording import schemas
 
+        from semiactive.daemon.live_shim import SubprotocolShim
+
         ctx = self._context = foxglove.Context()  # kept: its channels close with it
         try:
+            # the SDK's server on a loopback port of its own, behind the shim that serves
+            # both subprotocols on the address asked for (live_shim)
             self._server = foxglove.start_server(
                 name=self.name,
-                host=self.address.host,
-                port=self.address.port,
+                host="127.0.0.1",
+                port=0,
                 context=ctx,
                 message_backlog_size=CLIENT_BACKLOG,
             )
-        except Exception as exc:  # the SDK raises its own error for a taken port, bad host
+        except Exception as exc:  # the SDK raises its own error for a bad host etc.
             raise UserError(f"--live {self.address}: cannot serve: {exc}") from None
+        try:
+            self._shim = SubprotocolShim(
+                self.address.host, self.address.port, int(self._server.port)
+            )
+        except OSError as exc:  # a taken port, a host that is not this machine's
+            self._server.stop()
+            self._server = None
+            raise UserError(f"--live {self.address}: cannot serve: {exc.strerror or exc}") from None
         for topic, cls in schemas.MESSAGES.items():
             schema = foxglove.Schema(
                 name=cls.DESCRIPTOR.full_name,
@@ -130,7 +143,7 @@ class LiveView:
             self._channels[topic] = foxglove.Channel(
                 topic, schema=schema, message_encoding="protobuf", context=ctx
             )
-        self.port = int(self._server.port)
+        self.port = self._shim.port
         self._thread = threading.Thread(target=self._run, name="semiactive-live", daemon=True)
         self._thread.start()
         return f"ws://{self.address.host}:{self.port}"
@@ -147,6 +160,9 @@ class LiveView:
                 self._queue.put_nowait(_STOP)
             self._thread.join(timeout)
             self._thread = None
+        if self._shim is not None:
+            self._shim.close()
+            self._shim = None
         if self._server is not None:
             try:
                 self._server.stop()

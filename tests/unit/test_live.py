@@ -1,7 +1,8 @@
 """``semiactive run --live``: the log's channels over the Foxglove WebSocket protocol, off the loop.
 
 The client here speaks the protocol itself (the ``websockets`` package, subprotocol
-``foxglove.sdk.v1`` of foxglove-sdk 0.30): it reads the advertised channels, subscribes, and
+``foxglove.sdk.v1`` of foxglove-sdk 0.30, or ``foxglove.websocket.v1`` through the live view's
+shim; tests/interop runs the real ``@foxglove/ws-protocol`` client): it reads the advertised channels, subscribes, and
 decodes each message with the Protobuf schema the server advertised (a ``FileDescriptorSet``),
 not with this package's classes. Everything stays on 127.0.0.1.
 """
@@ -62,6 +63,7 @@ class Client:
     connection without a close handshake)."""
 
     port: Callable[[], int | None]
+    subprotocol: str = SUBPROTOCOL
     stall_after: int | None = None
     abort_after: int | None = None
     subscribed: threading.Event = field(default_factory=threading.Event)
@@ -99,9 +101,9 @@ class Client:
         sock.setblocking(False)
         await loop.sock_connect(sock, ("127.0.0.1", port))
         async with websockets.connect(
-            url, subprotocols=[SUBPROTOCOL], max_queue=1, sock=sock
+            url, subprotocols=[self.subprotocol], max_queue=1, sock=sock
         ) as ws:
-            assert ws.subprotocol == SUBPROTOCOL
+            assert ws.subprotocol == self.subprotocol
             channels: list[dict[str, Any]] = []
             while len(channels) < 5:
                 msg = json.loads(await asyncio.wait_for(ws.recv(), WAIT_S))
@@ -164,9 +166,12 @@ def test_parse_address() -> None:
             parse_address(bad)
 
 
-def test_a_client_subscribes_and_decodes_every_channel(tmp_path: Path) -> None:
+@pytest.mark.parametrize("subprotocol", ["foxglove.sdk.v1", "foxglove.websocket.v1"])
+def test_a_client_subscribes_and_decodes_every_channel(tmp_path: Path, subprotocol: str) -> None:
+    """Both subprotocols are served (foxglove-sdk answers only the first; the second is what
+    @foxglove/ws-protocol clients ask for: daemon/live_shim.py)."""
     live = LiveView(LiveAddress("127.0.0.1", 0), control_rate_hz=1000.0, cycle_rate_hz=100.0)
-    client = Client(port=lambda: live.port)
+    client = Client(port=lambda: live.port, subprotocol=subprotocol)
     th = client.start()
     run, logs = _hil(tmp_path, live, 1.0, lambda: client.subscribed.wait(WAIT_S))
     client.done.set()
@@ -275,3 +280,19 @@ def test_run_live_bad_inputs_write_nothing(
         assert not logs.exists()
     finally:
         taken.close()
+
+
+def test_the_shim_rewrites_only_the_subprotocol_header() -> None:
+    from semiactive.daemon.live_shim import rewrite_request, rewrite_response
+
+    req = (
+        b"GET / HTTP/1.1\r\nHost: x\r\nSec-WebSocket-Key: abc\r\n"
+        b"Sec-WebSocket-Protocol: foxglove.websocket.v1\r\n\r\n"
+    )
+    new, legacy = rewrite_request(req)
+    assert legacy and new == req.replace(b"foxglove.websocket.v1", b"foxglove.sdk.v1")
+    both = req.replace(b"foxglove.websocket.v1", b"foxglove.websocket.v1, foxglove.sdk.v1")
+    assert rewrite_request(both) == (both, False)  # the SDK picks its own
+    assert rewrite_request(b"GET / HTTP/1.1\r\n\r\n") == (b"GET / HTTP/1.1\r\n\r\n", False)
+    resp = b"HTTP/1.1 101 Switching Protocols\r\nsec-websocket-protocol: foxglove.sdk.v1\r\n\r\n"
+    assert rewrite_response(resp) == resp.replace(b"foxglove.sdk.v1", b"foxglove.websocket.v1")
