@@ -17,7 +17,7 @@ WHEELHOUSE := $(CURDIR)/systemd-out/wheelhouse
 SYSTEMD_VENV := $(CURDIR)/systemd-out/venv
 SYSTEMD_FULL_INSTALL ?=
 
-.PHONY: demo test lint typecheck unit test-vcan test-systemd soak bench clean venv protos
+.PHONY: demo test lint typecheck unit test-interop test-vcan test-systemd soak bench clean venv protos
 
 venv: $(STAMP)
 
@@ -42,9 +42,22 @@ typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
 unit: $(STAMP)
-	$(PY) -m pytest -m "not vcan and not slow and not systemd" -q
+	$(PY) -m pytest -m "not vcan and not slow and not systemd and not interop" -q
 
 test: lint typecheck unit
+
+# The logs and the live view read by the tools' own clients (tests/interop, docs/logs.md
+# "Other tools"): npm's @mcap/core, @mcap/support, @mcap/nodejs, protobufjs, @foxglove/ws-protocol
+# (and ws) installed into a throw-away directory; PyPI's mcap and mcap-protobuf-support are
+# dependencies of the package. Needs node and npm (Node.js >= 18) and the npm registry.
+test-interop: $(STAMP)
+	@command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1 || \
+	  { echo "test-interop needs node and npm (Node.js >= 18) on PATH"; exit 1; }
+	@tmp=$$(mktemp -d) && trap 'rm -rf "$$tmp"' EXIT && \
+	  INTEROP_NODE_DIR="$$tmp" $(PY) -c 'import os, sys; sys.path.insert(0, "tests/interop"); \
+	    from interopkit import install_node_clients; from pathlib import Path; \
+	    install_node_clients(Path(os.environ["INTEROP_NODE_DIR"]))' && \
+	  INTEROP_NODE_DIR="$$tmp" $(PY) -m pytest -m interop tests/interop -q -p no:cacheprovider
 
 test-vcan: $(STAMP)
 	@if [ -n "$(VCAN_RUNNER)" ]; then \

@@ -1,9 +1,9 @@
 """``semiactive run --live``: the log's channels served live over the Foxglove WebSocket protocol.
 
 A Foxglove client (the app's "Open connection" -> ``ws://127.0.0.1:8765``, or any client of the
-``foxglove.sdk.v1`` or ``foxglove.websocket.v1`` subprotocol: :mod:`.live_shim`) sees the same channels as the MCAP log, with the same Protobuf
-schemas (:mod:`semiactive.recording.schemas`): ``/can/rx``, ``/can/tx``, ``/control/cycle``
-(decimated to ``cycle_rate_hz``, 100 Hz by default), ``/events`` (every one) and ``/status``.
+``foxglove.sdk.v1`` or ``foxglove.websocket.v1`` subprotocol: :mod:`.live_shim`) sees the same
+channels as the MCAP log, with the same Protobuf schemas (:mod:`semiactive.recording.schemas`):
+``/can/rx``, ``/can/tx``, ``/control/cycle`` (decimated to ``cycle_rate_hz``, 100 Hz by default), ``/events`` (every one) and ``/status``.
 
 Off the control loop, like the log (:mod:`semiactive.daemon.logwriter`): the cycle path only
 calls ``put_nowait`` on a bounded queue (a full queue drops the record and counts it in
@@ -109,9 +109,8 @@ class LiveView:
         """Start the server and the sender thread; returns the ``ws://`` URL."""
         import foxglove
 
-        from semiactive.recording import schemas
-
         from semiactive.daemon.live_shim import SubprotocolShim
+        from semiactive.recording import schemas
 
         ctx = self._context = foxglove.Context()  # kept: its channels close with it
         try:

@@ -24,9 +24,9 @@ from semiactive.daemon.daemon import Daemon, RunSummary
 from semiactive.hil.runner import HilError, HilRun, Progress, run_config
 from semiactive.hil_sim.scenario import Scenario
 
-
 _CHANNEL_NUMBERS = itertools.count(1)
 """Numbers the virtual bus channels of this process's HIL runs."""
+
 
 def run_virtual(
     cfg: Config,

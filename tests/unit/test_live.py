@@ -2,9 +2,9 @@
 
 The client here speaks the protocol itself (the ``websockets`` package, subprotocol
 ``foxglove.sdk.v1`` of foxglove-sdk 0.30, or ``foxglove.websocket.v1`` through the live view's
-shim; tests/interop runs the real ``@foxglove/ws-protocol`` client): it reads the advertised channels, subscribes, and
-decodes each message with the Protobuf schema the server advertised (a ``FileDescriptorSet``),
-not with this package's classes. Everything stays on 127.0.0.1.
+shim; tests/interop runs the real ``@foxglove/ws-protocol`` client): it reads the advertised
+channels, subscribes, and decodes each message with the Protobuf schema the server advertised
+(a ``FileDescriptorSet``), not with this package's classes. Everything stays on 127.0.0.1.
 """
 
 from __future__ import annotations
