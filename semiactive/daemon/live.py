@@ -3,7 +3,8 @@
 A Foxglove client (the app's "Open connection" -> ``ws://127.0.0.1:8765``, or any client of the
 ``foxglove.sdk.v1`` or ``foxglove.websocket.v1`` subprotocol: :mod:`.live_shim`) sees the same
 channels as the MCAP log, with the same Protobuf schemas (:mod:`semiactive.recording.schemas`):
-``/can/rx``, ``/can/tx``, ``/control/cycle`` (decimated to ``cycle_rate_hz``, 100 Hz by default), ``/events`` (every one) and ``/status``.
+``/can/rx``, ``/can/tx``, ``/control/cycle`` (decimated to ``cycle_rate_hz``, 100 Hz by
+default), ``/events`` (every one) and ``/status``.
 
 Off the control loop, like the log (:mod:`semiactive.daemon.logwriter`): the cycle path only
 calls ``put_nowait`` on a bounded queue (a full queue drops the record and counts it in
