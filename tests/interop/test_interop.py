@@ -220,3 +220,34 @@ def test_the_live_view_read_by_the_ws_protocol_client(node_dir: Path, tmp_path: 
     assert set(cycles) <= logged
     assert got["messages"]["/can/rx"] > 5 * len(cycles)
     assert run.daemon["live"]["dropped"] == 0
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_python_can_tools_take_a_drive_log(
+    tmp_path: Path, drive_logs: dict[str, Path], kind: str
+) -> None:
+    """``python -m can.logconvert drive.mcap drive.blf`` through the installed entry points
+    (semiactive.logtools.pycan): every frame (error frames too), each at its own time."""
+    import sys
+    from importlib.metadata import entry_points
+
+    eps = {ep.name for ep in entry_points(group="can.io.message_reader")}
+    assert ".mcap" in eps, "the package's entry points are not installed: pip install -e ."
+    log = drive_logs[kind]
+    out = tmp_path / "drive.blf"
+    proc = subprocess.run(
+        [sys.executable, "-m", "can.logconvert", str(log), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    back = list(can.LogReader(str(out)))
+    want = []
+    for fr, log_ns in read_frames_with_log_time(log, include_error_frames=True):
+        assert log_ns is not None
+        want.append((fr.timestamp if fr.timestamp > 0 else log_ns / 1e9, fr.arbitration_id))
+    want.sort(key=lambda w: w[0])
+    assert [m.arbitration_id for m in back] == [w[1] for w in want]
+    worst = max(abs(m.timestamp - w[0]) for m, w in zip(back, want, strict=True))
+    assert worst <= US, f"{worst * 1e6:.3f} us"
