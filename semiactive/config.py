@@ -502,6 +502,12 @@ class LoggingConfig(_Strict):
         "then is dropped and counted, so stop stays well inside systemd's TimeoutStopSec",
     )
     enabled: bool = True
+    decoded: list[str] = Field(
+        default_factory=list,
+        description="DBC messages (e.g. AMPLIFIER_STATUS, WHEEL_LOAD, VEHICLE_SPEED) also "
+        "logged and served live decoded, as /can/decoded/<MESSAGE> with one field per signal "
+        "(physical value): what Foxglove plots (docs/recording.md)",
+    )
     # Retention (issue 14 item 9): ~2 GB per hour of driving, so without it the disk fills.
     # Applied at start and at each rotation; only files named like the daemon's own
     # (semiactive-YYYYmmddTHHMMSSZ-NNNN.mcap) that no process holds open are deleted, oldest

@@ -135,9 +135,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.live is not None:
         from semiactive.daemon.live import LiveView, parse_address
 
+        decoded = None
+        if cfg.logging.decoded:  # the /can/decoded/* channels live too (from the config's DBC)
+            from semiactive.daemon.decoded import decoded_signals
+            from semiactive.firmware_interface.codec import database_for
+
+            decoded = decoded_signals(database_for(cfg), cfg.logging.decoded)
         live = LiveView(
             parse_address(args.live),
             control_rate_hz=cfg.controller.rate_hz,
             cycle_rate_hz=args.live_rate,
+            decoded=decoded,
         )
     return run_cli(cfg, duration=args.duration, log_dir=args.log_dir, live=live)

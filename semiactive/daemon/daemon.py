@@ -950,7 +950,9 @@ class Daemon:
             **recorded_inputs(self.cfg, self.loaded),
             "secoc": describe_secoc(self.loaded),
         }
-        self.runlog = RunLog(self.cfg.logging, meta, directory=self._log_dir)
+        self.runlog = RunLog(
+            self.cfg.logging, meta, directory=self._log_dir, database=self.loaded.database
+        )
         self.runlog.start()
         log.info("logging to %s", self.runlog.files[0])
 

@@ -82,11 +82,15 @@ class LiveView:
         cycle_rate_hz: float = DEFAULT_CYCLE_RATE_HZ,
         queue_size: int = DEFAULT_QUEUE_SIZE,
         name: str = "semiactive",
+        decoded: Any = None,
     ) -> None:
         if not cycle_rate_hz > 0.0:
             raise UserError(f"--live-rate {cycle_rate_hz:g}: must be > 0 Hz")
         self.address = address
         self.name = name
+        self.decoded = decoded
+        """:class:`~semiactive.daemon.decoded.DecodedSignals`: the ``/can/decoded/*``
+        channels (``logging.decoded``), or None."""
         self.every_n_cycles = max(1, round(control_rate_hz / cycle_rate_hz))
         """Cycles per sent cycle record (decimation to ``cycle_rate_hz``)."""
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=queue_size)
@@ -143,6 +147,14 @@ class LiveView:
             self._channels[topic] = foxglove.Channel(
                 topic, schema=schema, message_encoding="protobuf", context=ctx
             )
+        if self.decoded is not None:
+            for ch in self.decoded.channels.values():
+                schema = foxglove.Schema(
+                    name=ch.schema_name, encoding="protobuf", data=ch.schema_data
+                )
+                self._channels[ch.topic] = foxglove.Channel(
+                    ch.topic, schema=schema, message_encoding="protobuf", context=ctx
+                )
         self.port = self._shim.port
         self._thread = threading.Thread(target=self._run, name="semiactive-live", daemon=True)
         self._thread.start()
@@ -188,6 +200,11 @@ class LiveView:
         topic = "/can/rx" if direction == "rx" else "/can/tx"
         if self._subscribed(topic):
             self._put(("frame", topic, msg, log_time_ns))
+        dec = self.decoded
+        if dec is not None:
+            decoded_topic = dec.topic_for(msg.arbitration_id, msg.is_extended_id)
+            if decoded_topic is not None and self._subscribed(decoded_topic):
+                self._put(("decoded", msg, log_time_ns))
 
     def cycle(self, record: Any, log_time_ns: int) -> None:
         """A :class:`~semiactive.recording.CycleRecord`; one in ``every_n_cycles`` is sent."""
@@ -206,7 +223,7 @@ class LiveView:
 
     # ---- sender thread --------------------------------------------------------------------
 
-    def _encode(self, item: tuple[Any, ...]) -> tuple[str, bytes, int]:
+    def _encode(self, item: tuple[Any, ...]) -> tuple[str, bytes, int] | None:
         from semiactive.recording import schemas
 
         kind = item[0]
@@ -226,6 +243,9 @@ class LiveView:
                 data=b"" if remote else bytes(msg.data),
             )
             return topic, frame.SerializeToString(), t
+        if kind == "decoded":
+            got = self.decoded.encode(item[1])
+            return None if got is None else (got[0], got[1], item[2])  # None: does not decode
         if kind == "cycle":
             return "/control/cycle", schemas.encode_cycle(item[1]), item[2]
         if kind == "event":
@@ -239,7 +259,10 @@ class LiveView:
             if item is _STOP:
                 return
             try:
-                topic, data, t = self._encode(item)
+                encoded = self._encode(item)
+                if encoded is None:
+                    continue
+                topic, data, t = encoded
                 self._channels[topic].log(data, log_time=t)
                 self.sent += 1
             except Exception as exc:  # a bad record must not end the live view

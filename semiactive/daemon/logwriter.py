@@ -196,8 +196,17 @@ class RunLog:
         run_name: str | None = None,
         wall_clock: Callable[[], float] = time.time,
         disk_free: Callable[[Path], int] | None = None,
+        database: Any = None,
     ) -> None:
         self.cfg = cfg
+        # /can/decoded/<MESSAGE> (cfg.decoded), encoded here in the writer thread, from the
+        # DBC the daemon loaded (a firmware_interface Database; without one, e.g. replay's
+        # sink that writes nothing, there are no decoded channels)
+        self._decoded: Any = None
+        if cfg.decoded and database is not None:
+            from semiactive.daemon.decoded import decoded_signals
+
+            self._decoded = decoded_signals(database, cfg.decoded)
         self.directory = Path(directory if directory is not None else cfg.directory)
         self._wall_clock = wall_clock
         self._disk_free = disk_free or (lambda d: shutil.disk_usage(d).free)
@@ -336,6 +345,9 @@ class RunLog:
         try:
             # reopens the empty file reserved above (ours: created by us, locked by us)
             self._recorder = McapRecorder(path, meta)
+            if self._decoded is not None:
+                for ch in self._decoded.channels.values():
+                    self._recorder.add_protobuf_channel(ch.topic, ch.schema_name, ch.schema_data)
         except BaseException:
             self._release_lock()
             path.unlink(missing_ok=True)
@@ -422,6 +434,8 @@ class RunLog:
         if kind == "frame":
             rec.message(item[1], item[2], item[3])
             self.frames_logged += 1
+            if self._decoded is not None:
+                self._write_decoded(rec, item[2], item[3])
         elif kind == "cycle":
             rec.cycle(item[1], item[2])
         elif kind == "status":
@@ -429,6 +443,16 @@ class RunLog:
         else:
             rec.event(item[1], item[2], item[3], **item[4])
         self.written += 1
+
+    def _write_decoded(self, rec: Any, msg: Any, log_time_ns: int | None) -> None:
+        got = self._decoded.encode(msg)
+        if got is None:
+            return
+        from semiactive.recording.schemas import timestamp_ns
+
+        ts = float(msg.timestamp)
+        t = log_time_ns if log_time_ns is not None else int(ts * 1e9)
+        rec.raw(got[0], got[1], t, timestamp_ns(ts) if ts > 0.0 else None)
 
     def _run(self) -> None:
         while True:

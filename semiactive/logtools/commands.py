@@ -492,6 +492,12 @@ def check_cat(path: Path, channels: Sequence[str], allow_truncated: bool) -> Non
     ins = inspect(path)
     known = set(ins.channels) | set(CHANNELS)
     unknown = [c for c in channels if c not in known or c not in CHANNELS]
+    present = [c for c in unknown if c in ins.channels]
+    if present:  # e.g. /can/decoded/*: read them with the mcap CLI or Foxglove
+        raise UserError(
+            f"{path}: log cat does not print {', '.join(present)} (it prints "
+            f"{', '.join(CHANNELS)}; `mcap cat --json --topics TOPIC` prints any channel)"
+        )
     if unknown:
         have = ", ".join(f"{k} ({n})" for k, n in sorted(ins.channels.items()))
         raise UserError(f"{path}: no channel {', '.join(unknown)} (channels: {have})")

@@ -358,6 +358,25 @@ class McapRecorder:
             TOPIC_EVENTS, self._json({"kind": kind, "message": message, **fields}), log_time_ns
         )
 
+    def add_protobuf_channel(self, topic: str, schema_name: str, schema_data: bytes) -> None:
+        """Register one more Protobuf channel (``schema_data``: its ``FileDescriptorSet``),
+        written with :meth:`raw`; format 2 only. The readers here skip channels of schemas they
+        do not know; other MCAP readers decode them from the schema."""
+        if self.encoding != "protobuf":
+            raise ValueError("extra Protobuf channels need format 2 (encoding='protobuf')")
+        if topic in self._channels:
+            raise ValueError(f"channel {topic} exists")
+        sid = self._writer.register_schema(name=schema_name, encoding="protobuf", data=schema_data)
+        self._channels[topic] = self._writer.register_channel(
+            topic=topic, message_encoding="protobuf", schema_id=sid
+        )
+
+    def raw(
+        self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
+    ) -> None:
+        """Record an already encoded message on a channel of :meth:`add_protobuf_channel`."""
+        self._add(topic, data, log_time_ns, publish_time_ns)
+
     def status(self, status: Mapping[str, Any], log_time_ns: int) -> None:
         """Record the daemon's counters (the fields of ``semiactive.Status``)."""
         if self.encoding == "protobuf":
