@@ -64,9 +64,10 @@ def register_log(sub: Any) -> None:
     e = acts.add_parser(
         "export",
         help="the frames of /can/rx and /can/tx as candump, asc, blf or csv",
-        description="Write the recorded frames (received and sent, in recorded order) with "
-        "python-can's writers: candump (candump -L text with R/T marks; canplayer replays "
-        "it), asc, blf (Vector) or csv. Written whole or not at all.",
+        description="Write the recorded frames (received and sent, each at its own time: the "
+        "bus timestamp, or a sent frame's log time; in time order) with python-can's "
+        "writers: candump (candump -L text with R/T marks; canplayer replays it), asc, blf "
+        "(Vector) or csv. Written whole or not at all.",
         epilog=_EXPORT_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -110,6 +111,18 @@ def register_log(sub: Any) -> None:
         help="print what a truncated recording holds instead of refusing it",
     )
     c.set_defaults(handler=_cmd_cat)
+
+    lay = acts.add_parser(
+        "layout",
+        help="write the Foxglove layout for the logs and the live view",
+        description="Write the Foxglove layout shipped in the package (Layouts -> Import from "
+        "file): commanded and measured coil currents, modes, accelerations, tire-force "
+        "estimate and wheel loads, alpha, rejections and faults, events. The measured "
+        "currents and wheel loads need logging.decoded: [AMPLIFIER_STATUS, WHEEL_LOAD].",
+    )
+    lay.add_argument("-o", "--out", metavar="FILE", help="output file (default: standard output)")
+    lay.add_argument("--force", action="store_true", help="replace an existing output file")
+    lay.set_defaults(handler=_cmd_layout)
 
 
 def _is_mcap(path: Path) -> bool:
@@ -522,4 +535,27 @@ def _cmd_cat(args: argparse.Namespace) -> int:
         allow_truncated=args.allow_truncated,
     ):
         out.write(line + "\n")
+    return 0
+
+
+# ---- layout ---------------------------------------------------------------------------------
+
+
+def _cmd_layout(args: argparse.Namespace) -> int:
+    from semiactive.atomic import write_text_atomic
+    from semiactive.logtools.layout import packaged_layout_path
+
+    text = packaged_layout_path().read_text(encoding="utf-8")
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    out = Path(args.out)
+    if out.is_dir():
+        raise UserError(f"{out}: is a directory, expected a file name")
+    if out.exists() and not args.force:
+        raise UserError(f"{out}: exists (--force to replace it)")
+    if not out.parent.is_dir():
+        raise UserError(f"{out.parent}: directory does not exist")
+    write_text_atomic(out, text)
+    print(f"log layout: Foxglove layout -> {out} (Layouts -> Import from file)", file=sys.stderr)
     return 0
