@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 
 import pytest
-from interopkit import install_node_clients, semiactive
+from interopkit import DECODED, ROOT, install_node_clients, semiactive
 
 
 @pytest.fixture(scope="session")
@@ -29,13 +29,19 @@ def node_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def drive_logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """Two short daemon recordings of the bump scenario on the virtual bus (``semiactive hil
-    run``, adaptive controller): ``lockstep`` (SYNC-triggered) and ``realtime`` (the daemon on
-    its own timer, as ``semiactive run`` on a vehicle)."""
+    run``, adaptive controller, the decoded channels of DECODED on): ``lockstep``
+    (SYNC-triggered) and ``realtime`` (the daemon on its own timer, as ``semiactive run`` on a
+    vehicle)."""
+    # the shipped config with decoded channels on (what Foxglove plots without a DBC)
+    text = (ROOT / "config" / "sts.yaml").read_text()
+    assert "\nlogging:\n" in text
+    cfg = tmp_path_factory.mktemp("config") / "sts-decoded.yaml"
+    cfg.write_text(text.replace("\nlogging:\n", f"\nlogging:\n  decoded: [{', '.join(DECODED)}]\n"))
     logs = {}
     for kind, extra in (("lockstep", ["--lockstep"]), ("realtime", [])):
         out = tmp_path_factory.mktemp(f"hil-{kind}")
         proc = semiactive(
-            "hil", "run", "--scenario", "bump", "--controllers", "adaptive", "--duration", "1",
+            "hil", "run", "--config", str(cfg), "--scenario", "bump", "--controllers", "adaptive", "--duration", "1",
             "--no-plots", "--out", str(out), *extra,
         )  # fmt: skip
         assert proc.returncode == 0, proc.stderr

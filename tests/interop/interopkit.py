@@ -23,6 +23,8 @@ NPM_PACKAGES = [
 ]
 """The npm clients (major versions pinned: a new major is a new client to check)."""
 NPM_TIMEOUT_S = 300.0
+DECODED = ["AMPLIFIER_STATUS", "WHEEL_LOAD", "VEHICLE_SPEED", "CONTROLLER_STATUS"]
+"""The messages the interop logs and live view also carry decoded (/can/decoded/*)."""
 
 
 def install_node_clients(d: Path) -> Path:

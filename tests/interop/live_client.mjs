@@ -5,7 +5,7 @@
 // server closes the connection (the daemon stopped) or after TIMEOUT_S, one JSON line:
 //   {subprotocol, channels: [topic], messages: {topic: n}, errors: n, first_error,
 //    sample: {topic: decoded object}, cycles: [cycle numbers of /control/cycle]}
-// Usage: node live_client.mjs ws://127.0.0.1:PORT [TIMEOUT_S]
+// Usage: node live_client.mjs ws://127.0.0.1:PORT [TIMEOUT_S] [CHANNELS]
 import { createRequire } from "node:module";
 import path from "node:path";
 
@@ -16,6 +16,7 @@ const { protobufFromBinaryDescriptor } = require("@mcap/support");
 
 const url = process.argv[2];
 const timeoutS = Number(process.argv[3] ?? 120);
+const expectChannels = Number(process.argv[4] ?? 5); // SUBSCRIBED once this many are
 const ws = new WebSocket(url, [FoxgloveClient.SUPPORTED_SUBPROTOCOL]);
 const client = new FoxgloveClient({ ws });
 
@@ -47,7 +48,7 @@ client.on("advertise", (advertised) => {
       fail(err);
     }
   }
-  if (!subscribedAnnounced && channels.size >= 5) {
+  if (!subscribedAnnounced && channels.size >= expectChannels) {
     subscribedAnnounced = true;
     console.log(`SUBSCRIBED ${channels.size}`);
   }

@@ -17,7 +17,7 @@ from typing import Any
 
 import can
 import pytest
-from interopkit import HERE, ROOT, run_node, semiactive
+from interopkit import DECODED, HERE, ROOT, run_node, semiactive
 
 from semiactive.logtools.export import FORMATS, IFNAMSIZ
 from semiactive.recording import inspect, read_cycles, read_frames_with_log_time
@@ -49,9 +49,12 @@ def test_foxglove_indexed_reader_decodes_every_message(
     want = _summary_counts(log)
     assert got["messages"] == want
     assert got["statistics"] == want
-    assert set(want) == {"/can/rx", "/can/tx", "/control/cycle", "/events", "/status"}
+    decoded = {f"/can/decoded/{m}" for m in DECODED}
+    assert set(want) == {"/can/rx", "/can/tx", "/control/cycle", "/events", "/status"} | decoded
     cycle = got["sample"]["/control/cycle"]
     assert len(cycle["current"]) == 4 and "mode" in cycle
+    amp = got["sample"]["/can/decoded/AMPLIFIER_STATUS"]
+    assert set(amp) >= {"AMP_CurrentFL", "AMP_Counter", "AMP_CRC"}  # zeros too: presence
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -168,12 +171,21 @@ def test_the_live_view_read_by_the_ws_protocol_client(node_dir: Path, tmp_path: 
     """@foxglove/ws-protocol's FoxgloveClient (subprotocol foxglove.websocket.v1) subscribes to
     every channel of ``run --live`` and decodes every message with the advertised schemas."""
     from semiactive.config import builtin_config_path, load_config
+    from semiactive.daemon.decoded import DecodedSignals
     from semiactive.daemon.live import LiveAddress, LiveView
+    from semiactive.firmware_interface.codec import load_database
     from semiactive.hil.inprocess import run_virtual
     from semiactive.hil_sim.node_cli import shortened
     from semiactive.hil_sim.scenario import load_scenario
 
-    live = LiveView(LiveAddress("127.0.0.1", 0), control_rate_hz=1000.0, cycle_rate_hz=100.0)
+    decoded = DecodedSignals(load_database(), DECODED)
+    live = LiveView(
+        LiveAddress("127.0.0.1", 0),
+        control_rate_hz=1000.0,
+        cycle_rate_hz=100.0,
+        decoded=decoded,
+    )
+    topics = {"/can/rx", "/can/tx", "/control/cycle", "/events", "/status", *decoded.channels}
     procs: list[subprocess.Popen[str]] = []
     subscribed = threading.Event()
     lines: list[str] = []
@@ -185,7 +197,13 @@ def test_the_live_view_read_by_the_ws_protocol_client(node_dir: Path, tmp_path: 
         while live.port is None:
             time.sleep(0.01)
         proc = subprocess.Popen(
-            ["node", str(HERE / "live_client.mjs"), f"ws://127.0.0.1:{live.port}", "120"],
+            [
+                "node",
+                str(HERE / "live_client.mjs"),
+                f"ws://127.0.0.1:{live.port}",
+                "120",
+                str(len(topics)),
+            ],
             env={**os.environ, "INTEROP_NODE_DIR": str(node_dir)},
             stdout=subprocess.PIPE,
             text=True,
@@ -211,8 +229,9 @@ def test_the_live_view_read_by_the_ws_protocol_client(node_dir: Path, tmp_path: 
     got: dict[str, Any] = json.loads(lines[-1])
     assert got["subprotocol"] == "foxglove.websocket.v1"
     assert got["errors"] == 0, got["first_error"]
-    topics = {"/can/rx", "/can/tx", "/control/cycle", "/events", "/status"}
     assert set(got["channels"]) == topics and set(got["messages"]) == topics
+    speed = got["sample"]["/can/decoded/VEHICLE_SPEED"]["SPD_Speed"]
+    assert speed == pytest.approx(10.0, abs=0.01)  # the scenario's speed [m/s]
     cycles = got["cycles"]
     assert len(cycles) > 20 and all(c % 10 == 0 for c in cycles)
     assert all(b - a == 10 for a, b in itertools.pairwise(cycles))
