@@ -41,8 +41,9 @@ def drive_logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     for kind, extra in (("lockstep", ["--lockstep"]), ("realtime", [])):
         out = tmp_path_factory.mktemp(f"hil-{kind}")
         proc = semiactive(
-            "hil", "run", "--config", str(cfg), "--scenario", "bump", "--controllers", "adaptive", "--duration", "1",
-            "--no-plots", "--out", str(out), *extra,
+            "hil", "run", "--config", str(cfg), "--scenario", "bump",
+            "--controllers", "adaptive", "--duration", "1", "--no-plots", "--out", str(out),
+            *extra,
         )  # fmt: skip
         assert proc.returncode == 0, proc.stderr
         [log] = sorted(out.rglob("*.mcap"))
