@@ -502,6 +502,11 @@ class LoggingConfig(_Strict):
         "then is dropped and counted, so stop stays well inside systemd's TimeoutStopSec",
     )
     enabled: bool = True
+    message_index: bool = Field(
+        True,
+        description="write MCAP message indexes: Foxglove's indexed reader needs them; false "
+        "makes a log ~40 % smaller and Foxglove then refuses it (docs/recording.md, Indexes)",
+    )
     decoded: list[str] = Field(
         default_factory=list,
         description="DBC messages (e.g. AMPLIFIER_STATUS, WHEEL_LOAD, VEHICLE_SPEED) also "

@@ -344,7 +344,7 @@ class RunLog:
         meta = {**self.metadata, "run": self.run_name, "part": str(part)}
         try:
             # reopens the empty file reserved above (ours: created by us, locked by us)
-            self._recorder = McapRecorder(path, meta)
+            self._recorder = McapRecorder(path, meta, message_index=self.cfg.message_index)
             if self._decoded is not None:
                 for ch in self._decoded.channels.values():
                     self._recorder.add_protobuf_channel(ch.topic, ch.schema_name, ch.schema_data)

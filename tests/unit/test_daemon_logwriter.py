@@ -512,3 +512,22 @@ def test_a_run_on_a_full_disk_deletes_old_logs_for_free_space(tmp_path: Path) ->
     events = [e for e in read_events(log.files[0]) if e["kind"] == "retention"]
     assert [Path(e["path"]) for e in events] == olds[:2]
     assert "less than logging.retention_min_free_bytes 50000 free" in events[0]["message"]
+
+
+@pytest.mark.parametrize("message_index", [True, False])
+def test_message_indexes_follow_the_config(tmp_path: Path, message_index: bool) -> None:
+    """On by default (Foxglove's indexed reader needs them, issue 22); off on request (the
+    smaller file of before, which Foxglove's indexed reader refuses)."""
+    from mcap.reader import make_reader
+
+    cfg = LoggingConfig(directory=str(tmp_path), message_index=message_index)
+    assert LoggingConfig(directory=str(tmp_path)).message_index is True
+    log = RunLog(cfg, {}, run_name="run")
+    log.start()
+    for i in range(50):
+        log.frame("rx", can.Message(timestamp=1.0 + i, arbitration_id=0x30, data=b"\x01"), 10 + i)
+    log.close()
+    with open(log.files[0], "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None and summary.chunk_indexes
+    assert all((ci.message_index_length > 0) is message_index for ci in summary.chunk_indexes)
