@@ -64,6 +64,7 @@ class Client:
 
     port: Callable[[], int | None]
     subprotocol: str = SUBPROTOCOL
+    channels_expected: int = 5
     stall_after: int | None = None
     abort_after: int | None = None
     subscribed: threading.Event = field(default_factory=threading.Event)
@@ -105,7 +106,7 @@ class Client:
         ) as ws:
             assert ws.subprotocol == self.subprotocol
             channels: list[dict[str, Any]] = []
-            while len(channels) < 5:
+            while len(channels) < self.channels_expected:
                 msg = json.loads(await asyncio.wait_for(ws.recv(), WAIT_S))
                 if msg["op"] == "advertise":
                     channels += msg["channels"]
@@ -296,3 +297,27 @@ def test_the_shim_rewrites_only_the_subprotocol_header() -> None:
     assert rewrite_request(b"GET / HTTP/1.1\r\n\r\n") == (b"GET / HTTP/1.1\r\n\r\n", False)
     resp = b"HTTP/1.1 101 Switching Protocols\r\nsec-websocket-protocol: foxglove.sdk.v1\r\n\r\n"
     assert rewrite_response(resp) == resp.replace(b"foxglove.sdk.v1", b"foxglove.websocket.v1")
+
+
+def test_decoded_channels_are_served_with_their_generated_schemas(tmp_path: Path) -> None:
+    """``logging.decoded``'s /can/decoded/* channels live: advertised with the schema generated
+    from the DBC, every frame of those messages decoded by the client from that schema."""
+    from semiactive.daemon.decoded import DecodedSignals
+    from semiactive.firmware_interface.codec import load_database
+
+    decoded = DecodedSignals(load_database(), ["WHEEL_LOAD", "VEHICLE_SPEED"])
+    live = LiveView(
+        LiveAddress("127.0.0.1", 0), control_rate_hz=1000.0, cycle_rate_hz=100.0, decoded=decoded
+    )
+    client = Client(port=lambda: live.port, channels_expected=7)
+    th = client.start()
+    run, _logs = _hil(tmp_path, live, 1.0, lambda: client.subscribed.wait(WAIT_S))
+    client.done.set()
+    th.join(WAIT_S)
+    assert client.error is None, repr(client.error)
+    loads = client.messages["/can/decoded/WHEEL_LOAD"]
+    speeds = client.messages["/can/decoded/VEHICLE_SPEED"]
+    assert len(loads) > 20 and len(speeds) > 10
+    assert all(1000.0 < m.WL_LoadFL < 20000.0 for m in loads)  # N, a car's corner
+    assert {round(m.SPD_Speed, 2) for m in speeds} == {10.0}  # m/s, the scenario's speed
+    assert run.daemon["live"]["dropped"] == 0
