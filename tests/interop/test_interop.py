@@ -270,3 +270,23 @@ def test_python_can_tools_take_a_drive_log(
     assert [m.arbitration_id for m in back] == [w[1] for w in want]
     worst = max(abs(m.timestamp - w[0]) for m, w in zip(back, want, strict=True))
     assert worst <= US, f"{worst * 1e6:.3f} us"
+
+
+def test_can_player_replays_a_drive_log(drive_logs: dict[str, Path]) -> None:
+    """``python -m can.player`` (python-can's replay in recorded time) takes a drive log
+    through the entry points: every frame sent, in time order (-v prints each)."""
+    import sys
+
+    log = drive_logs["realtime"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "can.player", "-i", "virtual", "-c", "interop", "-v", str(log)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    printed = [line for line in proc.stdout.splitlines() if line.startswith("Timestamp:")]
+    frames = list(read_frames_with_log_time(log, include_error_frames=True))
+    assert len(printed) == len(frames) > 1000
+    times = [float(line.split()[1]) for line in printed]
+    assert times == sorted(times)
