@@ -1,9 +1,10 @@
 """``semiactive run --live``: the log's channels served live over the Foxglove WebSocket protocol.
 
 A Foxglove client (the app's "Open connection" -> ``ws://127.0.0.1:8765``, or any client of the
-``foxglove.sdk.v1`` subprotocol) sees the same channels as the MCAP log, with the same Protobuf
-schemas (:mod:`semiactive.recording.schemas`): ``/can/rx``, ``/can/tx``, ``/control/cycle``
-(decimated to ``cycle_rate_hz``, 100 Hz by default), ``/events`` (every one) and ``/status``.
+``foxglove.sdk.v1`` or ``foxglove.websocket.v1`` subprotocol: :mod:`.live_shim`) sees the same
+channels as the MCAP log, with the same Protobuf schemas (:mod:`semiactive.recording.schemas`):
+``/can/rx``, ``/can/tx``, ``/control/cycle`` (decimated to ``cycle_rate_hz``, 100 Hz by
+default), ``/events`` (every one) and ``/status``.
 
 Off the control loop, like the log (:mod:`semiactive.daemon.logwriter`): the cycle path only
 calls ``put_nowait`` on a bounded queue (a full queue drops the record and counts it in
@@ -81,11 +82,15 @@ class LiveView:
         cycle_rate_hz: float = DEFAULT_CYCLE_RATE_HZ,
         queue_size: int = DEFAULT_QUEUE_SIZE,
         name: str = "semiactive",
+        decoded: Any = None,
     ) -> None:
         if not cycle_rate_hz > 0.0:
             raise UserError(f"--live-rate {cycle_rate_hz:g}: must be > 0 Hz")
         self.address = address
         self.name = name
+        self.decoded = decoded
+        """:class:`~semiactive.daemon.decoded.DecodedSignals`: the ``/can/decoded/*``
+        channels (``logging.decoded``), or None."""
         self.every_n_cycles = max(1, round(control_rate_hz / cycle_rate_hz))
         """Cycles per sent cycle record (decimation to ``cycle_rate_hz``)."""
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=queue_size)
@@ -97,6 +102,7 @@ class LiveView:
         """Messages handed to the server (it may still drop them for a lagging client)."""
         self.errors = 0
         self._server: Any = None
+        self._shim: Any = None
         self._context: Any = None
         self._channels: dict[str, Any] = {}
         self._thread: threading.Thread | None = None
@@ -108,19 +114,30 @@ class LiveView:
         """Start the server and the sender thread; returns the ``ws://`` URL."""
         import foxglove
 
+        from semiactive.daemon.live_shim import SubprotocolShim
         from semiactive.recording import schemas
 
         ctx = self._context = foxglove.Context()  # kept: its channels close with it
         try:
+            # the SDK's server on a loopback port of its own, behind the shim that serves
+            # both subprotocols on the address asked for (live_shim)
             self._server = foxglove.start_server(
                 name=self.name,
-                host=self.address.host,
-                port=self.address.port,
+                host="127.0.0.1",
+                port=0,
                 context=ctx,
                 message_backlog_size=CLIENT_BACKLOG,
             )
-        except Exception as exc:  # the SDK raises its own error for a taken port, bad host
+        except Exception as exc:  # the SDK raises its own error for a bad host etc.
             raise UserError(f"--live {self.address}: cannot serve: {exc}") from None
+        try:
+            self._shim = SubprotocolShim(
+                self.address.host, self.address.port, int(self._server.port)
+            )
+        except OSError as exc:  # a taken port, a host that is not this machine's
+            self._server.stop()
+            self._server = None
+            raise UserError(f"--live {self.address}: cannot serve: {exc.strerror or exc}") from None
         for topic, cls in schemas.MESSAGES.items():
             schema = foxglove.Schema(
                 name=cls.DESCRIPTOR.full_name,
@@ -130,7 +147,15 @@ class LiveView:
             self._channels[topic] = foxglove.Channel(
                 topic, schema=schema, message_encoding="protobuf", context=ctx
             )
-        self.port = int(self._server.port)
+        if self.decoded is not None:
+            for ch in self.decoded.channels.values():
+                schema = foxglove.Schema(
+                    name=ch.schema_name, encoding="protobuf", data=ch.schema_data
+                )
+                self._channels[ch.topic] = foxglove.Channel(
+                    ch.topic, schema=schema, message_encoding="protobuf", context=ctx
+                )
+        self.port = self._shim.port
         self._thread = threading.Thread(target=self._run, name="semiactive-live", daemon=True)
         self._thread.start()
         return f"ws://{self.address.host}:{self.port}"
@@ -147,6 +172,9 @@ class LiveView:
                 self._queue.put_nowait(_STOP)
             self._thread.join(timeout)
             self._thread = None
+        if self._shim is not None:
+            self._shim.close()
+            self._shim = None
         if self._server is not None:
             try:
                 self._server.stop()
@@ -172,6 +200,11 @@ class LiveView:
         topic = "/can/rx" if direction == "rx" else "/can/tx"
         if self._subscribed(topic):
             self._put(("frame", topic, msg, log_time_ns))
+        dec = self.decoded
+        if dec is not None:
+            decoded_topic = dec.topic_for(msg.arbitration_id, msg.is_extended_id)
+            if decoded_topic is not None and self._subscribed(decoded_topic):
+                self._put(("decoded", msg, log_time_ns))
 
     def cycle(self, record: Any, log_time_ns: int) -> None:
         """A :class:`~semiactive.recording.CycleRecord`; one in ``every_n_cycles`` is sent."""
@@ -190,7 +223,7 @@ class LiveView:
 
     # ---- sender thread --------------------------------------------------------------------
 
-    def _encode(self, item: tuple[Any, ...]) -> tuple[str, bytes, int]:
+    def _encode(self, item: tuple[Any, ...]) -> tuple[str, bytes, int] | None:
         from semiactive.recording import schemas
 
         kind = item[0]
@@ -210,6 +243,9 @@ class LiveView:
                 data=b"" if remote else bytes(msg.data),
             )
             return topic, frame.SerializeToString(), t
+        if kind == "decoded":
+            got = self.decoded.encode(item[1])
+            return None if got is None else (got[0], got[1], item[2])  # None: does not decode
         if kind == "cycle":
             return "/control/cycle", schemas.encode_cycle(item[1]), item[2]
         if kind == "event":
@@ -223,7 +259,10 @@ class LiveView:
             if item is _STOP:
                 return
             try:
-                topic, data, t = self._encode(item)
+                encoded = self._encode(item)
+                if encoded is None:
+                    continue
+                topic, data, t = encoded
                 self._channels[topic].log(data, log_time=t)
                 self.sent += 1
             except Exception as exc:  # a bad record must not end the live view
