@@ -205,6 +205,13 @@ def _adaptive_kalman(cfg: Config, setting: float | None) -> Config:
 _CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerConfig.model_fields["kind"].annotation)
 
 
+def _clipped_optimal_preview(cfg: Config, setting: float | None) -> Config:
+    """The default law with the wheelbase preview (full car: the rear corners use the road the
+    front corners crossed, docs/control.md "Wheelbase preview")."""
+    co = cfg.controller.clipped_optimal.model_copy(update={"preview": True})
+    return with_controller(cfg, "clipped_optimal", clipped_optimal=co)
+
+
 def _adaptive_thesis(cfg: Config, setting: float | None) -> Config:
     """Eq 4.10/4.11 with the delay compensation of docs/control.md (the config's leads)."""
     return with_controller(cfg, "adaptive")
@@ -213,6 +220,7 @@ def _adaptive_thesis(cfg: Config, setting: float | None) -> Config:
 CONTROLLER_PRESETS: dict[str, Callable[[Config, float | None], Config]] = {
     **{k: _kind(k) for k in _CONTROLLER_KINDS if k not in ("current_schedule",)},
     "constant_current": _constant_current,
+    "clipped_optimal_preview": _clipped_optimal_preview,
     "adaptive_thesis": _adaptive_thesis,
     "adaptive_thesis_literal": _adaptive_literal,
     # the names of earlier rounds, kept for stored campaigns and scripts
@@ -407,7 +415,7 @@ def evaluate(spec: RunSpec) -> Row:
                 row[f"seg{k}_{name}"] = value
     cmd = res.channels["current_command"]
     row["current_mean"] = float(np.mean(cmd))
-    if spec.controller.startswith("adaptive") or spec.controller == "clipped_optimal":
+    if spec.controller.startswith(("adaptive", "clipped_optimal")):
         row["alpha_mean"] = float(np.mean(res.channels["alpha"]))
     return row
 
