@@ -149,7 +149,6 @@ class ClippedOptimal(ForceController):
     """
 
     __slots__ = (
-        "_blend_gain",
         "_designs",
         "_ema_gain",
         "_force_of",
