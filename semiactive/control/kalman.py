@@ -117,6 +117,20 @@ def continuous_model(
     return ac, bc, gc, c, d
 
 
+def road_input(corner: CornerConfig, dt: float) -> tuple[float, ...]:
+    """``int_0^dt e^(Ac s) ds Gc[:, 0]``: the state change per unit road velocity ``zr'``
+    [m/s] held over one cycle (zero-order hold, like the damper force)."""
+    from scipy.linalg import expm
+
+    ac, _bc, gc, _c, _d = continuous_model(corner)
+    n = ac.shape[0]
+    m = np.zeros((n + 1, n + 1))
+    m[:n, :n] = ac
+    m[:n, n] = gc[:, 0]
+    e = expm(m * dt)
+    return tuple(float(v) for v in e[:n, n])
+
+
 def road_velocity_intensity(road_class: str, speed: float) -> float:
     """Two-sided intensity [m^2/s] of ``zr'`` for an ISO 8608 class at ``speed`` (Eq 2.27)."""
     k = integrated_white_noise_gain(road_class_gd0(road_class), speed)
@@ -217,6 +231,7 @@ class KalmanEstimator:
         "_current",
         "_force",
         "_gain_by_gap",
+        "_road_in",
         "_since",
         "_x",
         "_xp",
@@ -256,6 +271,7 @@ class KalmanEstimator:
             tuple(float(v) for v in m.gain.ravel()),
             ms, mu, kp, kt,
         )  # fmt: skip
+        self._road_in = road_input(corner, self.dt)
         self._gain_by_gap: dict[int, tuple[float, ...]] = {1: self._coef[2]}
         for gap in range(2, PRECOMPUTED_GAPS + 1):
             self._gain_by_gap[gap] = self._gap_gain(gap)
@@ -334,8 +350,12 @@ class KalmanEstimator:
         rv = vs - vu
         return CornerState(sprung_accel, q, vs, rv, accel_s - accel_u, vu, accel_u, -kt * d)
 
-    def commanded(self, current: float, damper_map: ForceMap) -> None:
-        """The current [A] commanded this cycle: advance the coil estimate and predict."""
+    def commanded(self, current: float, damper_map: ForceMap, road_rise: float = 0.0) -> None:
+        """The current [A] commanded this cycle: advance the coil estimate and predict.
+
+        ``road_rise`` [m]: the road's rise under the wheel over the coming cycle when it is
+        known (wheelbase preview): a known input of the prediction (``zr'`` = rise / dt held
+        over the cycle) instead of part of the road noise."""
         c = self._current
         if current != current:  # NaN: the pipeline sends 0 A then
             current = 0.0
@@ -355,3 +375,8 @@ class KalmanEstimator:
             a[15] * x0 + a[16] * x1 + a[17] * x2 + a[18] * x3 + a[19] * x4 + b[3] * fd,
             x4,  # random walk: A row 4 is [0 0 0 0 1], B[4] = 0
         ]
+        if road_rise:
+            w = road_rise / self.dt
+            xp = self._xp
+            for i, g in enumerate(self._road_in):
+                xp[i] += g * w

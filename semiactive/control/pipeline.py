@@ -79,6 +79,7 @@ class CornerPipeline:
         "_map_velocity",
         "_optimal",
         "controller",
+        "known_road_rise",
         "corner",
         "dmap",
         "dt",
@@ -121,6 +122,9 @@ class CornerPipeline:
         self.controller: AnyController = make_controller(
             controller_cfg, corner, dt, coil_time_constant, preview_horizon=preview_horizon
         )
+        self.known_road_rise = 0.0
+        """Road rise [m] under this wheel over the coming cycle if known (wheelbase preview:
+        the Kalman prediction takes it as an input), else 0; set before each step."""
         self._optimal: ClippedOptimal | None = None
         if isinstance(self.controller, ClippedOptimal):
             self._optimal = self.controller
@@ -183,7 +187,11 @@ class CornerPipeline:
                 current = dmap.i_max
         commanded = self._commanded
         if commanded is not None:
-            commanded(current, dmap)
+            rise = self.known_road_rise
+            if rise:
+                commanded(current, dmap, rise)
+            else:
+                commanded(current, dmap)
         a = self._adaptive
         if a is not None:
             return CornerResult(state, a.alpha_f, a.alpha_s, a.alpha, force, current)
@@ -322,11 +330,16 @@ class VehicleController:
             (s_fl.unsprung_velocity, -s_fl.tire_force / kt_l),
             (s_fr.unsprung_velocity, -s_fr.tire_force / kt_r),
         )
-        for side, ctl in enumerate(self._preview_rear):
+        dt = self.dt
+        for side, (ctl, pipe) in enumerate(zip(self._preview_rear, (p_rl, p_rr), strict=False)):
             if known:
                 ctl.set_preview(preview.rises(side, ctl.preview_step, ctl.preview_blocks))
+                # the rear filter predicts with the road it is about to meet
+                now = preview.rises(side, dt, 1)
+                pipe.known_road_rise = now[0] if now else 0.0
             else:
                 ctl.feedforward = 0.0
+                pipe.known_road_rise = 0.0
         r_rl = p_rl.step_with_map(accels[2], travel[2], t, dmap, fresh)
         r_rr = p_rr.step_with_map(accels[3], travel[3], t, dmap, fresh)
         return [r_fl, r_fr, r_rl, r_rr]

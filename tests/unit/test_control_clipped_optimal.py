@@ -402,3 +402,41 @@ def test_kalman_gain_after_a_gap_is_the_periodic_riccati_solution() -> None:
     assert k is not None
     np.testing.assert_allclose(np.array(kf.gain_for_gap(5)).reshape(5, 2), k, rtol=2e-3, atol=1e-9)
     assert kf.gain_for_gap(1) == tuple(float(v) for v in m.gain.ravel())
+
+
+def test_kalman_with_the_known_road_tracks_the_model_exactly() -> None:
+    """On the filter's own discrete model (no noise) driven by a road bump, the filter told
+    the road rise each cycle (as the preview tells a rear corner) stays on the true state;
+    without it the road shows up as estimation error."""
+    from semiactive.config import EstimatorConfig
+    from semiactive.control.kalman import KalmanEstimator, road_input
+
+    dmap = default_damper_map()
+    ms, kp, kt = 493.0, 35600.0, 277000.0
+    g = np.array(road_input(CORNER, DT))
+
+    def run(told: bool) -> float:
+        kf = KalmanEstimator(CORNER, EstimatorConfig(), DT, TAU)
+        a, b = kf.model.A, kf.model.B
+        x = np.zeros(5)
+        coil = 0.0
+        worst = 0.0
+        for k in range(600):
+            t = k * DT
+            zr = lambda tt: (
+                0.02 * (1 - math.cos(2 * math.pi * (tt - 0.1) / 0.1)) if 0.1 < tt < 0.2 else 0.0
+            )  # noqa: E731
+            rise = zr(t + DT) - zr(t)
+            fd = kf.damper_force
+            accel = (fd + x[4] - kp * x[0]) / ms
+            s = kf.update(accel, float(x[0]))
+            worst = max(worst, abs(s.tire_force + kt * x[2]))
+            kf.commanded(1.0, dmap, rise if told else 0.0)
+            # the plant: the same force the filter computes at its (equal) state
+            coil = kf.coil_current
+            fd_next = dmap.force(float(x[1] - x[3]), coil)
+            x = a @ x + b * fd_next + g * (rise / DT)
+        return worst
+
+    assert run(True) < 1.0  # N: float rounding only
+    assert run(False) > 100.0
