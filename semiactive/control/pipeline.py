@@ -79,11 +79,11 @@ class CornerPipeline:
         "_map_velocity",
         "_optimal",
         "controller",
-        "known_road_rise",
         "corner",
         "dmap",
         "dt",
         "estimator",
+        "known_road_rise",
     )
 
     def __init__(

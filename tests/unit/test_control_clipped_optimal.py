@@ -415,17 +415,16 @@ def test_kalman_with_the_known_road_tracks_the_model_exactly() -> None:
     ms, kp, kt = 493.0, 35600.0, 277000.0
     g = np.array(road_input(CORNER, DT))
 
+    def zr(tt: float) -> float:  # a 4 cm cosine bump from 0.1 to 0.2 s [m]
+        return 0.02 * (1 - math.cos(2 * math.pi * (tt - 0.1) / 0.1)) if 0.1 < tt < 0.2 else 0.0
+
     def run(told: bool) -> float:
         kf = KalmanEstimator(CORNER, EstimatorConfig(), DT, TAU)
         a, b = kf.model.A, kf.model.B
         x = np.zeros(5)
-        coil = 0.0
         worst = 0.0
         for k in range(600):
             t = k * DT
-            zr = lambda tt: (
-                0.02 * (1 - math.cos(2 * math.pi * (tt - 0.1) / 0.1)) if 0.1 < tt < 0.2 else 0.0
-            )  # noqa: E731
             rise = zr(t + DT) - zr(t)
             fd = kf.damper_force
             accel = (fd + x[4] - kp * x[0]) / ms
