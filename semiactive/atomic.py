@@ -18,6 +18,13 @@ command's outputs against its inputs before any work (same file by device and in
 through symlinks and hard links), and while :func:`protect_inputs` is active (``semiactive``'s
 ``main`` wraps every command in it) :func:`atomic_path` refuses to write over any of them,
 which covers the files a command writes into an output directory too.
+
+Nor does an output ever replace a file that is not a regular one (issue 25 item 1: ``calibrate
+plan -o X`` with X a character device or a FIFO replaced it with a regular file, and run as root
+``-o /dev/null`` would have replaced the system's ``/dev/null``): :func:`atomic_path` refuses
+an existing target that is a device node, a FIFO or a socket (also through a symlink), and
+``cli.main`` checks every output option the same way before any work
+(:func:`refuse_special_outputs`).
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from semiactive.errors import UserError
+from semiactive.fileio import file_kind
 
 NEW_FILE_MODE = 0o644
 """Mode of a file that did not exist before (readable by the service user)."""
@@ -75,6 +83,32 @@ def input_paths(values: Iterable[object]) -> list[Path]:
             continue
         out.append(Path(text))
     return out
+
+
+class OutputNotRegularError(OutputError):
+    """An output names an existing device node, FIFO or socket."""
+
+
+def refuse_special_target(target: str | Path) -> None:
+    """Raise :class:`OutputNotRegularError` if ``target`` exists and is neither a regular file
+    nor a directory (a directory is an output directory's business). Symlinks are followed:
+    a link to ``/dev/null`` is ``/dev/null``."""
+    try:
+        st = os.stat(target)
+    except (OSError, ValueError):
+        return  # missing (a new file) or unreadable: the write itself says why
+    if stat.S_ISREG(st.st_mode) or stat.S_ISDIR(st.st_mode):
+        return
+    raise OutputNotRegularError(
+        f"{target}: is {file_kind(st.st_mode)}; refusing to replace a file that is not a "
+        f"regular file, choose a regular file name"
+    )
+
+
+def refuse_special_outputs(outputs: Iterable[object]) -> None:
+    """:func:`refuse_special_target` for every path among a command's output values."""
+    for out in input_paths(outputs):
+        refuse_special_target(out)
 
 
 def _refusal(output: Path, inp: Path) -> OutputIsInputError:
@@ -135,6 +169,7 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
         raise OutputError(f"{target}: directory {directory} does not exist")
     if target.is_dir():
         raise OutputError(f"{target}: is a directory, expected a file name")
+    refuse_special_target(target)
     ident = _identity(target)
     if ident is not None and ident in _protected:
         raise _refusal(target, _protected[ident])

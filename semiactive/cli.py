@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from semiactive import __version__
-from semiactive.atomic import protect_inputs, refuse_overwriting_inputs
+from semiactive.atomic import protect_inputs, refuse_overwriting_inputs, refuse_special_outputs
 from semiactive.errors import UserError
 
 # (module, purpose) in the order they appear in --help.
@@ -106,6 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         inputs, outputs = _inputs_and_outputs(args)
         # before any work: a long fit refused at its end would waste the user's time
         refuse_overwriting_inputs(outputs, inputs)
+        refuse_special_outputs(outputs)  # never replace a device node or a FIFO
         # and during it: nothing written through semiactive.atomic (also into an output
         # directory) may replace a file this command reads
         with protect_inputs(inputs):

@@ -551,3 +551,165 @@ def test_scenario_case_files_are_otherwise_valid(tmp_path: Path) -> None:
     from semiactive.hil_sim.scenario import parse_scenario
 
     assert parse_scenario(yaml.safe_load(BUMP_TEXT)).speed == 10.0
+
+
+# ---- special files (issue 25) --------------------------------------------------------------
+# Every special file is made in the test's temporary directory (os.mkfifo, os.mknod of a copy
+# of a device: char 1:5 reads like /dev/zero, char 1:7 is /dev/full); nothing under /dev is
+# touched. Each command runs under a timeout so that a regression fails instead of hanging.
+
+ZERO_DEV = (1, 5)
+FULL_DEV = (1, 7)
+
+
+def make_special(path: Path, kind: str) -> Path:
+    """A FIFO, a /dev/zero-like or /dev/full-like character device, or a Unix socket at
+    ``path`` (skips the test where the kernel refuses mknod)."""
+    import socket
+    import stat as st
+
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind in ("zero", "full"):
+        major, minor = ZERO_DEV if kind == "zero" else FULL_DEV
+        try:
+            os.mknod(path, 0o666 | st.S_IFCHR, os.makedev(major, minor))
+        except PermissionError:
+            pytest.skip("mknod of a character device needs CAP_MKNOD")
+    elif kind == "socket":
+        s = socket.socket(socket.AF_UNIX)
+        s.bind(str(path))
+        s.close()
+    else:
+        raise ValueError(kind)
+    return path
+
+
+def run_bounded(argv: list[str], cwd: Path, timeout: float = 30.0) -> tuple[int, str, str]:
+    """The CLI as a subprocess, killed after ``timeout`` s (a hang is a failure)."""
+    proc = subprocess.run(
+        [sys.executable, "-c", "import sys; from semiactive.cli import main; sys.exit(main())"]
+        + argv,
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+SPECIAL_KINDS = ("fifo", "zero", "full", "socket")
+STS = str(ROOT / "config" / "sts.yaml")
+CAMPAIGN = str(ROOT / "campaigns" / "robustness.yaml")
+LOG = str(ROOT / "tests" / "data" / "replay_lockstep.mcap")
+
+OUTPUT_COMMANDS: dict[tuple[str, str], list[str]] = {
+    # (command, output option) -> the rest of a command line that would run
+    ("run", "--log-dir"): ["--config", STS, "--bus", "virtual:special", "--duration", "0.1"],
+    ("sim compare", "--out"): ["--scenario", "bump"],
+    ("sim campaign run", "--out"): [CAMPAIGN],
+    ("sim campaign report", "--out"): ["."],
+    ("sim front", "--store"): ["--scenario", "bump", "--seeds", "1"],
+    ("sim front", "--out"): ["--scenario", "bump", "--seeds", "1"],
+    ("hil run", "--out"): ["--scenario", "bump", "--controllers", "passive"],
+    ("hil demo", "--out"): ["--bus", "virtual"],
+    ("calibrate plan", "-o"): [],
+    ("calibrate fit", "-o"): [LOG, "--config", STS, "--force"],
+    ("calibrate plot", "--out"): ["builtin:default"],
+    ("calibrate diff", "--out"): ["builtin:default", "builtin:default"],
+    ("analyze sweep", "--out"): [],
+    ("analyze pareto", "--out"): ["--points", "3"],
+    ("replay", "--out"): [LOG],
+    ("log export", "--out"): [LOG, "--format", "candump", "--force"],
+}
+
+
+def _output_options() -> list[tuple[str, str]]:
+    """(command, first option string) of every option in cli.OUTPUT_DESTS, by a parser walk."""
+    import argparse
+
+    from semiactive.cli import OUTPUT_DESTS, build_parser
+
+    found: list[tuple[str, str]] = []
+
+    def walk(p: argparse.ArgumentParser, path: list[str]) -> None:
+        subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+        for a in subs:
+            for name, sp in a.choices.items():
+                walk(sp, [*path, name])
+        if not subs:
+            for action in p._actions:
+                if action.dest in OUTPUT_DESTS:
+                    found.append((" ".join(path), action.option_strings[0]))
+
+    walk(build_parser(), [])
+    return found
+
+
+def test_the_table_covers_every_output_option() -> None:
+    assert sorted(_output_options()) == sorted(OUTPUT_COMMANDS)
+
+
+def _kind(path: Path) -> int:
+    import stat as st
+
+    return st.S_IFMT(os.lstat(path).st_mode)
+
+
+@pytest.mark.parametrize("kind", SPECIAL_KINDS)
+@pytest.mark.parametrize(
+    "command", list(OUTPUT_COMMANDS), ids=[f"{c} {o}" for c, o in OUTPUT_COMMANDS]
+)
+def test_no_subcommand_replaces_a_non_regular_file(
+    command: tuple[str, str],
+    kind: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Issue 25 item 1: ``calibrate plan -o <char device>`` said "wrote plan" and left a
+    regular file where the device node was. Every output option, every special file kind:
+    one line, exit 2, the special file as it was."""
+    monkeypatch.chdir(tmp_path)
+    target = make_special(tmp_path / "target", kind)
+    before = _kind(target)
+    name, option = command
+    rc = main([*name.split(), *OUTPUT_COMMANDS[command], option, str(target)])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert "refusing to replace a file that is not a regular file" in lines[0], err
+    assert _kind(target) == before
+    assert sorted(os.listdir(tmp_path)) == ["target"]
+
+
+@pytest.mark.parametrize("kind", SPECIAL_KINDS)
+def test_the_atomic_writer_itself_refuses_a_non_regular_target(kind: str, tmp_path: Path) -> None:
+    """The check is in semiactive.atomic, so a file a command writes into its output directory
+    (not named on the command line) is covered too; a symlink to a device is the device."""
+    from semiactive.atomic import OutputNotRegularError, write_text_atomic
+
+    target = make_special(tmp_path / "fig5_5.png", kind)
+    link = tmp_path / "link.png"
+    link.symlink_to(target)
+    before = _kind(target)
+    for path in (target, link):
+        with pytest.raises(OutputNotRegularError, match=r"is (a FIFO|a character device|a sock)"):
+            write_text_atomic(path, "plot")
+    assert _kind(target) == before and link.is_symlink()
+    assert sorted(os.listdir(tmp_path)) == ["fig5_5.png", "link.png"]
+
+
+def test_a_device_inside_an_output_directory_is_not_replaced(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "plots"
+    out.mkdir()
+    diff = make_special(out / "diff.png", "zero")
+    before = _kind(diff)
+    rc = main(["calibrate", "diff", "builtin:default", "builtin:default", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "diff.png: is a character device; refusing to replace" in err, err
+    assert _kind(diff) == before and not diff.is_file()

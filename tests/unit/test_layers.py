@@ -30,7 +30,7 @@ ALLOWED: dict[str, set[str]] = {
     "config": {"errors", "fileio"},
     "cli_args": {"errors"},
     "cli": BASE | {"atomic"},
-    "atomic": {"errors"},
+    "atomic": {"errors", "fileio"},
     "fileio": {"errors"},
     "standards": {"errors"},
     # control may use standards (docs/architecture.md; e.g. road models in an estimator)
