@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import stat
+from collections.abc import Callable
 from pathlib import Path
 
 from semiactive.errors import UserError
@@ -45,19 +46,23 @@ def read_regular_bytes(
     error: type[UserError] = UserError,
     *,
     max_bytes: int = MAX_READ_BYTES,
+    check: Callable[[os.stat_result], None] | None = None,
+    not_found: str = "file not found",
 ) -> bytes:
     """The contents of the regular file ``path``; anything else is a one-line ``error``.
 
     The open never blocks (``O_NONBLOCK``; symlinks are followed, so a link to a FIFO is a
     FIFO), a file that is not regular is refused before any read, and a file larger than
-    ``max_bytes`` is refused instead of read.
+    ``max_bytes`` is refused instead of read. ``check`` sees the open file's ``fstat`` before
+    any read (the key store refuses a key others may read); ``not_found`` is the message of a
+    missing file.
     """
     p = Path(path)
     flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOCTTY", 0)
     try:
         fd = os.open(p, flags)
     except FileNotFoundError:
-        raise error(f"{p}: file not found") from None
+        raise error(f"{p}: {not_found}") from None
     except IsADirectoryError:
         raise error(f"{p}: is a directory, expected {expected}") from None
     except OSError as exc:
@@ -68,6 +73,8 @@ def read_regular_bytes(
             raise error(f"{p}: is {file_kind(st.st_mode)}, expected {expected} (a regular file)")
         if st.st_size > max_bytes:
             raise error(f"{p}: {st.st_size} bytes, larger than {_limit(max_bytes, expected)}")
+        if check is not None:
+            check(st)
         chunks: list[bytes] = []
         total = 0
         while True:

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from semiactive.config import Config
 from semiactive.errors import UserError
+from semiactive.fileio import read_regular_bytes
 from semiactive.firmware_interface.secoc import KEY_BYTES, SecOCKey
 
 CREDENTIALS_ENV = "CREDENTIALS_DIRECTORY"
@@ -53,26 +54,28 @@ def load_key(cfg: Config) -> SecOCKey:
 
 
 def read_key_file(path: Path) -> SecOCKey:
-    """A key file: 16 raw bytes or 32 hex digits, mode without group/other bits."""
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | os.O_NOCTTY)
-    except FileNotFoundError:
-        raise SecOCKeyError(f"{path}: SecOC key file not found") from None
-    except OSError as exc:
-        raise SecOCKeyError(f"{path}: cannot read the SecOC key file: {exc.strerror}") from None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise SecOCKeyError(f"{path}: SecOC key must be a regular file")
+    """A key file: 16 raw bytes or 32 hex digits, mode without group/other bits.
+
+    Read through :func:`semiactive.fileio.read_regular_bytes` (issue 25 item 3: a FIFO as the
+    key file hung ``run --check`` in ``open()``): the open never blocks, a FIFO or a device is
+    refused on its ``fstat`` and nothing beyond :data:`_MAX_FILE_BYTES` is read."""
+
+    def owner_only(st: os.stat_result) -> None:
         mode = stat.S_IMODE(st.st_mode)
         if mode & 0o077:
             raise SecOCKeyError(
                 f"{path}: SecOC key file is accessible to group/others (mode {mode:04o}): "
                 f"chmod 600 it (or 400)"
             )
-        data = os.read(fd, _MAX_FILE_BYTES + 1)
-    finally:
-        os.close(fd)
+
+    data = read_regular_bytes(
+        path,
+        "a SecOC key file",
+        SecOCKeyError,
+        max_bytes=_MAX_FILE_BYTES,
+        check=owner_only,
+        not_found="SecOC key file not found",
+    )
     return SecOCKey(_parse(data, path), str(path))
 
 

@@ -28,12 +28,15 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from semiactive.atomic import OutputError, write_text_atomic
 from semiactive.config import Config
+from semiactive.errors import UserError
+from semiactive.fileio import file_kind, read_regular_text
 from semiactive.firmware_interface.secoc import Authenticator, Verifier
 
 RESERVE = 10_000
@@ -43,6 +46,13 @@ RX_RECORD_S = 10.0
 STATE_ENV = "STATE_DIRECTORY"
 STATE_NAME = "secoc-freshness.json"
 _LIMIT = 1 << 64
+MAX_STATE_BYTES = 64 * 1024
+"""Largest state file read [bytes]: a few counters take ~100 bytes; /dev/zero would take all
+the memory there is (issue 25 item 3)."""
+
+
+class FreshnessFileError(UserError):
+    """The freshness state file is not a file the daemon can keep its state in."""
 
 
 @dataclass
@@ -68,17 +78,33 @@ def state_path(cfg: Config) -> Path | None:
 
 def load_state(path: Path) -> tuple[FreshnessState, str]:
     """The recorded state and a warning ("" if none). A missing file is a first start; a
-    damaged one is reported and treated as empty (the daemon still starts)."""
+    damaged or unreadable one is reported and treated as empty (the daemon still starts).
+
+    A FIFO, a device or a directory at ``path`` is :class:`FreshnessFileError` (exit 2 at
+    start and in ``run --check``): the state could never be recorded there, and reading it
+    would block (a FIFO) or never end (``/dev/zero``). The read is non-blocking and bounded
+    (:func:`semiactive.fileio.read_regular_text`)."""
     try:
-        text = path.read_text(encoding="utf-8")
+        st = os.stat(path)
     except FileNotFoundError:
         return FreshnessState(), ""
-    except (OSError, UnicodeDecodeError) as exc:
-        return FreshnessState(), f"{path}: cannot read the SecOC freshness state: {exc}"
+    except OSError as exc:
+        return FreshnessState(), f"{path}: cannot read the SecOC freshness state: {exc.strerror}"
+    if not stat.S_ISREG(st.st_mode):
+        raise FreshnessFileError(
+            f"security.freshness_file {path}: is {file_kind(st.st_mode)}, expected a regular "
+            f"file (the state is recorded by replacing it)"
+        )
+    try:
+        text = read_regular_text(
+            path, "a SecOC freshness state", UserError, max_bytes=MAX_STATE_BYTES
+        )
+    except UserError as exc:
+        return FreshnessState(), f"cannot read the SecOC freshness state: {exc}"
     try:
         data: Any = json.loads(text)
         state = FreshnessState(_counters(data["tx"]), _counters(data["rx"]))
-    except (ValueError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError, RecursionError) as exc:
         return FreshnessState(), f"{path}: damaged SecOC freshness state ignored: {exc}"
     return state, ""
 
@@ -147,6 +173,7 @@ class FreshnessKeeper:
 __all__ = [
     "RESERVE",
     "RX_RECORD_S",
+    "FreshnessFileError",
     "FreshnessKeeper",
     "FreshnessState",
     "OutputError",

@@ -713,3 +713,40 @@ def test_a_device_inside_an_output_directory_is_not_replaced(
     err = capsys.readouterr().err
     assert rc == 2 and "diff.png: is a character device; refusing to replace" in err, err
     assert _kind(diff) == before and not diff.is_file()
+
+
+# ---- special files as the SecOC key and freshness files (issue 25 item 3) -------------------
+
+
+def _secure_config(tmp_path: Path, **security: str) -> Path:
+    from test_keystore import KEY_HEX, _config, _key_file
+
+    if "key_file" not in security:
+        _key_file(tmp_path, KEY_HEX.encode())
+        security["key_file"] = "k.key"
+    return _config(tmp_path, {"authenticate": ["IMU", "DAMPER_COMMAND"], **security})
+
+
+@pytest.mark.parametrize("kind", ["fifo", "zero"])
+@pytest.mark.parametrize("which", ["key_file", "freshness_file"])
+def test_special_key_and_freshness_files_are_one_line_not_a_hang(
+    which: str, kind: str, tmp_path: Path
+) -> None:
+    """On main a FIFO hung ``run --check`` (key: in open(); freshness: in read_text), and a
+    /dev/zero copy as the freshness file took 14 GB then a MemoryError traceback."""
+    make_special(tmp_path / "special", kind)
+    cfg = _secure_config(tmp_path, **{which: "special"})
+    rc, out, err = run_bounded(["run", "--check", "--config", str(cfg)], tmp_path, timeout=60)
+    assert rc == 2, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    expected = "a FIFO" if kind == "fifo" else "a character device"
+    assert f"special: is {expected}, expected" in err, err
+
+
+def test_an_oversized_freshness_file_is_a_warning_not_a_read_of_all_of_it(tmp_path: Path) -> None:
+    from semiactive.daemon.freshness import MAX_STATE_BYTES, FreshnessState, load_state
+
+    big = tmp_path / "f.json"
+    big.write_bytes(b" " * (MAX_STATE_BYTES + 1))
+    state, warning = load_state(big)
+    assert state == FreshnessState() and "larger than the" in warning and "\n" not in warning

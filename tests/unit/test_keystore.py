@@ -75,7 +75,7 @@ def test_owner_only_modes_are_accepted(tmp_path: Path, mode: int) -> None:
         (KEY_HEX.encode()[:-1], "not an AES-128 key"),
         (bytes(16), "all-zero"),
         (b"0" * 32, "all-zero"),
-        (b"\xff" * 4000, "not an AES-128 key"),
+        (b"\xff" * 4000, "larger than the 256 bytes limit for a SecOC key file"),
     ],
 )
 def test_malformed_keys_are_one_line_errors_without_contents(

@@ -40,12 +40,12 @@ ALLOWED: dict[str, set[str]] = {
     "candump": set(),
     "recording": {"candump", "errors"},
     # the SecOC key from a file or a systemd credential (docs/security.md)
-    "keystore": BASE | {"firmware_interface"},
+    "keystore": BASE | {"fileio", "firmware_interface"},
     "damper_file": {"atomic", "config", "control", "fileio"},
     "hil_sim": CLI
     | {"atomic", "control", "damper_file", "firmware_interface", "keystore", "standards"},
     "daemon": CLI
-    | {"atomic", "control", "damper_file", "firmware_interface", "keystore", "recording"},
+    | {"atomic", "control", "damper_file", "fileio", "firmware_interface", "keystore", "recording"},
     "calibration": CLI | {"atomic", "control", "damper_file", "firmware_interface", "recording"},
     "analysis": CLI | {"atomic", "damper_file", "standards"},
     "hil": CLI | {"atomic", "daemon", "firmware_interface", "hil_sim", "recording"},
