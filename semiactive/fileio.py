@@ -35,6 +35,30 @@ def file_kind(mode: int) -> str:
     return _KINDS.get(stat.S_IFMT(mode), "not a regular file")
 
 
+def stat_regular(
+    path: str | Path,
+    expected: str = "a regular file",
+    error: type[UserError] = UserError,
+    *,
+    not_found: str = "file not found",
+) -> os.stat_result:
+    """``os.stat`` of ``path`` if it is a regular file, else a one-line ``error`` naming what it
+    is. For readers that open the file themselves (cantools, mmap): ``stat`` never opens, so
+    it never blocks on a FIFO, and a device is named as one instead of "empty file" or "not
+    found" (issue 25 item 9)."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise error(f"{path}: {not_found}") from None
+    except (OSError, ValueError) as exc:
+        raise error(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise error(f"{path}: is a directory, expected {expected}")
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{path}: is {file_kind(st.st_mode)}, expected {expected} (a regular file)")
+    return st
+
+
 def _limit(max_bytes: int, expected: str) -> str:
     size = f"{max_bytes / 2**20:g} MiB" if max_bytes >= 2**20 else f"{max_bytes} bytes"
     return f"the {size} limit for {expected}"

@@ -242,10 +242,10 @@ def _cmd_decode(args: argparse.Namespace) -> int:
             sys.stdin, db, sys.stdout, as_json=args.json, single_line=args.single_line
         )
     else:
+        from semiactive.fileio import stat_regular
+
         path = Path(args.file)
-        if not path.is_file():
-            why = "is a directory" if path.is_dir() else "file not found"
-            raise UserError(f"{path}: {why}")
+        stat_regular(path, "a candump text file", UserError)
         try:
             with open(path, encoding="utf-8", errors="replace") as f:
                 verdicts, reader = run_decode(

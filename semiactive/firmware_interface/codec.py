@@ -35,6 +35,7 @@ import cantools
 
 from semiactive.config import Config, SafetyConfig, builtin_file
 from semiactive.errors import UserError
+from semiactive.fileio import stat_regular
 from semiactive.firmware_interface.fastcodec import CompiledMessage, MatrixError, compile_message
 from semiactive.firmware_interface.frames import Sample
 from semiactive.firmware_interface.matrix import BINDINGS, Binding
@@ -173,11 +174,7 @@ def load_database(spec: str = "builtin:semiactive") -> Database:
     signals, unsupported layouts, extended/FD frames, duplicate E2E data ids.
     """
     path = resolve_dbc(spec)
-    if not path.exists():
-        raise UserError(f"{path}: DBC file not found")
-    if not path.is_file():
-        raise UserError(f"{path}: is a directory, expected a DBC file")
-    size = path.stat().st_size
+    size = stat_regular(path, "a DBC file", UserError, not_found="DBC file not found").st_size
     if size > MAX_DBC_BYTES:
         raise UserError(f"{path}: {size} bytes, larger than the {MAX_DBC_BYTES} byte DBC limit")
     try:

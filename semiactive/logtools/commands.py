@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from semiactive.errors import UserError
+from semiactive.fileio import stat_regular
 from semiactive.recording import (
     TOPIC_CAN_RX,
     TOPIC_CAN_TX,
@@ -229,10 +230,7 @@ def _can_log_info(path: Path) -> dict[str, Any]:
             yield from read_frames(path)
             return
         # candump text: the reader that counts the lines that are no frame (DROPCOUNT)
-        if not path.is_file():
-            raise RecordingError(
-                f"{path}: {'is a directory' if path.is_dir() else 'file not found'}"
-            )
+        stat_regular(path, "a recording", RecordingError)  # a FIFO would block the open
         with open(path, encoding="utf-8", errors="replace") as f:
             reader = CandumpReader(f)
             for msg in reader:

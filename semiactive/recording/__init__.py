@@ -52,12 +52,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import struct
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, Literal
 
+from semiactive.fileio import stat_regular
 from semiactive.recording.records import (
     CYCLE_SCHEMA,
     OUTPUT_FIELDS,
@@ -396,12 +398,14 @@ def _message_class(info: ChannelInfo) -> Any:
     return BY_SCHEMA_NAME.get(info.schema_name)
 
 
+def _check_regular(path: Path) -> os.stat_result:
+    """A recording is a regular file: a FIFO made ``log info`` wait for a writer for ever and a
+    device (``/dev/zero``) read as an "empty file" (issue 25 items 4 and 9)."""
+    return stat_regular(path, "a recording", RecordingError)
+
+
 def _check_file(path: Path) -> None:
-    if not path.exists():
-        raise RecordingError(f"{path}: file not found")
-    if path.is_dir():
-        raise RecordingError(f"{path}: is a directory, expected a recording")
-    if path.stat().st_size == 0:
+    if _check_regular(path).st_size == 0:
         raise RecordingError(f"{path}: empty file")
 
 
@@ -853,10 +857,7 @@ def inspect(path: str | Path) -> LogInspection:
     not decode; a damaged payload inside a chunk whose CRC checks is rare but possible).
     """
     p = Path(path)
-    if not p.exists():
-        raise RecordingError(f"{p}: file not found")
-    if p.is_dir():
-        raise RecordingError(f"{p}: is a directory, expected a recording")
+    _check_regular(p)
     scan = McapScan(p)
     counts: dict[str, int] = {}
     bad: dict[str, int] = {}

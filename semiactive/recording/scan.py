@@ -15,12 +15,15 @@ from __future__ import annotations
 
 import contextlib
 import mmap
+import os
+import stat
 import struct
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from semiactive.fileio import file_kind
 from semiactive.recording.records import RecordingError
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -111,13 +114,22 @@ class McapScan:
         chunks)."""
         p = self.path
         try:
-            f = open(p, "rb")  # noqa: SIM115 - closed below (a generator: no with across yields)
+            # O_NONBLOCK: a FIFO opens at once (and is refused below) instead of waiting for
+            # a writer (issue 25 item 4)
+            fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
         except FileNotFoundError:
             raise RecordingError(f"{p}: file not found") from None
         except IsADirectoryError:
             raise RecordingError(f"{p}: is a directory, expected a recording") from None
         except OSError as exc:
             raise RecordingError(f"{p}: cannot open: {exc.strerror or exc}") from None
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            os.close(fd)
+            raise RecordingError(
+                f"{p}: is {file_kind(st.st_mode)}, expected a recording (a regular file)"
+            )
+        f = os.fdopen(fd, "rb")
         try:
             size = f.seek(0, 2)
             self.bytes_total = size

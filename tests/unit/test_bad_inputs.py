@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+import semiactive
 from semiactive.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -594,7 +595,8 @@ def run_bounded(argv: list[str], cwd: Path, timeout: float = 30.0) -> tuple[int,
         capture_output=True,
         text=True,
         timeout=timeout,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        # the package this test imported (also when run against another checkout)
+        env={**os.environ, "PYTHONPATH": str(Path(semiactive.__file__).resolve().parents[1])},
     )
     return proc.returncode, proc.stdout, proc.stderr
 
@@ -750,3 +752,74 @@ def test_an_oversized_freshness_file_is_a_warning_not_a_read_of_all_of_it(tmp_pa
     big.write_bytes(b" " * (MAX_STATE_BYTES + 1))
     state, warning = load_state(big)
     assert state == FreshnessState() and "larger than the" in warning and "\n" not in warning
+
+
+# ---- special files as recordings, DBCs and candump files (issue 25 items 4 and 9) -----------
+
+
+class Hang(Exception):
+    """A command ran past its deadline (on main: ``log info`` on a FIFO, > 75 s)."""
+
+
+def main_within(argv: list[str], seconds: float = 10.0) -> int:
+    """``main(argv)`` in-process, interrupted by SIGALRM after ``seconds`` (a blocked open()
+    or read() returns to Python for the handler, which raises)."""
+    import signal
+
+    def expire(signum: int, frame: object) -> None:
+        raise Hang(f"{' '.join(argv)}: no answer within {seconds} s")
+
+    old = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        return main(argv)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
+READERS: dict[str, tuple[list[str], str]] = {
+    # command -> (argv with {} for the special file, what the error expects it to be)
+    "log info": (["log", "info", "{}"], "a recording"),
+    "log cat": (["log", "cat", "{}", "--channel", "/can/rx"], "a recording"),
+    "log export": (["log", "export", "{}", "--format", "csv", "--out", "o.csv"], "a recording"),
+    "replay": (["replay", "{}"], "a recording"),
+    "calibrate fit": (["calibrate", "fit", "{}", "--config", STS, "-o", "m.yaml"], "recording"),
+    "dbc check": (["dbc", "check", "--dbc", "{}"], "a DBC file"),
+    "dbc decode": (["dbc", "decode", "{}"], "a candump text file"),
+}
+KIND_WORDS = {"fifo": "is a FIFO", "zero": "is a character device", "dir": "is a directory"}
+
+
+@pytest.mark.parametrize("suffix", [".mcap", ".log"])
+@pytest.mark.parametrize("kind", list(KIND_WORDS))
+@pytest.mark.parametrize("command", list(READERS))
+def test_special_files_as_inputs_are_named_not_waited_on(
+    command: str,
+    kind: str,
+    suffix: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """On main ``log info``/``log cat`` on a FIFO hung, ``export``/``replay`` called it an
+    "empty file", ``log info /dev/zero`` "empty file", ``dbc decode /dev/zero`` "file not
+    found" and ``dbc check --dbc /dev/zero`` "is a directory"."""
+    if command == "log cat" and suffix == ".log":
+        pytest.skip("log cat reads MCAP recordings only (refused by its suffix)")
+    monkeypatch.chdir(tmp_path)
+    special = tmp_path / f"special{suffix}"
+    if kind == "dir":
+        special.mkdir()
+    else:
+        make_special(special, kind)
+    argv, expected = READERS[command]
+    rc = main_within([a.replace("{}", str(special)) for a in argv])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert f"special{suffix}: " in lines[0] and expected in lines[0], err
+    if command != "calibrate fit":  # its own words: "not a regular file, expected a recording"
+        assert KIND_WORDS[kind] in lines[0], err
+    assert sorted(os.listdir(tmp_path)) == [special.name]

@@ -36,9 +36,9 @@ ALLOWED: dict[str, set[str]] = {
     # control may use standards (docs/architecture.md; e.g. road models in an estimator)
     "control": BASE | {"standards"},
     # its `dbc` subcommands use the shared number types (cli_args)
-    "firmware_interface": CLI | {"candump"},
+    "firmware_interface": CLI | {"candump", "fileio"},
     "candump": set(),
-    "recording": {"candump", "errors"},
+    "recording": {"candump", "errors", "fileio"},
     # the SecOC key from a file or a systemd credential (docs/security.md)
     "keystore": BASE | {"fileio", "firmware_interface"},
     "damper_file": {"atomic", "config", "control", "fileio"},
@@ -50,7 +50,7 @@ ALLOWED: dict[str, set[str]] = {
     "analysis": CLI | {"atomic", "damper_file", "standards"},
     "hil": CLI | {"atomic", "daemon", "firmware_interface", "hil_sim", "recording"},
     # replay and the log tools: the daemon's cycle code on recorded frames
-    "logtools": BASE | {"atomic", "candump", "daemon", "recording"},
+    "logtools": BASE | {"atomic", "candump", "daemon", "fileio", "recording"},
     # the batch layer above the vehicle: Dask, pyarrow (nothing below imports it)
     "campaign": CLI | {"atomic", "control", "hil_sim"},
     "bench": {
