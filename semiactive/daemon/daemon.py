@@ -52,7 +52,7 @@ from semiactive.daemon import frames_io, freshness
 from semiactive.daemon.bus import SEND_FAILURES_PER_SECOND_FOR_REOPEN, BusFactory, BusLink
 from semiactive.daemon.busmon import BusMonitor, Evidence
 from semiactive.daemon.health import HealthMonitor, Transition
-from semiactive.daemon.logwriter import RunLog
+from semiactive.daemon.logwriter import RETRY_MAX_S, RunLog
 from semiactive.daemon.offloop import OffLoopBusy, OffLoopRunner, OffLoopTimeout
 from semiactive.daemon.ratekeeper import (
     LatenessHistogram,
@@ -485,6 +485,11 @@ class Daemon:
         if self.live is not None:
             self.live.event(kind, message, t_ns, **fields)
 
+    def _status_line(self, text: str) -> str:
+        """systemd's STATUS= line: the mode, and that the log is down while it is."""
+        down = self.runlog.down if self.runlog is not None else None
+        return f"{text}; NO LOG ({down}), retrying" if down else text
+
     def _publish_transitions(self, transitions: Sequence[Transition]) -> None:
         for t in transitions:
             level = logging.WARNING if t.new.name in ("FAILSAFE", "DEGRADED") else logging.INFO
@@ -498,7 +503,7 @@ class Daemon:
                 corner=t.corner,
             )
             if t.corner is None:
-                self.notifier.notify(f"STATUS={t.new.name}: {t.reason}")
+                self.notifier.notify(f"STATUS={self._status_line(f'{t.new.name}: {t.reason}')}")
         self.summary.transitions = self.health.transitions
         self.summary.mode = self.health.mode.name
 
@@ -872,7 +877,7 @@ class Daemon:
             # the wall clock at the daemon clock's zero, for replay (log times are wall time)
             self._t0_wall_ns = time.time_ns()
             self._start_trigger(loop)
-            self.notifier.notify("READY=1", f"STATUS={self.health.mode.name}")
+            self.notifier.notify("READY=1", f"STATUS={self._status_line(self.health.mode.name)}")
             if self.notifier.watchdog_interval:
                 self._tasks.append(loop.create_task(self._watchdog()))
             self._tasks.append(loop.create_task(self._periodic_stats()))
@@ -952,7 +957,17 @@ class Daemon:
         }
         self.runlog = RunLog(self.cfg.logging, meta, directory=self._log_dir)
         self.runlog.start()
-        log.info("logging to %s", self.runlog.files[0])
+        if self.runlog.down is not None:
+            # a full or read-only log disk never keeps the car from being controlled
+            self._event(
+                "log",
+                f"cannot open a log ({self.runlog.down}): control starts without a log; "
+                f"retrying with a back-off up to every {RETRY_MAX_S:g} s",
+                logging.ERROR,
+                down=self.runlog.down,
+            )
+        else:
+            log.info("logging to %s", self.runlog.files[0])
 
     def _install_signals(self, loop: asyncio.AbstractEventLoop) -> list[int]:
         assert self._stop is not None
@@ -1044,6 +1059,9 @@ class Daemon:
         while True:
             await asyncio.sleep(STATS_INTERVAL_S)
             self._fill_summary()
+            if self.runlog is not None:
+                # the log may have come back (or gone): STATUS= says how it is now
+                self.notifier.notify(f"STATUS={self._status_line(self.health.mode.name)}")
             s = self.summary
             lat = s.lateness
             self._event(

@@ -21,11 +21,23 @@ file. Why: on a slow CPU the real-time cycle thread keeps the (lower-priority) w
 running, the backlog grows to ``queue_size`` records, and writing all of it took
 longer than systemd's ``TimeoutStopSec=10s``: the daemon was SIGKILLed mid-close and the file
 lost its summary. A complete file with a counted, reported loss is better than a killed one.
+
+A log that cannot be opened at start never stops control (issue 25 item 2: a full log
+partition at boot was ``exit 2`` and, under ``Restart=on-failure``, a crash loop without
+control). Retention runs before the first file is created (so ``retention_min_free_bytes`` can
+make the room), and if the file still cannot be created for a reason the disk may lose (full,
+over quota, read-only, I/O error) the run starts without a log: one journal line, the writer
+thread retries with a back-off (:data:`RETRY_FIRST_S` doubling to :data:`RETRY_MAX_S`,
+retention before each try), :attr:`RunLog.down` says why meanwhile, and the first file, once
+it opens, begins with a ``log`` event saying how long logging was down and with the events of
+that time (frames and cycles of it are dropped and counted). A directory that cannot be one (a
+file in its place, no permission) is still a configuration error, exit 2.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import logging
 import os
@@ -62,6 +74,15 @@ after a name collision): retention deletes nothing else."""
 LOG_FILE_MODE = 0o644
 """Mode a log file is created with (before the umask; the unit's ``UMask=0027`` makes it 0640)."""
 _MAX_NAME_TRIES = 1000
+RETRY_FIRST_S = 1.0
+"""First retry of a log that could not be opened at start [s] (then doubled each time)."""
+RETRY_MAX_S = 60.0
+"""Longest wait between two tries to open the log [s]."""
+MAX_PENDING_EVENTS = 1000
+"""Events kept while the log is down, written once it opens (beyond: dropped, counted)."""
+TRANSIENT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO})
+"""Why a log may fail to open and later work (the disk, not the configuration): control
+starts without it and the writer retries."""
 
 
 def default_run_name(wall_time_s: float) -> str:
@@ -224,6 +245,13 @@ class RunLog:
         self._opened_at = 0.0
         self._thread: threading.Thread | None = None
         self._closed = False
+        self.down: str | None = None
+        """Why the log could not be opened (retrying with a back-off); None once it is open."""
+        self._down_since = 0.0
+        self._retry_in = RETRY_FIRST_S
+        self._retry_at = 0.0
+        self._pending: list[tuple[Any, ...]] = []
+        """Events while the log is down (written first once it opens)."""
 
     # ---- producer side (any thread, never blocks) ----------------------------------------
 
@@ -256,23 +284,66 @@ class RunLog:
     # ---- writer thread --------------------------------------------------------------------
 
     def start(self) -> None:
-        """Create the directory and first file (raising a clear error), apply the retention
-        policy, then start the thread."""
+        """Create the directory, apply the retention policy, create the first file, then start
+        the thread. A directory that cannot be one is a UserError; a disk that is full,
+        read-only or failing is not: the log is :attr:`down` and the writer retries."""
         from semiactive.errors import UserError
 
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
-            self._open_next()
-        except OSError as exc:
-            raise UserError(
-                f"cannot write logs to {self.directory}: {exc.strerror or exc}"
-            ) from None
-        try:
+            # before the first file: on a full disk it makes the room the file needs
             self._retention()
-        except Exception as exc:  # writing its events failed: the log is unusable, control goes on
+            self._open_next()
+            self._flush_pending()
+        except OSError as exc:
+            if exc.errno not in TRANSIENT_ERRNOS:
+                raise UserError(
+                    f"cannot write logs to {self.directory}: {exc.strerror or exc}"
+                ) from None
+            self._went_down(exc)
+        except Exception as exc:  # writing retention events failed: the log is unusable
             self._fail(exc)
         self._thread = threading.Thread(target=self._run, name="semiactive-log", daemon=True)
         self._thread.start()
+
+    def _went_down(self, exc: OSError) -> None:
+        self.down = f"{self.directory}: {exc.strerror or exc}"
+        self._down_since = time.monotonic()
+        self._retry_at = self._down_since + self._retry_in
+        # the journal line is the daemon's event (Daemon._start_log): it says what control does
+
+    def _retry_open(self) -> None:
+        """The writer thread: try again to open the first file (retention first)."""
+        try:
+            self._retention()
+            self._open_next()
+        except OSError as exc:
+            self.down = f"{self.directory}: {exc.strerror or exc}"
+            self._retry_in = min(2.0 * self._retry_in, RETRY_MAX_S)
+            self._retry_at = time.monotonic() + self._retry_in
+            return
+        was, self.down = self.down, None
+        text = (
+            f"logging started {time.monotonic() - self._down_since:.1f} s late (could not "
+            f"open a log: {was}); {self._dropped_writer} frame and cycle records of that time "
+            f"were dropped"
+        )
+        log.warning("%s", text)
+        self._write(("event", "log", text, time.time_ns(), {"down": was}))
+        self._flush_pending()
+
+    def _flush_pending(self) -> None:
+        pending, self._pending = self._pending, []
+        for item in pending:
+            self._write(item)
+
+    def _while_down(self, item: tuple[Any, ...]) -> None:
+        """A record while the log is down: events are kept (a bounded number), the rest
+        dropped and counted."""
+        if item[0] == "event" and len(self._pending) < MAX_PENDING_EVENTS:
+            self._pending.append(item)
+        else:
+            self._dropped_writer += 1
 
     def _run_name_taken(self, name: str) -> bool:
         """Another run's files use ``name`` (a part of it may be gone already: the retention
@@ -377,7 +448,7 @@ class RunLog:
                 f"{d.age_s / 3600:.1f} h old): {limit}"
             )
             log.info("%s", text)
-            self._write(
+            self._record(
                 (
                     "event",
                     "retention",
@@ -388,7 +459,14 @@ class RunLog:
             )
         for problem in problems:
             log.warning("log retention: %s", problem)
-            self._write(("event", "retention", f"log retention: {problem}", time.time_ns(), {}))
+            self._record(("event", "retention", f"log retention: {problem}", time.time_ns(), {}))
+
+    def _record(self, item: tuple[Any, ...]) -> None:
+        """Write ``item``, or keep it for the first file (retention before it exists)."""
+        if self._recorder is None:
+            self._while_down(item)
+        else:
+            self._write(item)
 
     def _close_recorder(self) -> None:
         """Finish the file, then fsync it (through our lock descriptor: the same inode) and the
@@ -436,6 +514,16 @@ class RunLog:
             if deadline is not None and time.monotonic() >= deadline:
                 self._discard_backlog()
                 break
+            if (
+                self.down is not None
+                and self._drain_deadline is None
+                and time.monotonic() >= self._retry_at
+            ):
+                try:
+                    self._retry_open()
+                except Exception as exc:  # the first writes to the new file failed
+                    self.down = None
+                    self._fail(exc)
             try:
                 item = self._queue.get(timeout=_POLL_S)
             except queue.Empty:
@@ -446,6 +534,9 @@ class RunLog:
                 break
             if self.failed is not None:
                 self._dropped_writer += 1
+                continue
+            if self.down is not None:
+                self._while_down(item)
                 continue
             try:
                 self._write(item)
@@ -468,7 +559,7 @@ class RunLog:
         for item in backlog:
             if item is _STOP:
                 continue
-            if item[0] == "event" and self.failed is None:
+            if item[0] == "event" and self.failed is None and self._recorder is not None:
                 try:
                     self._write(item)
                 except Exception as exc:
@@ -503,6 +594,12 @@ class RunLog:
             pass
 
     def _finish(self) -> None:
+        if self.down is not None:
+            # never opened: the run ends without a log (the summary says why)
+            self._dropped_writer += len(self._pending)
+            self._pending = []
+            self.failed = f"{self.down} (no log was written: the file could not be created)"
+            log.error("logging never started: %s", self.failed)
         if self.failed is None and self._recorder is not None:
             try:
                 self._close_recorder()
@@ -567,5 +664,6 @@ class RunLog:
             "dropped_at_close": self.dropped_at_close,
             "close_seconds": self.close_seconds,
             "failed": self.failed,
+            "down": self.down,
             "deleted_by_retention": [str(d.path) for d in self.deleted],
         }

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -823,3 +824,104 @@ def test_special_files_as_inputs_are_named_not_waited_on(
     if command != "calibrate fit":  # its own words: "not a regular file, expected a recording"
         assert KIND_WORDS[kind] in lines[0], err
     assert sorted(os.listdir(tmp_path)) == [special.name]
+
+
+# ---- a full log file system at start (issue 25 item 2) --------------------------------------
+
+
+def test_run_controls_when_the_log_cannot_be_created_simulated_enospc(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """On main: exit 2 "cannot write logs to ...: No space left on device", no control."""
+    import errno
+
+    from semiactive.daemon.logwriter import RunLog
+
+    def full(self: RunLog, part: int) -> Path:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(RunLog, "_reserve", full)
+    argv = ["run", "--config", STS, "--bus", "virtual:enospc", "--log-dir", str(tmp_path)]
+    rc = main_within([*argv, "--duration", "0.3"], 30)
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert "Traceback" not in err
+    assert "control starts without a log" in caplog.text  # the journal line
+    assert " cycles (" in err and "FAILED" in err and "no log was written" in err
+    assert int(err.split("semiactive run: ")[1].split()[0]) > 100  # it controlled
+
+
+@pytest.fixture
+def small_tmpfs(tmp_path: Path) -> Iterator[Path]:
+    """A 1 MiB tmpfs mounted in the test's directory (unmounted after), or a skip."""
+    import shutil
+
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    if shutil.which("mount") is None or os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root and mount(8)")
+    proc = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    if proc.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.strip()}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], capture_output=True, timeout=30)
+
+
+def _fill(directory: Path, name: str) -> Path:
+    """Write ``name`` until the file system is full."""
+    path = directory / name
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
+    try:
+        while os.write(fd, b"\0" * 4096):
+            pass
+    except OSError:
+        pass  # ENOSPC: full
+    finally:
+        os.close(fd)
+    return path
+
+
+def test_run_controls_on_a_real_full_tmpfs(small_tmpfs: Path, tmp_path: Path) -> None:
+    _fill(small_tmpfs, "filler")
+    rc, out, err = run_bounded(
+        ["run", "--config", STS, "--bus", "virtual:fulltmpfs", "--log-dir", str(small_tmpfs)]
+        + ["--duration", "0.5"],
+        tmp_path,
+        timeout=60,
+    )
+    assert rc == 0, err
+    assert "Traceback" not in err and "control starts without a log" in err
+    assert "No space left on device" in err and " cycles (" in err
+
+
+def test_retention_makes_room_on_a_real_full_tmpfs_before_the_first_file(
+    small_tmpfs: Path, tmp_path: Path
+) -> None:
+    """On main the first file was opened before retention ran: exit 2 with old logs that
+    ``retention_min_free_bytes`` would have deleted."""
+    old = _fill(small_tmpfs, "semiactive-20200101T000000Z-0001.mcap")
+    os.utime(old, (1e9, 1e9))
+    cfg = yaml.safe_load(STS_TEXT)
+    cfg["logging"]["retention_min_free_bytes"] = 512 * 1024
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    rc, out, err = run_bounded(
+        ["run", "--config", str(path), "--bus", "virtual:retention", "--log-dir", str(small_tmpfs)]
+        + ["--duration", "0.5"],
+        tmp_path,
+        timeout=60,
+    )
+    assert rc == 0, err
+    assert f"log retention deleted {old}" in err
+    assert "FAILED" not in err and not old.exists()
+    assert [p.name for p in small_tmpfs.iterdir() if p.name.endswith("-0001.mcap")]

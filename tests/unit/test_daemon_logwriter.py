@@ -512,3 +512,93 @@ def test_a_run_on_a_full_disk_deletes_old_logs_for_free_space(tmp_path: Path) ->
     events = [e for e in read_events(log.files[0]) if e["kind"] == "retention"]
     assert [Path(e["path"]) for e in events] == olds[:2]
     assert "less than logging.retention_min_free_bytes 50000 free" in events[0]["message"]
+
+
+# ---- a log that cannot be opened at start (issue 25 item 2) ---------------------------------
+
+
+def _enospc_for(log: RunLog, tries: int) -> list[int]:
+    """Make the first ``tries`` file creations fail with ENOSPC; returns the attempt count."""
+    import errno
+
+    real = log._reserve
+    attempts = [0]
+
+    def reserve(part: int) -> Path:
+        attempts[0] += 1
+        if attempts[0] <= tries:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(part)
+
+    log._reserve = reserve  # type: ignore[method-assign]
+    return attempts
+
+
+def _wait(cond: Any, timeout: float = 10.0) -> None:
+    end = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.01)
+
+
+def test_a_full_disk_at_start_is_retried_and_the_log_says_how_long_it_was_down(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """On main ``start()`` raised UserError ("cannot write logs ...: No space left on device")
+    and the daemon exited 2 without controlling."""
+    from semiactive.daemon import logwriter
+
+    monkeypatch.setattr(logwriter, "RETRY_FIRST_S", 0.05)
+    log = RunLog(LoggingConfig(directory=str(tmp_path)), {}, run_name="run")
+    attempts = _enospc_for(log, 3)
+    log.start()  # no exception: control starts
+    assert log.down is not None and "No space left on device" in log.down and log.files == []
+    log.event("mode", "INIT -> WAIT_SENSORS")
+    for i in range(5):
+        log.frame("rx", _msg(i))
+    _wait(lambda: log.files)
+    assert attempts[0] == 4 and log.down is None
+    log.frame("rx", _msg(99))
+    log.close()
+    assert log.failed is None
+    events = list(read_events(log.files[0]))
+    assert events[0]["kind"] == "log" and "logging started" in events[0]["message"]
+    assert "No space left on device" in events[0]["message"]
+    assert [e["message"] for e in events[1:]] == ["INIT -> WAIT_SENSORS"]
+    assert [f.arbitration_id for f in read_frames(log.files[0])] == [_msg(99).arbitration_id]
+    assert log.dropped == 5  # the frames of the time without a log, counted
+
+
+def test_a_disk_that_stays_full_ends_the_run_with_no_log_said(tmp_path: Path) -> None:
+    log = RunLog(LoggingConfig(directory=str(tmp_path)), {}, run_name="run")
+    _enospc_for(log, 10**9)
+    log.start()
+    log.event("mode", "x")
+    log.close()
+    assert log.files == [] and list(tmp_path.iterdir()) == []
+    assert log.failed is not None and "no log was written" in log.failed
+
+
+def test_retention_runs_before_the_first_file_is_created(tmp_path: Path) -> None:
+    """A full disk whose old logs retention may delete: the room is made first (on main the
+    first file was opened before retention, so the start failed)."""
+    old = _old_log(tmp_path, _name(1), 30_000, 5 * HOUR)
+    created: list[bool] = []
+    log = RunLog(
+        LoggingConfig(directory=str(tmp_path), retention_min_free_bytes=50_000),
+        {},
+        wall_clock=lambda: NOW,
+        disk_free=lambda d: 60_000 - sum(p.stat().st_size for p in d.iterdir()),
+    )
+    real = log._reserve
+
+    def reserve(part: int) -> Path:
+        created.append(old.exists())
+        return real(part)
+
+    log._reserve = reserve  # type: ignore[method-assign]
+    log.start()
+    log.close()
+    assert created == [False]  # the old log was gone before the new file was made
+    [event] = [e for e in read_events(log.files[0]) if e["kind"] == "retention"]
+    assert event["path"] == str(old)
