@@ -590,8 +590,12 @@ def make_special(path: Path, kind: str) -> Path:
 def run_bounded(argv: list[str], cwd: Path, timeout: float = 30.0) -> tuple[int, str, str]:
     """The CLI as a subprocess, killed after ``timeout`` s (a hang is a failure)."""
     proc = subprocess.run(
-        [sys.executable, "-c", "import sys; from semiactive.cli import main; sys.exit(main())"]
-        + argv,
+        [
+            sys.executable,
+            "-c",
+            "import sys; from semiactive.cli import main; sys.exit(main())",
+            *argv,
+        ],
         cwd=cwd,
         capture_output=True,
         text=True,
@@ -739,7 +743,7 @@ def test_special_key_and_freshness_files_are_one_line_not_a_hang(
     /dev/zero copy as the freshness file took 14 GB then a MemoryError traceback."""
     make_special(tmp_path / "special", kind)
     cfg = _secure_config(tmp_path, **{which: "special"})
-    rc, out, err = run_bounded(["run", "--check", "--config", str(cfg)], tmp_path, timeout=60)
+    rc, _out, err = run_bounded(["run", "--check", "--config", str(cfg)], tmp_path, timeout=60)
     assert rc == 2, err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
     expected = "a FIFO" if kind == "fifo" else "a character device"
@@ -846,7 +850,7 @@ def test_run_controls_when_the_log_cannot_be_created_simulated_enospc(
     monkeypatch.setattr(RunLog, "_reserve", full)
     argv = ["run", "--config", STS, "--bus", "virtual:enospc", "--log-dir", str(tmp_path)]
     rc = main_within([*argv, "--duration", "0.3"], 30)
-    out, err = capsys.readouterr()
+    _out, err = capsys.readouterr()
     assert rc == 0, err
     assert "Traceback" not in err
     assert "control starts without a log" in caplog.text  # the journal line
@@ -893,9 +897,18 @@ def _fill(directory: Path, name: str) -> Path:
 
 def test_run_controls_on_a_real_full_tmpfs(small_tmpfs: Path, tmp_path: Path) -> None:
     _fill(small_tmpfs, "filler")
-    rc, out, err = run_bounded(
-        ["run", "--config", STS, "--bus", "virtual:fulltmpfs", "--log-dir", str(small_tmpfs)]
-        + ["--duration", "0.5"],
+    rc, _out, err = run_bounded(
+        [
+            "run",
+            "--config",
+            STS,
+            "--bus",
+            "virtual:fulltmpfs",
+            "--log-dir",
+            str(small_tmpfs),
+            "--duration",
+            "0.5",
+        ],
         tmp_path,
         timeout=60,
     )
@@ -915,9 +928,18 @@ def test_retention_makes_room_on_a_real_full_tmpfs_before_the_first_file(
     cfg["logging"]["retention_min_free_bytes"] = 512 * 1024
     path = tmp_path / "c.yaml"
     path.write_text(yaml.safe_dump(cfg))
-    rc, out, err = run_bounded(
-        ["run", "--config", str(path), "--bus", "virtual:retention", "--log-dir", str(small_tmpfs)]
-        + ["--duration", "0.5"],
+    rc, _out, err = run_bounded(
+        [
+            "run",
+            "--config",
+            str(path),
+            "--bus",
+            "virtual:retention",
+            "--log-dir",
+            str(small_tmpfs),
+            "--duration",
+            "0.5",
+        ],
         tmp_path,
         timeout=60,
     )
