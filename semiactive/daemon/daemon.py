@@ -449,6 +449,8 @@ class Daemon:
         self._cycle_hist = LatenessHistogram()
         self._last_cycle_ns = 0
         self._receive_errors_logged = 0
+        self._undecodable = 0
+        """Frames whose decoding raised (counted with the receiver's rejections)."""
         self._tasks: list[asyncio.Task[Any]] = []
         self.status_period_cycles = max(1, round(self.io.status_period_s * self.rate_hz))
         health_period = self.loaded.database.spec_for(BusHealth).cycle_time or 0.1
@@ -547,7 +549,7 @@ class Daemon:
         try:
             sample = self.io.receive(msg, now)
         except Exception as exc:  # a receiver bug must not kill the daemon
-            self.summary.frames_rejected += 1
+            self._undecodable += 1
             if self._receive_errors_logged < 10:
                 self._receive_errors_logged += 1
                 log.error("frame 0x%x could not be decoded: %s", msg.arbitration_id, exc)
@@ -749,7 +751,9 @@ class Daemon:
             "missed_deadlines": s.missed_deadlines,
             "frames_sent": s.frames_sent,
             "frames_received": s.frames_received,
-            "frames_rejected": s.frames_rejected,
+            # live, as the exit summary counts them (issue 25 item 7: the summary's field is
+            # filled at exit only, so /status said 0 beside 1994 CRC rejections)
+            "frames_rejected": self._frames_rejected(),
             "error_frames": s.error_frames,
             "send_failures": s.send_failures,
             "bus_reopens": s.bus_reopens,
@@ -1124,9 +1128,13 @@ class Daemon:
                 self.cfg.logging.close_timeout,
             )
 
+    def _frames_rejected(self) -> int:
+        """Received frames refused: by the receiver's checks, or undecodable."""
+        return self.io.rejected() + self._undecodable
+
     def _fill_summary(self) -> None:
         s = self.summary
-        s.frames_rejected = self.io.rejected()
+        s.frames_rejected = self._frames_rejected()
         rx = self.io.receiver
         s.rejections = {f"{m}:{r.value}": n for (m, r), n in sorted(rx.rejections.items())}
         s.frames_missed = self._missed_by_message()

@@ -217,7 +217,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(json.dumps(cmp.as_json(), indent=2))
     else:
         print(cmp.format())
-    return 0
+    return _coverage_status(cmp, scenario.total_duration)
+
+
+def _coverage_status(cmp: Any, total_s: float) -> int:
+    """Exit 1 (and say so) when a log does not cover the scenario: its figures are not the
+    run's (issue 25 item 7)."""
+    short = cmp.short_logs()
+    if not short:
+        return 0
+    parts = ", ".join(f"{n} {s:.1f} s" for n, s in short.items())
+    print(
+        f"semiactive hil: the daemon's log does not cover the {total_s:g} s scenario ({parts}; "
+        "a full log disk?): the figures are of that part only",
+        file=sys.stderr,
+    )
+    return 1
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -246,6 +261,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     out: Path = output_dir(args.out)
     print(f"semiactive hil demo: {why}", file=sys.stderr)
     reports = []
+    status = 0
     t0 = time.monotonic()
     for name in ("rough", "bump"):
         path = resolve_scenario_path(name)
@@ -269,6 +285,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         print(cmp.format())
         print(flush=True)
         reports.append(cmp.as_json())
+        status = max(status, _coverage_status(cmp, scenario.total_duration))
     summary = out / "summary.json"
     write_text_atomic(summary, json.dumps(reports, indent=2))
     logs = sorted(out.glob("*/*/*.mcap"))
@@ -286,4 +303,4 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(
         "  Python:     from semiactive.recording import read_cycles; next(read_cycles('FILE.mcap'))"
     )
-    return 0
+    return status

@@ -184,6 +184,42 @@ def controlled_cycles(data: RunLogData) -> list[int]:
     return []
 
 
+def _cycle_indices(
+    data: RunLogData, cfg: Config, scenario: Scenario, align_to_first_imu: bool
+) -> list[int]:
+    """The cycles that stand for the scenario's ``t = 0, dt, ...`` (at most its duration)."""
+    dt = 1.0 / cfg.controller.rate_hz
+    idx = controlled_cycles(data) if align_to_first_imu else list(range(len(data.cycles)))
+    return idx[: max(1, round(scenario.total_duration / dt))]
+
+
+COVERAGE_SLACK_S = 0.05
+"""How much of a scenario a log may miss at its end and still count as covering it [s]: a
+real-time run's first IMU frame and its stop are a few cycles apart from the node's."""
+
+
+def covered_seconds(
+    data: RunLogData, cfg: Config, scenario: Scenario, *, align_to_first_imu: bool = False
+) -> float:
+    """Scenario time the log's control cycles cover [s] (issue 25 item 7: a log cut short by a
+    full disk covered 15.2 of 20 s and its figures were printed as the run's)."""
+    dt = 1.0 / cfg.controller.rate_hz
+    idx = controlled_cycles(data) if align_to_first_imu else list(range(len(data.cycles)))
+    if not idx:
+        return 0.0
+    # by the cycles' own times: a real-time run that missed deadlines ran fewer cycles than
+    # its duration has periods, and still covers it
+    first, last = data.cycles[idx[0]].get("t"), data.cycles[idx[-1]].get("t")
+    if first is None or last is None:
+        return min(len(idx) * dt, scenario.total_duration)
+    return min(float(last) - float(first) + dt, scenario.total_duration)
+
+
+def covers(seconds: float, scenario: Scenario) -> bool:
+    """Whether ``seconds`` of log cover the scenario (within :data:`COVERAGE_SLACK_S`)."""
+    return seconds >= scenario.total_duration - COVERAGE_SLACK_S
+
+
 def sim_result(
     data: RunLogData,
     cfg: Config,
@@ -199,11 +235,10 @@ def sim_result(
     the node, so ``align_to_first_imu`` drops the cycles before the first IMU reading.
     """
     dt = 1.0 / cfg.controller.rate_hz
-    idx = controlled_cycles(data) if align_to_first_imu else list(range(len(data.cycles)))
-    n = min(len(idx), max(1, round(scenario.total_duration / dt)))
+    idx = _cycle_indices(data, cfg, scenario, align_to_first_imu)
+    n = len(idx)
     if n == 0:
         raise ValueError("the daemon log has no control cycles")
-    idx = idx[:n]
     kind = scenario.vehicle
     corners: tuple[str, ...] = (corner,) if kind == "quarter" else CORNERS
     nc = len(corners)

@@ -42,6 +42,16 @@ class HilComparison:
     transitions: dict[str, list[dict[str, Any]]]
     offline: dict[str, SimResult] = field(default_factory=dict)
     plots: list[Path] = field(default_factory=list)
+    covered: dict[str, float] = field(default_factory=dict)
+    """Per controller: the scenario time its log covers [s] (the figures are of that only)."""
+
+    def short_logs(self) -> dict[str, float]:
+        """The controllers whose log does not cover the scenario, with the seconds it does."""
+        return {
+            name: secs
+            for name, secs in self.covered.items()
+            if not logread.covers(secs, self.scenario)
+        }
 
     def comparison(self) -> Comparison | None:
         """The ``sim compare`` view of the HIL results (None without a passive run)."""
@@ -68,6 +78,12 @@ class HilComparison:
         lines: list[str] = []
         how = "lockstep" if self.lockstep else "real time"
         lines.append(f"HIL on {self.bus} ({how}); metrics from the daemon's MCAP log")
+        for name, secs in self.short_logs().items():
+            lines.append(
+                f"WARNING: the {name} log covers only {secs:.1f} of "
+                f"{self.scenario.total_duration:g} s of the scenario: its figures are of that "
+                f"part only"
+            )
         cmp = self.comparison()
         if cmp is not None:
             lines.append(format_table(cmp))
@@ -155,6 +171,7 @@ class HilComparison:
                 "node": run.node,
                 "daemon": run.daemon,
                 "log_files": [str(p) for p in run.log_files],
+                "log_covers_s": self.covered.get(name),
             }
         return json.loads(json.dumps(data, default=_jsonable))
 
@@ -204,6 +221,7 @@ def run_scenario(
     runs: dict[str, HilRun] = {}
     results: dict[str, SimResult] = {}
     trans: dict[str, list[dict[str, Any]]] = {}
+    covered: dict[str, float] = {}
     for name in names:
         log_dir = out_dir / scenario.name / name
         _clear_logs(log_dir)
@@ -229,9 +247,12 @@ def run_scenario(
         results[name] = logread.sim_result(
             data, cfg, scenario, name, align_to_first_imu=not lockstep
         )
+        covered[name] = logread.covered_seconds(
+            data, cfg, scenario, align_to_first_imu=not lockstep
+        )
         if progress is not None:
             progress(f"{name}: done in {run.wall_time:.1f} s")
-    cmp = HilComparison(scenario, bus, lockstep, runs, results, trans)
+    cmp = HilComparison(scenario, bus, lockstep, runs, results, trans, covered=covered)
     if offline:
         from semiactive.hil_sim.simulate import simulate
 

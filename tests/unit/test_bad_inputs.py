@@ -947,3 +947,41 @@ def test_retention_makes_room_on_a_real_full_tmpfs_before_the_first_file(
     assert f"log retention deleted {old}" in err
     assert "FAILED" not in err and not old.exists()
     assert [p.name for p in small_tmpfs.iterdir() if p.name.endswith("-0001.mcap")]
+
+
+# ---- figures of a log that does not cover the run (issue 25 item 7) -------------------------
+
+
+def test_hil_run_says_how_much_of_the_scenario_a_short_log_covers_and_exits_1(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """On main a log cut short by a full disk (15.2 of 20 s) gave its figures with exit 0."""
+    from semiactive.hil import logread
+
+    real = logread.read_run
+
+    def cut_short(*args: object, **kw: object) -> logread.RunLogData:
+        data = real(*args, **kw)  # type: ignore[arg-type]
+        keep = len(data.cycles) * 6 // 10
+        data.cycles, data.wheel_load = data.cycles[:keep], data.wheel_load[:keep]
+        return data
+
+    monkeypatch.setattr(logread, "read_run", cut_short)
+    argv = ["hil", "run", "--scenario", "bump", "--controllers", "passive", "--lockstep"]
+    rc = main_within([*argv, "--duration", "1", "--no-plots", "--out", str(tmp_path)], 60)
+    out, err = capsys.readouterr()
+    assert rc == 1, err
+    assert "WARNING: the passive log covers only 0.6 of 1 s of the scenario" in out
+    assert "does not cover the 1 s scenario (passive 0.6 s" in err and "Traceback" not in err
+
+
+def test_a_log_that_covers_the_scenario_is_exit_0(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["hil", "run", "--scenario", "bump", "--controllers", "passive", "--lockstep"]
+    rc = main_within([*argv, "--duration", "0.5", "--no-plots", "--json", "--out", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    import json
+
+    assert json.loads(out)["runs"]["passive"]["log_covers_s"] == pytest.approx(0.5)

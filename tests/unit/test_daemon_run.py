@@ -633,3 +633,30 @@ def test_overload_message_only_when_the_rate_is_not_sustained() -> None:
     assert "SCHED_FIFO" in text
     other = overload_message(1000, 2000, 3000, 5.0, fifo=False)
     assert other is not None and "SCHED_FIFO" not in other
+
+
+def test_status_records_count_rejected_frames_live_as_the_exit_summary_does(cfg: Config) -> None:
+    """Issue 25 item 7: /status said ``frames_rejected: 0`` (filled only at exit) beside
+    ``rejections {"IMU:crc": 1994}``. At every status record the counter is the sum of the
+    rejections, and the last one agrees with the exit summary."""
+    from semiactive.recording import read_status
+
+    async def main() -> RunSummary:
+        async with running(cfg) as (daemon, feeder, finish):
+            for k in range(120):
+                if k % 3 == 0:  # an IMU frame with a damaged CRC byte
+                    msg = feeder.enc.encode(ImuSample(0.1, 0.0, 0.0))
+                    msg.data[0] ^= 0xFF
+                    feeder.bus.send(msg)
+                await feeder.step(k)
+            return await finish()
+
+    summary = run(main())
+    [path] = summary.log_files
+    statuses = list(read_status(path))
+    assert len(statuses) >= 2
+    for s in statuses:
+        assert s["frames_rejected"] == sum(s["rejections"].values()), s
+    assert statuses[-1]["frames_rejected"] > 0
+    assert summary.frames_rejected == sum(summary.rejections.values())
+    assert summary.frames_rejected >= statuses[-1]["frames_rejected"]
