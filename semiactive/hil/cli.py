@@ -261,7 +261,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     out: Path = output_dir(args.out)
     print(f"semiactive hil demo: {why}", file=sys.stderr)
     reports = []
-    status = 0
+    exit_status = 0
     t0 = time.monotonic()
     for name in ("rough", "bump"):
         path = resolve_scenario_path(name)
@@ -285,7 +285,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         print(cmp.format())
         print(flush=True)
         reports.append(cmp.as_json())
-        status = max(status, _coverage_status(cmp, scenario.total_duration))
+        exit_status = max(exit_status, _coverage_status(cmp, scenario.total_duration))
     summary = out / "summary.json"
     write_text_atomic(summary, json.dumps(reports, indent=2))
     logs = sorted(out.glob("*/*/*.mcap"))
@@ -303,4 +303,4 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(
         "  Python:     from semiactive.recording import read_cycles; next(read_cycles('FILE.mcap'))"
     )
-    return status
+    return exit_status

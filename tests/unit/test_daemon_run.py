@@ -642,7 +642,7 @@ def test_status_records_count_rejected_frames_live_as_the_exit_summary_does(cfg:
     from semiactive.recording import read_status
 
     async def main() -> RunSummary:
-        async with running(cfg) as (daemon, feeder, finish):
+        async with running(cfg) as (_daemon, feeder, finish):
             for k in range(120):
                 if k % 3 == 0:  # an IMU frame with a damaged CRC byte
                     msg = feeder.enc.encode(ImuSample(0.1, 0.0, 0.0))
