@@ -50,6 +50,11 @@ MAX_ROAD_POINTS = 20_000_000
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
+MAX_BUMP_HEIGHT_M = 0.5
+"""Largest bump or pothole [m]: a speed hump is 0.05-0.1 m, a kerb 0.15 m; at 1e6 m the
+sensor model overflowed (issue 25 item 6)."""
+MAX_SEED = 2**63 - 1
+"""Seeds are 0..2^63-1 (numpy's SeedSequence refuses a negative one with a traceback)."""
 
 
 class ScenarioError(ConfigError):
@@ -106,7 +111,9 @@ class BumpSegment(_Segment):
     """Level road with a cosine bump (Eq 2.28) across the chosen tracks."""
 
     kind: Literal["bump"]
-    height: float = Field(0.06, description="bump height [m] (negative: pothole)")
+    height: Annotated[float, Field(ge=-MAX_BUMP_HEIGHT_M, le=MAX_BUMP_HEIGHT_M)] = Field(
+        0.06, description="bump height [m] (negative: pothole)"
+    )
     bump_length: Positive = Field(1.5, description="bump length Lb along the road [m]")
     at: NonNegative = Field(0.0, description="bump start from the segment start [m]")
     tracks: Literal["both", "left", "right"] = "both"
@@ -182,7 +189,9 @@ class Scenario(_Strict):
     vehicle: Literal["quarter", "full"] = "quarter"
     speed: Positive = Field(description="forward speed [m/s]")
     duration: Positive | None = Field(None, description="simulated time [s] (default: the road)")
-    seed: int = Field(0, description="seed of the road and the sensor noise")
+    seed: Annotated[int, Field(ge=0, le=MAX_SEED)] = Field(
+        0, description="seed of the road and the sensor noise (numpy's SeedSequence: >= 0)"
+    )
     road: RoadSpec
     manoeuvres: list[Manoeuvre] = Field(default_factory=list)
     metrics: MetricsWindow = Field(default_factory=MetricsWindow)

@@ -89,9 +89,11 @@ def recording_config(path: Path, meta: Mapping[str, str], workdir: Path) -> Conf
         )
     try:
         data = json.loads(text)
+        cfg = parse_config(data, source=f"<recorded in {path.name}>")
+    except RecursionError:  # issue 25 item 6: a config_json nested 5000 deep
+        raise ReplayError(f"{path}: the recorded config is nested too deep to be one") from None
     except ValueError:
         raise ReplayError(f"{path}: the recorded config is not valid JSON") from None
-    cfg = parse_config(data, source=f"<recorded in {path.name}>")
     vehicle_updates: dict[str, Any] = {}
     updates: dict[str, Any] = {}
     if meta.get("damper_map_text"):

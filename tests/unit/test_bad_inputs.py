@@ -985,3 +985,55 @@ def test_a_log_that_covers_the_scenario_is_exit_0(
     import json
 
     assert json.loads(out)["runs"]["passive"]["log_covers_s"] == pytest.approx(0.5)
+
+
+# ---- tracebacks (issue 25 item 6) ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("argv", "edit", "words"),
+    [
+        (
+            ["sim", "run"],
+            ("seed: 1", "seed: -1"),
+            "seed: Input should be greater than or equal to 0",
+        ),
+        (["hil", "run", "--controllers", "passive", "--out", "o"], ("seed: 1", "seed: -1"), "seed"),
+        (["sim", "node", "--bus", "virtual"], ("seed: 1", "seed: -1"), "seed"),
+        (["sim", "run"], ("height: 0.06", "height: 1e6"), "bump.height: Input should be less"),
+    ],
+    ids=["sim run seed -1", "hil run seed -1", "sim node seed -1", "bump height 1e6"],
+)
+def test_scenario_values_that_raised_tracebacks(
+    argv: list[str],
+    edit: tuple[str, str],
+    words: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """On main: numpy's SeedSequence ValueError (seed -1) and an OverflowError in
+    sensors.measure (a bump 1e6 m high), as tracebacks."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.yaml").write_text(_bump(*edit))
+    rc = main_within([*argv, "--scenario", "s.yaml"], 30)
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err, err
+    assert len(err.strip().splitlines()) == 1 and words in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_replay_of_a_log_whose_config_json_is_nested_5000_deep(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """On main: RecursionError traceback in ``replay``."""
+    from semiactive.recording import McapRecorder, read_metadata
+
+    meta = dict(read_metadata(LOG))
+    meta["config_json"] = "[" * 5000 + "]" * 5000
+    rec = McapRecorder(tmp_path / "deep.mcap", meta)
+    rec.close()
+    rc = main_within(["replay", str(tmp_path / "deep.mcap")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err, err
+    assert "the recorded config is nested too deep" in err and len(err.strip().splitlines()) == 1
