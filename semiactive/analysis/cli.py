@@ -29,6 +29,10 @@ _UNIT = {"comfort": "m/s^2", "tire": "N"}
 
 MAX_FRONT_POINTS = 10_000
 """Most points of one Pareto front (each is an optimisation; more only exhausts memory)."""
+MAX_KPS = 1000
+"""Most ``--kp`` values one command takes (issue 25 item 5: 5000 gave a 9-hour progress bar)."""
+MAX_PARETO_OPTIMISATIONS = 50_000
+"""Most optimisations one ``analyze pareto`` runs (~0.08 s each here: about an hour)."""
 
 
 def _add_car_road(p: argparse.ArgumentParser) -> None:
@@ -79,6 +83,8 @@ def _parse_kps(text: str) -> list[float]:
         if not (math.isfinite(k) and k > 0.0):
             raise UserError(f"--kp values must be positive N/m, got {t!r}")
         out.append(k)
+    if len(out) > MAX_KPS:
+        raise UserError(f"--kp: {len(out)} values, more than {MAX_KPS}")
     return out
 
 
@@ -227,8 +233,17 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
         raise UserError(f"--points must be at least 2, got {args.points}")
     if args.points > MAX_FRONT_POINTS:
         raise UserError(f"--points must be at most {MAX_FRONT_POINTS}, got {args.points}")
+    cost = len(designs) * len(kps) * (args.points + 2)
+    how = f"{len(designs)} struts x {len(kps)} kp x ({args.points} points + 2 optima)"
+    if cost > MAX_PARETO_OPTIMISATIONS:
+        raise UserError(
+            f"{cost} optimisations ({how}), more than {MAX_PARETO_OPTIMISATIONS}: fewer --kp "
+            f"values, struts or --points"
+        )
     model = _model(args)
     out = output_dir(Path(args.out))
+    if not args.json:
+        print(f"analyze pareto: {cost} optimisations ({how})", file=sys.stderr)
     fronts = []
     with _progress(len(designs) * len(kps) * args.points, "pareto", args.json) as bar:
         for kp in kps:

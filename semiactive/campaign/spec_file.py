@@ -272,15 +272,21 @@ class SimulateJob(_Strict):
         axes = [axis_values(getattr(self.perturbation, n)) for n in names]
         return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*axes)]
 
+    def axis_sizes(self) -> dict[str, int]:
+        """How many values each axis has (a perturbation axis by its field name), counted
+        without building the product (issue 25 item 5: five axes of 1e6 passed one by one and
+        the 1e18-run product took 2.7 GB before a MemoryError)."""
+        sizes = {
+            name: len(axis_values(getattr(self, name)))
+            for name in ("scenario", "vehicle", "damper", "seed")
+        }
+        sizes["controller"] = len(self.controllers())
+        for name in PerturbationAxes.model_fields:
+            sizes[name] = len(axis_values(getattr(self.perturbation, name)))
+        return sizes
+
     def count(self) -> int:
-        return (
-            len(axis_values(self.scenario))
-            * len(axis_values(self.vehicle))
-            * len(axis_values(self.damper))
-            * len(self.controllers())
-            * len(axis_values(self.seed))
-            * len(self.perturbations())
-        )
+        return math.prod(self.axis_sizes().values())
 
 
 class FrontJob(_Strict):
@@ -320,6 +326,20 @@ class FrontJob(_Strict):
             return list(range(1, self.seeds + 1))
         return [int(v) for v in axis_values(self.seeds)]
 
+    def axis_sizes(self) -> dict[str, int]:
+        """Seeds and the runs per seed (passive settings and controllers), without building
+        the runs."""
+        from semiactive.hil_sim import front
+
+        n_seeds = self.seeds if isinstance(self.seeds, int) else len(axis_values(self.seeds))
+        currents = front.DEFAULT_CURRENTS if self.currents is None else axis_values(self.currents)
+        dampings = front.DEFAULT_DAMPINGS if self.dampings is None else axis_values(self.dampings)
+        ctls = front.DEFAULT_CONTROLLERS if self.controllers is None else self.controllers
+        return {"seeds": n_seeds, "runs per seed": len(currents) + len(dampings) + len(ctls)}
+
+    def count(self) -> int:
+        return math.prod(self.axis_sizes().values())
+
 
 Job = Annotated[SimulateJob | FrontJob, Field(discriminator="kind")]
 
@@ -355,7 +375,7 @@ class Campaign:
         return list(self.model.jobs)
 
     def job_counts(self) -> dict[str, int]:
-        return {job.name: len(job_specs(job)) for job in self.jobs}
+        return {job.name: job.count() for job in self.jobs}
 
     def count(self) -> int:
         return sum(self.job_counts().values())
@@ -491,10 +511,26 @@ def parse_campaign(data: Any, source: str = "<memory>", base: Path | None = None
     except ValidationError as err:
         raise ConfigError(_format_errors(source, err)) from None
     campaign = Campaign(model, source)
+    _check_size(campaign)  # before anything is built from the axes
     _check_references(campaign)
-    if campaign.count() > MAX_RUNS:
-        raise ConfigError(f"{source}: {campaign.count()} runs: more than {MAX_RUNS}")
     return campaign
+
+
+def _check_size(campaign: Campaign) -> None:
+    """At most :data:`MAX_RUNS` runs in all, counted from the axis sizes; the error says the
+    count and the axes it is the product of."""
+    total = 0
+    for k, job in enumerate(campaign.jobs):
+        n = job.count()
+        total += n
+        if n > MAX_RUNS:
+            axes = " x ".join(f"{name} {size}" for name, size in job.axis_sizes().items())
+            raise ConfigError(
+                f"{campaign.source}: jobs.{k} ({job.name}): {n:.3g} runs ({axes}), more than "
+                f"{MAX_RUNS}: shorten an axis"
+            )
+    if total > MAX_RUNS:
+        raise ConfigError(f"{campaign.source}: {total} runs in all: more than {MAX_RUNS}")
 
 
 def load_campaign(path: str | Path) -> Campaign:

@@ -1037,3 +1037,92 @@ def test_replay_of_a_log_whose_config_json_is_nested_5000_deep(
     err = capsys.readouterr().err
     assert rc == 2 and "Traceback" not in err, err
     assert "the recorded config is nested too deep" in err and len(err.strip().splitlines()) == 1
+
+
+# ---- unbounded expansion (issue 25 item 5) --------------------------------------------------
+
+HUGE_PERTURBATION = """
+    perturbation:
+      latency: {start: 0.0, stop: 0.999, step: 0.001}
+      noise_scale: {start: 1, stop: 1000}
+      sensor_rate_hz: {start: 1, stop: 1000}
+      sprung_mass_scale: {start: 0.01, stop: 10.0, step: 0.01}
+      map_scale: {start: 0.01, stop: 10.0, step: 0.01}
+"""
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "words"),
+    [
+        (
+            """    perturbation:
+      latency: [0.0, 0.005]          # s between sampling and actuation
+      noise_scale: [1, 10]           # x every sensor's noise rms
+      sensor_rate_hz: [null, 200]    # IMU and travel rate; null = 1 kHz
+""",
+            HUGE_PERTURBATION,
+            "jobs.1 (perturbed): 2.4e+16 runs (scenario 1 x vehicle 1 x damper 1 x seed 6 x "
+            "controller 4 x latency 1000 x noise_scale 1000",
+        ),
+        (
+            "    seeds: 6\n",
+            "    seeds: {start: 1, stop: 1000000}\n    currents: {start: 0, stop: 4.2, step: 1e-5}\n",
+            "jobs.0 (front-rough): 4.2e+11 runs (seeds 1000000 x runs per seed 420",
+        ),
+    ],
+    ids=["simulate product 2e16", "front 4e11"],
+)
+def test_a_campaign_product_is_bounded_before_it_is_built(
+    old: str,
+    new: str,
+    words: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """On main each axis passed the 1e6 limit and itertools.product took 2.7 GB in 24 s before
+    a MemoryError (here bounded by a 10 s deadline)."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "k.yaml").write_text(_campaign(old, new))
+    rc = main_within(["sim", "campaign", "plan", "k.yaml"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err, err
+    assert words in err and "more than 1000000" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (
+            ["analyze", "pareto", "--kp", ",".join(str(10_000 + k) for k in range(5000))],
+            "--kp: 5000 values, more than 1000",
+        ),
+        (
+            ["analyze", "pareto", "--kp", ",".join(str(10_000 + k) for k in range(900))],
+            "76500 optimisations (5 struts x 900 kp x (15 points + 2 optima)), more than 50000",
+        ),
+        (
+            ["analyze", "sweep", "--kp", ",".join(str(10_000 + k) for k in range(5000))],
+            "--kp: 5000 values, more than 1000",
+        ),
+    ],
+    ids=["pareto 5000 kp", "pareto 76500 optimisations", "sweep 5000 kp"],
+)
+def test_analyze_bounds_its_cost_before_starting(
+    argv: list[str], words: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """On main ``analyze pareto --kp`` with 5000 values started a 9-hour progress bar."""
+    rc = main_within([*argv, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert rc == 2 and words in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_analyze_pareto_says_its_cost_first(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc = main_within(
+        ["analyze", "pareto", "--struts", "Y1", "--points", "2", "--out", str(tmp_path)]
+    )
+    err = capsys.readouterr().err
+    assert rc == 0 and "analyze pareto: 4 optimisations (1 struts x 1 kp x (2 points" in err
