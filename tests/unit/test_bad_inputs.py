@@ -1066,7 +1066,8 @@ HUGE_PERTURBATION = """
         ),
         (
             "    seeds: 6\n",
-            "    seeds: {start: 1, stop: 1000000}\n    currents: {start: 0, stop: 4.2, step: 1e-5}\n",
+            "    seeds: {start: 1, stop: 1000000}\n"
+            "    currents: {start: 0, stop: 4.2, step: 1e-5}\n",
             "jobs.0 (front-rough): 4.2e+11 runs (seeds 1000000 x runs per seed 420",
         ),
     ],
