@@ -18,7 +18,7 @@ from semiactive.errors import UserError
 
 # (module, purpose) in the order they appear in --help.
 COMMAND_MODULES: tuple[str, ...] = (
-    "semiactive.daemon.cli",  # run
+    "semiactive.daemon.cli",  # run, config check
     "semiactive.hil_sim.cli",  # sim
     "semiactive.hil.cli",  # hil
     "semiactive.calibration.cli",  # calibrate
@@ -58,17 +58,6 @@ def _cmd_version(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_config_check(args: argparse.Namespace) -> int:
-    from semiactive.config import load_config
-
-    cfg = load_config(args.file)
-    print(
-        f"{args.file}: OK ({cfg.vehicle.name}, controller {cfg.controller.kind} "
-        f"at {cfg.controller.rate_hz:g} Hz, bus {cfg.bus.interface}:{cfg.bus.channel})"
-    )
-    return 0
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="semiactive",
@@ -80,14 +69,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("version", help="print the version")
     p.set_defaults(handler=_cmd_version)
-
-    cfg = sub.add_parser("config", help="vehicle/controller configuration files")
-    cfg_sub = cfg.add_subparsers(dest="config_command", metavar="ACTION", required=True)
-    chk = cfg_sub.add_parser(
-        "check", help="validate a config file and say what is wrong or that it is good"
-    )
-    chk.add_argument("file", help="YAML config file, e.g. config/sts.yaml")
-    chk.set_defaults(handler=_cmd_config_check)
 
     actions = {name: importlib.import_module(name).register(sub) for name in COMMAND_MODULES}
     for name, parent in COMMAND_EXTENSIONS:

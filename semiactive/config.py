@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from types import UnionType
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Union, get_args, get_origin
@@ -645,6 +646,100 @@ def amplifier_range(amp: AmplifierConfig, corner: CornerName) -> tuple[float, fl
     return max(0.0, ch.offset), min(amp.max_current, ch.gain + ch.offset)
 
 
+@dataclass(frozen=True)
+class PhysicalRange:
+    """The values a vehicle engineer would accept for one quantity (issue 25 item 8: a sprung
+    mass of 1e30 kg or a 1e308 A coil passed every check). Wide on purpose: a motorcycle's
+    corner to a lorry's, every damper technology; what is outside is a typo or a unit error."""
+
+    lo: float
+    hi: float
+    unit: str
+    why: str
+
+    def problem(self, value: float) -> str | None:
+        """None if ``value`` is in the range, else the message (the range, its unit, why)."""
+        if self.lo <= value <= self.hi:
+            return None
+        unit = f" {self.unit}" if self.unit else ""
+        return (
+            f"{value:g}{unit} is outside {self.lo:g}..{self.hi:g}{unit} ({self.why}; "
+            f'docs/daemon.md, "Physical ranges")'
+        )
+
+
+PHYSICAL_RANGES: dict[str, PhysicalRange] = {
+    # config keys ("*" = each corner); documented in docs/daemon.md, "Physical ranges" (a test
+    # checks the table there against this one)
+    "vehicle.corners.*.sprung_mass": PhysicalRange(
+        10.0, 5000.0, "kg", "the sprung mass on one corner, a motorcycle's to a lorry's"
+    ),
+    "vehicle.corners.*.unsprung_mass": PhysicalRange(
+        2.0, 1000.0, "kg", "a wheel, hub, brake and a share of the axle"
+    ),
+    "vehicle.corners.*.spring_stiffness": PhysicalRange(
+        1e3, 1e7, "N/m", "a suspension spring at the wheel"
+    ),
+    "vehicle.corners.*.tire_stiffness": PhysicalRange(
+        1e4, 1e8, "N/m", "a pneumatic tire's vertical stiffness"
+    ),
+    "vehicle.body.roll_inertia": PhysicalRange(1.0, 1e6, "kg m^2", "a road vehicle body"),
+    "vehicle.body.pitch_inertia": PhysicalRange(1.0, 1e7, "kg m^2", "a road vehicle body"),
+    "vehicle.body.cog_height": PhysicalRange(0.0, 5.0, "m", "above the ground"),
+    "amplifier.max_current": PhysicalRange(
+        0.01, 50.0, "A", "a damper coil driver; MR dampers take 0-5 A"
+    ),
+    "amplifier.coil_time_constant": PhysicalRange(1e-5, 1.0, "s", "a damper coil's L/R"),
+    "safety.current_ramp_rate": PhysicalRange(
+        0.01, 1e5, "A/s", "a coil current slew rate; 1e5 A/s is 4 A in 40 us"
+    ),
+    "controller.adaptive.rms_window": PhysicalRange(
+        0.001, 600.0, "s", "a running RMS of road and body motion"
+    ),
+    "logging.queue_size": PhysicalRange(
+        1, 10_000_000, "records", "10 s of a 1 kHz log is ~30 000 records; 1e7 is gigabytes"
+    ),
+    # simulation runs (semiactive.hil_sim.evaluate: sim front, campaigns) and analyze's car
+    "perturbation.latency": PhysicalRange(
+        0.0, 1.0, "s", "sampling to actuation; 1 s is ten body-mode periods"
+    ),
+    "perturbation.noise_scale": PhysicalRange(0.0, 1000.0, "x", "times every sensor's noise rms"),
+    "perturbation.sensor_rate_hz": PhysicalRange(
+        1.0, 100_000.0, "Hz", "an IMU's or a travel sensor's output rate"
+    ),
+    "run setting: current": PhysicalRange(0.0, 50.0, "A", "a damper coil current"),
+    "run setting: damping": PhysicalRange(1.0, 1e6, "N s/m", "a linear damper at the wheel"),
+    "run seed": PhysicalRange(0, 2**63 - 1, "", "numpy seeds are >= 0"),
+    "scenario bump height": PhysicalRange(
+        -0.5, 0.5, "m", "a speed hump is 0.05-0.1 m, a kerb 0.15 m; negative: a pothole"
+    ),
+    "analyze --ms": PhysicalRange(10.0, 5000.0, "kg", "quarter-car sprung mass"),
+    "analyze --mu": PhysicalRange(2.0, 1000.0, "kg", "quarter-car unsprung mass"),
+    "analyze --kt": PhysicalRange(1e4, 1e8, "N/m", "tire stiffness"),
+    "analyze --speed": PhysicalRange(0.1, 100.0, "m/s", "forward speed, up to 360 km/h"),
+}
+
+
+def range_problem(name: str, value: float) -> str | None:
+    """:meth:`PhysicalRange.problem` of the quantity ``name`` of :data:`PHYSICAL_RANGES`."""
+    return PHYSICAL_RANGES[name].problem(value)
+
+
+def _config_values(cfg: Config, key: str) -> list[tuple[str, float]]:
+    """(key path, value) of a :data:`PHYSICAL_RANGES` config key, ``*`` over the corners."""
+    head, _, tail = key.partition(".*.")
+    if tail:
+        corners = _get(cfg, head)
+        return [(f"{head}.{c}.{tail}", float(_get(corners[c], tail))) for c in corners]
+    return [(key, float(_get(cfg, key)))]
+
+
+def _get(obj: Any, dotted: str) -> Any:
+    for part in dotted.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
 def config_problems(cfg: Config) -> list[FieldProblem]:
     """Every cross-field rule ``cfg`` breaks (empty = consistent): physics, the control rate,
     the amplifier's range. What needs the DBC or this host (bus capacity, CPUs) is checked by
@@ -656,6 +751,17 @@ def config_problems(cfg: Config) -> list[FieldProblem]:
 
     def bad(field: str, message: str) -> None:
         out.append(FieldProblem(field, message))
+
+    # quantities first: a rule below computed from a sprung mass of 1e30 kg says nothing
+    for key in PHYSICAL_RANGES:
+        if key.split(".")[0] not in Config.model_fields:
+            continue  # a run's or a command's quantity, not a config key
+        for path, value in _config_values(cfg, key):
+            problem = range_problem(key, value)
+            if problem is not None:
+                bad(path, problem)
+    if out:
+        return out
 
     # geometry (ISO 8855: x forward, y left): a swapped corner flips the sign of roll/pitch
     c = cfg.vehicle.corners

@@ -88,8 +88,22 @@ def _parse_kps(text: str) -> list[float]:
     return out
 
 
+def _check_ranges(args: argparse.Namespace) -> None:
+    """The quarter car and road numbers a vehicle engineer would accept (issue 25 item 8:
+    ``--ms 1e-30`` ran): semiactive.config.PHYSICAL_RANGES."""
+    from semiactive.config import range_problem
+
+    for flag in ("ms", "mu", "kt", "speed"):
+        value = getattr(args, flag, None)
+        problem = None if value is None else range_problem(f"analyze --{flag}", value)
+        if problem is not None:
+            raise UserError(f"--{flag}: {problem}")
+
+
 def _road(args: argparse.Namespace) -> Road:
     from semiactive.analysis.quarter_car import Road
+
+    _check_ranges(args)
 
     if args.sg0 is not None:
         return Road(speed=args.speed, gd0=args.sg0)
@@ -99,6 +113,7 @@ def _road(args: argparse.Namespace) -> Road:
 def _car(args: argparse.Namespace) -> QuarterCar:
     from semiactive.analysis.quarter_car import QuarterCar
 
+    _check_ranges(args)
     return QuarterCar(args.ms, args.mu, args.kt)
 
 

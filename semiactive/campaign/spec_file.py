@@ -221,6 +221,12 @@ class PerturbationAxes(_Strict):
                 continue
             if not math.isfinite(v) or v < 0 or (strict and v == 0):
                 raise ValueError(f"must be {'>' if strict else '>='} 0 (got {v})")
+            if info.field_name in ("latency", "noise_scale", "sensor_rate_hz"):
+                from semiactive.config import range_problem
+
+                problem = range_problem(f"perturbation.{info.field_name}", v)
+                if problem is not None:
+                    raise ValueError(problem)
             scale = info.field_name in ("sprung_mass_scale", "map_scale")
             from semiactive.hil_sim.evaluate import MAX_SCALE
 
@@ -258,6 +264,13 @@ class SimulateJob(_Strict):
         for name in ("scenario", "vehicle", "damper", "controller", "seed"):
             if not axis_values(getattr(self, name)):
                 raise ValueError(f"{name}: empty list (the job would have no runs)")
+        from semiactive.config import range_problem
+
+        seeds = self.seed
+        lowest = seeds.start if isinstance(seeds, IntRange) else min(axis_values(seeds))
+        problem = range_problem("run seed", lowest)
+        if problem is not None:  # issue 25 item 8: every run failed and the campaign exited 0
+            raise FieldProblem("seed", problem)
         return self
 
     def controllers(self) -> list[tuple[str, float | None]]:

@@ -5,9 +5,13 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from semiactive.cli_args import positive_float
+
+if TYPE_CHECKING:
+    from semiactive.config import Config
 
 DEFAULT_CONFIG = "/etc/semiactive/vehicle.yaml"
 
@@ -95,12 +99,55 @@ def register(sub: Any) -> None:
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     p.set_defaults(handler=_cmd_run)
 
+    # `config check` is `run --check` (issue 25 item 11: 12 configs passed one and failed the
+    # other); it lives here because the check is building the Daemon
+    cfg = sub.add_parser("config", help="vehicle/controller configuration files")
+    cfg_sub = cfg.add_subparsers(dest="config_command", metavar="ACTION", required=True)
+    chk = cfg_sub.add_parser(
+        "check",
+        help="validate a config file and say what is wrong or that it is good",
+        description="The checks of `semiactive run --check --config FILE` (docs/daemon.md, "
+        '"What --check checks"): the file, its calibration, DBC and SecOC key, the bus '
+        "settings and this host's real-time set-up; the bus is not opened.",
+    )
+    chk.add_argument("file", help="YAML config file, e.g. config/sts.yaml")
+    chk.set_defaults(handler=_cmd_config_check)
+
+
+def check_config(cfg: Config, name: str, log_dir: str | None = None) -> int:
+    """``run --check`` and ``config check``: the very construction ``run`` does (calibration,
+    DBC, controllers, frame codec, health, bus link, the host checks of the real-time set-up)
+    and the log directory; only the bus is not opened and no log is started, so a config that
+    passes here starts. Prints the OK line; every problem is a UserError."""
+    from semiactive.daemon.daemon import Daemon, describe_secoc
+    from semiactive.daemon.sdnotify import SdNotifier
+
+    if cfg.logging.enabled:
+        from semiactive.daemon.logwriter import check_log_directory
+
+        where = Path(log_dir) if log_dir else Path(cfg.logging.directory)
+        check_log_directory(where, "--log-dir" if log_dir else "logging.directory")
+    loaded = Daemon(cfg, record=False, realtime=True, notifier=SdNotifier({})).loaded
+    print(
+        f"{name}: OK: vehicle {cfg.vehicle.name}, controller {cfg.controller.kind} "
+        f"at {cfg.controller.rate_hz:g} Hz (trigger {cfg.controller.trigger}), "
+        f"calibration {loaded.map_source}, DBC {loaded.dbc_source}, "
+        f"bus {cfg.bus.interface}:{cfg.bus.channel}, SecOC {describe_secoc(loaded)}"
+    )
+    return 0
+
+
+def _cmd_config_check(args: argparse.Namespace) -> int:
+    from semiactive.config import load_config
+
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    return check_config(load_config(args.file), args.file)
+
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from semiactive.config import load_config
     from semiactive.daemon.bus import parse_bus_override
-    from semiactive.daemon.daemon import Daemon, describe_secoc, run_cli
-    from semiactive.daemon.sdnotify import SdNotifier
+    from semiactive.daemon.daemon import run_cli
 
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
@@ -120,17 +167,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if updates:
         cfg = cfg.model_copy(update=updates)
     if args.check:
-        # the very construction `run` does (calibration, DBC, controllers, frame codec, health,
-        # bus link, the host checks of the real-time set-up); only the bus is not opened and
-        # no log is started, so a config that passes here starts
-        loaded = Daemon(cfg, record=False, realtime=True, notifier=SdNotifier({})).loaded
-        print(
-            f"{args.config}: OK: vehicle {cfg.vehicle.name}, controller {cfg.controller.kind} "
-            f"at {cfg.controller.rate_hz:g} Hz (trigger {cfg.controller.trigger}), "
-            f"calibration {loaded.map_source}, DBC {loaded.dbc_source}, "
-            f"bus {cfg.bus.interface}:{cfg.bus.channel}, SecOC {describe_secoc(loaded)}"
-        )
-        return 0
+        return check_config(cfg, args.config, args.log_dir)
     live = None
     if args.live is not None:
         from semiactive.daemon.live import LiveView, parse_address

@@ -201,6 +201,22 @@ def apply_retention(
     return deleted, problems
 
 
+def check_log_directory(directory: Path, what: str = "logging.directory") -> None:
+    """A log directory that exists must be a directory (issue 25 item 8: ``/dev/null`` passed
+    ``run --check`` and ``run`` said "File exists"); a missing one is created at start."""
+    from semiactive.errors import UserError
+    from semiactive.fileio import file_kind
+
+    try:
+        st = os.stat(directory)
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise UserError(f"{what} {directory}: {exc.strerror or exc}") from None
+    if not stat.S_ISDIR(st.st_mode):
+        raise UserError(f"{what} {directory}: is {file_kind(st.st_mode)}, expected a directory")
+
+
 class RunLog:
     """Queue + writer thread + rotation around :class:`~semiactive.recording.McapRecorder`.
 
@@ -289,6 +305,7 @@ class RunLog:
         read-only or failing is not: the log is :attr:`down` and the writer retries."""
         from semiactive.errors import UserError
 
+        check_log_directory(self.directory, "cannot write logs to")
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
             # before the first file: on a full disk it makes the room the file needs

@@ -35,7 +35,14 @@ from typing import Any, get_args
 import numpy as np
 
 from semiactive import __version__
-from semiactive.config import CORNERS, Config, ControllerConfig, builtin_config_path, load_config
+from semiactive.config import (
+    CORNERS,
+    Config,
+    ControllerConfig,
+    builtin_config_path,
+    load_config,
+    range_problem,
+)
 from semiactive.hil_sim.plant import DamperCharacteristic
 from semiactive.hil_sim.scenario import Scenario, load_scenario
 from semiactive.hil_sim.sensors import SensorConfig, StreamConfig
@@ -73,6 +80,11 @@ class Perturbation:
         rate = self.sensor_rate_hz
         if rate is not None and not (math.isfinite(rate) and rate > 0.0):
             raise ValueError(f"perturbation sensor_rate_hz must be > 0 Hz (got {rate})")
+        for name in ("latency", "noise_scale", "sensor_rate_hz"):
+            value = getattr(self, name)
+            problem = None if value is None else range_problem(f"perturbation.{name}", value)
+            if problem is not None:  # issue 25 item 8: a latency of 1e9 s, noise x1e300
+                raise ValueError(f"perturbation {name}: {problem}")
         for name in ("sprung_mass_scale", "map_scale"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -141,6 +153,14 @@ class RunSpec:
             raise ValueError(f"controller preset {self.controller!r} needs a setting ({needs})")
         if self.setting is not None and not math.isfinite(self.setting):
             raise ValueError(f"setting must be a finite number (got {self.setting})")
+        quantity = _SETTING_RANGE.get(self.controller)
+        if quantity is not None and self.setting is not None:
+            problem = range_problem(quantity, self.setting)
+            if problem is not None:  # issue 25 item 8: a constant current of 1e9 A
+                raise ValueError(f"{self.controller} setting: {problem}")
+        problem = range_problem("run seed", self.seed)
+        if problem is not None:  # a negative seed failed every run of a campaign, exit 0
+            raise ValueError(f"seed: {problem}")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -210,6 +230,12 @@ CONTROLLER_PRESETS: dict[str, Callable[[Config, float | None], Config]] = {
 }
 if "linear" in _CONTROLLER_KINDS:
     CONTROLLER_PRESETS["linear"] = _linear
+
+_SETTING_RANGE: dict[str, str] = {
+    "constant_current": "run setting: current",
+    "linear": "run setting: damping",
+}
+"""The :data:`semiactive.config.PHYSICAL_RANGES` quantity of a preset's setting."""
 
 _PRESET_SETTING: dict[str, str] = {
     "constant_current": "coil current [A]",

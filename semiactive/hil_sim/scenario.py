@@ -34,7 +34,13 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import ConfigDict, Field, ValidationError, model_validator
 
-from semiactive.config import ConfigError, StrictModel, _format_errors, load_yaml
+from semiactive.config import (
+    PHYSICAL_RANGES,
+    ConfigError,
+    StrictModel,
+    _format_errors,
+    load_yaml,
+)
 from semiactive.hil_sim.faults import Fault
 from semiactive.standards.iso8608 import ROAD_CLASSES
 
@@ -50,9 +56,9 @@ MAX_ROAD_POINTS = 20_000_000
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
-MAX_BUMP_HEIGHT_M = 0.5
-"""Largest bump or pothole [m]: a speed hump is 0.05-0.1 m, a kerb 0.15 m; at 1e6 m the
-sensor model overflowed (issue 25 item 6)."""
+MAX_BUMP_HEIGHT_M = PHYSICAL_RANGES["scenario bump height"].hi
+"""Largest bump or pothole [m] (semiactive.config.PHYSICAL_RANGES); at 1e6 m the sensor model
+overflowed (issue 25 item 6)."""
 MAX_SEED = 2**63 - 1
 """Seeds are 0..2^63-1 (numpy's SeedSequence refuses a negative one with a traceback)."""
 

@@ -1127,3 +1127,167 @@ def test_analyze_pareto_says_its_cost_first(
     )
     err = capsys.readouterr().err
     assert rc == 0 and "analyze pareto: 4 optimisations (1 struts x 1 kp x (2 points" in err
+
+
+# ---- physics no car has (issue 25 item 8) ---------------------------------------------------
+
+_FL = "fl: {sprung_mass: 493,"
+RANGE_CASES = [
+    # (id, argv, file name, file text, words of the error)
+    ("sprung mass 1e30", _sts(_FL, "fl: {sprung_mass: 1e30,"), "sprung_mass: 1e+30 kg is outside"),
+    ("max_current 1e308", _sts("max_current: 4.2", "max_current: 1e308"), "max_current: 1e+308 A"),
+    ("cog_height 1e300", _sts("cog_height: 0.55", "cog_height: 1e300"), "cog_height: 1e+300 m"),
+    (
+        "current_ramp_rate 1e9",
+        _sts("current_ramp_rate: 100.0", "current_ramp_rate: 1e9"),
+        "safety.current_ramp_rate: 1e+09 A/s is outside 0.01..100000 A/s",
+    ),
+    (
+        "rms_window 1e-30",
+        _sts("rms_window: 0.5 ", "rms_window: 1e-30 "),
+        "controller.adaptive.rms_window: 1e-30 s is outside",
+    ),
+    (
+        "queue_size 1e18",
+        _sts("queue_size: 100000", "queue_size: 1000000000000000000"),
+        "logging.queue_size: 1e+18 records is outside",
+    ),
+    (
+        "logging.directory /dev/null-like",
+        _sts("directory: /var/log/semiactive", "directory: zero"),
+        "logging.directory zero: is a character device, expected a directory",
+    ),
+]
+
+
+@pytest.mark.parametrize("command", [["run", "--check", "--config"], ["config", "check"]])
+@pytest.mark.parametrize(("name", "text", "words"), RANGE_CASES, ids=[c[0] for c in RANGE_CASES])
+def test_configs_no_car_has_are_refused_naming_the_range(
+    command: list[str],
+    name: str,
+    text: str,
+    words: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "c.yaml").write_text(text)
+    if "zero" in name or "/dev/null" in name:
+        make_special(tmp_path / "zero", "zero")
+    rc = main_within([*command, "c.yaml"])
+    err = capsys.readouterr().err
+    assert rc == 2 and words in err and len(err.strip().splitlines()) == 1, err
+    if "outside" in words:
+        assert 'docs/daemon.md, "Physical ranges"' in err
+
+
+CAMPAIGN_RANGE_CASES = [
+    (
+        "front currents 1e9 A",
+        _campaign("    seeds: 6\n", "    seeds: 6\n    currents: [1.0, 1e9]\n"),
+        "constant_current setting: 1e+09 A is outside 0..50 A",
+    ),
+    (
+        "latency 1e9 s",
+        _campaign("latency: [0.0, 0.005]", "latency: [0.0, 1e9]"),
+        "perturbation.latency: 1e+09 s is outside 0..1 s",
+    ),
+    (
+        "sensor rate 1e9 Hz",
+        _campaign("sensor_rate_hz: [null, 200]", "sensor_rate_hz: [null, 1e9]"),
+        "perturbation.sensor_rate_hz: 1e+09 Hz is outside",
+    ),
+    (
+        "noise x1e300",
+        _campaign("noise_scale: [1, 10]", "noise_scale: [1, 1e300]"),
+        "perturbation.noise_scale: 1e+300 x is outside",
+    ),
+    (
+        "seed -5",
+        _campaign("seed: {start: 1, stop: 6}", "seed: {start: -5, stop: 6}"),
+        "jobs.1.seed: -5 is outside 0..",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "words"), CAMPAIGN_RANGE_CASES, ids=[c[0] for c in CAMPAIGN_RANGE_CASES]
+)
+def test_campaigns_no_car_has_are_refused_before_any_run(
+    name: str,
+    text: str,
+    words: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """On main these planned and ran (a seed of -5 failed every run and the campaign exited 0)."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "k.yaml").write_text(text)
+    rc = main_within(["sim", "campaign", "plan", "k.yaml"])
+    err = capsys.readouterr().err
+    assert rc == 2 and words in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "words"),
+    [("--ms", "1e-30", "--ms: 1e-30 kg is outside 10..5000 kg"), ("--kt", "1e300", "--kt: 1e+300")],
+)
+def test_analyze_quarter_car_no_car_has(
+    flag: str, value: str, words: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc = main_within(["analyze", "sweep", flag, value, "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and words in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_physical_ranges_table_in_the_docs_is_the_code_s() -> None:
+    from semiactive.config import PHYSICAL_RANGES
+
+    doc = (ROOT / "docs" / "daemon.md").read_text()
+    section = doc.split("## Physical ranges", 1)[1].split("\n## ", 1)[0]
+    rows = {
+        cells[0].strip("` "): cells[1:]
+        for line in section.splitlines()
+        if line.startswith("| `")
+        for cells in [[c.strip() for c in line.strip("|").split("|")]]
+    }
+    assert set(rows) == set(PHYSICAL_RANGES)
+    for key, r in PHYSICAL_RANGES.items():
+        assert rows[key] == [f"{r.lo:g}", f"{r.hi:g}", r.unit, r.why], key
+
+
+# ---- config check is run --check (issue 25 item 11) -----------------------------------------
+
+CHECK_CASES = {
+    "missing DBC": _sts("dbc: builtin:semiactive", "dbc: nope.dbc"),
+    "missing damper map": _sts("damper_map: builtin:default", "damper_map: nope.yaml"),
+    "unknown bus interface": _sts("interface: socketcan", "interface: kvasr"),
+    "SecOC without a key": _sts("fd: false", "fd: true").replace(
+        "authenticate: []", "authenticate: [IMU]\n  key_file: nope.key"
+    ),
+    "good": STS_TEXT,
+}
+
+
+@pytest.mark.parametrize("name", list(CHECK_CASES))
+def test_config_check_is_run_check(
+    name: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """On main ``config check`` validated the schema and the cross-field rules only: a config
+    with a missing DBC, map or key, or an unknown bus interface passed it and failed
+    ``run --check``."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "c.yaml").write_text(CHECK_CASES[name])
+    results = []
+    for argv in (["config", "check", "c.yaml"], ["run", "--check", "--config", "c.yaml"]):
+        rc = main_within(argv)
+        out, err = capsys.readouterr()
+        results.append((rc, err.strip().splitlines()[-1:] if rc else out))
+    assert results[0] == results[1]
+    assert results[0][0] == (0 if name == "good" else 2)

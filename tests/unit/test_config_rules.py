@@ -60,7 +60,7 @@ RULES: list[tuple[str, str, Any, str, str]] = [
         "vehicle.corners.rr.unsprung_mass",
         0.01,
         "vehicle.corners.rr.unsprung_mass",
-        "wheel-hop mode at 890 Hz is not below Nyquist",
+        "0.01 kg is outside 2..1000 kg (a wheel, hub, brake",
     ),
     (
         "rate below the command timeout",
@@ -96,7 +96,7 @@ RULES: list[tuple[str, str, Any, str, str]] = [
         "controller.adaptive.rms_window",
         1e6,
         "controller.adaptive.rms_window",
-        "samples",
+        "1e+06 s is outside 0.001..600 s",
     ),
     (
         "on/off damping reversed",
@@ -289,14 +289,15 @@ def test_check_builds_what_run_builds(tmp_path: Path) -> None:
 def test_unsolvable_kalman_design_is_a_config_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """Each number plausible alone, the steady-state Riccati equation without a finite
-    solution: a one-line error naming the corner, not scipy's LinAlgError traceback."""
+    """The unsprung mass that made the steady-state Riccati equation unsolvable (scipy's
+    LinAlgError traceback before issue 14) is refused as outside the physical ranges first
+    (issue 25 item 8): one line naming the key, exit 2."""
     data = _with("controller.estimator.kind", "kalman")
     data["vehicle"]["corners"]["fl"]["unsprung_mass"] = 6.2e13
     rc, f = _check_file(tmp_path, data)
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1, err
-    assert f"{f}: vehicle.corners.fl: the adaptive controller with the kalman estimator" in err
+    assert f"{f}: vehicle.corners.fl.unsprung_mass: 6.2e+13 kg is outside 2..1000 kg" in err
 
 
 def test_unknown_bus_interface(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

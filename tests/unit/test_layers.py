@@ -29,7 +29,7 @@ ALLOWED: dict[str, set[str]] = {
     "errors": set(),
     "config": {"errors", "fileio"},
     "cli_args": {"errors"},
-    "cli": BASE | {"atomic"},
+    "cli": {"atomic", "errors"},
     "atomic": {"errors", "fileio"},
     "fileio": {"errors"},
     "standards": {"errors"},
