@@ -71,7 +71,7 @@ from semiactive.recording.records import (
     RecordedFrame,
     RecordingError,
 )
-from semiactive.recording.scan import ChannelInfo, McapScan
+from semiactive.recording.scan import METADATA_CRC_KEY, ChannelInfo, McapScan, metadata_crc
 from semiactive.recording.schemas import (
     TOPIC_CAN_RX,
     TOPIC_CAN_TX,
@@ -110,6 +110,9 @@ __all__ = [
 
 PROFILE = "semiactive"
 FORMAT_VERSION = "2"
+KNOWN_FORMAT_VERSIONS = ("1", "2")
+"""The ``format_version`` values this package reads; anything else is refused (issue 25 item
+10: replay ran a log claiming format 99 or ``abc``)."""
 """The format written by default: ``2`` Protobuf channels; ``1`` JSON (read, and written on
 request)."""
 
@@ -193,8 +196,9 @@ class McapRecorder:
         )
         self._writer.start(profile=PROFILE, library="semiactive")
         version = FORMAT_VERSION if encoding == "protobuf" else "1"
-        meta = {**(metadata or {}), "format_version": version}
-        self._writer.add_metadata("semiactive", {k: str(v) for k, v in meta.items()})
+        meta = {k: str(v) for k, v in {**(metadata or {}), "format_version": version}.items()}
+        meta[METADATA_CRC_KEY] = metadata_crc(meta)
+        self._writer.add_metadata("semiactive", meta)
         self._channels: dict[str, int] = {}
         if encoding == "protobuf":
             for topic, cls in schemas.MESSAGES.items():
@@ -783,9 +787,23 @@ def read_metadata(path: str | Path) -> dict[str, str]:
     _check_file(p)
     scan = McapScan(p)
     for _ in scan.messages():
-        if "semiactive" in scan.metadata:
+        if "semiactive" in scan.metadata or scan.metadata_damage:
             break
-    return dict(scan.metadata.get("semiactive", {}))
+    if scan.metadata_damage:
+        raise RecordingError(f"{p}: {scan.metadata_damage}: its config and inputs are not trusted")
+    meta = dict(scan.metadata.get("semiactive", {}))
+    version = meta.get("format_version")
+    if version is not None and version not in KNOWN_FORMAT_VERSIONS:
+        raise RecordingError(f"{p}: {_unknown_version(version)}")
+    meta.pop(METADATA_CRC_KEY, None)
+    return meta
+
+
+def _unknown_version(version: str) -> str:
+    return (
+        f"format_version {version!r} is not one this semiactive reads "
+        f"({', '.join(KNOWN_FORMAT_VERSIONS)}): a newer writer, or a damaged record"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -882,14 +900,22 @@ def inspect(path: str | Path) -> LogInspection:
     for info in scan.channels.values():
         counts.setdefault(info.topic, 0)
     meta = dict(scan.metadata.get("semiactive", {}))
-    damage = scan.damage
+    meta.pop(METADATA_CRC_KEY, None)
+    version = meta.get("format_version")
+    # the metadata is the config, map and DBC a replay runs: a damaged or unknown one is damage
+    meta_damage = scan.metadata_damage or (
+        _unknown_version(version)
+        if version is not None and version not in KNOWN_FORMAT_VERSIONS
+        else None
+    )
+    damage = scan.damage or meta_damage
     if damage is None and not scan.summary_present:
         damage = f"no summary (ends after byte {scan.readable_end})"
     return LogInspection(
         path=p,
         format_version=meta.get("format_version", ""),
         summary_present=scan.summary_present,
-        truncated=scan.damage is not None or bool(bad),
+        truncated=scan.damage is not None or bool(bad) or meta_damage is not None,
         bytes_total=scan.bytes_total,
         bytes_readable=scan.readable_end,
         channels=counts,

@@ -80,6 +80,22 @@ class ChannelInfo:
     schema_encoding: str
 
 
+METADATA_NAME = "semiactive"
+METADATA_CRC_KEY = "metadata_crc32"
+"""Key of the CRC-32 the writer puts into its metadata record (issue 25 item 10: MCAP has no
+CRC over a metadata record, and a bit flip in the recorded config was reported "complete")."""
+
+
+def metadata_crc(entries: dict[str, str]) -> str:
+    """The CRC-32 (8 hex digits) of a metadata map without its own CRC entry: of the UTF-8 of
+    its keys and values in sorted order, each NUL-terminated."""
+    crc = 0
+    for key in sorted(entries):
+        if key != METADATA_CRC_KEY:
+            crc = zlib.crc32(f"{key}\0{entries[key]}\0".encode(), crc)
+    return f"{crc:08x}"
+
+
 @dataclass
 class McapScan:
     """The state of one pass over a file (filled in as :meth:`messages` runs)."""
@@ -96,6 +112,9 @@ class McapScan:
     """The data section's end record was reached (the writer finished the file)."""
     summary_present: bool = False
     """A footer was read after the data section (the file was closed properly)."""
+    metadata_damage: str | None = None
+    """Why the ``semiactive`` metadata record was dropped (fails its CRC); None: it is whole
+    or has no CRC (recorded before issue 25)."""
     schemas: dict[int, tuple[str, str, bytes]] = field(default_factory=dict)
     channels: dict[int, ChannelInfo] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
@@ -199,7 +218,15 @@ class McapScan:
                     self._definition(op, buf, start, end)
                 elif op == OP_METADATA:
                     name, at = _string(buf, start, end)
-                    self.metadata[name] = _string_map(buf, at, end)[0]
+                    entries = _string_map(buf, at, end)[0]
+                    crc = entries.get(METADATA_CRC_KEY) if name == METADATA_NAME else None
+                    if crc is not None and crc != metadata_crc(entries):
+                        # the messages after it are still good: only this record is dropped
+                        self.metadata_damage = (
+                            f"the {name} metadata record at byte {pos} fails its CRC-32"
+                        )
+                    else:
+                        self.metadata[name] = entries
                 elif op == OP_MESSAGE_INDEX:
                     _check_message_index(buf, start, end)
                 elif op == OP_DATA_END:

@@ -1291,3 +1291,61 @@ def test_config_check_is_run_check(
         results.append((rc, err.strip().splitlines()[-1:] if rc else out))
     assert results[0] == results[1]
     assert results[0][0] == (0 if name == "good" else 2)
+
+
+# ---- metadata trusted (issue 25 item 10) ----------------------------------------------------
+
+
+def _recording(path: Path, **meta: str) -> Path:
+    from semiactive.recording import McapRecorder, read_metadata
+
+    rec = McapRecorder(path, {**read_metadata(LOG), **meta})
+    rec.close()
+    return path
+
+
+def test_a_bit_flip_in_the_metadata_record_is_damage_not_complete(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """On main ``log info`` said "complete" for 3 of 3 bit flips inside the metadata record
+    (MCAP has no CRC over it; the writer now puts one into it)."""
+    path = _recording(tmp_path / "r.mcap", vehicle="flip-me-vehicle")
+    data = bytearray(path.read_bytes())
+    at = data.index(b"flip-me-vehicle")
+    data[at] ^= 0x01  # "f" -> "g": still UTF-8, the lengths intact
+    path.write_bytes(bytes(data))
+    assert main_within(["log", "info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "DAMAGED: the semiactive metadata record at byte" in out and "fails its CRC-32" in out
+    assert "complete" not in out
+    rc = main_within(["replay", str(path)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "fails its CRC-32: its config and inputs are not trusted" in err, err
+
+
+def test_an_intact_recording_still_reads_complete(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _recording(tmp_path / "r.mcap")
+    assert main_within(["log", "info", str(path)]) == 0
+    assert "complete" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("version", ["99", "abc"])
+def test_an_unknown_format_version_is_refused(
+    version: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """On main ``replay`` accepted ``format_version`` 99 or ``abc``."""
+    import semiactive.recording as recording
+
+    monkeypatch.setattr(recording, "FORMAT_VERSION", version)
+    path = _recording(tmp_path / "r.mcap")
+    monkeypatch.undo()
+    rc = main_within(["replay", str(path)])
+    err = capsys.readouterr().err
+    assert rc == 2 and f"format_version '{version}' is not one this semiactive reads" in err, err
+    assert main_within(["log", "info", str(path)]) == 0
+    assert "DAMAGED: format_version" in capsys.readouterr().out

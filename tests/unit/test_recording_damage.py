@@ -221,7 +221,15 @@ def _check_damaged(path: Path, full: dict[str, Any]) -> None:
         read_metadata(path)
         info = inspect(path)
     except RecordingError as exc:
-        assert "not an MCAP file" in str(exc)  # the magic bytes were hit
+        # the magic bytes were hit, or the metadata record (its CRC-32 or format_version,
+        # issue 25 item 10: the config a replay would run is not trusted)
+        text = str(exc)
+        assert "not an MCAP file" in text or "metadata record" in text or "format_version" in text
+        assert "\n" not in text
+        if "not an MCAP file" in text:
+            return
+        info = inspect(path)
+        assert info.truncated and info.damage is not None
         return
     assert 0 <= info.bytes_readable <= info.bytes_total
     got = _all(path, True)
