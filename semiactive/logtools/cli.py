@@ -46,6 +46,11 @@ def register(sub: Any) -> None:
     )
     r.add_argument("--out", metavar="DIR", help="write replay.json, replay.txt, replay.png here")
     r.add_argument("--json", action="store_true", help="print the report as JSON")
+    r.add_argument(
+        "--allow-truncated",
+        action="store_true",
+        help="replay what a truncated recording (a killed daemon) holds instead of refusing it",
+    )
     r.set_defaults(handler=_cmd_replay)
 
     from semiactive.logtools.commands import register_log
@@ -61,7 +66,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     if out is not None and out.exists() and not out.is_dir():
         raise UserError(f"{out}: exists and is not a directory")
-    result = run_replay(args.log, args.config)
+    result = run_replay(args.log, args.config, allow_truncated=args.allow_truncated)
     rep = report(result)
     if out is not None:
         written = write_outputs(result, rep, out)

@@ -50,6 +50,7 @@ from semiactive.recording import (
     CycleRecord,
     RecordedFrame,
     RecordingError,
+    inspect,
     iter_mcap_json,
     read_cycles,
     read_events,
@@ -304,8 +305,12 @@ class ReplayResult:
         )
 
 
-def run_replay(path: str | Path, config_file: str | None = None) -> ReplayResult:
-    """Replay the recording at ``path`` with its own config (or ``config_file``)."""
+def run_replay(
+    path: str | Path, config_file: str | None = None, *, allow_truncated: bool = False
+) -> ReplayResult:
+    """Replay the recording at ``path`` with its own config (or ``config_file``);
+    ``allow_truncated``: what a cut-short file (a SIGKILLed daemon) holds up to its last
+    complete chunk (issue 25 item 12), with a note."""
     p = Path(path)
     meta = read_metadata(p)
     if not meta:
@@ -329,7 +334,8 @@ def run_replay(path: str | Path, config_file: str | None = None) -> ReplayResult
             f"this is part {meta['part']} of a rotated log: the controller starts afresh here, "
             "so the first cycles may differ (replay part 1 for an exact comparison)"
         )
-    reloads = [e for e in read_events(p) if e.get("kind") == "reload" and e.get("ok", True)]
+    events = read_events(p, allow_truncated=allow_truncated)
+    reloads = [e for e in events if e.get("kind") == "reload" and e.get("ok", True)]
     if reloads:
         notes.append(
             f"the calibration was reloaded {len(reloads)} time(s) during the recording; the "
@@ -340,7 +346,16 @@ def run_replay(path: str | Path, config_file: str | None = None) -> ReplayResult
     bus = _CaptureBus()
     daemon.start_offline(bus)
     try:
-        return _drive(p, config_file or "recorded in the log", cfg, daemon, sink, state, notes)
+        return _drive(
+            p,
+            config_file or "recorded in the log",
+            cfg,
+            daemon,
+            sink,
+            state,
+            _truncation_note(p, allow_truncated, notes),
+            allow_truncated,
+        )
     finally:
         bus.shutdown()
 
@@ -353,11 +368,12 @@ def _drive(
     sink: _Sink,
     state: dict[str, float],
     notes: list[str],
+    allow_truncated: bool = False,
 ) -> ReplayResult:
     cmp = Comparison()
-    recorded = read_cycles(p)
+    recorded = read_cycles(p, allow_truncated=allow_truncated)
     n_rec = n_new = 0
-    rec_tx = iter(read_frames(p, directions=["tx"]))
+    rec_tx = iter(read_frames(p, directions=["tx"], allow_truncated=allow_truncated))
     n_tx_rec = 0
     tx_seen = 0
 
@@ -395,7 +411,7 @@ def _drive(
         sink.tx.clear()
 
     if cfg.controller.trigger == "sync":
-        for fr in read_frames(p, directions=["rx"]):
+        for fr in read_frames(p, directions=["rx"], allow_truncated=allow_truncated):
             daemon.feed(fr.to_message())
             drain()
     else:
@@ -404,8 +420,8 @@ def _drive(
             "are taken from their log times (wall clock): a frame right at a validity limit "
             "may be judged differently"
         )
-        origin = _clock_origin(p)
-        records = iter_mcap_json(p, [TOPIC_CAN_RX, TOPIC_CYCLE])
+        origin = _clock_origin(p, allow_truncated)
+        records = iter_mcap_json(p, [TOPIC_CAN_RX, TOPIC_CYCLE], allow_truncated=allow_truncated)
         for kind, item in _interleave(records, origin):
             if kind == "frame":
                 assert isinstance(item, tuple)
@@ -506,9 +522,21 @@ def _interleave(
         yield "frame", (fr, receive_time(f_ns, math.inf))
 
 
-def _clock_origin(path: Path) -> int | None:
+def _truncation_note(path: Path, allow_truncated: bool, notes: list[str]) -> list[str]:
+    """``notes`` with one saying how much of a truncated file is replayed."""
+    if allow_truncated:
+        ins = inspect(path)
+        if ins.truncated or not ins.summary_present:
+            notes.append(
+                f"the recording is cut short ({ins.damage}): replayed up to its last complete "
+                f"chunk, {ins.bytes_readable} of {ins.bytes_total} bytes"
+            )
+    return notes
+
+
+def _clock_origin(path: Path, allow_truncated: bool = False) -> int | None:
     """The wall clock at the daemon clock's zero [ns] (the ``tick`` event), None if absent."""
-    for ev in read_events(path):
+    for ev in read_events(path, allow_truncated=allow_truncated):
         if ev.get("kind") == "tick" and ev.get("clock_origin_wall_ns") is not None:
             return int(ev["clock_origin_wall_ns"])
     return None

@@ -1349,3 +1349,21 @@ def test_an_unknown_format_version_is_refused(
     assert rc == 2 and f"format_version '{version}' is not one this semiactive reads" in err, err
     assert main_within(["log", "info", str(path)]) == 0
     assert "DAMAGED: format_version" in capsys.readouterr().out
+
+
+# ---- the smaller ones (issue 25 item 12) -----------------------------------------------------
+
+
+def test_replay_allow_truncated_replays_a_killed_drive(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """On main a SIGKILLed drive could not be replayed at all (no --allow-truncated)."""
+    cut = tmp_path / "killed.mcap"
+    blob = Path(LOG).read_bytes()
+    cut.write_bytes(blob[: len(blob) * 6 // 10])
+    assert main_within(["replay", str(cut)]) == 2
+    assert "truncated MCAP" in capsys.readouterr().err
+    rc = main_within(["replay", str(cut), "--allow-truncated"])
+    out, err = capsys.readouterr()
+    assert rc in (0, 1), err
+    assert "note: the recording is cut short" in out and "Traceback" not in err
