@@ -871,7 +871,14 @@ class Daemon:
                     outcome = self.runlog.set_fifo_priority(prio - 1)
                     self._event("realtime", f"realtime log writer thread: {outcome}")
             self._start_freshness()
-            self.link.open()
+            try:
+                self.link.open()
+            except UserError:
+                # a log of a run that never had a bus holds nothing but its start (issue 25
+                # item 12: three records per failed start, a log per restart of the unit)
+                if self.runlog is not None:
+                    self.runlog.discard()
+                raise
             self._publish_transitions(self.health.start())
             if handle_signals:
                 installed = self._install_signals(loop)

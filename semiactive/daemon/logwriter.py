@@ -651,6 +651,16 @@ class RunLog:
             )
         self.close_seconds = time.monotonic() - start
 
+    def discard(self) -> None:
+        """Close and delete this run's files: the run never started (its bus did not open),
+        so they hold nothing but their start records."""
+        self.close(timeout=0.0)
+        for path in self.files:
+            with contextlib.suppress(OSError):
+                path.unlink()
+                log.info("log %s removed: the run did not start", path)
+        self.files = []
+
     @property
     def dropped(self) -> int:
         """Records not written: queue full, after a write failure, after close(), or still

@@ -1367,3 +1367,15 @@ def test_replay_allow_truncated_replays_a_killed_drive(
     out, err = capsys.readouterr()
     assert rc in (0, 1), err
     assert "note: the recording is cut short" in out and "Traceback" not in err
+
+
+def test_a_bus_that_does_not_open_leaves_no_log(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """On main each failed start left a 3-record log (a log per restart of the unit)."""
+    logs = tmp_path / "logs"
+    argv = ["run", "--config", STS, "--bus", "kvaser:0", "--log-dir", str(logs)]
+    rc = main_within([*argv, "--duration", "0.1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "cannot open CAN bus kvaser:0" in err, err
+    assert not list(logs.glob("*.mcap"))
