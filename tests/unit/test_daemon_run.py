@@ -574,9 +574,8 @@ def test_a_bus_that_cannot_be_opened_is_a_clear_error(cfg: Config, tmp_path: Pat
 
     with pytest.raises(UserError, match="cannot open CAN bus socketcan:nosuch9"):
         run(main())
-    # The log file of the aborted start is still a complete MCAP file.
-    [path] = list((tmp_path / "logs").glob("*.mcap"))
-    assert [e["kind"] for e in read_events(path)][-1] == "stop"
+    # an aborted start leaves no log (issue 25 item 12: it held nothing but its start)
+    assert list((tmp_path / "logs").glob("*.mcap")) == []
 
 
 def test_disk_full_stops_logging_but_not_control(cfg: Config) -> None:
