@@ -411,6 +411,10 @@ class Daemon:
         self.warmup_cycles = math.ceil(cfg.safety.estimator_warmup * self.rate_hz - 1e-9)
         """Cycles after a controller reset whose outputs do not drive the currents."""
         self._warmup_left = 0
+        self._corner_warmup = [0] * len(CORNERS)
+        """Per corner: warm-up cycles left after that corner alone came back from failsafe
+        (DEGRADED -> ACTIVE; issue 25 item 12: its estimator had run on the bad input)."""
+        self._failsafe_before = [False] * len(CORNERS)
         self._last_cycle_t: float | None = None
         self._guard_logged = 0
         self.busmon = BusMonitor(
@@ -662,6 +666,8 @@ class Daemon:
                 # currents until it has settled (safety.estimator_warmup).
                 self.controller.reset()
                 self._warmup_left = self.warmup_cycles
+            else:
+                self._restart_recovered_corners()
             imu = inputs.imu
             try:
                 results = self.controller.step(
@@ -674,9 +680,14 @@ class Daemon:
         else:
             demanded = [self.cfg.safety.failsafe_current] * len(CORNERS)
         self._stepped_last = results is not None
-        settled = results is not None and self._warmup_left == 0
-        if results is not None and self._warmup_left > 0:
-            self._warmup_left -= 1
+        self._failsafe_before = list(self.health.corner_failsafe)
+        settled = [
+            results is not None and self._warmup_left == 0 and left == 0
+            for left in self._corner_warmup
+        ]
+        if results is not None:
+            self._warmup_left = max(0, self._warmup_left - 1)
+            self._corner_warmup = [max(0, left - 1) for left in self._corner_warmup]
         elapsed = t - self._last_cycle_t if self._last_cycle_t is not None else None
         self._last_cycle_t = t
         currents = self.health.currents(demanded, controlled=settled, elapsed=elapsed)
@@ -740,6 +751,18 @@ class Daemon:
                 self.runlog.cycle(record, t_ns)
             if self.live is not None:
                 self.live.cycle(record, t_ns)
+
+    def _restart_recovered_corners(self) -> None:
+        """A corner back from failsafe while control ran on (DEGRADED -> ACTIVE): its filters
+        ran on the input that was bad; restart them and warm them up like after a gap."""
+        pipelines = getattr(self.controller, "pipelines", None)
+        for i, (was, now) in enumerate(
+            zip(self._failsafe_before, self.health.corner_failsafe, strict=True)
+        ):
+            if was and not now:
+                if pipelines is not None:
+                    pipelines[i].reset()
+                self._corner_warmup[i] = self.warmup_cycles
 
     def _status_record(self) -> dict[str, Any]:
         """The ``/status`` record: the run's counters so far (at the status frame period)."""

@@ -354,17 +354,23 @@ class HealthMonitor:
         return out
 
     def currents(
-        self, demanded: Sequence[float], controlled: bool = True, elapsed: float | None = None
+        self,
+        demanded: Sequence[float],
+        controlled: bool | Sequence[bool] = True,
+        elapsed: float | None = None,
     ) -> list[float]:
         """Per-corner coil currents [A] to command this cycle (:class:`CurrentRamp`).
 
         A corner is under control when ``controlled`` (the control step ran and its estimator
-        has warmed up) and it is not failsafe; it gets its demand, the others
+        has warmed up; one flag, or one per corner) and it is not failsafe; it gets its demand, the others
         ``failsafe_current``, and a corner changing over ramps at ``current_ramp_rate``.
         ``elapsed`` [s]: time since the previous cycle (default ``dt``; the IMU trigger's
         backup cycles and late timer cycles come further apart), capped at the coil time
         constant (a larger step would make the coil slew faster than the rate)."""
-        sources = [controlled and not f for f in self.corner_failsafe]
+        per_corner = (
+            [controlled] * len(self.corner_failsafe) if isinstance(controlled, bool) else controlled
+        )
+        sources = [c and not f for c, f in zip(per_corner, self.corner_failsafe, strict=True)]
         step = None
         if elapsed is not None and math.isfinite(elapsed) and elapsed > 0.0:
             step = self.safety.current_ramp_rate * min(elapsed, self.max_step_time)

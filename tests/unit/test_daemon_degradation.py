@@ -267,3 +267,35 @@ def test_safe_duties_are_always_finite_duties(frame_io: FrameIO, currents: list[
     assert (problem is None) == fine
     if not fine:
         assert duties == frame_io.failsafe_duties
+
+
+def test_a_corner_back_from_degraded_warms_its_estimator_up_again(cfg: Config) -> None:
+    """Issue 25 item 12: when one corner came back (DEGRADED -> ACTIVE) its estimator, which
+    had run on the stuck travel, drove its current at once; now it restarts and holds the
+    failsafe current through safety.estimator_warmup, like all corners after a gap."""
+    warm = math.ceil(cfg.safety.estimator_warmup / DT - 1e-9)
+
+    async def main() -> Any:
+        async with running(cfg) as (_, feeder, finish):
+            for k in range(40):
+                await feeder.step(k)
+            feeder.frozen[2] = feeder.travel(39)[2]  # rl sticks
+            for k in range(40, 200):
+                await feeder.step(k)
+            del feeder.frozen[2]
+            for k in range(200, 320):
+                await feeder.step(k)
+            return await finish()
+
+    summary = run(main())
+    cycles = list(read_cycles(summary.log_files[0]))
+    modes = [c["mode"] for c in cycles]
+    back = next(
+        k for k in range(1, len(modes)) if modes[k - 1] == "DEGRADED" and modes[k] == "ACTIVE"
+    )
+    rl = [c["current"][2] for c in cycles]
+    assert rl[back - 1] == 2.0
+    assert all(i == 2.0 for i in rl[back : back + warm]), rl[back : back + warm]
+    assert any(i != 2.0 for i in rl[back + warm : back + warm + 60])  # then it is controlled
+    # the other corners were controlled throughout (not held at the failsafe current)
+    assert all(c["current"][0] != 2.0 for c in cycles[back - 5 : back + warm])
