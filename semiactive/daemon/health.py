@@ -362,8 +362,9 @@ class HealthMonitor:
         """Per-corner coil currents [A] to command this cycle (:class:`CurrentRamp`).
 
         A corner is under control when ``controlled`` (the control step ran and its estimator
-        has warmed up; one flag, or one per corner) and it is not failsafe; it gets its demand, the others
-        ``failsafe_current``, and a corner changing over ramps at ``current_ramp_rate``.
+        has warmed up; one flag, or one per corner) and it is not failsafe; it gets its
+        demand, the others ``failsafe_current``, and a corner changing over ramps at
+        ``current_ramp_rate``.
         ``elapsed`` [s]: time since the previous cycle (default ``dt``; the IMU trigger's
         backup cycles and late timer cycles come further apart), capped at the coil time
         constant (a larger step would make the coil slew faster than the rate)."""
