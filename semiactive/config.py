@@ -475,6 +475,12 @@ class SecurityConfig(_Strict):
         None,
         description="largest accepted freshness step [PDUs]; default the whole truncated range",
     )
+    resync_window: Annotated[int, Field(ge=1, le=65535)] | None = Field(
+        None,
+        description="accept a restarted sender (freshness back at 1) after 3 consecutive "
+        "authentic PDUs within its first this many [PDUs]; null: off (docs/security.md, "
+        "Restarts: a recorded sender start could then be replayed)",
+    )
 
     @field_validator("authenticate")
     @classmethod

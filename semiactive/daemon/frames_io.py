@@ -91,6 +91,7 @@ class FrameIO:
                 encoder=self.encoder,
                 receiver=self.receiver,
                 window=sec.acceptance_window,
+                resync_window=sec.resync_window,
             )
             self.authenticators = {n: a for n, a in authenticators.items() if n in sent_names}
         self.plausibility = TravelPlausibility(cfg.safety)

@@ -332,6 +332,7 @@ def secure_link(
     encoder: FrameEncoder | None = None,
     receiver: FrameReceiver | None = None,
     window: int | None = None,
+    resync_window: int | None = None,
 ) -> tuple[dict[str, Authenticator], dict[str, Verifier]]:
     """Authenticate messages ``names`` (their SecOC variants): the encoder sends them secured,
     the receiver accepts only verified secured frames of the ones it tracks. Returns the
@@ -344,7 +345,7 @@ def secure_link(
             authenticators[name] = Authenticator(layout, key)
             encoder.authenticate(authenticators[name])
         if receiver is not None and receiver.tracks(layout.authentic_id):
-            verifiers[name] = Verifier(layout, key, window=window)
+            verifiers[name] = Verifier(layout, key, window=window, resync_window=resync_window)
             receiver.require_authentication(verifiers[name])
     return authenticators, verifiers
 

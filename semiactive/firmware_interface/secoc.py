@@ -199,12 +199,26 @@ class Authenticator:
         return payload + truncated + self._mac.tag(payload, fv) + self._pad
 
 
+RESYNC_PDUS = 3
+"""Consecutive PDUs of a restarted sender that move a receiver with a resync window down."""
+
+
 class Verifier:
     """The receiving side of one secured message.
 
     ``freshness``: the full value of the last accepted PDU (0 at start: the sender's first PDU
     carries 1). ``window``: the largest accepted step above it [PDUs], 1..2**freshness_bits
     (default the whole truncated range: up to 2**bits - 1 PDUs may be lost in a row).
+
+    ``resync_window`` (None: off): the bounded acceptance of a *restarted sender* (issue 25
+    item 12). A sender without saved state starts again at freshness 1, below what this
+    receiver accepted before, and every PDU was refused until its counter passed the old value.
+    With a window of W PDUs, :data:`RESYNC_PDUS` consecutive PDUs (freshness n, n+1, ...)
+    whose MAC verifies with a full freshness of at most W -- the first W PDUs of a sender's
+    life -- move the receiver down to that value; the ones before the last are refused as
+    ``freshness`` meanwhile, and :attr:`resyncs` counts the moves. The cost, why it is off by
+    default: a recording of a sender's first W PDUs replayed after a restart is accepted too
+    (AUTOSAR's answer, a freshness sync message, needs the sender's side).
     """
 
     __slots__ = (
@@ -214,8 +228,11 @@ class Verifier:
         "_mac",
         "_n",
         "_period",
+        "_resync_run",
         "freshness",
         "layout",
+        "resync_window",
+        "resyncs",
         "window",
     )
 
@@ -226,8 +243,13 @@ class Verifier:
         *,
         freshness: int = 0,
         window: int | None = None,
+        resync_window: int | None = None,
     ) -> None:
         period = 1 << layout.freshness_bits
+        if resync_window is not None and not 1 <= resync_window < period:
+            raise ValueError(
+                f"{layout.name}: resync window must be 1..{period - 1} PDUs (got {resync_window})"
+            )
         window = period if window is None else window
         if not 1 <= window <= period:
             raise ValueError(
@@ -238,6 +260,9 @@ class Verifier:
         self.layout = layout
         self.freshness = freshness
         self.window = window
+        self.resync_window = resync_window
+        self.resyncs = 0
+        self._resync_run: tuple[int, int] = (0, 0)  # (last low freshness seen, run length)
         self._mac = _Mac(layout, key)
         self._bits = layout.freshness_bits
         self._period = period
@@ -265,5 +290,33 @@ class Verifier:
             return payload
         older = fv - self._period
         if older > 0 and hmac.compare_digest(self._mac.tag(payload, older), tag):
-            return SecOCFailure.FRESHNESS  # authentic, already passed: a replay
+            # authentic, already passed: a replay, or a restarted sender's first PDUs
+            return (
+                self._resync(payload, older)
+                if self._may_resync(older)
+                else (SecOCFailure.FRESHNESS)
+            )
+        if self._may_resync(truncated) and hmac.compare_digest(
+            self._mac.tag(payload, truncated), tag
+        ):
+            return self._resync(payload, truncated)
         return SecOCFailure.MAC
+
+    def _may_resync(self, low: int) -> bool:
+        """Whether an authentic PDU of full freshness ``low`` may be a restarted sender's:
+        within its first :attr:`resync_window` PDUs, below what was accepted."""
+        limit = self.resync_window
+        return limit is not None and 0 < low <= limit < self.freshness
+
+    def _resync(self, payload: bytes, low: int) -> bytes | SecOCFailure:
+        """An authentic PDU at ``low`` (see the class docstring): the third in sequence moves
+        the freshness down to it."""
+        last, run = self._resync_run
+        run = run + 1 if low == last + 1 else 1
+        self._resync_run = (low, run)
+        if run < RESYNC_PDUS:
+            return SecOCFailure.FRESHNESS  # authentic, not yet shown to be a restart
+        self.freshness = low
+        self.resyncs += 1
+        self._resync_run = (0, 0)
+        return payload

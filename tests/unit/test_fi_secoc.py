@@ -451,3 +451,64 @@ def test_random_frames_on_a_secured_receiver_count_every_rejection() -> None:
     assert sum(rx.rejections.values()) == s.rejected
     reasons = rx.rejections_by_reason()
     assert {RejectReason.MAC, RejectReason.FRESHNESS, RejectReason.DLC} <= set(reasons)
+
+
+# ---- a restarted sender: the bounded resynchronisation window (issue 25 item 12) ------------
+
+
+def test_without_a_resync_window_a_restarted_sender_is_refused_until_it_passes() -> None:
+    """The documented behaviour: a receiver whose saved freshness is 50 000 refuses a sender
+    that restarted at 1 (every PDU's MAC is checked at a value above 50 000)."""
+    rx = Verifier(IMU, KEY, freshness=50_000)
+    tx = Authenticator(IMU, KEY)
+    payload = bytes(IMU.authentic_length)
+    assert all(isinstance(rx.verify(tx.secure(payload)), SecOCFailure) for _ in range(100))
+    assert rx.freshness == 50_000
+
+
+def test_a_resync_window_accepts_a_restarted_sender_after_three_pdus_in_sequence() -> None:
+    rx = Verifier(IMU, KEY, freshness=50_000, resync_window=1000)
+    tx = Authenticator(IMU, KEY)
+    payload = bytes(range(IMU.authentic_length))
+    got = [rx.verify(tx.secure(payload)) for _ in range(5)]
+    assert got[:2] == [SecOCFailure.FRESHNESS] * 2  # authentic, not yet shown to be a restart
+    assert got[2:] == [payload] * 3
+    assert rx.freshness == 5 and rx.resyncs == 1
+
+
+def test_the_resync_window_is_bounded_and_keeps_replay_protection() -> None:
+    payload = bytes(IMU.authentic_length)
+    # a sender beyond the window (5000 PDUs into its life) is not a restart
+    rx = Verifier(IMU, KEY, freshness=50_000, resync_window=1000)
+    tx = Authenticator(IMU, KEY, freshness=5000)
+    assert all(isinstance(rx.verify(tx.secure(payload)), SecOCFailure) for _ in range(5))
+    assert rx.freshness == 50_000 and rx.resyncs == 0
+    # PDUs out of sequence (a replay of scattered recorded ones) never make a run of three
+    rx = Verifier(IMU, KEY, freshness=50_000, resync_window=1000)
+    tx = Authenticator(IMU, KEY)
+    pdus = [tx.secure(payload) for _ in range(10)]
+    for k in (0, 2, 4, 6, 8, 1, 3):
+        assert rx.verify(pdus[k]) == SecOCFailure.FRESHNESS
+    assert rx.freshness == 50_000
+    # after a resync the PDUs before it are replays again
+    for k in (7, 8, 9):
+        rx.verify(pdus[k])
+    assert rx.freshness == 10 and rx.verify(pdus[8]) == SecOCFailure.FRESHNESS
+    # forged PDUs are MAC failures, with or without the window
+    bad = bytearray(tx.secure(payload))
+    bad[-1] ^= 1
+    assert rx.verify(bytes(bad)) == SecOCFailure.MAC
+
+
+def test_the_config_resync_window_reaches_the_daemons_verifiers(tmp_path: Path) -> None:
+    from test_keystore import KEY_HEX, _config, _key_file
+
+    from semiactive.config import load_config
+    from semiactive.daemon.daemon import Daemon
+
+    _key_file(tmp_path, KEY_HEX.encode())
+    cfg = load_config(
+        _config(tmp_path, {"authenticate": ["IMU"], "key_file": "k.key", "resync_window": 500})
+    )
+    daemon = Daemon(cfg, record=False)
+    assert daemon.io.verifiers["IMU"].resync_window == 500
