@@ -1379,3 +1379,67 @@ def test_a_bus_that_does_not_open_leaves_no_log(
     err = capsys.readouterr().err
     assert rc == 2 and "cannot open CAN bus kvaser:0" in err, err
     assert not list(logs.glob("*.mcap"))
+
+
+# ---- special files as every other input (config, scenario, map, campaign, plan) --------------
+
+INPUTS: dict[str, list[str]] = {
+    # command -> argv with {} for the special file
+    "run --check --config": ["run", "--check", "--config", "{}"],
+    "config check": ["config", "check", "{}"],
+    "sim run --scenario": ["sim", "run", "--scenario", "{}.yaml"],
+    "sim run --config": ["sim", "run", "--scenario", "bump", "--config", "{}"],
+    "hil run --scenario": ["hil", "run", "--scenario", "{}.yaml", "--out", "o"],
+    "calibrate plot": ["calibrate", "plot", "{}", "--out", "o"],
+    "calibrate diff": ["calibrate", "diff", "{}", "builtin:default"],
+    "calibrate plan --config": ["calibrate", "plan", "--config", "{}", "-o", "p.yaml"],
+    "sim campaign plan": ["sim", "campaign", "plan", "{}"],
+    "analyze fallback --config": ["analyze", "fallback", "--config", "{}"],
+}
+
+
+@pytest.mark.parametrize("kind", list(KIND_WORDS))
+@pytest.mark.parametrize("command", list(INPUTS))
+def test_special_files_as_any_input_are_one_line_not_a_hang(
+    command: str,
+    kind: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    argv = INPUTS[command]
+    name = next(a for a in argv if "{}" in a).replace("{}", "special")
+    special = tmp_path / name
+    if kind == "dir":
+        special.mkdir()
+    else:
+        make_special(special, kind)
+    rc = main_within([a.replace("{}", "special") for a in argv])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert KIND_WORDS[kind] in lines[0] and name in lines[0], err
+    assert sorted(os.listdir(tmp_path)) == [name]
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["calibrate", "plan", "-o", "{}/plan.yaml"],
+        ["calibrate", "diff", "builtin:default", "builtin:default", "--out", "{}/plots"],
+        ["log", "export", LOG, "--format", "csv", "--out", "{}/drive.csv"],
+    ],
+    ids=["calibrate plan -o", "calibrate diff --out", "log export --out"],
+)
+def test_outputs_on_a_full_file_system_are_one_line_and_leave_nothing(
+    argv: list[str], small_tmpfs: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _fill(small_tmpfs, "filler")
+    rc = main_within([a.replace("{}", str(small_tmpfs)) for a in argv], 60)
+    err = capsys.readouterr().err
+    assert rc == 2 and "No space left on device" in err, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    left = sorted(p.name for p in small_tmpfs.rglob("*") if p.is_file())
+    assert left == ["filler"], left
