@@ -101,7 +101,7 @@ def refuse_special_target(target: str | Path) -> None:
         return
     raise OutputNotRegularError(
         f"{target}: is {file_kind(st.st_mode)}; refusing to replace a file that is not a "
-        f"regular file, choose a regular file name"
+        f"regular file, choose another path"
     )
 
 
