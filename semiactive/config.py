@@ -509,6 +509,17 @@ class LoggingConfig(_Strict):
         "then is dropped and counted, so stop stays well inside systemd's TimeoutStopSec",
     )
     enabled: bool = True
+    message_index: bool = Field(
+        True,
+        description="write MCAP message indexes: Foxglove's indexed reader needs them; false "
+        "makes a log ~40 % smaller and Foxglove then refuses it (docs/recording.md, Indexes)",
+    )
+    decoded: list[str] = Field(
+        default_factory=list,
+        description="DBC messages (e.g. AMPLIFIER_STATUS, WHEEL_LOAD, VEHICLE_SPEED) also "
+        "logged and served live decoded, as /can/decoded/<MESSAGE> with one field per signal "
+        "(physical value): what Foxglove plots (docs/recording.md)",
+    )
     # Retention (issue 14 item 9): ~2 GB per hour of driving, so without it the disk fills.
     # Applied at start and at each rotation; only files named like the daemon's own
     # (semiactive-YYYYmmddTHHMMSSZ-NNNN.mcap) that no process holds open are deleted, oldest

@@ -989,7 +989,9 @@ class Daemon:
             **recorded_inputs(self.cfg, self.loaded),
             "secoc": describe_secoc(self.loaded),
         }
-        self.runlog = RunLog(self.cfg.logging, meta, directory=self._log_dir)
+        self.runlog = RunLog(
+            self.cfg.logging, meta, directory=self._log_dir, database=self.loaded.database
+        )
         self.runlog.start()
         if self.runlog.down is not None:
             # a full or read-only log disk never keeps the car from being controlled

@@ -65,9 +65,10 @@ def register_log(sub: Any) -> None:
     e = acts.add_parser(
         "export",
         help="the frames of /can/rx and /can/tx as candump, asc, blf or csv",
-        description="Write the recorded frames (received and sent, in recorded order) with "
-        "python-can's writers: candump (candump -L text with R/T marks; canplayer replays "
-        "it), asc, blf (Vector) or csv. Written whole or not at all.",
+        description="Write the recorded frames (received and sent, each at its own time: the "
+        "bus timestamp, or a sent frame's log time; in time order) with python-can's "
+        "writers: candump (candump -L text with R/T marks; canplayer replays it), asc, blf "
+        "(Vector) or csv. Written whole or not at all.",
         epilog=_EXPORT_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -79,7 +80,8 @@ def register_log(sub: Any) -> None:
         "--can-channel",
         default=None,
         metavar="NAME",
-        help="interface name in candump lines (default: the recording's bus channel, or can0)",
+        help="interface name in candump lines, 1-15 characters as canplayer requires (default: "
+        "the recording's SocketCAN channel, or can0)",
     )
     e.add_argument(
         "--allow-truncated",
@@ -110,6 +112,18 @@ def register_log(sub: Any) -> None:
         help="print what a truncated recording holds instead of refusing it",
     )
     c.set_defaults(handler=_cmd_cat)
+
+    lay = acts.add_parser(
+        "layout",
+        help="write the Foxglove layout for the logs and the live view",
+        description="Write the Foxglove layout shipped in the package (Layouts -> Import from "
+        "file): commanded and measured coil currents, modes, accelerations, tire-force "
+        "estimate and wheel loads, alpha, rejections and faults, events. The measured "
+        "currents and wheel loads need logging.decoded: [AMPLIFIER_STATUS, WHEEL_LOAD].",
+    )
+    lay.add_argument("-o", "--out", metavar="FILE", help="output file (default or -: standard output)")
+    lay.add_argument("--force", action="store_true", help="replace an existing output file")
+    lay.set_defaults(handler=_cmd_layout)
 
 
 def _is_mcap(path: Path) -> bool:
@@ -370,13 +384,13 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from semiactive.logtools.export import export_file
+    from semiactive.logtools.export import default_channel, export_file
 
     src = Path(args.file)
     channel = args.can_channel
     if channel is None:
         bus = read_metadata(src).get("bus", "") if _is_mcap(src) else ""
-        channel = bus.partition(":")[2] or "can0"
+        channel = default_channel(bus)
     out, n = export_file(
         src,
         args.format,
@@ -489,6 +503,12 @@ def check_cat(path: Path, channels: Sequence[str], allow_truncated: bool) -> Non
     ins = inspect(path)
     known = set(ins.channels) | set(CHANNELS)
     unknown = [c for c in channels if c not in known or c not in CHANNELS]
+    present = [c for c in unknown if c in ins.channels]
+    if present:  # e.g. /can/decoded/*: read them with the mcap CLI or Foxglove
+        raise UserError(
+            f"{path}: log cat does not print {', '.join(present)} (it prints "
+            f"{', '.join(CHANNELS)}; `mcap cat --json --topics TOPIC` prints any channel)"
+        )
     if unknown:
         have = ", ".join(f"{k} ({n})" for k, n in sorted(ins.channels.items()))
         raise UserError(f"{path}: no channel {', '.join(unknown)} (channels: {have})")
@@ -513,4 +533,27 @@ def _cmd_cat(args: argparse.Namespace) -> int:
         allow_truncated=args.allow_truncated,
     ):
         out.write(line + "\n")
+    return 0
+
+
+# ---- layout ---------------------------------------------------------------------------------
+
+
+def _cmd_layout(args: argparse.Namespace) -> int:
+    from semiactive.atomic import write_text_atomic
+    from semiactive.logtools.layout import packaged_layout_path
+
+    text = packaged_layout_path().read_text(encoding="utf-8")
+    if args.out is None or args.out == "-":  # "-": standard output, as documented
+        sys.stdout.write(text)
+        return 0
+    out = Path(args.out)
+    if out.is_dir():
+        raise UserError(f"{out}: is a directory, expected a file name")
+    if out.exists() and not args.force:
+        raise UserError(f"{out}: exists (--force to replace it)")
+    if not out.parent.is_dir():
+        raise UserError(f"{out.parent}: directory does not exist")
+    write_text_atomic(out, text)
+    print(f"log layout: Foxglove layout -> {out} (Layouts -> Import from file)", file=sys.stderr)
     return 0

@@ -629,6 +629,9 @@ OUTPUT_COMMANDS: dict[tuple[str, str], list[str]] = {
     ("analyze pareto", "--out"): ["--points", "3"],
     ("replay", "--out"): [LOG],
     ("log export", "--out"): [LOG, "--format", "candump", "--force"],
+    ("log layout", "-o"): ["--force"],
+    ("sim suite", "--store"): ["--roads", "bump-0.04x1.0-20", "--seeds", "1"],
+    ("sim suite", "--out"): ["--roads", "bump-0.04x1.0-20", "--seeds", "1"],
 }
 
 
@@ -707,6 +710,16 @@ def test_the_atomic_writer_itself_refuses_a_non_regular_target(kind: str, tmp_pa
             write_text_atomic(path, "plot")
     assert _kind(target) == before and link.is_symlink()
     assert sorted(os.listdir(tmp_path)) == ["fig5_5.png", "link.png"]
+
+
+def test_standard_output_where_documented(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``log layout`` writes to standard output by default and with ``-o -`` (on main ``-o -``
+    wrote a file named ``-``); no other output option takes ``-``."""
+    monkeypatch.chdir(tmp_path)
+    assert main_within(["log", "layout", "-o", "-"]) == 0
+    assert capsys.readouterr().out.startswith("{") and os.listdir(tmp_path) == []
 
 
 def test_a_device_inside_an_output_directory_is_not_replaced(
