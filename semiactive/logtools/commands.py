@@ -121,7 +121,9 @@ def register_log(sub: Any) -> None:
         "estimate and wheel loads, alpha, rejections and faults, events. The measured "
         "currents and wheel loads need logging.decoded: [AMPLIFIER_STATUS, WHEEL_LOAD].",
     )
-    lay.add_argument("-o", "--out", metavar="FILE", help="output file (default or -: standard output)")
+    lay.add_argument(
+        "-o", "--out", metavar="FILE", help="output file (default or -: standard output)"
+    )
     lay.add_argument("--force", action="store_true", help="replace an existing output file")
     lay.set_defaults(handler=_cmd_layout)
 
