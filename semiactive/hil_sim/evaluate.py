@@ -238,6 +238,8 @@ class ScaledDamper:
     stateful (hysteretic) damper keeps advancing its own state."""
 
     def __init__(self, damper: DamperCharacteristic, scale: float) -> None:
+        self.scaled_damper = damper
+        """The damper whose force is scaled (the batched kernel reads its model)."""
         self._force = damper.force
         self.scale = float(scale)
         advance = getattr(damper, "advance", None)
@@ -293,11 +295,14 @@ def _sensor_config(p: Perturbation) -> SensorConfig:
     )
 
 
-def run_simulation(spec: RunSpec) -> SimResult:
-    """Simulate ``spec`` and return the time histories."""
-    cfg = load_spec_config(spec)
+def simulation_args(
+    spec: RunSpec, cfg: Config | None = None, scenario: Scenario | None = None
+) -> dict[str, Any]:
+    """The arguments of the ``simulate()`` call of ``spec`` (``cfg``/``scenario``: the spec's,
+    already loaded), as keywords (``cfg``, ``scenario``, ``vehicle``, ...)."""
+    cfg = cfg if cfg is not None else load_spec_config(spec)
     ctl_cfg = CONTROLLER_PRESETS[spec.controller](cfg, spec.setting)
-    scenario = spec_scenario(spec)
+    scenario = scenario if scenario is not None else spec_scenario(spec)
     p = spec.perturbation
     true_damper, dmap = _damper_pair(spec.damper, cfg)
     if p.map_scale != 1.0:
@@ -308,17 +313,23 @@ def run_simulation(spec: RunSpec) -> SimResult:
         true_damper = ScaledDamper(true_damper, p.map_scale)
     delay = round(p.latency * ctl_cfg.controller.rate_hz)
     corner = "fl" if spec.corner == "all" else spec.corner
-    return simulate(
-        ctl_cfg,
-        scenario,
-        spec.vehicle,  # type: ignore[arg-type]  # checked in RunSpec
-        corner=corner,
-        damper=true_damper,
-        damper_map=dmap,
-        sensor_config=_sensor_config(p),
-        actuation_delay=delay,
-        plant_cfg=_scaled_vehicle(cfg, p.sprung_mass_scale),
-    )
+    return {
+        "cfg": ctl_cfg,
+        "scenario": scenario,
+        "vehicle": spec.vehicle,
+        "corner": corner,
+        "damper": true_damper,
+        "damper_map": dmap,
+        "sensor_config": _sensor_config(p),
+        "actuation_delay": delay,
+        "plant_cfg": _scaled_vehicle(cfg, p.sprung_mass_scale),
+    }
+
+
+def run_simulation(spec: RunSpec) -> SimResult:
+    """Simulate ``spec`` and return the time histories."""
+    args = simulation_args(spec)
+    return simulate(args.pop("cfg"), args.pop("scenario"), **args)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -367,8 +378,11 @@ def result_metrics(res: SimResult, corner: str, window: tuple[float, float]) -> 
 def evaluate(spec: RunSpec) -> Row:
     """Run ``spec``; the row has the whole metrics window's figures and, for a road of several
     segments, ``seg{k}_<metric>`` per segment. A run that blows up gives NaN metrics."""
-    res = run_simulation(spec)
-    scenario = spec_scenario(spec)
+    return metrics_row(spec, run_simulation(spec), spec_scenario(spec))
+
+
+def metrics_row(spec: RunSpec, res: SimResult, scenario: Scenario) -> Row:
+    """The row of :func:`evaluate` from the run's histories ``res`` on ``scenario``."""
     row: Row = {}
     whole = result_metrics(res, spec.corner, scenario.metrics_window())
     row.update(whole)
