@@ -1,9 +1,12 @@
 """The campaign engine: runs as Dask tasks, results streamed into the Parquet table.
 
-Each run is one task ``execute(spec, task)`` (:mod:`.task`) submitted with the Dask key
-``semiactive-run-<spec.key()>``: the key is the content address of the run (its inputs and the
-package version), so a run already in the table is skipped and the same run is never computed
-twice. Runs are submitted in a bounded window (a few per worker thread) and consumed with
+Each run is a pure ``execute(spec, task)`` (:mod:`.task`), addressed by ``spec.key()``: the
+content address of the run (its inputs and the package version), so a run already in the table
+is skipped and the same run is never computed twice. Runs go to the workers in Dask tasks of
+several: runs with the same ``spec.batch_key()`` (same road, seed, car, damper, perturbation;
+a controller the batched simulator implements) as one batch of up to :data:`MAX_BATCH` that
+``semiactive.hil_sim.batch`` advances together, the others in chunks of up to
+:data:`MAX_CHUNK`; a task's Dask key is ``semiactive-run-`` and its runs' keys (hashed). Runs are submitted in a bounded window (a few per worker thread) and consumed with
 ``distributed.as_completed`` as they end, so neither the futures nor the results of a campaign
 of 10 000 runs are held by the client: each row goes to the :class:`~.store.StreamWriter` and is
 released.
@@ -43,6 +46,7 @@ from semiactive.campaign.task import (
     Row,
     Spec,
     Task,
+    batch_key,
     execute_chunk,
     failed_row,
     spec_columns,
@@ -72,6 +76,92 @@ def chunk_size(total: int | None, nthreads: int) -> int:
     if not total:
         return 1
     return max(1, min(MAX_CHUNK, total // (CHUNKS_PER_THREAD * max(nthreads, 1))))
+
+
+MAX_BATCH = 64
+"""Most runs of one batch key in one Dask task (see :func:`batch_size`)."""
+
+LOOKAHEAD = 4096
+"""Specs read ahead of the submissions to gather runs of the same batch key."""
+
+
+def batch_size(total: int | None, nthreads: int) -> int:
+    """Runs of one batch key per Dask task: the batched simulator runs them in one call, so a
+    batch costs Dask's fixed cost once; as :func:`chunk_size`, every thread still gets at
+    least 8 tasks, and a batch holds at most :data:`MAX_BATCH` runs."""
+    if not total:
+        return 1
+    return max(1, min(MAX_BATCH, total // (CHUNKS_PER_THREAD * max(nthreads, 1))))
+
+
+Item = tuple[str, str, Spec]
+"""(job, job kind, spec) of one run."""
+
+
+class TaskFeeder:
+    """Cuts the campaign's runs into Dask tasks: batches of one batch key (:func:`batch_key`),
+    up to ``batch`` runs, and chunks of up to ``chunk`` runs without a key.
+
+    Specs are read lazily, at most :data:`LOOKAHEAD` ahead of the submissions; ``accept(spec)``
+    says whether a run is to be run at all (new, not in the table)."""
+
+    def __init__(
+        self, items: Iterator[Item], chunk: int, batch: int, accept: Callable[[Spec], bool]
+    ) -> None:
+        self._it = items
+        self._chunk = chunk
+        self._batch = batch
+        self._accept = accept
+        self._pools: dict[str, list[Item]] = {}
+        self._loose: list[Item] = []
+        self._waiting = 0
+        self._exhausted = False
+
+    def _read_one(self) -> bool:
+        """The next run to do into a pool (or the keyless list); False at the end."""
+        while not self._exhausted:
+            nxt = next(self._it, None)
+            if nxt is None:
+                self._exhausted = True
+                break
+            if not self._accept(nxt[2]):
+                continue
+            bk = batch_key(nxt[2])
+            if bk is None:
+                self._loose.append(nxt)
+            else:
+                self._pools.setdefault(bk, []).append(nxt)
+            self._waiting += 1
+            return True
+        return False
+
+    def _take(self, items: list[Item], n: int) -> list[Item]:
+        out = items[:n]
+        del items[:n]
+        self._waiting -= len(out)
+        return out
+
+    def next_items(self) -> list[Item]:
+        """A full batch of one key, else a full chunk of keyless runs, else (at the end of the
+        specs, or with LOOKAHEAD runs waiting) what there is: keyless runs first, then the
+        largest batch. [] when every run has been handed out."""
+        pools = self._pools
+        while True:
+            for bk, pool in pools.items():
+                if len(pool) >= self._batch:
+                    items = self._take(pool, self._batch)
+                    if not pool:
+                        del pools[bk]
+                    return items
+            if len(self._loose) >= self._chunk:
+                return self._take(self._loose, self._chunk)
+            if self._waiting >= LOOKAHEAD or not self._read_one():
+                break
+        if self._loose:
+            return self._take(self._loose, self._chunk)
+        if pools:  # every pool is smaller than a batch here
+            return self._take(pools.pop(max(pools, key=lambda b: len(pools[b]))), self._batch)
+        return []
 
 
 CONNECT_TIMEOUT_S = 10.0
@@ -252,8 +342,8 @@ def stream_runs(
     """Run every ``(job, job kind, spec)`` not yet in ``out`` on ``client``; rows to ``out``.
 
     ``specs`` may be a generator (a campaign is expanded lazily); ``total`` is its length for
-    the progress bar and the chunk size (runs per Dask task: :func:`chunk_size`, or
-    ``chunk``). Keys already in the table are skipped (with ``retry_failed``, only the ``ok``
+    the progress bar and the task sizes (runs per Dask task: :func:`chunk_size` and
+    :func:`batch_size`, or ``chunk`` for both; :class:`TaskFeeder`). Keys already in the table are skipped (with ``retry_failed``, only the ``ok``
     ones). Returns the :class:`Summary`; a ``KeyboardInterrupt`` writes what has ended,
     cancels the runs in flight and propagates.
     """
@@ -271,28 +361,27 @@ def stream_runs(
     it = iter(specs)
 
     size = chunk or chunk_size(total, nthreads)
+    bsize = chunk or batch_size(total, nthreads)
     singles: list[tuple[str, str, Spec]] = []
     """runs of a chunk that lost its workers, resubmitted one per task"""
 
+    def accept(spec: Spec) -> bool:
+        """A run not seen before and not in the table (counted either way)."""
+        k = spec.key()
+        if k in seen:
+            return False
+        seen.add(k)
+        summary.total += 1
+        if k in done:
+            summary.skipped += 1
+            bar.update(1)
+            return False
+        return True
+
+    feeder = TaskFeeder(it, size, bsize, accept)
+
     def submit_one() -> bool:
-        items: list[tuple[str, str, Spec]] = []
-        if singles:
-            items.append(singles.pop())
-        while len(items) < size and not singles:
-            nxt = next(it, None)
-            if nxt is None:
-                break
-            job, kind, spec = nxt
-            k = spec.key()
-            if k in seen:
-                continue
-            seen.add(k)
-            summary.total += 1
-            if k in done:
-                summary.skipped += 1
-                bar.update(1)
-                continue
-            items.append((job, kind, spec))
+        items = [singles.pop()] if singles else feeder.next_items()
         if not items:
             return False
         # content-addressed: the key of a one-run task is the run's; a chunk's, its runs'

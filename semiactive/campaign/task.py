@@ -96,13 +96,25 @@ def execute(spec: Spec, task: Task | None = None, job: str = "", job_kind: str =
     """
     fn = task or default_task
     t0 = time.process_time()
+    outcome: Mapping[str, Any] | Exception
     try:
-        metrics = dict(fn(spec))
+        outcome = dict(fn(spec))
     except Exception as exc:  # any failure of one run is data, not a crash of the campaign
-        return failed_row(
-            spec, f"{type(exc).__name__}: {exc}", job, job_kind, time.process_time() - t0
-        )
-    cpu = time.process_time() - t0
+        outcome = exc
+    return outcome_row(spec, outcome, time.process_time() - t0, job, job_kind)
+
+
+def outcome_row(
+    spec: Spec,
+    outcome: Mapping[str, Any] | BaseException,
+    cpu_s: float,
+    job: str = "",
+    job_kind: str = "simulate",
+) -> Row:
+    """The row of one run from its metrics (or the exception it raised) and its CPU time."""
+    if isinstance(outcome, BaseException):
+        return failed_row(spec, f"{type(outcome).__name__}: {outcome}", job, job_kind, cpu_s)
+    metrics = dict(outcome)
     row = base_row(spec, job, job_kind)
     for name, value in metrics.items():
         row[f"metric_{name}" if name in RESERVED or name in row else name] = value
@@ -114,14 +126,33 @@ def execute(spec: Spec, task: Task | None = None, job: str = "", job_kind: str =
         )
     else:
         row.update(status=STATUS_OK, error="")
-    row["cpu_s"] = cpu
+    row["cpu_s"] = cpu_s
     return row
 
 
 def execute_chunk(items: list[tuple[str, str, Spec]], task: Task | None = None) -> list[Row]:
     """Several runs in one Dask task (``(job, job kind, spec)`` each), one row per run.
 
-    Each run is still the same pure ``execute(spec)``; grouping them only spreads Dask's fixed
-    cost per task (scheduling, messages, serialisation: a few ms of CPU here) over the runs.
+    With a ``task``, each run is the same pure ``execute(spec, task)``. With the default task
+    the runs go to ``semiactive.hil_sim.batch.evaluate_many``: the ones the compiled simulator
+    implements advance together in one batch (the engine groups runs that share their road,
+    car and perturbation: :func:`batch_key`), the others run one by one as ``evaluate``; a
+    run's metrics are the same either way. Grouping also spreads Dask's fixed cost per task
+    (scheduling, messages, serialisation: a few ms of CPU here) over the runs.
     """
-    return [execute(spec, task, job, kind) for job, kind, spec in items]
+    if task is not None:
+        return [execute(spec, task, job, kind) for job, kind, spec in items]
+    from semiactive.hil_sim.batch import evaluate_many
+
+    outcomes = evaluate_many([spec for _, _, spec in items])
+    return [
+        outcome_row(spec, outcome, cpu, job, kind)
+        for (job, kind, spec), (outcome, cpu) in zip(items, outcomes, strict=True)
+    ]
+
+
+def batch_key(spec: Spec) -> str | None:
+    """The spec's ``batch_key()`` if it has one: runs with the same key may share a batch of
+    the compiled simulator; None = the run goes alone (or with any others in a chunk)."""
+    fn = getattr(spec, "batch_key", None)
+    return fn() if callable(fn) else None

@@ -96,6 +96,10 @@ class BatchRun:
     sensor_config: SensorConfig | None = None
     actuation_delay: int = 0
     plant_cfg: Config | None = None
+    initial_displacement: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Kernel only (free-response checks): the plant starts displaced by (body heave [m], pitch,
+    roll [rad]) from equilibrium, at rest (the plants' ``set_state``); a quarter car takes the
+    heave as ``zs``. The reference ``simulate()`` has no such start, so such a run needs numba."""
 
     def resolved_cfg(self) -> Config:
         return with_controller(self.cfg, self.controller) if self.controller else self.cfg
@@ -138,6 +142,8 @@ def kernel_reason(run: BatchRun) -> str | None:
         return f"no kernel estimator {ctl.estimator.kind!r}"
     if run.actuation_delay < 0:
         return "negative actuation delay"  # the reference raises the error
+    if any(run.initial_displacement) and not numba_available():
+        return "an initial displacement needs the compiled kernel (numba)"
     if _true_damper(run.damper) is None:
         return f"no kernel model of the damper {type(run.damper).__name__}"
     return None
@@ -231,6 +237,7 @@ def _pack(run: BatchRun, road_cache: dict[tuple[Any, ...], Any]) -> _Packed:
         rp[L.RP_D_XH] = model._x_h
         rp[L.RP_D_Z0] = model.z
     rp[L.RP_D_SCALE] = scale
+    rp[L.RP_INIT_Z], rp[L.RP_INIT_THETA], rp[L.RP_INIT_PHI] = run.initial_displacement
     sensors = run.sensor_config or SensorConfig()
     for base, s in (
         (L.RP_S_ACCEL, sensors.accel),
@@ -374,7 +381,7 @@ def _run_kernel(packed: list[_Packed], channels: Sequence[str], body: bool) -> l
         if name in channels:
             slots[k] = int(np.max(slots)) + 1
     rec = np.zeros((nr, int(np.max(slots)) + 1, nmax, nc))
-    body_rec = np.zeros((nr, 3 if body else 0, nmax))
+    body_rec = np.zeros((nr, len(L.BODY_RECORDED) if body else 0, nmax))
     status = np.zeros(nr, dtype=np.int64)
     mv, minv, mcols, mcur, msizes, mimax = _stack_maps(maps)
     if kind == "quarter":
@@ -416,7 +423,7 @@ def _run_kernel(packed: list[_Packed], channels: Sequence[str], body: bool) -> l
         if "road" in channels:
             ch["road"] = np.array(p.road[:n], dtype=float)
         if body:
-            for i, name in enumerate(("heave_accel", "roll_rate", "pitch_rate")):
+            for i, name in enumerate(L.BODY_RECORDED):
                 ch[name] = body_rec[r, i, :n].copy()
             ch["long_accel"] = p.accel[:n, 0].copy()
             ch["lat_accel"] = p.accel[:n, 1].copy()
@@ -472,6 +479,8 @@ def _simulate_batch(
     road_cache: dict[tuple[Any, ...], Any] = {}
     for i, run in enumerate(runs):
         try:
+            if any(run.initial_displacement) and not kernel:
+                raise ValueError("an initial displacement needs the compiled kernel (numba)")
             if kernel and kernel_reason(run) is None:
                 p = _pack(run, road_cache)
                 groups[p.kind].append((i, p))

@@ -106,6 +106,9 @@ from semiactive.hil_sim.batch_layout import (
     RP_E_G2,
     RP_INV_MASS,
     RP_INV_PITCH,
+    RP_INIT_PHI,
+    RP_INIT_THETA,
+    RP_INIT_Z,
     RP_INV_ROLL,
     RP_MAP,
     RP_MH,
@@ -465,12 +468,12 @@ def run_quarter(
     status: np.ndarray,
 ) -> None:
     """Quarter-car runs: ``road[r, k, 0]`` the road height at ``k dt`` [m]; the histories go to
-    ``rec[r, slots[ch], k, 0]`` (channels with ``slots[ch] >= 0``) and, if ``body`` has three
-    rows, ``body[r, :, k]`` (heave accel, roll rate, pitch rate). ``status[r]`` = 1 when a
+    ``rec[r, slots[ch], k, 0]`` (channels with ``slots[ch] >= 0``) and, if ``body`` has four
+    rows, ``body[r, :, k]`` (batch_layout.BODY_RECORDED). ``status[r]`` = 1 when a
     current went NaN (the reference raises there)."""
     res = np.zeros(3)
     est = np.zeros(8)
-    record_body = body.shape[1] == 3
+    record_body = body.shape[1] == 4
     for r in range(run_params.shape[0]):
         rp = run_params[r]
         cp = corner_params[r, 0]
@@ -501,6 +504,20 @@ def run_quarter(
         fd = ft = fe = 0.0
         travel = rattle = 0.0
         in_contact = 1.0
+        if rp[RP_INIT_Z] != 0.0:  # QuarterCar.set_state(zs, 0, 0, 0): forces at that state
+            zs = rp[RP_INIT_Z]
+            fd = mr_force(rp, vs - vu, coil, z)
+            ft = -kt * (zu - zr_prev)
+            if ft < -fstat:
+                ft = -fstat
+            tr = zs - zu
+            if tr < stop_lo or tr > stop_hi:
+                fe = end_stop(tr, stop_c, stop_e, stop_k, stop_p)
+            fs = fd + fe - kp * tr
+            a_s = fs / ms
+            a_u = (ft - fs) / mu
+            travel = zs - zu
+            in_contact = 1.0 if ft > -fstat else 0.0
         # sensor readings and due times
         s_heave = 0.0
         s_travel = 0.0
@@ -535,6 +552,7 @@ def run_quarter(
                 body[r, 0, k] = a_s
                 body[r, 1, k] = 0.0
                 body[r, 2, k] = 0.0
+                body[r, 3, k] = vs
             if delay > 0:
                 commands[k % (delay + 1)] = command
                 command = commands[(k - delay) % (delay + 1)] if k >= delay else commands[0]
@@ -580,6 +598,98 @@ def run_quarter(
 
 
 @njit(cache=True)
+def full_substep(
+    rp: np.ndarray,
+    cps: np.ndarray,
+    bs: np.ndarray,
+    zu: np.ndarray,
+    vu: np.ndarray,
+    au: np.ndarray,
+    zr: np.ndarray,
+    coil: np.ndarray,
+    z: np.ndarray,
+    fd: np.ndarray,
+    ft: np.ndarray,
+    fe: np.ndarray,
+    h: float,
+    long_accel: float,
+    lat_accel: float,
+) -> None:
+    """FullCar._substep: one Verlet sub-step of ``h`` [s] with the velocity predictor for the
+    damper forces; ``bs`` = (z, vz, theta, vtheta, phi, vphi, z'', theta'', phi'')."""
+    hh = 0.5 * h * h
+    h2 = 0.5 * h
+    az, ath, aph = bs[6], bs[7], bs[8]
+    vz, vth, vph = bs[1], bs[3], bs[5]
+    zn = bs[0] + (h * vz + hh * az)
+    thn = bs[2] + (h * vth + hh * ath)
+    phn = bs[4] + (h * vph + hh * aph)
+    pz, pth, pph = vz + h * az, vth + h * ath, vph + h * aph
+    fsum = 0.0
+    my = 0.0
+    mx = 0.0
+    for c in range(4):
+        cp = cps[c]
+        xk, yk = cp[CP_X], cp[CP_Y]
+        v, a = vu[c], au[c]
+        zuk = zu[c] + (h * v + hh * a)
+        fdk = mr_force(rp, pz + yk * pph - xk * pth - (v + h * a), coil[c], z[c])
+        tr = zn + yk * phn - xk * thn - zuk
+        fek = 0.0
+        if tr < -cp[CP_STOP_COMP] or tr > cp[CP_STOP_EXT]:
+            fek = end_stop(
+                tr, cp[CP_STOP_COMP], cp[CP_STOP_EXT], cp[CP_STOP_STIFF], cp[CP_STOP_PROG]
+            )
+        fe[c] = fek
+        fs = fdk + fek - cp[CP_KP] * tr
+        ftk = cp[CP_KT] * (zr[c] - zuk)
+        if ftk < -cp[CP_FSTAT]:  # lift-off: the contact cannot pull
+            ftk = -cp[CP_FSTAT]
+        b = (ftk - fs) * cp[CP_INV_MU]
+        zu[c] = zuk
+        vu[c] = v + h2 * (a + b)
+        au[c] = b
+        fd[c] = fdk
+        ft[c] = ftk
+        fsum += fs
+        my -= xk * fs
+        mx += yk * fs
+    mh = rp[RP_MH]
+    bz = fsum * rp[RP_INV_MASS]
+    bth = (my - mh * long_accel) * rp[RP_INV_PITCH]
+    bph = (mx + mh * lat_accel) * rp[RP_INV_ROLL]
+    bs[0], bs[2], bs[4] = zn, thn, phn
+    bs[1] = vz + h2 * (az + bz)
+    bs[3] = vth + h2 * (ath + bth)
+    bs[5] = vph + h2 * (aph + bph)
+    bs[6], bs[7], bs[8] = bz, bth, bph
+
+
+@njit(cache=True, inline="always")
+def full_outputs(
+    cps: np.ndarray,
+    bs: np.ndarray,
+    zu: np.ndarray,
+    vu: np.ndarray,
+    ft: np.ndarray,
+    acc: np.ndarray,
+    trv: np.ndarray,
+    rat: np.ndarray,
+    con: np.ndarray,
+) -> None:
+    """FullCar._outputs: corner accelerations, travels, rattle velocities, contact."""
+    for c in range(4):
+        cp = cps[c]
+        x, y = cp[CP_X], cp[CP_Y]
+        acc[c] = bs[6] + y * bs[8] - x * bs[7]
+        trv[c] = bs[0] + y * bs[4] - x * bs[2] - zu[c]
+        rat[c] = bs[1] + y * bs[5] - x * bs[3] - vu[c]
+        con[c] = 1.0 if ft[c] > -cp[CP_FSTAT] else 0.0
+
+
+
+
+@njit(cache=True)
 def run_full(
     run_params: np.ndarray,
     corner_params: np.ndarray,
@@ -619,7 +729,8 @@ def run_full(
     command = np.zeros(4)
     drive = np.zeros(4)
     accels = np.zeros(4)
-    record_body = body.shape[1] == 3
+    bs = np.zeros(9)
+    record_body = body.shape[1] == 4
     for r in range(run_params.shape[0]):
         rp = run_params[r]
         cps = corner_params[r]
@@ -634,19 +745,12 @@ def run_full(
         amp_max = rp[RP_AMP_MAX]
         coil_g, coil_max = rp[RP_COIL_GAIN], rp[RP_COIL_MAX]
         hyst = rp[RP_D_XH] > 0.0
-        inv_mass, inv_pitch, inv_roll, mh = (
-            rp[RP_INV_MASS],
-            rp[RP_INV_PITCH],
-            rp[RP_INV_ROLL],
-            rp[RP_MH],
-        )
         a1, a2, g1 = rp[RP_E_A1], rp[RP_E_A2], rp[RP_E_G1]
         commands = np.zeros((delay + 1, 4))
         est[:, :] = 0.0
         pos = int(rp[RP_NOISE_START])
-        # FullCar.__init__
-        zb = vz = th = vth = ph = vph = 0.0
-        az = ath = aph = 0.0
+        # FullCar.__init__: bs = z vz theta vtheta phi vphi and the three accelerations
+        bs[:] = 0.0
         zu[:] = 0.0
         vu[:] = 0.0
         au[:] = 0.0
@@ -660,6 +764,11 @@ def run_full(
         trv[:] = 0.0
         rat[:] = 0.0
         con[:] = 1.0
+        if rp[RP_INIT_Z] != 0.0 or rp[RP_INIT_THETA] != 0.0 or rp[RP_INIT_PHI] != 0.0:
+            # FullCar.set_state: a sub-step of 0 s evaluates the forces at the state
+            bs[0], bs[2], bs[4] = rp[RP_INIT_Z], rp[RP_INIT_THETA], rp[RP_INIT_PHI]
+            full_substep(rp, cps, bs, zu, vu, au, zr_prev, coil, z, fd, ft, fe, 0.0, 0.0, 0.0)
+            full_outputs(cps, bs, zu, vu, ft, acc, trv, rat, con)
         # sensors and the body-rate differentiator (r1 r2 p1 p2, primed)
         s_heave = s_roll = s_pitch = 0.0
         s_travel[:] = 0.0
@@ -671,11 +780,11 @@ def run_full(
             # SensorSuite.update
             hit, nd_acc = stream_due(tk, nd_acc, rp[RP_S_ACCEL + SF_PERIOD])
             if hit:
-                s_heave, pos = measure(rp, RP_S_ACCEL, az, noise, pos)
+                s_heave, pos = measure(rp, RP_S_ACCEL, bs[6], noise, pos)
             hit, nd_gyro = stream_due(tk, nd_gyro, rp[RP_S_GYRO + SF_PERIOD])
             if hit:
-                s_roll, pos = measure(rp, RP_S_GYRO, vph, noise, pos)
-                s_pitch, pos = measure(rp, RP_S_GYRO, vth, noise, pos)
+                s_roll, pos = measure(rp, RP_S_GYRO, bs[5], noise, pos)
+                s_pitch, pos = measure(rp, RP_S_GYRO, bs[3], noise, pos)
             hit, nd_travel = stream_due(tk, nd_travel, rp[RP_S_TRAVEL + SF_PERIOD])
             if hit:
                 for c in range(4):
@@ -739,11 +848,12 @@ def run_full(
                     if sl >= 0:
                         rec[r, sl, k, c] = values[ch]
             if record_body:
-                body[r, 0, k] = az
-                body[r, 1, k] = vph
-                body[r, 2, k] = vth
+                body[r, 0, k] = bs[6]
+                body[r, 1, k] = bs[5]
+                body[r, 2, k] = bs[3]
+                body[r, 3, k] = bs[1]
             if delay > 0:
-                commands[k % (delay + 1)] = command
+                commands[k % (delay + 1), :] = command
                 src = (k - delay) % (delay + 1) if k >= delay else 0
                 for c in range(4):
                     command[c] = commands[src, c]
@@ -763,8 +873,6 @@ def run_full(
             long_accel = accel_inputs[r, k + 1, 0]
             lat_accel = accel_inputs[r, k + 1, 1]
             h = dt / nsub
-            hh = 0.5 * h * h
-            h2 = 0.5 * h
             for s in range(1, nsub + 1):
                 for c in range(4):
                     zr_end = road[r, k + 1, c]
@@ -772,62 +880,13 @@ def run_full(
                         zr[c] = zr_end
                     else:
                         zr[c] = zr_prev[c] + (zr_end - zr_prev[c]) * (s / nsub)
-                # FullCar._substep
-                zn = zb + (h * vz + hh * az)
-                thn = th + (h * vth + hh * ath)
-                phn = ph + (h * vph + hh * aph)
-                pz, pth, pph = vz + h * az, vth + h * ath, vph + h * aph
-                fsum = 0.0
-                my = 0.0
-                mx = 0.0
-                for c in range(4):
-                    cp = cps[c]
-                    xk, yk = cp[CP_X], cp[CP_Y]
-                    v, a = vu[c], au[c]
-                    zuk = zu[c] + (h * v + hh * a)
-                    fdk = mr_force(rp, pz + yk * pph - xk * pth - (v + h * a), coil[c], z[c])
-                    tr = zn + yk * phn - xk * thn - zuk
-                    fek = 0.0
-                    if tr < -cp[CP_STOP_COMP] or tr > cp[CP_STOP_EXT]:
-                        fek = end_stop(
-                            tr,
-                            cp[CP_STOP_COMP],
-                            cp[CP_STOP_EXT],
-                            cp[CP_STOP_STIFF],
-                            cp[CP_STOP_PROG],
-                        )
-                    fe[c] = fek
-                    fs = fdk + fek - cp[CP_KP] * tr
-                    ftk = cp[CP_KT] * (zr[c] - zuk)
-                    if ftk < -cp[CP_FSTAT]:
-                        ftk = -cp[CP_FSTAT]
-                    b = (ftk - fs) * cp[CP_INV_MU]
-                    zu[c] = zuk
-                    vu[c] = v + h2 * (a + b)
-                    au[c] = b
-                    fd[c] = fdk
-                    ft[c] = ftk
-                    fsum += fs
-                    my -= xk * fs
-                    mx += yk * fs
-                bz = fsum * inv_mass
-                bth = (my - mh * long_accel) * inv_pitch
-                bph = (mx + mh * lat_accel) * inv_roll
-                zb, th, ph = zn, thn, phn
-                vz = vz + h2 * (az + bz)
-                vth = vth + h2 * (ath + bth)
-                vph = vph + h2 * (aph + bph)
-                az, ath, aph = bz, bth, bph
+                full_substep(
+                    rp, cps, bs, zu, vu, au, zr, coil, z, fd, ft, fe, h, long_accel, lat_accel
+                )
             for c in range(4):
                 zr_prev[c] = road[r, k + 1, c]
             # FullCar._outputs, then the dampers' states
-            for c in range(4):
-                cp = cps[c]
-                x, y = cp[CP_X], cp[CP_Y]
-                acc[c] = az + y * aph - x * ath
-                trv[c] = zb + y * ph - x * th - zu[c]
-                rat[c] = vz + y * vph - x * vth - vu[c]
-                con[c] = 1.0 if ft[c] > -cp[CP_FSTAT] else 0.0
+            full_outputs(cps, bs, zu, vu, ft, acc, trv, rat, con)
             if hyst:
                 for c in range(4):
                     z[c] = hysteresis_advance(rp, z[c], rat[c], dt)

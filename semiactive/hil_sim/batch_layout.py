@@ -98,7 +98,10 @@ RP_CTL_P1 = 62
 RP_CTL_P2 = 63
 RP_CTL_P3 = 64
 RP_NOISE_START = 65  # first standard-normal number of the run in the flat noise array
-RP_SIZE = 66
+RP_INIT_Z = 66  # initial displacement (kernel only): body heave (quarter: zs) [m] ...
+RP_INIT_THETA = 67  # ... pitch [rad] (full car) ...
+RP_INIT_PHI = 68  # ... roll [rad] (full car); wheels at rest, the plant's set_state
+RP_SIZE = 69
 
 # --- corner_params columns ---------------------------------------------------------------------
 CP_X = 0  # plant corner x from the CoG [m]
@@ -135,6 +138,9 @@ CH_CURRENT_COMMAND = 8
 CH_FORCE_DEMAND = 9
 CH_TIRE_FORCE_ESTIMATE = 10
 N_KERNEL_CHANNELS = 11
+BODY_RECORDED: tuple[str, ...] = ("heave_accel", "roll_rate", "pitch_rate", "heave_velocity")
+"""Rows of the kernel's body record; ``heave_velocity`` (body z' [m/s], a quarter car's zs')
+is the kernel's own (energy checks), the others are simulate.BODY_CHANNELS'."""
 KERNEL_CHANNELS: tuple[str, ...] = (
     "sprung_accel",
     "tire_force",

@@ -155,6 +155,18 @@ class RunSpec:
             raise ValueError(f"unknown run spec keys: {', '.join(unknown)}")
         return cls(perturbation=Perturbation(**pert), **d)
 
+    def batch_key(self) -> str | None:
+        """Runs with the same key share a road, a seed, a car, a damper and a perturbation and
+        have a controller the batched simulator implements (:mod:`.batch`): a campaign sends
+        them to a worker together. None: a controller it lacks (the run goes alone)."""
+        from semiactive.hil_sim.batch_layout import CONTROLLER_IDS
+
+        if self.controller not in CONTROLLER_IDS:
+            return None
+        d = self.to_dict()
+        del d["controller"], d["setting"]
+        return json.dumps(d, sort_keys=True, default=str)
+
     def key(self) -> str:
         """sha256 of the canonical JSON of the spec and the package version."""
         text = json.dumps(
