@@ -414,17 +414,15 @@ def _run_kernel(packed: list[_Packed], channels: Sequence[str], body: bool) -> l
         ch: dict[str, FloatArray] = {}
         for k, name in enumerate(L.KERNEL_CHANNELS):
             if slots[k] >= 0 and name in CORNER_CHANNELS:
-                ch[name] = rec[r, slots[k], :n, :].copy()
+                ch[name] = rec[r, slots[k], :n, :]
         for name in _ZERO_CHANNELS:
             if name in channels:
                 ch[name] = np.zeros((n, nc))
-        if "tire_force_estimate" in channels:
-            ch["tire_force_estimate"] = rec[r, slots[L.CH_TIRE_FORCE_ESTIMATE], :n, :].copy()
         if "road" in channels:
             ch["road"] = np.array(p.road[:n], dtype=float)
         if body:
             for i, name in enumerate(L.BODY_RECORDED):
-                ch[name] = body_rec[r, i, :n].copy()
+                ch[name] = body_rec[r, i, :n]
             ch["long_accel"] = p.accel[:n, 0].copy()
             ch["lat_accel"] = p.accel[:n, 1].copy()
         out.append(
@@ -455,7 +453,9 @@ def simulate_batch(
 ) -> list[SimResult]:
     """``simulate()`` of every run, in order; the runs the kernel implements go through it
     together (``use_kernel`` None: when numba is installed). ``channels`` limits the recorded
-    corner channels (default: all of :data:`~.simulate.CORNER_CHANNELS` and the body ones)."""
+    corner channels (default: all of :data:`~.simulate.CORNER_CHANNELS` and the body ones,
+    with the kernel's ``heave_velocity``). The kernel's histories are views of one array per
+    call (each an ``(n, n_corners)`` C-contiguous block, as the reference's)."""
     results = _simulate_batch(runs, channels, use_kernel)
     out: list[SimResult] = []
     for r in results:

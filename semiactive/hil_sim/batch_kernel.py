@@ -134,16 +134,23 @@ NAN = math.nan
 
 
 @njit(cache=True, inline="always")
-def mr_force(rp: np.ndarray, v: float, i_coil: float, z: float) -> float:
-    """True damper force [N] (thesis sign) at rattle velocity ``v`` and coil current; ``z`` is
-    the hysteresis state (ignored without hysteresis): MRDamperCharacteristic.force /
-    HystereticMRDamper.force, times the map-scale perturbation."""
+def mr_current_terms(rp: np.ndarray, i_coil: float) -> tuple[float, float]:
+    """(Fy(i), c(i)) of MRDamperCharacteristic at the coil current: the current-dependent part
+    of the force, the same floats whenever the current is (so a step computes them once)."""
     i = i_coil if i_coil > 0.0 else 0.0
-    t = math.tanh(v / rp[RP_D_V0])
     fy = rp[RP_D_FY0] + rp[RP_D_FYS] * (1.0 - math.exp(-((i / rp[RP_D_ISAT]) ** rp[RP_D_POW]))) * rp[
         RP_D_NORM
     ]
-    c = rp[RP_D_C0] + rp[RP_D_CS] * i
+    return fy, rp[RP_D_C0] + rp[RP_D_CS] * i
+
+
+@njit(cache=True, inline="always")
+def mr_force(rp: np.ndarray, v: float, fy: float, c: float, z: float) -> float:
+    """True damper force [N] (thesis sign) at rattle velocity ``v`` with the current terms
+    ``fy``, ``c`` (:func:`mr_current_terms`); ``z`` is the hysteresis state (ignored without
+    hysteresis): MRDamperCharacteristic.force / HystereticMRDamper.force, times the map-scale
+    perturbation."""
+    t = math.tanh(v / rp[RP_D_V0])
     k = 1.0 - rp[RP_D_COMP] * (1.0 - t)
     if rp[RP_D_XH] > 0.0:
         f = -k * (fy * z + c * v)
@@ -501,12 +508,15 @@ def run_quarter(
         zr_prev = 0.0
         coil = 0.0
         z = rp[RP_D_Z0]
+        fy, cv = mr_current_terms(rp, coil)
+        last_i = coil
         fd = ft = fe = 0.0
         travel = rattle = 0.0
         in_contact = 1.0
         if rp[RP_INIT_Z] != 0.0:  # QuarterCar.set_state(zs, 0, 0, 0): forces at that state
             zs = rp[RP_INIT_Z]
-            fd = mr_force(rp, vs - vu, coil, z)
+            fy, cv = mr_current_terms(rp, coil)
+            fd = mr_force(rp, vs - vu, fy, cv, z)
             ft = -kt * (zu - zr_prev)
             if ft < -fstat:
                 ft = -fstat
@@ -563,7 +573,9 @@ def run_quarter(
             # QuarterCar.step: coil lag, then the Verlet sub-steps
             target = 0.0 if target < 0.0 else (coil_max if target > coil_max else target)
             coil = coil + (target - coil) * coil_g
-            i = coil
+            if coil != last_i:
+                fy, cv = mr_current_terms(rp, coil)
+                last_i = coil
             zr_end = road[r, k + 1, 0]
             h = dt / nsub
             hh = 0.5 * h * h
@@ -572,7 +584,7 @@ def run_quarter(
                 zs += h * vs + hh * a_s
                 zu += h * vu + hh * a_u
                 # QuarterCar._accels at the predicted velocities
-                fd = mr_force(rp, (vs + h * a_s) - (vu + h * a_u), i, z)
+                fd = mr_force(rp, (vs + h * a_s) - (vu + h * a_u), fy, cv, z)
                 ft = -kt * (zu - zr)
                 if ft < -fstat:
                     ft = -fstat
@@ -606,7 +618,7 @@ def full_substep(
     vu: np.ndarray,
     au: np.ndarray,
     zr: np.ndarray,
-    coil: np.ndarray,
+    fyc: np.ndarray,
     z: np.ndarray,
     fd: np.ndarray,
     ft: np.ndarray,
@@ -616,7 +628,8 @@ def full_substep(
     lat_accel: float,
 ) -> None:
     """FullCar._substep: one Verlet sub-step of ``h`` [s] with the velocity predictor for the
-    damper forces; ``bs`` = (z, vz, theta, vtheta, phi, vphi, z'', theta'', phi'')."""
+    damper forces; ``bs`` = (z, vz, theta, vtheta, phi, vphi, z'', theta'', phi''), ``fyc[c]``
+    the damper's current terms at the coil currents (:func:`mr_current_terms`)."""
     hh = 0.5 * h * h
     h2 = 0.5 * h
     az, ath, aph = bs[6], bs[7], bs[8]
@@ -633,7 +646,7 @@ def full_substep(
         xk, yk = cp[CP_X], cp[CP_Y]
         v, a = vu[c], au[c]
         zuk = zu[c] + (h * v + hh * a)
-        fdk = mr_force(rp, pz + yk * pph - xk * pth - (v + h * a), coil[c], z[c])
+        fdk = mr_force(rp, pz + yk * pph - xk * pth - (v + h * a), fyc[c, 0], fyc[c, 1], z[c])
         tr = zn + yk * phn - xk * thn - zuk
         fek = 0.0
         if tr < -cp[CP_STOP_COMP] or tr > cp[CP_STOP_EXT]:
@@ -727,7 +740,8 @@ def run_full(
     con = np.zeros(4)
     s_travel = np.zeros(4)
     command = np.zeros(4)
-    drive = np.zeros(4)
+    fyc = np.zeros((4, 2))
+    last_i = np.zeros(4)
     accels = np.zeros(4)
     bs = np.zeros(9)
     record_body = body.shape[1] == 4
@@ -757,6 +771,9 @@ def run_full(
         zr_prev[:] = 0.0
         coil[:] = 0.0
         z[:] = rp[RP_D_Z0]
+        for c in range(4):
+            fyc[c, 0], fyc[c, 1] = mr_current_terms(rp, 0.0)
+            last_i[c] = 0.0
         fd[:] = 0.0
         ft[:] = 0.0
         fe[:] = 0.0
@@ -767,7 +784,7 @@ def run_full(
         if rp[RP_INIT_Z] != 0.0 or rp[RP_INIT_THETA] != 0.0 or rp[RP_INIT_PHI] != 0.0:
             # FullCar.set_state: a sub-step of 0 s evaluates the forces at the state
             bs[0], bs[2], bs[4] = rp[RP_INIT_Z], rp[RP_INIT_THETA], rp[RP_INIT_PHI]
-            full_substep(rp, cps, bs, zu, vu, au, zr_prev, coil, z, fd, ft, fe, 0.0, 0.0, 0.0)
+            full_substep(rp, cps, bs, zu, vu, au, zr_prev, fyc, z, fd, ft, fe, 0.0, 0.0, 0.0)
             full_outputs(cps, bs, zu, vu, ft, acc, trv, rat, con)
         # sensors and the body-rate differentiator (r1 r2 p1 p2, primed)
         s_heave = s_roll = s_pitch = 0.0
@@ -866,7 +883,9 @@ def run_full(
                 # CoilLag.advance
                 target = 0.0 if target < 0.0 else (coil_max if target > coil_max else target)
                 coil[c] = coil[c] + (target - coil[c]) * coil_g
-                drive[c] = target
+                if coil[c] != last_i[c]:
+                    fyc[c, 0], fyc[c, 1] = mr_current_terms(rp, coil[c])
+                    last_i[c] = coil[c]
             if bad:
                 status[r] = 1
                 break
@@ -881,7 +900,7 @@ def run_full(
                     else:
                         zr[c] = zr_prev[c] + (zr_end - zr_prev[c]) * (s / nsub)
                 full_substep(
-                    rp, cps, bs, zu, vu, au, zr, coil, z, fd, ft, fe, h, long_accel, lat_accel
+                    rp, cps, bs, zu, vu, au, zr, fyc, z, fd, ft, fe, h, long_accel, lat_accel
                 )
             for c in range(4):
                 zr_prev[c] = road[r, k + 1, c]

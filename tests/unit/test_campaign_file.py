@@ -162,12 +162,15 @@ def test_plan_counts_runs_and_estimates_cpu_from_measured_speed(
 
 
 def test_the_daemon_import_path_does_not_import_dask_or_pyarrow() -> None:
-    # what `semiactive run` imports: the full parser (every command module), then the daemon
+    # what `semiactive run` imports: the full parser (every command module), then the daemon;
+    # nor the batched simulator and numba (the `sim` extra, issue 21)
     code = (
         "import sys, semiactive.cli as c; c.build_parser(); import semiactive.daemon.cli;"
         "import semiactive.campaign, semiactive.campaign.cli;"
         "print([m for m in ('dask', 'distributed', 'pyarrow', 'matplotlib', 'foxglove',"
-        " 'semiactive.daemon.live', 'semiactive.logtools.replay') if m in sys.modules])"
+        " 'semiactive.daemon.live', 'semiactive.logtools.replay', 'numba', 'llvmlite',"
+        " 'semiactive.hil_sim.batch', 'semiactive.hil_sim.batch_kernel',"
+        " 'semiactive.hil_sim.batch_layout') if m in sys.modules])"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], check=True, capture_output=True, text=True
