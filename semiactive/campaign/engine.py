@@ -6,7 +6,8 @@ is skipped and the same run is never computed twice. Runs go to the workers in D
 several: runs with the same ``spec.batch_key()`` (same road, seed, car, damper, perturbation;
 a controller the batched simulator implements) as one batch of up to :data:`MAX_BATCH` that
 ``semiactive.hil_sim.batch`` advances together, the others in chunks of up to
-:data:`MAX_CHUNK`; a task's Dask key is ``semiactive-run-`` and its runs' keys (hashed). Runs are submitted in a bounded window (a few per worker thread) and consumed with
+:data:`MAX_CHUNK`; a task's Dask key is ``semiactive-run-`` and its runs' keys (hashed).
+Runs are submitted in a bounded window (a few per worker thread) and consumed with
 ``distributed.as_completed`` as they end, so neither the futures nor the results of a campaign
 of 10 000 runs are held by the client: each row goes to the :class:`~.store.StreamWriter` and is
 released.
@@ -343,9 +344,9 @@ def stream_runs(
 
     ``specs`` may be a generator (a campaign is expanded lazily); ``total`` is its length for
     the progress bar and the task sizes (runs per Dask task: :func:`chunk_size` and
-    :func:`batch_size`, or ``chunk`` for both; :class:`TaskFeeder`). Keys already in the table are skipped (with ``retry_failed``, only the ``ok``
-    ones). Returns the :class:`Summary`; a ``KeyboardInterrupt`` writes what has ended,
-    cancels the runs in flight and propagates.
+    :func:`batch_size`, or ``chunk`` for both; :class:`TaskFeeder`). Keys already in the table
+    are skipped (with ``retry_failed``, only the ``ok`` ones). Returns the :class:`Summary`; a
+    ``KeyboardInterrupt`` writes what has ended, cancels the runs in flight and propagates.
     """
     from distributed import as_completed
 

@@ -123,7 +123,9 @@ class BatchRun:
 def _true_damper(damper: DamperCharacteristic | None) -> tuple[Any, float] | None:
     """(MR damper object, force scale) of the plant's damper, None if the kernel lacks it."""
     scale = 1.0
-    d: Any = damper if damper is not None else damper_variant(DEFAULT_DAMPER_VARIANT).characteristic()
+    d: Any = (
+        damper if damper is not None else damper_variant(DEFAULT_DAMPER_VARIANT).characteristic()
+    )
     inner = getattr(d, "scaled_damper", None)  # evaluate.ScaledDamper (map_scale)
     if inner is not None:
         scale = float(d.scale)
@@ -325,7 +327,7 @@ def _noise(seed: int, count: int) -> FloatArray:
     return np.concatenate(blocks) if blocks else np.zeros(0)
 
 
-def _stack_maps(maps: list[DamperMap]) -> tuple[FloatArray, ...]:
+def _stack_maps(maps: list[DamperMap]) -> tuple[npt.NDArray[Any], ...]:
     nv = max(len(m._vel) for m in maps)
     ncur = max(len(m._cur) for m in maps)
     vel = np.zeros((len(maps), nv))
@@ -561,8 +563,11 @@ def evaluate_many(specs: Sequence[Any]) -> list[tuple[Mapping[str, Any] | BaseEx
                 result = sim
             else:
                 try:
-                    result = ev.metrics_row(specs[i], sim, loaded[
-                        (specs[i].config, specs[i].scenario, specs[i].seed)][1])
+                    result = ev.metrics_row(
+                        specs[i],
+                        sim,
+                        loaded[(specs[i].config, specs[i].scenario, specs[i].seed)][1],
+                    )
                 except Exception as exc:
                     result = exc
             out[i] = (result, share + time.process_time() - t2)

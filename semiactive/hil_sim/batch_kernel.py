@@ -33,17 +33,6 @@ import numpy as np
 from numba import njit
 
 from semiactive.hil_sim.batch_layout import (
-    CH_COIL_CURRENT,
-    CH_CURRENT_COMMAND,
-    CH_DAMPER_FORCE,
-    CH_END_STOP_FORCE,
-    CH_FORCE_DEMAND,
-    CH_IN_CONTACT,
-    CH_RATTLE_VELOCITY,
-    CH_SPRUNG_ACCEL,
-    CH_TIRE_FORCE,
-    CH_TIRE_FORCE_ESTIMATE,
-    CH_TRAVEL,
     CP_AMP_GAIN,
     CP_AMP_OFFSET,
     CP_CTL_KP,
@@ -104,11 +93,11 @@ from semiactive.hil_sim.batch_layout import (
     RP_E_G0,
     RP_E_G1,
     RP_E_G2,
-    RP_INV_MASS,
-    RP_INV_PITCH,
     RP_INIT_PHI,
     RP_INIT_THETA,
     RP_INIT_Z,
+    RP_INV_MASS,
+    RP_INV_PITCH,
     RP_INV_ROLL,
     RP_MAP,
     RP_MH,
@@ -138,9 +127,10 @@ def mr_current_terms(rp: np.ndarray, i_coil: float) -> tuple[float, float]:
     """(Fy(i), c(i)) of MRDamperCharacteristic at the coil current: the current-dependent part
     of the force, the same floats whenever the current is (so a step computes them once)."""
     i = i_coil if i_coil > 0.0 else 0.0
-    fy = rp[RP_D_FY0] + rp[RP_D_FYS] * (1.0 - math.exp(-((i / rp[RP_D_ISAT]) ** rp[RP_D_POW]))) * rp[
-        RP_D_NORM
-    ]
+    fy = (
+        rp[RP_D_FY0]
+        + rp[RP_D_FYS] * (1.0 - math.exp(-((i / rp[RP_D_ISAT]) ** rp[RP_D_POW]))) * rp[RP_D_NORM]
+    )
     return fy, rp[RP_D_C0] + rp[RP_D_CS] * i
 
 
@@ -152,11 +142,9 @@ def mr_force(rp: np.ndarray, v: float, fy: float, c: float, z: float) -> float:
     perturbation."""
     t = math.tanh(v / rp[RP_D_V0])
     k = 1.0 - rp[RP_D_COMP] * (1.0 - t)
-    if rp[RP_D_XH] > 0.0:
-        f = -k * (fy * z + c * v)
-    else:
-        f = -k * (fy * t + c * v)
-    return rp[RP_D_SCALE] * f
+    # HystereticMRDamper: the yield state z in place of tanh(v / v0)
+    y = z if rp[RP_D_XH] > 0.0 else t
+    return rp[RP_D_SCALE] * (-k * (fy * y + c * v))
 
 
 @njit(cache=True, inline="always")
@@ -698,8 +686,6 @@ def full_outputs(
         trv[c] = bs[0] + y * bs[4] - x * bs[2] - zu[c]
         rat[c] = bs[1] + y * bs[5] - x * bs[3] - vu[c]
         con[c] = 1.0 if ft[c] > -cp[CP_FSTAT] else 0.0
-
-
 
 
 @njit(cache=True)

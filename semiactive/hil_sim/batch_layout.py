@@ -1,4 +1,4 @@
-"""Array layout shared by the batched kernel (:mod:`.batch_kernel`) and its front end (:mod:`.batch`).
+"""Array layout shared by the batched kernel (:mod:`.batch_kernel`) and its front end.
 
 The kernel takes every run's numbers as rows of two float arrays: ``run_params[r, RP_*]``
 (scalars of run ``r``) and ``corner_params[r, c, CP_*]`` (corner ``c`` of run ``r``). This module

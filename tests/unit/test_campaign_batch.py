@@ -64,7 +64,9 @@ def _front(scenario: Path) -> list[RunSpec]:
             common: dict[str, Any] = dict(
                 scenario=str(scenario), vehicle=vehicle, damper="default", seed=seed
             )
-            specs += [RunSpec(**common, controller="constant_current", setting=i) for i in (0.3, 2.0)]
+            specs += [
+                RunSpec(**common, controller="constant_current", setting=i) for i in (0.3, 2.0)
+            ]
             specs += [RunSpec(**common, controller="linear", setting=c) for c in (800.0, 2500.0)]
             specs += [RunSpec(**common, controller="skyhook", setting=None)]
             specs += [RunSpec(**common, controller="adaptive", setting=None)]  # not batched

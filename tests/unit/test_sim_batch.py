@@ -11,6 +11,7 @@ API runs the reference per run.
 from __future__ import annotations
 
 import math
+
 import numpy as np
 import pytest
 
@@ -121,9 +122,7 @@ PERTURBATIONS = [
 
 @needs_numba
 @pytest.mark.parametrize("vehicle", ["quarter", "full"])
-def test_the_kernel_equals_the_reference_under_perturbations(
-    cfg: Config, vehicle: str
-) -> None:
+def test_the_kernel_equals_the_reference_under_perturbations(cfg: Config, vehicle: str) -> None:
     scenario = load_scenario("bump")
     for p in PERTURBATIONS:
         for controller, setting in (("linear", 1800.0), ("skyhook_add", None)):
@@ -271,9 +270,8 @@ def test_a_free_car_loses_exactly_the_energy_its_damper_dissipates(
         mass = sum(c.sprung_mass for c in corners)
         body_ke = 0.5 * (mass * vz**2 + body.pitch_inertia * vth**2 + body.roll_inertia * vph**2)
     unsprung_v = sprung_v - rattle
-    energy = (
-        body_ke
-        + np.sum(0.5 * mu * unsprung_v**2 + 0.5 * kp * travel**2 + 0.5 * ft**2 / kt, axis=1)
+    energy = body_ke + np.sum(
+        0.5 * mu * unsprung_v**2 + 0.5 * kp * travel**2 + 0.5 * ft**2 / kt, axis=1
     )
     power = np.sum(ch["damper_force"] * rattle, axis=1)  # <= 0: the damper takes energy out
     work = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * res.dt)])
