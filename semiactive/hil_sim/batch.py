@@ -530,6 +530,7 @@ def evaluate_many(specs: Sequence[Any]) -> list[tuple[Mapping[str, Any] | BaseEx
     ] * len(specs)
     runs: list[tuple[int, BatchRun]] = []
     loaded: dict[tuple[Any, ...], tuple[Config, Scenario]] = {}
+    alone_cpu = 0.0
     t0 = time.process_time()
     for i, spec in enumerate(specs):
         try:
@@ -551,7 +552,8 @@ def evaluate_many(specs: Sequence[Any]) -> list[tuple[Mapping[str, Any] | BaseEx
             except Exception as exc:
                 row = exc
             out[i] = (row, time.process_time() - t1)
-    setup = time.process_time() - t0
+            alone_cpu += out[i][1]
+    setup = time.process_time() - t0 - alone_cpu  # loading and building the batched runs
     if runs:
         t1 = time.process_time()
         sims = _simulate_batch([r for _, r in runs], METRIC_CHANNELS, True)
