@@ -20,6 +20,7 @@ Memory: the kernel records only the ``channels`` asked for (the metrics need six
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -191,6 +192,7 @@ class _Packed:
     dt: float
     run_params: FloatArray
     corner_params: FloatArray
+    gap_coefs: FloatArray  # (max gap, GAP_COEFS)
     road: FloatArray  # (n + 1, nc)
     accel: FloatArray  # (n + 1, 2)
     dmap: DamperMap
@@ -201,6 +203,25 @@ class _Packed:
     window: tuple[float, float]
     controller: str
     scenario: str
+
+
+_HOLDS_WITHOUT_FRESH_SAMPLES = "fresh" in inspect.signature(CornerEstimator.update).parameters
+"""The reference estimator's semantics: True if ``CornerEstimator.update(..., fresh)`` holds its
+estimate on cycles without a new sample and designs its filters for the actual interval (then
+the kernel does the same), False if it updates every cycle on the held readings."""
+
+
+def _gap_coefficients(est: CornerEstimator, cfg: Config, dt: float) -> FloatArray:
+    """The estimator's filter coefficients per sample interval of 1..max_gap cycles (one row
+    each, :data:`.batch_layout.GAP_COEFS`); one row when it updates every cycle."""
+    if not _HOLDS_WITHOUT_FRESH_SAMPLES:
+        return np.array([est._coef[: L.GAP_COEFS]], dtype=float)
+    from semiactive.control import estimator as est_mod
+
+    lowpass = cfg.controller.estimator.lowpass_hz
+    max_gap = int(est_mod.max_sample_gap(lowpass, dt))  # type: ignore[attr-defined]
+    rows = [est._coefficients(g)[: L.GAP_COEFS] for g in range(1, max_gap + 1)]  # type: ignore[attr-defined]
+    return np.array(rows, dtype=float)
 
 
 def _pack(run: BatchRun, road_cache: dict[tuple[Any, ...], Any]) -> _Packed:
@@ -253,6 +274,8 @@ def _pack(run: BatchRun, road_cache: dict[tuple[Any, ...], Any]) -> _Packed:
     est = CornerEstimator(ctl_corner, cfg.controller.estimator, dt)
     a1, a2, g0, g1, g2, b0, b1, b2, c1, c2, _, _ = est._coef
     rp[L.RP_E_A1 : L.RP_E_C2 + 1] = (a1, a2, g0, g1, g2, b0, b1, b2, c1, c2)
+    gap_coefs = _gap_coefficients(est, cfg, dt)
+    rp[L.RP_MAX_GAP] = gap_coefs.shape[0] if _HOLDS_WITHOUT_FRESH_SAMPLES else 0
     rates = LowpassDerivatives(cfg.controller.estimator.lowpass_hz, dt)  # BodyRateDifferentiator
     if (rates.a1, rates.a2, rates.g1) != (a1, a2, g1):
         raise AssertionError("body-rate and travel low-passes differ")
@@ -306,6 +329,7 @@ def _pack(run: BatchRun, road_cache: dict[tuple[Any, ...], Any]) -> _Packed:
         dt=dt,
         run_params=rp,
         corner_params=cp,
+        gap_coefs=gap_coefs,
         road=road,
         accel=accel,
         dmap=dmap,
@@ -362,6 +386,10 @@ def _run_kernel(packed: list[_Packed], channels: Sequence[str], body: bool) -> l
     offset = 0
     rp = np.stack([p.run_params for p in packed])
     cp = np.stack([p.corner_params for p in packed])
+    ngap = max(p.gap_coefs.shape[0] for p in packed)
+    gap_coefs = np.zeros((nr, ngap, L.GAP_COEFS))
+    for r, p in enumerate(packed):
+        gap_coefs[r, : p.gap_coefs.shape[0]] = p.gap_coefs
     road = np.zeros((nr, nmax + 1, nc))
     accel = np.zeros((nr, nmax + 1, 2))
     for r, p in enumerate(packed):
@@ -388,12 +416,27 @@ def _run_kernel(packed: list[_Packed], channels: Sequence[str], body: bool) -> l
     mv, minv, mcols, mcur, msizes, mimax = _stack_maps(maps)
     if kind == "quarter":
         K.run_quarter(
-            rp, cp, road, noise, mv, minv, mcols, mcur, msizes, mimax, slots, rec, body_rec, status
+            rp,
+            cp,
+            gap_coefs,
+            road,
+            noise,
+            mv,
+            minv,
+            mcols,
+            mcur,
+            msizes,
+            mimax,
+            slots,
+            rec,
+            body_rec,
+            status,
         )
     else:
         K.run_full(
             rp,
             cp,
+            gap_coefs,
             road,
             accel,
             noise,

@@ -90,9 +90,6 @@ from semiactive.hil_sim.batch_layout import (
     RP_E_B2,
     RP_E_C1,
     RP_E_C2,
-    RP_E_G0,
-    RP_E_G1,
-    RP_E_G2,
     RP_INIT_PHI,
     RP_INIT_THETA,
     RP_INIT_Z,
@@ -100,6 +97,7 @@ from semiactive.hil_sim.batch_layout import (
     RP_INV_PITCH,
     RP_INV_ROLL,
     RP_MAP,
+    RP_MAX_GAP,
     RP_MH,
     RP_N,
     RP_NOISE_START,
@@ -336,6 +334,8 @@ def corner_control(
     rp: np.ndarray,
     cp: np.ndarray,
     est: np.ndarray,
+    gap_coefs: np.ndarray,
+    fresh: bool,
     sprung_accel: float,
     travel: float,
     map_vel: np.ndarray,
@@ -348,22 +348,72 @@ def corner_control(
     out: np.ndarray,
 ) -> None:
     """CornerPipeline.step_with_map with the Fig 4.5 estimator. ``est`` holds the filter states
-    (wt1 wt2 wa1 wa2 s1 s2, primed flag, coil-inverse state); ``out`` gets (current, force
-    demand, estimated tire force)."""
-    a1, a2 = rp[RP_E_A1], rp[RP_E_A2]
-    g0, g1, g2 = rp[RP_E_G0], rp[RP_E_G1], rp[RP_E_G2]
-    b0, b1, b2 = rp[RP_E_B0], rp[RP_E_B1], rp[RP_E_B2]
-    c1, c2 = rp[RP_E_C1], rp[RP_E_C2]
-    if est[6] == 0.0:  # CornerEstimator._rest_state: inputs constant forever
-        wt = travel / (1.0 + a1 + a2)
-        wa = sprung_accel / (1.0 + a1 + a2)
-        y = (b0 + b1 + b2) / (1.0 + c1 + c2) * sprung_accel
-        s2 = b2 * sprung_accel - c2 * y
+    (wt1 wt2 wa1 wa2 s1 s2), the primed flag, the coil-inverse state, the cycles since the last
+    fresh sample, a has-estimate flag and the last estimate (rattle velocity, sprung velocity,
+    tire force, sprung accel, travel); ``gap_coefs[g - 1]`` the filters of a g-cycle interval;
+    ``out`` gets (current, force demand, estimated tire force)."""
+    max_gap = int(rp[RP_MAX_GAP])
+    if max_gap > 0 and not fresh and est[9] != 0.0:
+        # no new sample: the last estimate is held (CornerEstimator.update, fresh False)
+        est[8] += 1.0
+        rattle_velocity, sprung_velocity, tire_force = est[10], est[11], est[12]
+        sprung_accel, travel = est[13], est[14]
+    else:
+        rattle_velocity, sprung_velocity, tire_force = update_estimator(
+            rp, cp, est, gap_coefs, max_gap, sprung_accel, travel
+        )
+    control_law(
+        rp,
+        cp,
+        est,
+        sprung_accel,
+        travel,
+        sprung_velocity,
+        rattle_velocity,
+        tire_force,
+        map_vel,
+        map_inv_dv,
+        map_cols,
+        map_cur,
+        nv,
+        ncur,
+        i_max,
+        out,
+    )
+
+
+@njit(cache=True, inline="always")
+def update_estimator(
+    rp: np.ndarray,
+    cp: np.ndarray,
+    est: np.ndarray,
+    gap_coefs: np.ndarray,
+    max_gap: int,
+    sprung_accel: float,
+    travel: float,
+) -> tuple[float, float, float]:
+    """CornerEstimator.update on a fresh sample: (rattle velocity, sprung velocity, tire
+    force); the filters are those of the interval since the last fresh sample."""
+    gap = int(est[8]) + 1
+    est[8] = 0.0
+    row = 0
+    if gap > 1:
+        row = (gap if gap < max_gap else max_gap) - 1
+    co = gap_coefs[row]
+    a1, a2, g0, g1, g2 = co[0], co[1], co[2], co[3], co[4]
+    b0, b1, b2, c1, c2 = co[5], co[6], co[7], co[8], co[9]
+    if est[6] == 0.0:  # CornerEstimator._rest_state (the 1-cycle design): inputs constant
+        la1, la2 = rp[RP_E_A1], rp[RP_E_A2]
+        hb0, hb1, hb2, hc1, hc2 = rp[RP_E_B0], rp[RP_E_B1], rp[RP_E_B2], rp[RP_E_C1], rp[RP_E_C2]
+        wt = travel / (1.0 + la1 + la2)
+        wa = sprung_accel / (1.0 + la1 + la2)
+        y = (hb0 + hb1 + hb2) / (1.0 + hc1 + hc2) * sprung_accel
+        s2 = hb2 * sprung_accel - hc2 * y
         est[0] = wt
         est[1] = wt
         est[2] = wa
         est[3] = wa
-        est[4] = b1 * sprung_accel - c1 * y + s2
+        est[4] = hb1 * sprung_accel - hc1 * y + s2
         est[5] = s2
         est[6] = 1.0
     wt1, wt2, wa1, wa2, s1, s2 = est[0], est[1], est[2], est[3], est[4], est[5]
@@ -381,6 +431,32 @@ def corner_control(
     est[5] = b2 * sprung_accel - c2 * sprung_velocity
     unsprung_accel = accel_lp - rattle_accel
     tire_force = cp[CP_CTL_MS] * accel_lp + cp[CP_CTL_MU] * unsprung_accel
+    est[9] = 1.0
+    est[10], est[11], est[12] = rattle_velocity, sprung_velocity, tire_force
+    est[13], est[14] = sprung_accel, travel
+    return rattle_velocity, sprung_velocity, tire_force
+
+
+@njit(cache=True, inline="always")
+def control_law(
+    rp: np.ndarray,
+    cp: np.ndarray,
+    est: np.ndarray,
+    sprung_accel: float,
+    travel: float,
+    sprung_velocity: float,
+    rattle_velocity: float,
+    tire_force: float,
+    map_vel: np.ndarray,
+    map_inv_dv: np.ndarray,
+    map_cols: np.ndarray,
+    map_cur: np.ndarray,
+    nv: int,
+    ncur: int,
+    i_max: float,
+    out: np.ndarray,
+) -> None:
+    """The controller, the inverse map and the coil inverse of CornerPipeline.step_with_map."""
     cid = int(rp[RP_CTL])
     if cid == CTL_CURRENT:
         force = NAN
@@ -449,6 +525,7 @@ def noise_count(rp: np.ndarray, n_corners: int) -> int:
 def run_quarter(
     run_params: np.ndarray,
     corner_params: np.ndarray,
+    gap_coefs: np.ndarray,
     road: np.ndarray,
     noise: np.ndarray,
     map_vel: np.ndarray,
@@ -467,7 +544,7 @@ def run_quarter(
     rows, ``body[r, :, k]`` (batch_layout.BODY_RECORDED). ``status[r]`` = 1 when a
     current went NaN (the reference raises there)."""
     res = np.zeros(3)
-    est = np.zeros(8)
+    est = np.zeros(16)
     record_body = body.shape[1] == 4
     for r in range(run_params.shape[0]):
         rp = run_params[r]
@@ -524,10 +601,13 @@ def run_quarter(
             tk = k * dt
             # SensorSuite.update
             hit, nd_acc = stream_due(tk, nd_acc, rp[RP_S_ACCEL + SF_PERIOD])
+            fresh = hit
             if hit:
                 s_heave, pos = measure(rp, RP_S_ACCEL, a_s, noise, pos)
             hit, nd_gyro = stream_due(tk, nd_gyro, rp[RP_S_GYRO + SF_PERIOD])
+            fresh = fresh or hit
             hit, nd_travel = stream_due(tk, nd_travel, rp[RP_S_TRAVEL + SF_PERIOD])
+            fresh = fresh or hit
             if hit:
                 s_travel, pos = measure(rp, RP_S_TRAVEL, travel, noise, pos)
             hit, nd_load = stream_due(tk, nd_load, rp[RP_S_LOAD + SF_PERIOD])
@@ -537,7 +617,21 @@ def run_quarter(
             if hit and rp[RP_S_CURRENT + SF_RMS] != 0.0:
                 pos += 1
             corner_control(
-                rp, cp, est, s_heave, s_travel, mvel, minv, mcols, mcur, nv, ncur, i_max, res
+                rp,
+                cp,
+                est,
+                gap_coefs[r],
+                fresh,
+                s_heave,
+                s_travel,
+                mvel,
+                minv,
+                mcols,
+                mcur,
+                nv,
+                ncur,
+                i_max,
+                res,
             )
             command = res[0]
             # record (the order of simulate: controller results, then the plant outputs)
@@ -692,6 +786,7 @@ def full_outputs(
 def run_full(
     run_params: np.ndarray,
     corner_params: np.ndarray,
+    gap_coefs: np.ndarray,
     road: np.ndarray,
     accel_inputs: np.ndarray,
     noise: np.ndarray,
@@ -709,7 +804,7 @@ def run_full(
     """Full-car runs (corners fl fr rl rr): ``road[r, k, c]``, ``accel_inputs[r, k]`` = (long,
     lat) acceleration [m/s^2] at ``k dt``; outputs as :func:`run_quarter`."""
     res = np.zeros(3)
-    est = np.zeros((4, 8))
+    est = np.zeros((4, 16))
     zu = np.zeros(4)
     vu = np.zeros(4)
     au = np.zeros(4)
@@ -745,7 +840,7 @@ def run_full(
         amp_max = rp[RP_AMP_MAX]
         coil_g, coil_max = rp[RP_COIL_GAIN], rp[RP_COIL_MAX]
         hyst = rp[RP_D_XH] > 0.0
-        a1, a2, g1 = rp[RP_E_A1], rp[RP_E_A2], rp[RP_E_G1]
+        max_gap = int(rp[RP_MAX_GAP])
         commands = np.zeros((delay + 1, 4))
         est[:, :] = 0.0
         pos = int(rp[RP_NOISE_START])
@@ -777,18 +872,23 @@ def run_full(
         s_travel[:] = 0.0
         nd_acc = nd_gyro = nd_travel = nd_load = nd_current = 0.0
         r1 = r2 = p1 = p2 = 0.0
+        roll_accel = pitch_accel = 0.0
+        since_r = 0
         rates_primed = False
         for k in range(n):
             tk = k * dt
             # SensorSuite.update
             hit, nd_acc = stream_due(tk, nd_acc, rp[RP_S_ACCEL + SF_PERIOD])
+            fresh = hit
             if hit:
                 s_heave, pos = measure(rp, RP_S_ACCEL, bs[6], noise, pos)
             hit, nd_gyro = stream_due(tk, nd_gyro, rp[RP_S_GYRO + SF_PERIOD])
+            fresh = fresh or hit
             if hit:
                 s_roll, pos = measure(rp, RP_S_GYRO, bs[5], noise, pos)
                 s_pitch, pos = measure(rp, RP_S_GYRO, bs[3], noise, pos)
             hit, nd_travel = stream_due(tk, nd_travel, rp[RP_S_TRAVEL + SF_PERIOD])
+            fresh = fresh or hit
             if hit:
                 for c in range(4):
                     s_travel[c], pos = measure(rp, RP_S_TRAVEL, trv[c], noise, pos)
@@ -799,20 +899,29 @@ def run_full(
             if hit and rp[RP_S_CURRENT + SF_RMS] != 0.0:
                 pos += 4
             # VehicleController.step: BodyRateDifferentiator, Eq 5.1, four pipelines
-            if not rates_primed:
-                r1 = s_roll / (1.0 + a1 + a2)
+            if max_gap > 0 and not fresh and rates_primed:
+                since_r += 1  # no new sample: the last angular accelerations are held
+            else:
+                gap = since_r + 1
+                if max_gap > 0 and gap > max_gap:
+                    gap = max_gap
+                since_r = 0
+                co = gap_coefs[r, gap - 1]
+                a1, a2, g1 = co[0], co[1], co[3]
+                if not rates_primed:
+                    r1 = s_roll / (1.0 + a1 + a2)
+                    r2 = r1
+                    p1 = s_pitch / (1.0 + a1 + a2)
+                    p2 = p1
+                    rates_primed = True
+                wr = s_roll - a1 * r1 - a2 * r2
+                wp = s_pitch - a1 * p1 - a2 * p2
+                roll_accel = g1 * (wr - r2)
+                pitch_accel = g1 * (wp - p2)
                 r2 = r1
-                p1 = s_pitch / (1.0 + a1 + a2)
+                r1 = wr
                 p2 = p1
-                rates_primed = True
-            wr = s_roll - a1 * r1 - a2 * r2
-            wp = s_pitch - a1 * p1 - a2 * p2
-            roll_accel = g1 * (wr - r2)
-            pitch_accel = g1 * (wp - p2)
-            r2 = r1
-            r1 = wr
-            p2 = p1
-            p1 = wp
+                p1 = wp
             for c in range(4):
                 cp = cps[c]
                 accels[c] = s_heave + cp[CP_CTL_Y] * roll_accel - cp[CP_CTL_X] * pitch_accel
@@ -821,6 +930,8 @@ def run_full(
                     rp,
                     cps[c],
                     est[c],
+                    gap_coefs[r],
+                    fresh,
                     accels[c],
                     s_travel[c],
                     mvel,

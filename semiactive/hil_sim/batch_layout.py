@@ -101,7 +101,14 @@ RP_NOISE_START = 65  # first standard-normal number of the run in the flat noise
 RP_INIT_Z = 66  # initial displacement (kernel only): body heave (quarter: zs) [m] ...
 RP_INIT_THETA = 67  # ... pitch [rad] (full car) ...
 RP_INIT_PHI = 68  # ... roll [rad] (full car); wheels at rest, the plant's set_state
-RP_SIZE = 69
+RP_MAX_GAP = 69  # 0: the estimator updates every cycle; > 0: it holds its estimate on cycles
+# without a fresh IMU/travel sample and runs the filters of the actual interval (at most
+# this many cycles) on the next one (CornerEstimator.update(..., fresh))
+RP_SIZE = 70
+
+# the filter coefficients of one sample interval (rows of the kernel's ``gap_coefs[r, gap - 1]``):
+# LowpassDerivatives a1 a2 g0 g1 g2, then the HP/s biquad b0 b1 b2 a1 a2
+GAP_COEFS = 10
 
 # --- corner_params columns ---------------------------------------------------------------------
 CP_X = 0  # plant corner x from the CoG [m]
