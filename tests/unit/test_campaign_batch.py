@@ -148,3 +148,20 @@ def test_a_chunk_on_the_worker_equals_its_runs_one_by_one(tiny: Path) -> None:
     rows = execute_chunk([("j", "simulate", s) for s in specs])
     for s, row in zip(specs, rows, strict=True):
         _same_row(execute(s, job="j"), row)
+
+
+def test_the_feeder_reads_the_specs_lazily(tiny: Path) -> None:
+    consumed = 0
+
+    def endless() -> Iterator[tuple[str, str, RunSpec]]:
+        nonlocal consumed
+        seed = 0
+        while True:  # every run its own road seed: no batch ever fills
+            seed += 1
+            consumed += 1
+            yield "j", "simulate", RunSpec(str(tiny), "quarter", "default", "linear", 900.0, seed)
+
+    feeder = TaskFeeder(endless(), 16, 64, lambda spec: True)
+    first = feeder.next_items()
+    assert len(first) == 1 and consumed == LOOKAHEAD  # read ahead that far, not further
+    assert len(feeder.next_items()) == 1 and consumed == LOOKAHEAD + 1
