@@ -24,12 +24,14 @@ plant, and the true damper's force relative to the controller's map.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from itertools import pairwise
+from pathlib import Path
 from typing import Any, get_args
 
 import numpy as np
@@ -37,7 +39,13 @@ import numpy as np
 from semiactive import __version__
 from semiactive.config import CORNERS, Config, ControllerConfig, builtin_config_path, load_config
 from semiactive.hil_sim.plant import DamperCharacteristic
-from semiactive.hil_sim.scenario import Scenario, load_scenario
+from semiactive.hil_sim.scenario import (
+    ProfileSegment,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    resolve_scenario_path,
+)
 from semiactive.hil_sim.sensors import SensorConfig, StreamConfig
 from semiactive.hil_sim.simulate import SimResult, VehicleKind, simulate, with_controller
 
@@ -168,11 +176,79 @@ class RunSpec:
         return json.dumps(d, sort_keys=True, default=str)
 
     def key(self) -> str:
-        """sha256 of the canonical JSON of the spec and the package version."""
+        """sha256 of the canonical JSON of the spec, the package version, the code and the
+        contents of the files the run reads (scenario, its road files, config): an edited
+        scenario or a changed controller never reuses a stored row (docs/campaign.md)."""
         text = json.dumps(
-            {"spec": self.to_dict(), "version": __version__}, sort_keys=True, default=str
+            {
+                "spec": self.to_dict(),
+                "version": __version__,
+                "code": code_digest(),
+                "inputs": input_digest(self.scenario, self.config),
+            },
+            sort_keys=True,
+            default=str,
         )
         return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+# ---------------------------------------------------------------------------------------------
+# what a run's result depends on besides its spec
+
+
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """sha256 over the package's Python sources (once per process): the code that computes a
+    row is part of its key, so a store never answers for code that has changed since."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=4096)
+def _file_digest(path: str, mtime_ns: int, size: int) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def file_digest(path: Path) -> str:
+    """sha256 of a file's bytes (cached per path, mtime and size); ``missing`` if unreadable."""
+    try:
+        st = path.stat()
+        return _file_digest(str(path.resolve()), st.st_mtime_ns, st.st_size)
+    except OSError:
+        return "missing"
+
+
+@functools.lru_cache(maxsize=1024)
+def _scenario_files(path: str, mtime_ns: int) -> tuple[str, ...]:
+    try:
+        scenario = load_scenario(path)
+    except Exception:  # an unloadable scenario fails in its run, with its own message
+        return (path,)
+    profiles = [
+        str(scenario.profile_path(seg))
+        for seg in scenario.road.segments
+        if isinstance(seg, ProfileSegment)
+    ]
+    return (path, *profiles)
+
+
+def input_digest(scenario: str, config: str | None) -> str:
+    """Digest of the scenario file, the road files it reads and the config file."""
+    try:
+        spath = resolve_scenario_path(scenario)
+        files = list(_scenario_files(str(spath), spath.stat().st_mtime_ns))
+    except (OSError, ScenarioError):
+        files = [scenario]
+    files.append(str(config or builtin_config_path()))
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.encode())
+        h.update(file_digest(Path(f)).encode())
+    return h.hexdigest()
 
 
 # ---------------------------------------------------------------------------------------------

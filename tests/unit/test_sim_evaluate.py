@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -32,6 +33,31 @@ def test_spec_round_trips_and_hashes_stably() -> None:
     assert again == s
     assert again.key() == s.key()
     assert spec(seed=2).key() != spec(seed=1).key()
+
+
+def test_key_follows_the_contents_of_the_files_a_run_reads(tmp_path: Path) -> None:
+    """An edited scenario, road file or config is a different run: a store must not answer
+    for it with a row computed from the old file."""
+    road = tmp_path / "road.csv"
+    road.write_text("0,0\n10,0.01\n20,0\n")
+    scen = tmp_path / "s.yaml"
+    scen.write_text(
+        "name: s\nvehicle: quarter\nspeed: 10\nseed: 1\nroad:\n  segments:\n"
+        "    - {kind: profile, file: road.csv, format: csv}\n"
+    )
+    cfg = tmp_path / "car.yaml"
+    cfg.write_text((Path(__file__).parents[2] / "config" / "sts.yaml").read_text())
+    s = spec(scenario=str(scen), config=str(cfg))
+    k0 = s.key()
+    assert s.key() == k0
+    road.write_text("0,0\n10,0.02\n20,0\n")
+    k1 = s.key()
+    assert k1 != k0
+    scen.write_text(scen.read_text().replace("speed: 10", "speed: 12"))
+    k2 = s.key()
+    assert k2 not in (k0, k1)
+    cfg.write_text(cfg.read_text() + "\n# a comment is a change of the file too\n")
+    assert s.key() not in (k0, k1, k2)
 
 
 @pytest.mark.parametrize(
