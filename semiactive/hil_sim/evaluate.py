@@ -24,12 +24,14 @@ plant, and the true damper's force relative to the controller's map.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from itertools import pairwise
+from pathlib import Path
 from typing import Any, get_args
 
 import numpy as np
@@ -44,7 +46,13 @@ from semiactive.config import (
     range_problem,
 )
 from semiactive.hil_sim.plant import DamperCharacteristic
-from semiactive.hil_sim.scenario import Scenario, load_scenario
+from semiactive.hil_sim.scenario import (
+    ProfileSegment,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    resolve_scenario_path,
+)
 from semiactive.hil_sim.sensors import SensorConfig, StreamConfig
 from semiactive.hil_sim.simulate import SimResult, VehicleKind, simulate, with_controller
 
@@ -175,12 +183,92 @@ class RunSpec:
             raise ValueError(f"unknown run spec keys: {', '.join(unknown)}")
         return cls(perturbation=Perturbation(**pert), **d)
 
+    def batch_key(self) -> str | None:
+        """Runs with the same key share a road, a seed, a car, a damper and a perturbation and
+        have a controller the batched simulator implements (:mod:`.batch`): a campaign sends
+        them to a worker together. None: a controller it lacks (the run goes alone)."""
+        from semiactive.hil_sim.batch_layout import CONTROLLER_IDS
+
+        if self.controller not in CONTROLLER_IDS:
+            return None
+        d = self.to_dict()
+        del d["controller"], d["setting"]
+        return json.dumps(d, sort_keys=True, default=str)
+
     def key(self) -> str:
-        """sha256 of the canonical JSON of the spec and the package version."""
+        """sha256 of the canonical JSON of the spec, the package version, the code and the
+        contents of the files the run reads (scenario, its road files, config): an edited
+        scenario or a changed controller never reuses a stored row (docs/campaign.md)."""
         text = json.dumps(
-            {"spec": self.to_dict(), "version": __version__}, sort_keys=True, default=str
+            {
+                "spec": self.to_dict(),
+                "version": __version__,
+                "code": code_digest(),
+                "inputs": input_digest(self.scenario, self.config),
+            },
+            sort_keys=True,
+            default=str,
         )
         return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+# ---------------------------------------------------------------------------------------------
+# what a run's result depends on besides its spec
+
+
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """sha256 over the package's Python sources (once per process): the code that computes a
+    row is part of its key, so a store never answers for code that has changed since."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=4096)
+def _file_digest(path: str, mtime_ns: int, size: int) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def file_digest(path: Path) -> str:
+    """sha256 of a file's bytes (cached per path, mtime and size); ``missing`` if unreadable."""
+    try:
+        st = path.stat()
+        return _file_digest(str(path.resolve()), st.st_mtime_ns, st.st_size)
+    except OSError:
+        return "missing"
+
+
+@functools.lru_cache(maxsize=1024)
+def _scenario_files(path: str, mtime_ns: int) -> tuple[str, ...]:
+    try:
+        scenario = load_scenario(path)
+    except Exception:  # an unloadable scenario fails in its run, with its own message
+        return (path,)
+    profiles = [
+        str(scenario.profile_path(seg))
+        for seg in scenario.road.segments
+        if isinstance(seg, ProfileSegment)
+    ]
+    return (path, *profiles)
+
+
+def input_digest(scenario: str, config: str | None) -> str:
+    """Digest of the scenario file, the road files it reads and the config file."""
+    try:
+        spath = resolve_scenario_path(scenario)
+        files = list(_scenario_files(str(spath), spath.stat().st_mtime_ns))
+    except (OSError, ScenarioError):
+        files = [scenario]
+    files.append(str(config or builtin_config_path()))
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.encode())
+        h.update(file_digest(Path(f)).encode())
+    return h.hexdigest()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -264,6 +352,8 @@ class ScaledDamper:
     stateful (hysteretic) damper keeps advancing its own state."""
 
     def __init__(self, damper: DamperCharacteristic, scale: float) -> None:
+        self.scaled_damper = damper
+        """The damper whose force is scaled (the batched kernel reads its model)."""
         self._force = damper.force
         self.scale = float(scale)
         advance = getattr(damper, "advance", None)
@@ -319,11 +409,14 @@ def _sensor_config(p: Perturbation) -> SensorConfig:
     )
 
 
-def run_simulation(spec: RunSpec) -> SimResult:
-    """Simulate ``spec`` and return the time histories."""
-    cfg = load_spec_config(spec)
+def simulation_args(
+    spec: RunSpec, cfg: Config | None = None, scenario: Scenario | None = None
+) -> dict[str, Any]:
+    """The arguments of the ``simulate()`` call of ``spec`` (``cfg``/``scenario``: the spec's,
+    already loaded), as keywords (``cfg``, ``scenario``, ``vehicle``, ...)."""
+    cfg = cfg if cfg is not None else load_spec_config(spec)
     ctl_cfg = CONTROLLER_PRESETS[spec.controller](cfg, spec.setting)
-    scenario = spec_scenario(spec)
+    scenario = scenario if scenario is not None else spec_scenario(spec)
     p = spec.perturbation
     true_damper, dmap = _damper_pair(spec.damper, cfg)
     if p.map_scale != 1.0:
@@ -334,17 +427,23 @@ def run_simulation(spec: RunSpec) -> SimResult:
         true_damper = ScaledDamper(true_damper, p.map_scale)
     delay = round(p.latency * ctl_cfg.controller.rate_hz)
     corner = "fl" if spec.corner == "all" else spec.corner
-    return simulate(
-        ctl_cfg,
-        scenario,
-        spec.vehicle,  # type: ignore[arg-type]  # checked in RunSpec
-        corner=corner,
-        damper=true_damper,
-        damper_map=dmap,
-        sensor_config=_sensor_config(p),
-        actuation_delay=delay,
-        plant_cfg=_scaled_vehicle(cfg, p.sprung_mass_scale),
-    )
+    return {
+        "cfg": ctl_cfg,
+        "scenario": scenario,
+        "vehicle": spec.vehicle,
+        "corner": corner,
+        "damper": true_damper,
+        "damper_map": dmap,
+        "sensor_config": _sensor_config(p),
+        "actuation_delay": delay,
+        "plant_cfg": _scaled_vehicle(cfg, p.sprung_mass_scale),
+    }
+
+
+def run_simulation(spec: RunSpec) -> SimResult:
+    """Simulate ``spec`` and return the time histories."""
+    args = simulation_args(spec)
+    return simulate(args.pop("cfg"), args.pop("scenario"), **args)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -405,8 +504,11 @@ def result_metrics(
 def evaluate(spec: RunSpec) -> Row:
     """Run ``spec``; the row has the whole metrics window's figures and, for a road of several
     segments, ``seg{k}_<metric>`` per segment. A run that blows up gives NaN metrics."""
-    res = run_simulation(spec)
-    scenario = spec_scenario(spec)
+    return metrics_row(spec, run_simulation(spec), spec_scenario(spec))
+
+
+def metrics_row(spec: RunSpec, res: SimResult, scenario: Scenario) -> Row:
+    """The row of :func:`evaluate` from the run's histories ``res`` on ``scenario``."""
     row: Row = {}
     whole = result_metrics(res, spec.corner, scenario.metrics_window())
     row.update(whole)
