@@ -1138,6 +1138,9 @@ class Daemon:
             if self.link.send(self.io.command(self.io.duties(fs), ControllerMode.FAILSAFE, None)):
                 self._event("stop", "failsafe command sent")
         self._event("stop", f"stopping after {self.summary.cycles} cycles")
+        if self.runlog is not None:
+            # the run's final counters: readers of the log (hil.logread) take the last record
+            self.runlog.status(self._status_record(), time.time_ns())
         self.link.close()
         if self.live is not None:
             self.live.close()

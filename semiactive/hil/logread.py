@@ -30,7 +30,13 @@ from semiactive.firmware_interface.codec import Database, FrameReceiver
 from semiactive.firmware_interface.frames import WheelLoadSample
 from semiactive.hil_sim.scenario import Scenario
 from semiactive.hil_sim.simulate import BODY_CHANNELS, CORNER_CHANNELS, SimResult, road_heights
-from semiactive.recording import TOPIC_CAN_RX, TOPIC_CYCLE, TOPIC_EVENTS, iter_mcap_json
+from semiactive.recording import (
+    TOPIC_CAN_RX,
+    TOPIC_CYCLE,
+    TOPIC_EVENTS,
+    iter_mcap_json,
+    read_status,
+)
 
 LIFT_OFF_LOAD = 25.0
 """A measured total wheel load below this [N] counts as the tire off the ground (the sensor's
@@ -158,17 +164,16 @@ def replay_rejections(
     return dict(counts)
 
 
-def rejections_from_events(files: Iterable[Path]) -> dict[str, int] | None:
-    """The daemon's own rejection counters if its log has an event carrying ``rejections``
-    (``{"MESSAGE:reason": n}``), else None."""
+def rejections_from_status(files: Iterable[Path]) -> dict[str, int] | None:
+    """The daemon's own rejection counters (``{"MESSAGE:reason": n}``): the ``rejections``
+    field of the run's last ``/status`` record (counters since the daemon started; the daemon
+    writes a last record at shutdown), or None if the log has no such record (an old log)."""
     out: dict[str, int] | None = None
     for path in nonempty(files):
-        for _, _, payload in iter_mcap_json(path, [TOPIC_EVENTS], allow_truncated=True):
+        for payload in read_status(path, allow_truncated=True):
             counts = payload.get("rejections")
             if isinstance(counts, dict):
-                out = out if out is not None else {}
-                for k, v in counts.items():
-                    out[str(k)] = out.get(str(k), 0) + int(v)
+                out = {str(k): int(v) for k, v in counts.items()}
     return out
 
 

@@ -199,7 +199,7 @@ def run_processes(
     from semiactive.firmware_interface.codec import database_for
     from semiactive.hil import logread
 
-    rejections = logread.rejections_from_events(files)
+    rejections = logread.rejections_from_status(files)
     source = "daemon"
     if rejections is None:
         db = database_for(rcfg)

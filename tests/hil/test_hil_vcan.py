@@ -137,6 +137,8 @@ def test_two_processes_every_fault_kind(vcan0: str, cfg: Config, tmp_path: Path)
     assert rej["TRAVEL:crc"] == 2
     assert rej["IMU:counter_repeat"] == f["frozen_counter IMU"] - 1
     assert rej["<unknown>:unknown_id"] == f["flood 0x7E0"] == 1000
+    # the daemon's own counters, from its log's last /status record (not re-decoded)
+    assert o.run.rejections_source == "daemon"
     # the flood costs no cycle in lockstep; commands answer every SYNC
     assert node["reply_timeouts"] == 0
     changes = [(t["new"], round(t["t"], 3), t["message"]) for t in o.mode_changes()]

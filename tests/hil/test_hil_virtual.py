@@ -194,7 +194,9 @@ def test_crc_and_counter_faults_rejected_and_counted_no_flapping(
     assert rej["TRAVEL:counter_repeat"] == node["frozen_counter TRAVEL"] - 1
     assert 1 <= rej["IMU:counter_repeat"] < node["frozen_counter IMU"]
     assert set(rej) == {"IMU:crc", "TRAVEL:crc", "IMU:counter_repeat", "TRAVEL:counter_repeat"}
-    # what two-process runs use: the same counts re-checked from the daemon's log
+    # what two-process runs use: the daemon's own counters from the log's last /status record
+    # (the contract hil.twoprocess reads first), and the same counts re-checked from the frames
+    assert logread.rejections_from_status(o.run.log_files) == rej
     assert logread.replay_rejections(o.data, db, cfg, lockstep=True) == rej
     # the 2-frame bursts change nothing; each 20 ms burst: one FAILSAFE, one recovery
     changes = [(t["new"], round(t["t"], 3)) for t in o.mode_changes()]
