@@ -75,9 +75,9 @@ if TYPE_CHECKING:  # imported by the CLI only with --live (the daemon's import p
 log = logging.getLogger("semiactive.daemon")
 
 STATS_INTERVAL_S = 60.0
+"""How often the running daemon logs its cycle/lateness statistics [s]."""
 FRESHNESS_CHECK_S = 0.5
-"""How often the SecOC freshness reserve is looked at (a reserve lasts 10 s at 1 kHz)."""
-"""How often the running daemon logs its cycle/lateness statistics."""
+"""How often the SecOC freshness reserve is looked at [s] (a reserve lasts 10 s at 1 kHz)."""
 LOSS_EVENT_INTERVAL_S = 1.0
 """Frames lost (socket drops, counter gaps): at most one ``loss`` event this often."""
 
