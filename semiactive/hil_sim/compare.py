@@ -81,7 +81,7 @@ def run_comparison(
 ) -> Comparison:
     """Simulate every controller (a preset name of ``evaluate.CONTROLLER_PRESETS``) on the same
     road (same seed, same sensor noise)."""
-    from semiactive.hil_sim.evaluate import CONTROLLER_PRESETS
+    from semiactive.hil_sim.evaluate import CONTROLLER_PRESETS, REFERENCE_PRESET
 
     if "passive" not in controllers:
         raise ValueError("the comparison needs 'passive' as its baseline")
@@ -98,6 +98,7 @@ def run_comparison(
             corner=corner,
             sensor_config=sensor_config,
             progress=progress,
+            true_state_reference=name == REFERENCE_PRESET,
         )
         if on_done is not None:
             on_done(name, results[name])

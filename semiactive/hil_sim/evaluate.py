@@ -12,6 +12,8 @@ Controller presets (:data:`CONTROLLER_PRESETS`) name what a user can pick:
   ``linear`` (setting = damping c [N s/m]: the MR damper emulating ``F = -c v`` through the
   inverse map);
 * ``passive`` (the config's ``passive_current``, 2 A: the thesis's Table 5.1 baseline);
+* ``clipped_optimal_reference``: the oracle of the ride bound (the clipped LQR on the true
+  states of a quarter car, :mod:`semiactive.hil_sim.reference`; not a product controller);
 * every other controller kind of :class:`~semiactive.config.ControllerConfig` under its own
   name with the shipped settings, ``adaptive_literal`` (Eq 4.10/4.11 with both leads 0) and
   ``adaptive_kalman`` (Eq 4.10/4.11 on the Kalman estimator with the coil lag inverted, no
@@ -200,6 +202,19 @@ def _adaptive_kalman(cfg: Config, setting: float | None) -> Config:
     )
 
 
+REFERENCE_PRESET = "clipped_optimal_reference"
+"""The oracle of the ride bound (hil_sim.reference): the clipped LQR on the TRUE states of a
+quarter car; setting = its tire weight ``lqr_tire_weight`` [1/N^2] (None = the config's)."""
+
+
+def _clipped_optimal_reference(cfg: Config, setting: float | None) -> Config:
+    if setting is None:
+        return with_controller(cfg, "lqr")
+    if not setting > 0.0:
+        raise ValueError(f"{REFERENCE_PRESET} needs a tire weight > 0 1/N^2 (got {setting})")
+    return with_controller(cfg, "lqr", lqr_tire_weight=float(setting))
+
+
 _CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerConfig.model_fields["kind"].annotation)
 
 CONTROLLER_PRESETS: dict[str, Callable[[Config, float | None], Config]] = {
@@ -207,6 +222,7 @@ CONTROLLER_PRESETS: dict[str, Callable[[Config, float | None], Config]] = {
     "constant_current": _constant_current,
     "adaptive_literal": _adaptive_literal,
     "adaptive_kalman": _adaptive_kalman,
+    REFERENCE_PRESET: _clipped_optimal_reference,
 }
 if "linear" in _CONTROLLER_KINDS:
     CONTROLLER_PRESETS["linear"] = _linear
@@ -318,6 +334,7 @@ def run_simulation(spec: RunSpec) -> SimResult:
         sensor_config=_sensor_config(p),
         actuation_delay=delay,
         plant_cfg=_scaled_vehicle(cfg, p.sprung_mass_scale),
+        true_state_reference=spec.controller == REFERENCE_PRESET,
     )
 
 

@@ -233,6 +233,7 @@ def simulate(
     progress: bool = False,
     actuation_delay: int = 0,
     plant_cfg: Config | None = None,
+    true_state_reference: bool = False,
 ) -> SimResult:
     """Run ``cfg.controller`` (or ``controller`` kind) over ``scenario`` on the model.
 
@@ -245,6 +246,10 @@ def simulate(
     before the amplifier gets them (latency between sampling and actuation), and ``plant_cfg``
     builds the plant from another vehicle (e.g. a heavier body) while the controller keeps
     ``cfg``.
+
+    ``true_state_reference`` (quarter car only) replaces the control pipeline by the oracle
+    :class:`~semiactive.hil_sim.reference.TrueStateLQR` fed the plant's true states and road
+    height (the clipped-optimal reference of the ride bound; sensors still run, unused).
     """
     if actuation_delay < 0:
         raise ValueError(f"actuation_delay must be >= 0 cycles (got {actuation_delay})")
@@ -276,7 +281,11 @@ def simulate(
     body_rec = array("d")
     log = _SensorRecorder(nc) if record_sensors else None
 
-    if kind == "quarter":
+    if true_state_reference:
+        if kind != "quarter" or not isinstance(plant, QuarterCar):
+            raise ValueError("the true-state reference is a quarter-car controller")
+        control = _true_state_control(cfg, corner, dmap, dt, plant, road)
+    elif kind == "quarter":
         pipe = CornerPipeline(
             cfg.vehicle.corner(corner), cfg.controller, dmap, dt, cfg.amplifier.coil_time_constant
         )
@@ -365,6 +374,32 @@ def simulate(
         window=scenario.metrics_window(),
         sensors=log.finish() if log is not None else None,
     )
+
+
+def _true_state_control(
+    cfg: Config,
+    corner: str,
+    dmap: DamperMap,
+    dt: float,
+    plant: QuarterCar,
+    road: list[list[float]],
+) -> Callable[[float], list[CornerResult]]:
+    """The oracle's control step: true states of ``plant`` and the road under the wheel."""
+    from semiactive.hil_sim.reference import TrueStateLQR
+
+    ref = TrueStateLQR(
+        cfg.vehicle.corner(corner), cfg.controller, dmap, dt, cfg.amplifier.coil_time_constant
+    )
+
+    def control(tk: float) -> list[CornerResult]:
+        p = plant
+        return [
+            ref.step(
+                p.zs, p.vs, p.zu, p.vu, road[round(tk / dt)][0], p.corner_accel[0], p.tire_force[0]
+            )
+        ]
+
+    return control
 
 
 class _SensorRecorder:

@@ -143,6 +143,15 @@ def wk_response(
     return _analog(_sections(params, band_limit), np.asarray(f_hz, dtype=np.float64))
 
 
+def wk_analog_sections(
+    params: WeightingParameters = WK, *, band_limit: bool = True
+) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+    """The analog weighting as a cascade of biquads ``(b, a)``, each ``(b0 s^2 + b1 s + b2) /
+    (a0 s^2 + a1 s + a2)`` (the rational form of Annex A, for state-space models such as the
+    Lyapunov ride bound); their product is :func:`wk_response`."""
+    return [(sec.b, sec.a) for sec in _sections(params, band_limit)]
+
+
 def wk_gain(
     f_hz: npt.ArrayLike, params: WeightingParameters = WK, *, band_limit: bool = True
 ) -> FloatArray:
