@@ -83,7 +83,12 @@ class LinearQuarterCar:
 
     def matrices(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(A, B, Bw)`` of ``x' = A x + B Fd + Bw zr'`` on ``x = [q, zs', zu - zr, zu']``."""
-        ms, mu, kp, kt = self.sprung_mass, self.unsprung_mass, self.spring_stiffness, self.tire_stiffness
+        ms, mu, kp, kt = (
+            self.sprung_mass,
+            self.unsprung_mass,
+            self.spring_stiffness,
+            self.tire_stiffness,
+        )
         a = np.array(
             [
                 [0.0, 1.0, 0.0, -1.0],
@@ -120,6 +125,11 @@ def road_velocity_intensity(gd0: float, speed: float) -> float:
         raise RideBoundError(f"speed must be > 0 m/s, got {speed!r}")
     k = iso8608.integrated_white_noise_gain(gd0, speed)
     return 0.5 * k * k
+
+
+def class_intensity(road_class: str, speed: float) -> float:
+    """:func:`road_velocity_intensity` of an ISO 8608 class (Table 2.4) at ``speed`` [m/s]."""
+    return road_velocity_intensity(iso8608.road_class_gd0(road_class), speed)
 
 
 def wk_state_space() -> tuple[FloatArray, FloatArray, FloatArray, float]:
@@ -214,7 +224,9 @@ class RideRms:
     """Suspension travel zs - zu [m]."""
 
 
-def closed_loop_rms(car: LinearQuarterCar, gain: Sequence[float] | FloatArray, intensity: float) -> RideRms:
+def closed_loop_rms(
+    car: LinearQuarterCar, gain: Sequence[float] | FloatArray, intensity: float
+) -> RideRms:
     """Exact stationary RMS of ``Fd = -G x`` (Lyapunov equation); inf when unstable.
 
     ``intensity`` is :func:`road_velocity_intensity`.
@@ -235,7 +247,9 @@ def passive_rms(car: LinearQuarterCar, damping: float, intensity: float) -> Ride
     return closed_loop_rms(car, passive_gain(damping), intensity)
 
 
-def lqr_gain_plain(car: LinearQuarterCar, tire_weight: float, travel_weight: float) -> FloatArray:
+def lqr_gain_plain(
+    car: LinearQuarterCar, tire_weight: float, travel_weight: float = DEFAULT_TRAVEL_WEIGHT
+) -> FloatArray:
     """LQR of ``E[zs''^2 + r_t Ftire^2 + r_q q^2]`` on the four car states (the gain of
     ``control.controllers.lqr_gain`` with accel weight 1)."""
     corner = CornerConfig(
@@ -250,11 +264,16 @@ def lqr_gain_plain(car: LinearQuarterCar, tire_weight: float, travel_weight: flo
 
 
 def lqr_gain_wk(
-    car: LinearQuarterCar, tire_weight: float, travel_weight: float, accel_eps: float = ACCEL_EPS
+    car: LinearQuarterCar,
+    tire_weight: float,
+    travel_weight: float = DEFAULT_TRAVEL_WEIGHT,
+    accel_eps: float = ACCEL_EPS,
 ) -> FloatArray:
     """LQR of ``E[a_wk^2 + eps zs''^2 + r_t Ftire^2 + r_q q^2]`` on car and Wk states (12)."""
     if not accel_eps > 0.0:
-        raise RideBoundError(f"accel_eps must be > 0 (Wk alone gives no control weight), got {accel_eps}")
+        raise RideBoundError(
+            f"accel_eps must be > 0 (Wk alone gives no control weight), got {accel_eps}"
+        )
     aug = Augmented.of(car)
     w = np.diag([1.0, accel_eps, tire_weight, travel_weight])
     q = aug.c.T @ w @ aug.c
@@ -375,7 +394,9 @@ def active_front(
     """The Wk-weighted LQR over ``tire_weights`` (default 1e-9 to 1e-3 1/N^2, 25 points)."""
     rs = np.geomspace(1e-9, 1e-3, 25) if tire_weights is None else np.asarray(tire_weights, float)
     return [
-        FrontPoint(float(r), closed_loop_rms(car, lqr_gain_wk(car, float(r), travel_weight), intensity))
+        FrontPoint(
+            float(r), closed_loop_rms(car, lqr_gain_wk(car, float(r), travel_weight), intensity)
+        )
         for r in rs
     ]
 
@@ -396,7 +417,9 @@ class YieldLag:
     max_force: float = 3000.0
 
 
-def _discretise(aug: Augmented, dt: float, intensity: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+def _discretise(
+    aug: Augmented, dt: float, intensity: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Exact ZOH ``(Ad, Bd)`` and the noise covariance ``Qd`` over ``dt`` (Van Loan)."""
     n = aug.n
     m = np.zeros((n + 1, n + 1))
@@ -426,16 +449,31 @@ class ClippedResult:
     """Share of the steps at which the unclipped force would have been active (set to 0)."""
 
 
+@dataclass(frozen=True)
+class ClippedRun:
+    """Length and resolution of :func:`simulate_clipped`: ``paths`` independent roads of
+    ``warmup + duration`` [s] each, force held over ``dt`` [s], noise from ``seed``."""
+
+    duration: float = 40.0
+    warmup: float = 3.0
+    dt: float = 2.5e-4
+    paths: int = 64
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        ok = self.duration > 0.0 and self.warmup >= 0.0 and self.dt > 0.0 and self.paths >= 2
+        if not ok:
+            raise RideBoundError(
+                "a clipped run needs duration > 0 s, warmup >= 0 s, dt > 0 s and paths >= 2"
+            )
+
+
 def simulate_clipped(
     car: LinearQuarterCar,
     gain: Sequence[float] | FloatArray,
     intensity: float,
+    run: ClippedRun | None = None,
     *,
-    duration: float = 40.0,
-    warmup: float = 3.0,
-    dt: float = 2.5e-4,
-    paths: int = 64,
-    seed: int = 0,
     lag: YieldLag | None = None,
 ) -> ClippedResult:
     """The car with ``Fd = clip(-G x)`` (0 where ``Fd v > 0``), ``paths`` independent roads.
@@ -446,19 +484,19 @@ def simulate_clipped(
     ``exact / sampled`` of the unclipped one (a ratio control variate: the two responses are
     strongly correlated, so most of the sampling error cancels).
     """
-    if not (duration > 0.0 and warmup >= 0.0 and dt > 0.0 and paths >= 2):
-        raise RideBoundError("simulate_clipped needs duration > 0, warmup >= 0, dt > 0, paths >= 2")
+    run = run or ClippedRun()
+    dt, paths = run.dt, run.paths
     aug = Augmented.of(car)
     g = aug.full_gain(gain)
     ad, bd, qd = _discretise(aug, dt, intensity)
     w, v = np.linalg.eigh(qd)
     sq = v * np.sqrt(np.clip(w, 0.0, None))
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(run.seed)
     n = aug.n
     xc = np.zeros((n, paths))  # clipped
     xa = np.zeros((n, paths))  # unclipped (control variate)
-    n_warm = round(warmup / dt)
-    n_run = round(duration / dt)
+    n_warm = round(run.warmup / dt)
+    n_run = round(run.duration / dt)
     sums_c = np.zeros((4, paths))
     sums_a = np.zeros((4, paths))
     active = 0
@@ -471,7 +509,9 @@ def simulate_clipped(
         passive = f * rv <= 0.0
         fc = np.where(passive, f, 0.0)
         if lag is not None:
-            target = np.where(passive, np.maximum(np.abs(f) - lag.off_damping * np.abs(rv), 0.0), 0.0)
+            target = np.where(
+                passive, np.maximum(np.abs(f) - lag.off_damping * np.abs(rv), 0.0), 0.0
+            )
             yld = target + (yld - target) * decay
             fc = np.clip(-lag.off_damping * rv - np.sign(rv) * yld, -lag.max_force, lag.max_force)
         fa = -(g @ xa)
@@ -517,8 +557,8 @@ def clipped_bound(
     dampings: Sequence[float] = COMPROMISE_DAMPINGS,
     travel_weight: float = DEFAULT_TRAVEL_WEIGHT,
     *,
+    run: ClippedRun | None = None,
     lag: YieldLag | None = None,
-    **sim: float,
 ) -> list[ClippedPoint]:
     """The plain LQR matched (active) to each passive damping's tire force, clipped, simulated;
     its comfort gain at its own tire force against the Lyapunov passive front."""
@@ -527,6 +567,6 @@ def clipped_bound(
     for c in dampings:
         p = passive_rms(car, c, intensity)
         r = matched_tire_weight(car, p.tire_force, intensity, travel_weight, weighting="plain")
-        res = simulate_clipped(car, lqr_gain_plain(car, r, travel_weight), intensity, lag=lag, **sim)  # type: ignore[arg-type]
+        res = simulate_clipped(car, lqr_gain_plain(car, r, travel_weight), intensity, run, lag=lag)
         out.append(ClippedPoint(c, r, res, comfort_gain(front, res.rms)))
     return out

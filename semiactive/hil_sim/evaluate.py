@@ -208,11 +208,13 @@ quarter car; setting = its tire weight ``lqr_tire_weight`` [1/N^2] (None = the c
 
 
 def _clipped_optimal_reference(cfg: Config, setting: float | None) -> Config:
+    """The config's LQR weights (tire weight = ``setting`` if given) with the exact inverse of
+    the coil lag: the best the actuator allows a law that knows the state."""
     if setting is None:
-        return with_controller(cfg, "lqr")
+        return with_controller(cfg, "lqr", coil_compensation="inverse")
     if not setting > 0.0:
         raise ValueError(f"{REFERENCE_PRESET} needs a tire weight > 0 1/N^2 (got {setting})")
-    return with_controller(cfg, "lqr", lqr_tire_weight=float(setting))
+    return with_controller(cfg, "lqr", lqr_tire_weight=float(setting), coil_compensation="inverse")
 
 
 _CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerConfig.model_fields["kind"].annotation)

@@ -47,13 +47,16 @@ ALLOWED: dict[str, set[str]] = {
     "daemon": CLI
     | {"atomic", "control", "damper_file", "firmware_interface", "keystore", "recording"},
     "calibration": CLI | {"atomic", "control", "damper_file", "firmware_interface", "recording"},
-    "analysis": CLI | {"atomic", "damper_file", "standards"},
+    # the ride bound designs the LQR with control.controllers.lqr_gain (one design for the
+    # bound and the simulator's clipped-optimal reference)
+    "analysis": CLI | {"atomic", "control", "damper_file", "standards"},
     "hil": CLI | {"atomic", "daemon", "firmware_interface", "hil_sim", "recording"},
     # replay and the log tools: the daemon's cycle code on recorded frames
     "logtools": BASE | {"atomic", "candump", "daemon", "recording"},
     # the batch layer above the vehicle: Dask, pyarrow (nothing below imports it)
     "campaign": CLI | {"atomic", "control", "hil_sim"},
     "bench": {
+        "analysis",
         "campaign",
         "config",
         "control",

@@ -51,7 +51,9 @@ def _periodic_road(seed: int) -> RoadTrack:
     return RoadTrack(np.tile(one.heights, 2), dx)
 
 
-def _simulated_passive(damping: float, seed: int, monkeypatch: pytest.MonkeyPatch) -> dict[str, float]:
+def _simulated_passive(
+    damping: float, seed: int, monkeypatch: pytest.MonkeyPatch
+) -> dict[str, float]:
     track = _periodic_road(seed)
 
     def road(cfg: object, corners: object, scenario: Scenario, t: np.ndarray) -> np.ndarray:
@@ -165,7 +167,9 @@ def test_gains_do_not_depend_on_road_class_or_speed() -> None:
 
 def test_clipped_lies_between_passive_and_active() -> None:
     active = rb.active_bound(CAR, Q, dampings=(2000.0,))[0].comfort_gain
-    (clipped,) = rb.clipped_bound(CAR, Q, dampings=(2000.0,), duration=4.0, paths=16, dt=5e-4)
+    (clipped,) = rb.clipped_bound(
+        CAR, Q, dampings=(2000.0,), run=rb.ClippedRun(duration=4.0, paths=16, dt=5e-4)
+    )
     assert 0.0 < clipped.comfort_gain < active
     assert 0.0 < clipped.result.active_fraction < 1.0
     assert clipped.result.rel_stderr < 0.01
@@ -180,7 +184,7 @@ def test_clipped_lies_between_passive_and_active() -> None:
         (lambda: rb.lqr_gain_wk(CAR, 1e-6, 1.0, accel_eps=0.0), "accel_eps must be > 0"),
         (lambda: rb.closed_loop_rms(CAR, [1.0, 2.0], Q), "a gain has 4 or 12 entries"),
         (lambda: rb.matched_tire_weight(CAR, 1.0, Q), "no LQR tire weight"),
-        (lambda: rb.simulate_clipped(CAR, [0, 1, 0, -1], Q, paths=1), "paths >= 2"),
+        (lambda: rb.ClippedRun(paths=1), "paths >= 2"),
     ],
 )
 def test_bad_inputs_are_one_line_errors(call: object, message: str) -> None:
