@@ -232,3 +232,13 @@ def test_reference_is_a_quarter_car_controller() -> None:
 def test_reference_tire_weight_must_be_positive() -> None:
     with pytest.raises(ValueError, match="tire weight > 0"):
         run_simulation(RunSpec("rough", "quarter", "default", REFERENCE_PRESET, -1.0, 3))
+
+
+def test_compare_runs_the_reference_on_true_states() -> None:
+    from semiactive.hil_sim.compare import run_comparison
+    from semiactive.hil_sim.scenario import load_scenario
+
+    scenario = load_scenario("bump").model_copy(update={"duration": 2.0})
+    cmp = run_comparison(CFG, scenario, "quarter", controllers=["passive", REFERENCE_PRESET])
+    res = cmp.results[REFERENCE_PRESET]
+    assert np.array_equal(res.corner("tire_force_estimate"), res.corner("tire_force"))
