@@ -1,9 +1,12 @@
 """What physics allows on random roads, beside what each controller reaches (issue 20 item 5).
 
-Per ISO 8608 random road of the chosen set (classes A-E at the set's speeds, docs/suite.md;
-the road velocity is white noise, w = 2, Eq 2.27), for the quarter car of config/sts.yaml:
+Per random road of the chosen set of the road suite (hil_sim.suite.load_suite: family
+``random``, ISO 8608 classes A-E and the synthetic "measured" class C file road, docs/suite.md),
+for the quarter car of config/sts.yaml:
 
-* Lyapunov (analysis.ride_bound, exact H2 with the Wk states): the linear passive front, the
+* Lyapunov (analysis.ride_bound, exact H2 with the Wk states, on the w = 2 road of Eq 2.27 of
+  the road's class and speed; the suite's roads are spectral with the two slopes of Eq 2.24, so
+  the absolute Lyapunov figures are of a slightly different road): the linear passive front, the
   fully active full-state LQR bound and, by a simulation of the linear car, the ideal clipped
   LQR (no lag) and the clipped LQR with a 10 ms lag on the yield force -- as comfort gains at
   equal RMS tire force against the passive front at the thesis's compromise, c = 1500, 2000,
@@ -17,8 +20,7 @@ the road velocity is white noise, w = 2, Eq 2.27), for the quarter car of config
     nice -n 10 .venv/bin/python bench/ride_bound.py [--set tune|check] [--seeds N] [--quick]
         [--controllers a,b] [--workers N] [--store DIR] [--json]
 
-The random roads are defined here per docs/suite.md until the road suite (hil_sim.suite) is on
-main. Exit 0 whatever the figures (a finding, not a test).
+Exit 0 whatever the figures (a finding, not a test).
 """
 
 from __future__ import annotations
@@ -42,17 +44,10 @@ from semiactive.hil_sim.evaluate import (
     REFERENCE_PRESET,
     RunSpec,
 )
+from semiactive.hil_sim.suite import load_suite
 
-# docs/suite.md: tune speeds 6, 12, 20, 28 m/s, check speeds 5, 8, 10, 15, 25, 35 m/s; rougher
-# classes at lower speeds; seeds 101-106 / 201-206.
-ROADS: dict[str, tuple[tuple[str, float], ...]] = {
-    "tune": (("A", 28.0), ("B", 20.0), ("C", 12.0), ("D", 6.0), ("E", 6.0)),
-    "check": (("A", 35.0), ("B", 25.0), ("C", 15.0), ("D", 10.0), ("E", 5.0)),
-}
-SEEDS: dict[str, tuple[int, ...]] = {
-    "tune": (101, 102, 103, 104, 105, 106),
-    "check": (201, 202, 203, 204, 205, 206),
-}
+QUICK_DURATION_S = 6.0
+"""Simulated time of each road in a --quick run [s] (the suite's roads last 20 s)."""
 REFERENCE_DAMPING = 2000.0
 """The reference LQR is matched to this passive damper's tire force [N s/m] (the compromise)."""
 LYAPUNOV_DAMPINGS = (1000.0, 1500.0, 2000.0, 2500.0, 3000.0, 4000.0)
@@ -94,31 +89,43 @@ def physics(car: rb.LinearQuarterCar, quick: bool) -> tuple[list[Physics], float
     return out, rb.matched_tire_weight(car, p_ref.tire_force, q, weighting="plain")
 
 
-def road_name(road_set: str, cls: str, speed: float) -> str:
-    return f"{road_set}-{cls}-{speed:g}ms"
+@dataclass(frozen=True)
+class RandomRoad:
+    """A random road of the suite: its scenario file, ISO 8608 class and speed [m/s]."""
+
+    name: str
+    scenario: str
+    road_class: str
+    speed: float
 
 
-def write_roads(road_set: str, duration: float, directory: Path) -> dict[str, tuple[str, float]]:
-    """One scenario file per random road; returns path -> (class, speed)."""
-    directory.mkdir(parents=True, exist_ok=True)
-    out: dict[str, tuple[str, float]] = {}
-    for cls, speed in ROADS[road_set]:
-        name = road_name(road_set, cls, speed)
-        path = directory / f"{name}-{duration:g}s.yaml"
-        text = (
-            f"name: {name}\n"
-            f"description: ISO 8608 class {cls} at {speed:g} m/s, white-noise road (w = 2)\n"
-            "vehicle: quarter\n"
-            f"speed: {speed}\n"
-            "seed: 1\n"
-            "road:\n  dx: 0.01\n  tracks: identical\n  segments:\n"
-            f"    - {{kind: iso8608, class: {cls}, duration: {duration}, method: white_noise}}\n"
-            "metrics:\n  start: 2.0\n"
-        )
-        if not path.exists() or path.read_text() != text:
-            path.write_text(text)
-        out[str(path)] = (cls, speed)
-    return out
+def random_roads(road_set: str, quick: bool, directory: Path) -> tuple[list[RandomRoad], list[int]]:
+    """The suite's random roads (family ``random``, quarter car) and the set's seeds.
+
+    The class is the case kind's last letter (``iso8608-C``, ``measured-C``). ``quick`` keeps
+    the ISO 8608 roads only, copied into ``directory`` with ``duration`` cut to
+    :data:`QUICK_DURATION_S`."""
+    import yaml
+
+    suite = load_suite(road_set)
+    out = []
+    for road in suite.roads:
+        kind = road.case[0]
+        if road.family != "random" or "quarter" not in road.vehicles:
+            continue
+        if quick and not kind.startswith("iso8608-"):
+            continue
+        path = road.path
+        if quick:
+            data = yaml.safe_load(road.path.read_text())
+            data["duration"] = QUICK_DURATION_S
+            directory.mkdir(parents=True, exist_ok=True)
+            path = directory / f"{road_set}-{road.path.stem}-quick.yaml"
+            text = yaml.safe_dump(data, sort_keys=False)
+            if not path.exists() or path.read_text() != text:
+                path.write_text(text)
+        out.append(RandomRoad(road.name, str(path), kind.rsplit("-", 1)[-1], road.case[1]))
+    return out, list(suite.seeds)
 
 
 def default_controllers() -> list[str]:
@@ -126,10 +133,11 @@ def default_controllers() -> list[str]:
 
 
 def all_specs(
-    roads: dict[str, tuple[str, float]], seeds: list[int], controllers: list[str], ref_w: float
+    roads: list[RandomRoad], seeds: list[int], controllers: list[str], ref_w: float
 ) -> list[RunSpec]:
     specs: list[RunSpec] = []
-    for path in roads:
+    for road in roads:
+        path = road.scenario
         specs += front.front_specs(path, "quarter", "default", seeds, controllers)
         specs += [RunSpec(path, "quarter", "default", REFERENCE_PRESET, ref_w, s) for s in seeds]
     return specs
@@ -230,19 +238,23 @@ def _clean(v: Any) -> Any:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--set", dest="road_set", choices=sorted(ROADS), default="tune")
+    p.add_argument("--set", dest="road_set", choices=("tune", "check"), default="tune")
     p.add_argument("--seeds", type=int, default=None, help="seeds of the set to use (default 6)")
     p.add_argument("--controllers", default=None,
                    help="comma-separated presets (default: every non-passive preset)")  # fmt: skip
-    p.add_argument("--quick", action="store_true", help="8 s roads, 2 seeds (a smoke run)")
+    quick = f"ISO 8608 roads cut to {QUICK_DURATION_S:g} s, 2 seeds (a smoke run)"
+    p.add_argument("--quick", action="store_true", help=quick)
     p.add_argument("--workers", type=int, default=None, help="Dask worker processes")
     p.add_argument("--store", type=Path, default=Path("bench-out/ride-bound-store"),
                    help="campaign table of the runs (resumes)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = p.parse_args(argv)
-    n_seeds = args.seeds if args.seeds is not None else (2 if args.quick else 6)
-    if not 1 <= n_seeds <= len(SEEDS[args.road_set]):
-        p.error(f"--seeds must be 1..{len(SEEDS[args.road_set])} (got {n_seeds})")
+    roads, set_seeds = random_roads(
+        args.road_set, args.quick, args.store.parent / "ride-bound-quick-roads"
+    )
+    n_seeds = args.seeds if args.seeds is not None else (2 if args.quick else len(set_seeds))
+    if not 1 <= n_seeds <= len(set_seeds):
+        p.error(f"--seeds must be 1..{len(set_seeds)} (got {n_seeds})")
     controllers = (
         default_controllers()
         if args.controllers is None
@@ -254,13 +266,11 @@ def main(argv: list[str] | None = None) -> int:
             f"not a controller preset: {', '.join(unknown)} (choose from "
             f"{', '.join(default_controllers())})"
         )
-    seeds = list(SEEDS[args.road_set][:n_seeds])
-    duration = 8.0 if args.quick else 30.0
+    seeds = set_seeds[:n_seeds]
     car = rb.LinearQuarterCar.of_corner(load_config(builtin_config_path()).vehicle.corner("fl"))
 
     t0 = time.monotonic()
     phys, ref_w = physics(car, args.quick)
-    roads = write_roads(args.road_set, duration, args.store.parent / "ride-bound-roads")
     specs = all_specs(roads, seeds, controllers, ref_w)
     progress = not args.json and sys.stderr.isatty()
     rows = run_specs(specs, out=args.store, workers=args.workers, progress=progress)
@@ -269,22 +279,22 @@ def main(argv: list[str] | None = None) -> int:
     result: dict[str, Any] = {
         "set": args.road_set,
         "seeds": seeds,
-        "road_duration_s": duration,
+        "quick": args.quick,
         "physics": [asdict(x) for x in phys],
         "reference_tire_weight": ref_w,
         "roads": [],
         "runs": len(rows),
         "failed": len(failed),
     }
-    for path, (cls, speed) in roads.items():
-        rep = reports.get(path)
+    for road in roads:
+        rep = reports.get(road.scenario)
         if rep is None:
             continue
         result["roads"].append(
             {
-                "road": f"class {cls} at {speed:g} m/s",
-                "scenario": path,
-                "lyapunov_front": lyapunov_front(car, cls, speed),
+                "road": f"{road.name} (class {road.road_class} at {road.speed:g} m/s)",
+                "scenario": road.scenario,
+                "lyapunov_front": lyapunov_front(car, road.road_class, road.speed),
                 "simulated_front": [
                     f"{pt.label} ({pt.comfort.mean:.3f}, {pt.handling.mean:.0f} N)"
                     for pt in rep.front_points()
