@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
@@ -351,6 +352,28 @@ def matched_tire_weight(
             f"no LQR tire weight in [1e-12, 1e-2] 1/N^2 reaches {target_tire_force:.1f} N RMS"
         )
     return math.exp(optimize.brentq(miss, lo, hi, xtol=1e-6))
+
+
+REFERENCE_DAMPING = 2000.0
+"""The compromise the clipped-optimal reference is designed at [N s/m] (thesis section 4.2)."""
+
+
+@lru_cache(maxsize=64)
+def _reference_tire_weight(car: LinearQuarterCar, damping: float, travel_weight: float) -> float:
+    q = 1.0  # any road: for w = 2 the matched weight does not depend on the intensity
+    target = passive_rms(car, damping, q).tire_force
+    return matched_tire_weight(car, target, q, travel_weight, weighting="plain")
+
+
+def reference_tire_weight(
+    corner: CornerConfig,
+    damping: float = REFERENCE_DAMPING,
+    travel_weight: float = DEFAULT_TRAVEL_WEIGHT,
+) -> float:
+    """Tire weight r_t [1/N^2] of the clipped-optimal reference: the plain LQR
+    (:func:`lqr_gain_plain`) whose active RMS tire force equals the linear damper ``damping``'s
+    on a w = 2 road (any class and speed); cached per corner."""
+    return _reference_tire_weight(LinearQuarterCar.of_corner(corner), damping, travel_weight)
 
 
 @dataclass(frozen=True)

@@ -203,18 +203,28 @@ def _adaptive_kalman(cfg: Config, setting: float | None) -> Config:
 
 
 REFERENCE_PRESET = "clipped_optimal_reference"
-"""The oracle of the ride bound (hil_sim.reference): the clipped LQR on the TRUE states of a
-quarter car; setting = its tire weight ``lqr_tire_weight`` [1/N^2] (None = the config's)."""
+"""The oracle of the ride bound (hil_sim.reference): the clipped LQR on the TRUE states;
+setting = its tire weight ``lqr_tire_weight`` [1/N^2]; None = the weight whose (active) LQR has
+the tire force of a 2000 N s/m linear damper (analysis.ride_bound.reference_tire_weight)."""
 
 
 def _clipped_optimal_reference(cfg: Config, setting: float | None) -> Config:
-    """The config's LQR weights (tire weight = ``setting`` if given) with the exact inverse of
-    the coil lag: the best the actuator allows a law that knows the state."""
+    """The LQR (tire weight ``setting``, else matched to the 2000 N s/m compromise; the config's
+    travel weight) with the exact inverse of the coil lag: the best the actuator allows a law
+    that knows the state."""
     if setting is None:
-        return with_controller(cfg, "lqr", coil_compensation="inverse")
+        from semiactive.analysis.ride_bound import reference_tire_weight
+
+        ctl = cfg.controller
+        setting = reference_tire_weight(
+            cfg.vehicle.corner("fl"), travel_weight=ctl.lqr_travel_weight
+        )
     if not setting > 0.0:
         raise ValueError(f"{REFERENCE_PRESET} needs a tire weight > 0 1/N^2 (got {setting})")
-    return with_controller(cfg, "lqr", lqr_tire_weight=float(setting), coil_compensation="inverse")
+    return with_controller(
+        cfg, "lqr", lqr_accel_weight=1.0, lqr_tire_weight=float(setting),
+        coil_compensation="inverse",
+    )  # fmt: skip
 
 
 _CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerConfig.model_fields["kind"].annotation)

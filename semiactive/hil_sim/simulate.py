@@ -247,9 +247,10 @@ def simulate(
     builds the plant from another vehicle (e.g. a heavier body) while the controller keeps
     ``cfg``.
 
-    ``true_state_reference`` (quarter car only) replaces the control pipeline by the oracle
-    :class:`~semiactive.hil_sim.reference.TrueStateLQR` fed the plant's true states and road
-    height (the clipped-optimal reference of the ride bound; sensors still run, unused).
+    ``true_state_reference`` replaces the control pipeline by the oracle
+    :class:`~semiactive.hil_sim.reference.TrueStateLQR` of each corner, fed the plant's true
+    corner states and the road height under the wheel (the clipped-optimal reference of the
+    ride bound; on the full car one quarter-car LQR per corner; sensors still run, unused).
     """
     if actuation_delay < 0:
         raise ValueError(f"actuation_delay must be >= 0 cycles (got {actuation_delay})")
@@ -282,9 +283,7 @@ def simulate(
     log = _SensorRecorder(nc) if record_sensors else None
 
     if true_state_reference:
-        if kind != "quarter" or not isinstance(plant, QuarterCar):
-            raise ValueError("the true-state reference is a quarter-car controller")
-        control = _true_state_control(cfg, corner, dmap, dt, plant, road)
+        control = _true_state_control(cfg, corners, dmap, dt, plant, road)
     elif kind == "quarter":
         pipe = CornerPipeline(
             cfg.vehicle.corner(corner), cfg.controller, dmap, dt, cfg.amplifier.coil_time_constant
@@ -378,28 +377,40 @@ def simulate(
 
 def _true_state_control(
     cfg: Config,
-    corner: str,
+    corners: Sequence[str],
     dmap: DamperMap,
     dt: float,
-    plant: QuarterCar,
+    plant: QuarterCar | FullCar,
     road: list[list[float]],
 ) -> Callable[[float], list[CornerResult]]:
-    """The oracle's control step: true states of ``plant`` and the road under the wheel."""
+    """The oracle's control step: each corner's true ``zs, zs', zu, zu'`` (``zs = travel + zu``
+    at the corner) and the road under its wheel."""
     from semiactive.hil_sim.reference import TrueStateLQR
 
-    ref = TrueStateLQR(
-        cfg.vehicle.corner(corner), cfg.controller, dmap, dt, cfg.amplifier.coil_time_constant
-    )
+    tau = cfg.amplifier.coil_time_constant
+    refs = [TrueStateLQR(cfg.vehicle.corner(c), cfg.controller, dmap, dt, tau) for c in corners]
+    p = plant
+    acc, ft = p.corner_accel, p.tire_force
 
-    def control(tk: float) -> list[CornerResult]:
-        p = plant
+    if isinstance(p, QuarterCar):
+        q = p
+
+        def control(tk: float) -> list[CornerResult]:
+            zr = road[round(tk / dt)][0]
+            return [refs[0].step(q.zs, q.vs, q.zu, q.vu, zr, acc[0], ft[0])]
+
+        return control
+
+    travel, rattle, zu, vu = p.travel, p.rattle_velocity, p.zu, p.vu
+
+    def control_full(tk: float) -> list[CornerResult]:
+        zr = road[round(tk / dt)]
         return [
-            ref.step(
-                p.zs, p.vs, p.zu, p.vu, road[round(tk / dt)][0], p.corner_accel[0], p.tire_force[0]
-            )
+            ref.step(travel[k] + zu[k], rattle[k] + vu[k], zu[k], vu[k], zr[k], acc[k], ft[k])
+            for k, ref in enumerate(refs)
         ]
 
-    return control
+    return control_full
 
 
 class _SensorRecorder:

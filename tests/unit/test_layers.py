@@ -42,8 +42,17 @@ ALLOWED: dict[str, set[str]] = {
     # the SecOC key from a file or a systemd credential (docs/security.md)
     "keystore": BASE | {"firmware_interface"},
     "damper_file": {"atomic", "config", "control", "fileio"},
+    # hil_sim: the clipped-optimal reference takes its design weight from analysis.ride_bound
     "hil_sim": CLI
-    | {"atomic", "control", "damper_file", "firmware_interface", "keystore", "standards"},
+    | {
+        "analysis",
+        "atomic",
+        "control",
+        "damper_file",
+        "firmware_interface",
+        "keystore",
+        "standards",
+    },
     "daemon": CLI
     | {"atomic", "control", "damper_file", "firmware_interface", "keystore", "recording"},
     "calibration": CLI | {"atomic", "control", "damper_file", "firmware_interface", "recording"},

@@ -23,11 +23,16 @@ from semiactive.config import builtin_config_path, load_config
 from semiactive.control.controllers import lqr_gain
 from semiactive.damper_file import damper_map_for
 from semiactive.hil_sim import simulate as sim
-from semiactive.hil_sim.evaluate import REFERENCE_PRESET, RunSpec, run_simulation
+from semiactive.hil_sim.evaluate import (
+    CONTROLLER_PRESETS,
+    REFERENCE_PRESET,
+    RunSpec,
+    run_simulation,
+)
 from semiactive.hil_sim.plant import LinearDamper
 from semiactive.hil_sim.reference import TrueStateLQR
 from semiactive.hil_sim.roads import RoadTrack, spectral_track
-from semiactive.hil_sim.scenario import Scenario
+from semiactive.hil_sim.scenario import Scenario, load_scenario
 from semiactive.standards import iso8608
 
 CFG = load_config(builtin_config_path())
@@ -223,10 +228,23 @@ def test_reference_runs_on_true_states_and_is_passive_every_step() -> None:
     assert np.array_equal(res.corner("tire_force_estimate"), res.corner("tire_force"))
 
 
-def test_reference_is_a_quarter_car_controller() -> None:
-    spec = RunSpec("rough", "full", "default", REFERENCE_PRESET, None, 3)
-    with pytest.raises(ValueError, match="quarter-car controller"):
-        run_simulation(spec)
+def test_reference_on_the_full_car_feeds_each_corner_its_true_state() -> None:
+    scenario = load_scenario("rough").model_copy(update={"duration": 1.0})
+    cfg = CONTROLLER_PRESETS[REFERENCE_PRESET](CFG, None)
+    res = sim.simulate(cfg, scenario, "full", true_state_reference=True)
+    for c in res.corners:
+        assert np.array_equal(res.corner("tire_force_estimate", c), res.corner("tire_force", c))
+        assert np.all(res.corner("force_demand", c) * res.corner("rattle_velocity", c) <= 0.0)
+
+
+def test_default_reference_weight_is_matched_to_the_compromise() -> None:
+    cfg = CONTROLLER_PRESETS[REFERENCE_PRESET](CFG, None)
+    w = cfg.controller.lqr_tire_weight
+    assert w == pytest.approx(rb.reference_tire_weight(CORNER), rel=1e-12)
+    g = rb.lqr_gain_plain(CAR, w, CFG.controller.lqr_travel_weight)
+    active = rb.closed_loop_rms(CAR, g, Q)
+    assert active.tire_force == pytest.approx(rb.passive_rms(CAR, 2000.0, Q).tire_force, rel=1e-4)
+    assert cfg.controller.coil_compensation == "inverse"
 
 
 def test_reference_tire_weight_must_be_positive() -> None:
@@ -236,7 +254,6 @@ def test_reference_tire_weight_must_be_positive() -> None:
 
 def test_compare_runs_the_reference_on_true_states() -> None:
     from semiactive.hil_sim.compare import run_comparison
-    from semiactive.hil_sim.scenario import load_scenario
 
     scenario = load_scenario("bump").model_copy(update={"duration": 2.0})
     cmp = run_comparison(CFG, scenario, "quarter", controllers=["passive", REFERENCE_PRESET])
