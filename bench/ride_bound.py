@@ -45,6 +45,7 @@ from semiactive.hil_sim.evaluate import (
     RunSpec,
 )
 from semiactive.hil_sim.suite import load_suite
+from semiactive.hil_sim.suite_report import FULL_CAR_ONLY_SUFFIX
 
 QUICK_DURATION_S = 6.0
 """Simulated time of each road in a --quick run [s] (the suite's roads last 20 s)."""
@@ -129,7 +130,14 @@ def random_roads(road_set: str, quick: bool, directory: Path) -> tuple[list[Rand
 
 
 def default_controllers() -> list[str]:
-    return [k for k in CONTROLLER_PRESETS if k not in NOT_CONTROLLERS and k != "current_schedule"]
+    """Every non-passive preset that runs on the quarter car (not the full-car-only ones)."""
+    return [
+        k
+        for k in CONTROLLER_PRESETS
+        if k not in NOT_CONTROLLERS
+        and k != "current_schedule"
+        and not k.endswith(FULL_CAR_ONLY_SUFFIX)
+    ]
 
 
 def all_specs(
