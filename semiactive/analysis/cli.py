@@ -29,6 +29,10 @@ _UNIT = {"comfort": "m/s^2", "tire": "N"}
 
 MAX_FRONT_POINTS = 10_000
 """Most points of one Pareto front (each is an optimisation; more only exhausts memory)."""
+MAX_KPS = 1000
+"""Most ``--kp`` values one command takes (issue 25 item 5: 5000 gave a 9-hour progress bar)."""
+MAX_PARETO_OPTIMISATIONS = 50_000
+"""Most optimisations one ``analyze pareto`` runs (~0.08 s each here: about an hour)."""
 
 
 def _add_car_road(p: argparse.ArgumentParser) -> None:
@@ -79,11 +83,27 @@ def _parse_kps(text: str) -> list[float]:
         if not (math.isfinite(k) and k > 0.0):
             raise UserError(f"--kp values must be positive N/m, got {t!r}")
         out.append(k)
+    if len(out) > MAX_KPS:
+        raise UserError(f"--kp: {len(out)} values, more than {MAX_KPS}")
     return out
+
+
+def _check_ranges(args: argparse.Namespace) -> None:
+    """The quarter car and road numbers a vehicle engineer would accept (issue 25 item 8:
+    ``--ms 1e-30`` ran): semiactive.config.PHYSICAL_RANGES."""
+    from semiactive.config import range_problem
+
+    for flag in ("ms", "mu", "kt", "speed"):
+        value = getattr(args, flag, None)
+        problem = None if value is None else range_problem(f"analyze --{flag}", value)
+        if problem is not None:
+            raise UserError(f"--{flag}: {problem}")
 
 
 def _road(args: argparse.Namespace) -> Road:
     from semiactive.analysis.quarter_car import Road
+
+    _check_ranges(args)
 
     if args.sg0 is not None:
         return Road(speed=args.speed, gd0=args.sg0)
@@ -93,6 +113,7 @@ def _road(args: argparse.Namespace) -> Road:
 def _car(args: argparse.Namespace) -> QuarterCar:
     from semiactive.analysis.quarter_car import QuarterCar
 
+    _check_ranges(args)
     return QuarterCar(args.ms, args.mu, args.kt)
 
 
@@ -227,8 +248,17 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
         raise UserError(f"--points must be at least 2, got {args.points}")
     if args.points > MAX_FRONT_POINTS:
         raise UserError(f"--points must be at most {MAX_FRONT_POINTS}, got {args.points}")
+    cost = len(designs) * len(kps) * (args.points + 2)
+    how = f"{len(designs)} struts x {len(kps)} kp x ({args.points} points + 2 optima)"
+    if cost > MAX_PARETO_OPTIMISATIONS:
+        raise UserError(
+            f"{cost} optimisations ({how}), more than {MAX_PARETO_OPTIMISATIONS}: fewer --kp "
+            f"values, struts or --points"
+        )
     model = _model(args)
     out = output_dir(Path(args.out))
+    if not args.json:
+        print(f"analyze pareto: {cost} optimisations ({how})", file=sys.stderr)
     fronts = []
     with _progress(len(designs) * len(kps) * args.points, "pareto", args.json) as bar:
         for kp in kps:

@@ -52,7 +52,7 @@ from semiactive.daemon import frames_io, freshness
 from semiactive.daemon.bus import SEND_FAILURES_PER_SECOND_FOR_REOPEN, BusFactory, BusLink
 from semiactive.daemon.busmon import BusMonitor, Evidence
 from semiactive.daemon.health import HealthMonitor, Transition
-from semiactive.daemon.logwriter import RunLog
+from semiactive.daemon.logwriter import RETRY_MAX_S, RunLog
 from semiactive.daemon.offloop import OffLoopBusy, OffLoopRunner, OffLoopTimeout
 from semiactive.daemon.ratekeeper import (
     LatenessHistogram,
@@ -411,6 +411,10 @@ class Daemon:
         self.warmup_cycles = math.ceil(cfg.safety.estimator_warmup * self.rate_hz - 1e-9)
         """Cycles after a controller reset whose outputs do not drive the currents."""
         self._warmup_left = 0
+        self._corner_warmup = [0] * len(CORNERS)
+        """Per corner: warm-up cycles left after that corner alone came back from failsafe
+        (DEGRADED -> ACTIVE; issue 25 item 12: its estimator had run on the bad input)."""
+        self._failsafe_before = [False] * len(CORNERS)
         self._last_cycle_t: float | None = None
         self._guard_logged = 0
         self.busmon = BusMonitor(
@@ -449,6 +453,8 @@ class Daemon:
         self._cycle_hist = LatenessHistogram()
         self._last_cycle_ns = 0
         self._receive_errors_logged = 0
+        self._undecodable = 0
+        """Frames whose decoding raised (counted with the receiver's rejections)."""
         self._tasks: list[asyncio.Task[Any]] = []
         self.status_period_cycles = max(1, round(self.io.status_period_s * self.rate_hz))
         health_period = self.loaded.database.spec_for(BusHealth).cycle_time or 0.1
@@ -485,6 +491,11 @@ class Daemon:
         if self.live is not None:
             self.live.event(kind, message, t_ns, **fields)
 
+    def _status_line(self, text: str) -> str:
+        """systemd's STATUS= line: the mode, and that the log is down while it is."""
+        down = self.runlog.down if self.runlog is not None else None
+        return f"{text}; NO LOG ({down}), retrying" if down else text
+
     def _publish_transitions(self, transitions: Sequence[Transition]) -> None:
         for t in transitions:
             level = logging.WARNING if t.new.name in ("FAILSAFE", "DEGRADED") else logging.INFO
@@ -498,7 +509,7 @@ class Daemon:
                 corner=t.corner,
             )
             if t.corner is None:
-                self.notifier.notify(f"STATUS={t.new.name}: {t.reason}")
+                self.notifier.notify(f"STATUS={self._status_line(f'{t.new.name}: {t.reason}')}")
         self.summary.transitions = self.health.transitions
         self.summary.mode = self.health.mode.name
 
@@ -542,7 +553,7 @@ class Daemon:
         try:
             sample = self.io.receive(msg, now)
         except Exception as exc:  # a receiver bug must not kill the daemon
-            self.summary.frames_rejected += 1
+            self._undecodable += 1
             if self._receive_errors_logged < 10:
                 self._receive_errors_logged += 1
                 log.error("frame 0x%x could not be decoded: %s", msg.arbitration_id, exc)
@@ -655,6 +666,8 @@ class Daemon:
                 # currents until it has settled (safety.estimator_warmup).
                 self.controller.reset()
                 self._warmup_left = self.warmup_cycles
+            else:
+                self._restart_recovered_corners()
             imu = inputs.imu
             try:
                 results = self.controller.step(
@@ -667,9 +680,14 @@ class Daemon:
         else:
             demanded = [self.cfg.safety.failsafe_current] * len(CORNERS)
         self._stepped_last = results is not None
-        settled = results is not None and self._warmup_left == 0
-        if results is not None and self._warmup_left > 0:
-            self._warmup_left -= 1
+        self._failsafe_before = list(self.health.corner_failsafe)
+        settled = [
+            results is not None and self._warmup_left == 0 and left == 0
+            for left in self._corner_warmup
+        ]
+        if results is not None:
+            self._warmup_left = max(0, self._warmup_left - 1)
+            self._corner_warmup = [max(0, left - 1) for left in self._corner_warmup]
         elapsed = t - self._last_cycle_t if self._last_cycle_t is not None else None
         self._last_cycle_t = t
         currents = self.health.currents(demanded, controlled=settled, elapsed=elapsed)
@@ -734,6 +752,18 @@ class Daemon:
             if self.live is not None:
                 self.live.cycle(record, t_ns)
 
+    def _restart_recovered_corners(self) -> None:
+        """A corner back from failsafe while control ran on (DEGRADED -> ACTIVE): its filters
+        ran on the input that was bad; restart them and warm them up like after a gap."""
+        pipelines = getattr(self.controller, "pipelines", None)
+        for i, (was, now) in enumerate(
+            zip(self._failsafe_before, self.health.corner_failsafe, strict=True)
+        ):
+            if was and not now:
+                if pipelines is not None:
+                    pipelines[i].reset()
+                self._corner_warmup[i] = self.warmup_cycles
+
     def _status_record(self) -> dict[str, Any]:
         """The ``/status`` record: the run's counters so far (at the status frame period)."""
         s = self.summary
@@ -744,7 +774,9 @@ class Daemon:
             "missed_deadlines": s.missed_deadlines,
             "frames_sent": s.frames_sent,
             "frames_received": s.frames_received,
-            "frames_rejected": s.frames_rejected,
+            # live, as the exit summary counts them (issue 25 item 7: the summary's field is
+            # filled at exit only, so /status said 0 beside 1994 CRC rejections)
+            "frames_rejected": self._frames_rejected(),
             "error_frames": s.error_frames,
             "send_failures": s.send_failures,
             "bus_reopens": s.bus_reopens,
@@ -862,7 +894,14 @@ class Daemon:
                     outcome = self.runlog.set_fifo_priority(prio - 1)
                     self._event("realtime", f"realtime log writer thread: {outcome}")
             self._start_freshness()
-            self.link.open()
+            try:
+                self.link.open()
+            except UserError:
+                # a log of a run that never had a bus holds nothing but its start (issue 25
+                # item 12: three records per failed start, a log per restart of the unit)
+                if self.runlog is not None:
+                    self.runlog.discard()
+                raise
             self._publish_transitions(self.health.start())
             if handle_signals:
                 installed = self._install_signals(loop)
@@ -872,7 +911,7 @@ class Daemon:
             # the wall clock at the daemon clock's zero, for replay (log times are wall time)
             self._t0_wall_ns = time.time_ns()
             self._start_trigger(loop)
-            self.notifier.notify("READY=1", f"STATUS={self.health.mode.name}")
+            self.notifier.notify("READY=1", f"STATUS={self._status_line(self.health.mode.name)}")
             if self.notifier.watchdog_interval:
                 self._tasks.append(loop.create_task(self._watchdog()))
             self._tasks.append(loop.create_task(self._periodic_stats()))
@@ -954,7 +993,17 @@ class Daemon:
             self.cfg.logging, meta, directory=self._log_dir, database=self.loaded.database
         )
         self.runlog.start()
-        log.info("logging to %s", self.runlog.files[0])
+        if self.runlog.down is not None:
+            # a full or read-only log disk never keeps the car from being controlled
+            self._event(
+                "log",
+                f"cannot open a log ({self.runlog.down}): control starts without a log; "
+                f"retrying with a back-off up to every {RETRY_MAX_S:g} s",
+                logging.ERROR,
+                down=self.runlog.down,
+            )
+        else:
+            log.info("logging to %s", self.runlog.files[0])
 
     def _install_signals(self, loop: asyncio.AbstractEventLoop) -> list[int]:
         assert self._stop is not None
@@ -1046,6 +1095,9 @@ class Daemon:
         while True:
             await asyncio.sleep(STATS_INTERVAL_S)
             self._fill_summary()
+            if self.runlog is not None:
+                # the log may have come back (or gone): STATUS= says how it is now
+                self.notifier.notify(f"STATUS={self._status_line(self.health.mode.name)}")
             s = self.summary
             lat = s.lateness
             self._event(
@@ -1108,9 +1160,13 @@ class Daemon:
                 self.cfg.logging.close_timeout,
             )
 
+    def _frames_rejected(self) -> int:
+        """Received frames refused: by the receiver's checks, or undecodable."""
+        return self.io.rejected() + self._undecodable
+
     def _fill_summary(self) -> None:
         s = self.summary
-        s.frames_rejected = self.io.rejected()
+        s.frames_rejected = self._frames_rejected()
         rx = self.io.receiver
         s.rejections = {f"{m}:{r.value}": n for (m, r), n in sorted(rx.rejections.items())}
         s.frames_missed = self._missed_by_message()

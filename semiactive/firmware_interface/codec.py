@@ -35,6 +35,7 @@ import cantools
 
 from semiactive.config import Config, SafetyConfig, builtin_file
 from semiactive.errors import UserError
+from semiactive.fileio import stat_regular
 from semiactive.firmware_interface.fastcodec import CompiledMessage, MatrixError, compile_message
 from semiactive.firmware_interface.frames import Sample
 from semiactive.firmware_interface.matrix import BINDINGS, Binding
@@ -173,11 +174,7 @@ def load_database(spec: str = "builtin:semiactive") -> Database:
     signals, unsupported layouts, extended/FD frames, duplicate E2E data ids.
     """
     path = resolve_dbc(spec)
-    if not path.exists():
-        raise UserError(f"{path}: DBC file not found")
-    if not path.is_file():
-        raise UserError(f"{path}: is a directory, expected a DBC file")
-    size = path.stat().st_size
+    size = stat_regular(path, "a DBC file", UserError, not_found="DBC file not found").st_size
     if size > MAX_DBC_BYTES:
         raise UserError(f"{path}: {size} bytes, larger than the {MAX_DBC_BYTES} byte DBC limit")
     try:
@@ -335,6 +332,7 @@ def secure_link(
     encoder: FrameEncoder | None = None,
     receiver: FrameReceiver | None = None,
     window: int | None = None,
+    resync_window: int | None = None,
 ) -> tuple[dict[str, Authenticator], dict[str, Verifier]]:
     """Authenticate messages ``names`` (their SecOC variants): the encoder sends them secured,
     the receiver accepts only verified secured frames of the ones it tracks. Returns the
@@ -347,7 +345,7 @@ def secure_link(
             authenticators[name] = Authenticator(layout, key)
             encoder.authenticate(authenticators[name])
         if receiver is not None and receiver.tracks(layout.authentic_id):
-            verifiers[name] = Verifier(layout, key, window=window)
+            verifiers[name] = Verifier(layout, key, window=window, resync_window=resync_window)
             receiver.require_authentication(verifiers[name])
     return authenticators, verifiers
 

@@ -52,12 +52,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import struct
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, Literal
 
+from semiactive.fileio import stat_regular
 from semiactive.recording.records import (
     CYCLE_SCHEMA,
     OUTPUT_FIELDS,
@@ -69,7 +71,7 @@ from semiactive.recording.records import (
     RecordedFrame,
     RecordingError,
 )
-from semiactive.recording.scan import ChannelInfo, McapScan
+from semiactive.recording.scan import METADATA_CRC_KEY, ChannelInfo, McapScan, metadata_crc
 from semiactive.recording.schemas import (
     TOPIC_CAN_RX,
     TOPIC_CAN_TX,
@@ -109,6 +111,9 @@ __all__ = [
 
 PROFILE = "semiactive"
 FORMAT_VERSION = "2"
+KNOWN_FORMAT_VERSIONS = ("1", "2")
+"""The ``format_version`` values this package reads; anything else is refused (issue 25 item
+10: replay ran a log claiming format 99 or ``abc``)."""
 """The format written by default: ``2`` Protobuf channels; ``1`` JSON (read, and written on
 request)."""
 
@@ -200,8 +205,9 @@ class McapRecorder:
         )
         self._writer.start(profile=PROFILE, library="semiactive")
         version = FORMAT_VERSION if encoding == "protobuf" else "1"
-        meta = {**(metadata or {}), "format_version": version}
-        self._writer.add_metadata("semiactive", {k: str(v) for k, v in meta.items()})
+        meta = {k: str(v) for k, v in {**(metadata or {}), "format_version": version}.items()}
+        meta[METADATA_CRC_KEY] = metadata_crc(meta)
+        self._writer.add_metadata("semiactive", meta)
         self._channels: dict[str, int] = {}
         if encoding == "protobuf":
             for topic, cls in schemas.MESSAGES.items():
@@ -424,12 +430,14 @@ def _message_class(info: ChannelInfo) -> Any:
     return BY_SCHEMA_NAME.get(info.schema_name)
 
 
+def _check_regular(path: Path) -> os.stat_result:
+    """A recording is a regular file: a FIFO made ``log info`` wait for a writer for ever and a
+    device (``/dev/zero``) read as an "empty file" (issue 25 items 4 and 9)."""
+    return stat_regular(path, "a recording", RecordingError)
+
+
 def _check_file(path: Path) -> None:
-    if not path.exists():
-        raise RecordingError(f"{path}: file not found")
-    if path.is_dir():
-        raise RecordingError(f"{path}: is a directory, expected a recording")
-    if path.stat().st_size == 0:
+    if _check_regular(path).st_size == 0:
         raise RecordingError(f"{path}: empty file")
 
 
@@ -840,9 +848,23 @@ def read_metadata(path: str | Path) -> dict[str, str]:
     _check_file(p)
     scan = McapScan(p)
     for _ in scan.messages():
-        if "semiactive" in scan.metadata:
+        if "semiactive" in scan.metadata or scan.metadata_damage:
             break
-    return dict(scan.metadata.get("semiactive", {}))
+    if scan.metadata_damage:
+        raise RecordingError(f"{p}: {scan.metadata_damage}: its config and inputs are not trusted")
+    meta = dict(scan.metadata.get("semiactive", {}))
+    version = meta.get("format_version")
+    if version is not None and version not in KNOWN_FORMAT_VERSIONS:
+        raise RecordingError(f"{p}: {_unknown_version(version)}")
+    meta.pop(METADATA_CRC_KEY, None)
+    return meta
+
+
+def _unknown_version(version: str) -> str:
+    return (
+        f"format_version {version!r} is not one this semiactive reads "
+        f"({', '.join(KNOWN_FORMAT_VERSIONS)}): a newer writer, or a damaged record"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -914,10 +936,7 @@ def inspect(path: str | Path) -> LogInspection:
     not decode; a damaged payload inside a chunk whose CRC checks is rare but possible).
     """
     p = Path(path)
-    if not p.exists():
-        raise RecordingError(f"{p}: file not found")
-    if p.is_dir():
-        raise RecordingError(f"{p}: is a directory, expected a recording")
+    _check_regular(p)
     scan = McapScan(p)
     counts: dict[str, int] = {}
     bad: dict[str, int] = {}
@@ -942,14 +961,22 @@ def inspect(path: str | Path) -> LogInspection:
     for info in scan.channels.values():
         counts.setdefault(info.topic, 0)
     meta = dict(scan.metadata.get("semiactive", {}))
-    damage = scan.damage
+    meta.pop(METADATA_CRC_KEY, None)
+    version = meta.get("format_version")
+    # the metadata is the config, map and DBC a replay runs: a damaged or unknown one is damage
+    meta_damage = scan.metadata_damage or (
+        _unknown_version(version)
+        if version is not None and version not in KNOWN_FORMAT_VERSIONS
+        else None
+    )
+    damage = scan.damage or meta_damage
     if damage is None and not scan.summary_present:
         damage = f"no summary (ends after byte {scan.readable_end})"
     return LogInspection(
         path=p,
         format_version=meta.get("format_version", ""),
         summary_present=scan.summary_present,
-        truncated=scan.damage is not None or bool(bad),
+        truncated=scan.damage is not None or bool(bad) or meta_damage is not None,
         bytes_total=scan.bytes_total,
         bytes_readable=scan.readable_end,
         channels=counts,
