@@ -12,6 +12,8 @@ Controller presets (:data:`CONTROLLER_PRESETS`) name what a user can pick:
   ``linear`` (setting = damping c [N s/m]: the MR damper emulating ``F = -c v`` through the
   inverse map);
 * ``passive`` (the config's ``passive_current``, 2 A: the thesis's Table 5.1 baseline);
+* ``clipped_optimal_reference``: the oracle of the ride bound (the clipped LQR on the true
+  states of a quarter car, :mod:`semiactive.hil_sim.reference`; not a product controller);
 * every other controller kind of :class:`~semiactive.config.ControllerConfig` under its own
   name with the shipped settings, ``adaptive_literal`` (Eq 4.10/4.11 with both leads 0) and
   ``adaptive_kalman`` (Eq 4.10/4.11 on the Kalman estimator with the coil lag inverted, no
@@ -308,6 +310,31 @@ def _adaptive_kalman(cfg: Config, setting: float | None) -> Config:
     )
 
 
+REFERENCE_PRESET = "clipped_optimal_reference"
+"""The oracle of the ride bound (hil_sim.reference): the clipped LQR on the TRUE states;
+setting = its tire weight ``lqr_tire_weight`` [1/N^2]; None = the weight whose (active) LQR has
+the tire force of a 2000 N s/m linear damper (analysis.ride_bound.reference_tire_weight)."""
+
+
+def _clipped_optimal_reference(cfg: Config, setting: float | None) -> Config:
+    """The LQR (tire weight ``setting``, else matched to the 2000 N s/m compromise; the config's
+    travel weight) with the exact inverse of the coil lag: the best the actuator allows a law
+    that knows the state."""
+    if setting is None:
+        from semiactive.analysis.ride_bound import reference_tire_weight
+
+        ctl = cfg.controller
+        setting = reference_tire_weight(
+            cfg.vehicle.corner("fl"), travel_weight=ctl.lqr_travel_weight
+        )
+    if not setting > 0.0:
+        raise ValueError(f"{REFERENCE_PRESET} needs a tire weight > 0 1/N^2 (got {setting})")
+    return with_controller(
+        cfg, "lqr", lqr_accel_weight=1.0, lqr_tire_weight=float(setting),
+        coil_compensation="inverse",
+    )  # fmt: skip
+
+
 _CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerConfig.model_fields["kind"].annotation)
 
 CONTROLLER_PRESETS: dict[str, Callable[[Config, float | None], Config]] = {
@@ -315,6 +342,7 @@ CONTROLLER_PRESETS: dict[str, Callable[[Config, float | None], Config]] = {
     "constant_current": _constant_current,
     "adaptive_literal": _adaptive_literal,
     "adaptive_kalman": _adaptive_kalman,
+    REFERENCE_PRESET: _clipped_optimal_reference,
 }
 if "linear" in _CONTROLLER_KINDS:
     CONTROLLER_PRESETS["linear"] = _linear
@@ -443,7 +471,12 @@ def simulation_args(
 def run_simulation(spec: RunSpec) -> SimResult:
     """Simulate ``spec`` and return the time histories."""
     args = simulation_args(spec)
-    return simulate(args.pop("cfg"), args.pop("scenario"), **args)
+    return simulate(
+        args.pop("cfg"),
+        args.pop("scenario"),
+        **args,
+        true_state_reference=spec.controller == REFERENCE_PRESET,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
