@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import stat
+from collections.abc import Callable
 from pathlib import Path
 
 from semiactive.errors import UserError
@@ -26,12 +27,37 @@ _KINDS = {
     stat.S_IFBLK: "a block device",
     stat.S_IFSOCK: "a socket",
     stat.S_IFDIR: "a directory",
+    stat.S_IFREG: "a regular file",
 }
 
 
 def file_kind(mode: int) -> str:
     """What an ``st_mode`` is, in words ("a FIFO", "a directory", ...)."""
     return _KINDS.get(stat.S_IFMT(mode), "not a regular file")
+
+
+def stat_regular(
+    path: str | Path,
+    expected: str = "a regular file",
+    error: type[UserError] = UserError,
+    *,
+    not_found: str = "file not found",
+) -> os.stat_result:
+    """``os.stat`` of ``path`` if it is a regular file, else a one-line ``error`` naming what it
+    is. For readers that open the file themselves (cantools, mmap): ``stat`` never opens, so
+    it never blocks on a FIFO, and a device is named as one instead of "empty file" or "not
+    found" (issue 25 item 9)."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise error(f"{path}: {not_found}") from None
+    except (OSError, ValueError) as exc:
+        raise error(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise error(f"{path}: is a directory, expected {expected}")
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{path}: is {file_kind(st.st_mode)}, expected {expected} (a regular file)")
+    return st
 
 
 def _limit(max_bytes: int, expected: str) -> str:
@@ -45,19 +71,23 @@ def read_regular_bytes(
     error: type[UserError] = UserError,
     *,
     max_bytes: int = MAX_READ_BYTES,
+    check: Callable[[os.stat_result], None] | None = None,
+    not_found: str = "file not found",
 ) -> bytes:
     """The contents of the regular file ``path``; anything else is a one-line ``error``.
 
     The open never blocks (``O_NONBLOCK``; symlinks are followed, so a link to a FIFO is a
     FIFO), a file that is not regular is refused before any read, and a file larger than
-    ``max_bytes`` is refused instead of read.
+    ``max_bytes`` is refused instead of read. ``check`` sees the open file's ``fstat`` before
+    any read (the key store refuses a key others may read); ``not_found`` is the message of a
+    missing file.
     """
     p = Path(path)
     flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOCTTY", 0)
     try:
         fd = os.open(p, flags)
     except FileNotFoundError:
-        raise error(f"{p}: file not found") from None
+        raise error(f"{p}: {not_found}") from None
     except IsADirectoryError:
         raise error(f"{p}: is a directory, expected {expected}") from None
     except OSError as exc:
@@ -68,6 +98,8 @@ def read_regular_bytes(
             raise error(f"{p}: is {file_kind(st.st_mode)}, expected {expected} (a regular file)")
         if st.st_size > max_bytes:
             raise error(f"{p}: {st.st_size} bytes, larger than {_limit(max_bytes, expected)}")
+        if check is not None:
+            check(st)
         chunks: list[bytes] = []
         total = 0
         while True:

@@ -12,6 +12,8 @@ Controller presets (:data:`CONTROLLER_PRESETS`) name what a user can pick:
   ``linear`` (setting = damping c [N s/m]: the MR damper emulating ``F = -c v`` through the
   inverse map);
 * ``passive`` (the config's ``passive_current``, 2 A: the thesis's Table 5.1 baseline);
+* ``clipped_optimal_reference``: the oracle of the ride bound (the clipped LQR on the true
+  states of a quarter car, :mod:`semiactive.hil_sim.reference`; not a product controller);
 * every other controller kind of :class:`~semiactive.config.ControllerConfig` under its own
   name with the shipped settings (``clipped_optimal`` is the default law), ``adaptive_thesis``
   (Eq 4.10/4.11 with the delay compensation of docs/control.md, the same as ``adaptive``),
@@ -26,20 +28,35 @@ plant, and the true damper's force relative to the controller's map.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from itertools import pairwise
+from pathlib import Path
 from typing import Any, get_args
 
 import numpy as np
 
 from semiactive import __version__
-from semiactive.config import CORNERS, Config, ControllerConfig, builtin_config_path, load_config
+from semiactive.config import (
+    CORNERS,
+    Config,
+    ControllerConfig,
+    builtin_config_path,
+    load_config,
+    range_problem,
+)
 from semiactive.hil_sim.plant import DamperCharacteristic
-from semiactive.hil_sim.scenario import Scenario, load_scenario
+from semiactive.hil_sim.scenario import (
+    ProfileSegment,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    resolve_scenario_path,
+)
 from semiactive.hil_sim.sensors import SensorConfig, StreamConfig
 from semiactive.hil_sim.simulate import SimResult, VehicleKind, simulate, with_controller
 
@@ -75,6 +92,11 @@ class Perturbation:
         rate = self.sensor_rate_hz
         if rate is not None and not (math.isfinite(rate) and rate > 0.0):
             raise ValueError(f"perturbation sensor_rate_hz must be > 0 Hz (got {rate})")
+        for name in ("latency", "noise_scale", "sensor_rate_hz"):
+            value = getattr(self, name)
+            problem = None if value is None else range_problem(f"perturbation.{name}", value)
+            if problem is not None:  # issue 25 item 8: a latency of 1e9 s, noise x1e300
+                raise ValueError(f"perturbation {name}: {problem}")
         for name in ("sprung_mass_scale", "map_scale"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -143,6 +165,14 @@ class RunSpec:
             raise ValueError(f"controller preset {self.controller!r} needs a setting ({needs})")
         if self.setting is not None and not math.isfinite(self.setting):
             raise ValueError(f"setting must be a finite number (got {self.setting})")
+        quantity = _SETTING_RANGE.get(self.controller)
+        if quantity is not None and self.setting is not None:
+            problem = range_problem(quantity, self.setting)
+            if problem is not None:  # issue 25 item 8: a constant current of 1e9 A
+                raise ValueError(f"{self.controller} setting: {problem}")
+        problem = range_problem("run seed", self.seed)
+        if problem is not None:  # a negative seed failed every run of a campaign, exit 0
+            raise ValueError(f"seed: {problem}")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -157,12 +187,92 @@ class RunSpec:
             raise ValueError(f"unknown run spec keys: {', '.join(unknown)}")
         return cls(perturbation=Perturbation(**pert), **d)
 
+    def batch_key(self) -> str | None:
+        """Runs with the same key share a road, a seed, a car, a damper and a perturbation and
+        have a controller the batched simulator implements (:mod:`.batch`): a campaign sends
+        them to a worker together. None: a controller it lacks (the run goes alone)."""
+        from semiactive.hil_sim.batch_layout import CONTROLLER_IDS
+
+        if self.controller not in CONTROLLER_IDS:
+            return None
+        d = self.to_dict()
+        del d["controller"], d["setting"]
+        return json.dumps(d, sort_keys=True, default=str)
+
     def key(self) -> str:
-        """sha256 of the canonical JSON of the spec and the package version."""
+        """sha256 of the canonical JSON of the spec, the package version, the code and the
+        contents of the files the run reads (scenario, its road files, config): an edited
+        scenario or a changed controller never reuses a stored row (docs/campaign.md)."""
         text = json.dumps(
-            {"spec": self.to_dict(), "version": __version__}, sort_keys=True, default=str
+            {
+                "spec": self.to_dict(),
+                "version": __version__,
+                "code": code_digest(),
+                "inputs": input_digest(self.scenario, self.config),
+            },
+            sort_keys=True,
+            default=str,
         )
         return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+# ---------------------------------------------------------------------------------------------
+# what a run's result depends on besides its spec
+
+
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """sha256 over the package's Python sources (once per process): the code that computes a
+    row is part of its key, so a store never answers for code that has changed since."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=4096)
+def _file_digest(path: str, mtime_ns: int, size: int) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def file_digest(path: Path) -> str:
+    """sha256 of a file's bytes (cached per path, mtime and size); ``missing`` if unreadable."""
+    try:
+        st = path.stat()
+        return _file_digest(str(path.resolve()), st.st_mtime_ns, st.st_size)
+    except OSError:
+        return "missing"
+
+
+@functools.lru_cache(maxsize=1024)
+def _scenario_files(path: str, mtime_ns: int) -> tuple[str, ...]:
+    try:
+        scenario = load_scenario(path)
+    except Exception:  # an unloadable scenario fails in its run, with its own message
+        return (path,)
+    profiles = [
+        str(scenario.profile_path(seg))
+        for seg in scenario.road.segments
+        if isinstance(seg, ProfileSegment)
+    ]
+    return (path, *profiles)
+
+
+def input_digest(scenario: str, config: str | None) -> str:
+    """Digest of the scenario file, the road files it reads and the config file."""
+    try:
+        spath = resolve_scenario_path(scenario)
+        files = list(_scenario_files(str(spath), spath.stat().st_mtime_ns))
+    except (OSError, ScenarioError):
+        files = [scenario]
+    files.append(str(config or builtin_config_path()))
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.encode())
+        h.update(file_digest(Path(f)).encode())
+    return h.hexdigest()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -202,6 +312,31 @@ def _adaptive_kalman(cfg: Config, setting: float | None) -> Config:
     )
 
 
+REFERENCE_PRESET = "clipped_optimal_reference"
+"""The oracle of the ride bound (hil_sim.reference): the clipped LQR on the TRUE states;
+setting = its tire weight ``lqr_tire_weight`` [1/N^2]; None = the weight whose (active) LQR has
+the tire force of a 2000 N s/m linear damper (analysis.ride_bound.reference_tire_weight)."""
+
+
+def _clipped_optimal_reference(cfg: Config, setting: float | None) -> Config:
+    """The LQR (tire weight ``setting``, else matched to the 2000 N s/m compromise; the config's
+    travel weight) with the exact inverse of the coil lag: the best the actuator allows a law
+    that knows the state."""
+    if setting is None:
+        from semiactive.analysis.ride_bound import reference_tire_weight
+
+        ctl = cfg.controller
+        setting = reference_tire_weight(
+            cfg.vehicle.corner("fl"), travel_weight=ctl.lqr_travel_weight
+        )
+    if not setting > 0.0:
+        raise ValueError(f"{REFERENCE_PRESET} needs a tire weight > 0 1/N^2 (got {setting})")
+    return with_controller(
+        cfg, "lqr", lqr_accel_weight=1.0, lqr_tire_weight=float(setting),
+        coil_compensation="inverse",
+    )  # fmt: skip
+
+
 _CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerConfig.model_fields["kind"].annotation)
 
 
@@ -226,9 +361,16 @@ CONTROLLER_PRESETS: dict[str, Callable[[Config, float | None], Config]] = {
     # the names of earlier rounds, kept for stored campaigns and scripts
     "adaptive_literal": _adaptive_literal,
     "adaptive_kalman": _adaptive_kalman,
+    REFERENCE_PRESET: _clipped_optimal_reference,
 }
 if "linear" in _CONTROLLER_KINDS:
     CONTROLLER_PRESETS["linear"] = _linear
+
+_SETTING_RANGE: dict[str, str] = {
+    "constant_current": "run setting: current",
+    "linear": "run setting: damping",
+}
+"""The :data:`semiactive.config.PHYSICAL_RANGES` quantity of a preset's setting."""
 
 _PRESET_SETTING: dict[str, str] = {
     "constant_current": "coil current [A]",
@@ -257,6 +399,8 @@ class ScaledDamper:
     stateful (hysteretic) damper keeps advancing its own state."""
 
     def __init__(self, damper: DamperCharacteristic, scale: float) -> None:
+        self.scaled_damper = damper
+        """The damper whose force is scaled (the batched kernel reads its model)."""
         self._force = damper.force
         self.scale = float(scale)
         advance = getattr(damper, "advance", None)
@@ -312,11 +456,14 @@ def _sensor_config(p: Perturbation) -> SensorConfig:
     )
 
 
-def run_simulation(spec: RunSpec) -> SimResult:
-    """Simulate ``spec`` and return the time histories."""
-    cfg = load_spec_config(spec)
+def simulation_args(
+    spec: RunSpec, cfg: Config | None = None, scenario: Scenario | None = None
+) -> dict[str, Any]:
+    """The arguments of the ``simulate()`` call of ``spec`` (``cfg``/``scenario``: the spec's,
+    already loaded), as keywords (``cfg``, ``scenario``, ``vehicle``, ...)."""
+    cfg = cfg if cfg is not None else load_spec_config(spec)
     ctl_cfg = CONTROLLER_PRESETS[spec.controller](cfg, spec.setting)
-    scenario = spec_scenario(spec)
+    scenario = scenario if scenario is not None else spec_scenario(spec)
     p = spec.perturbation
     true_damper, dmap = _damper_pair(spec.damper, cfg)
     if p.map_scale != 1.0:
@@ -327,16 +474,27 @@ def run_simulation(spec: RunSpec) -> SimResult:
         true_damper = ScaledDamper(true_damper, p.map_scale)
     delay = round(p.latency * ctl_cfg.controller.rate_hz)
     corner = "fl" if spec.corner == "all" else spec.corner
+    return {
+        "cfg": ctl_cfg,
+        "scenario": scenario,
+        "vehicle": spec.vehicle,
+        "corner": corner,
+        "damper": true_damper,
+        "damper_map": dmap,
+        "sensor_config": _sensor_config(p),
+        "actuation_delay": delay,
+        "plant_cfg": _scaled_vehicle(cfg, p.sprung_mass_scale),
+    }
+
+
+def run_simulation(spec: RunSpec) -> SimResult:
+    """Simulate ``spec`` and return the time histories."""
+    args = simulation_args(spec)
     return simulate(
-        ctl_cfg,
-        scenario,
-        spec.vehicle,  # type: ignore[arg-type]  # checked in RunSpec
-        corner=corner,
-        damper=true_damper,
-        damper_map=dmap,
-        sensor_config=_sensor_config(p),
-        actuation_delay=delay,
-        plant_cfg=_scaled_vehicle(cfg, p.sprung_mass_scale),
+        args.pop("cfg"),
+        args.pop("scenario"),
+        **args,
+        true_state_reference=spec.controller == REFERENCE_PRESET,
     )
 
 
@@ -398,8 +556,11 @@ def result_metrics(
 def evaluate(spec: RunSpec) -> Row:
     """Run ``spec``; the row has the whole metrics window's figures and, for a road of several
     segments, ``seg{k}_<metric>`` per segment. A run that blows up gives NaN metrics."""
-    res = run_simulation(spec)
-    scenario = spec_scenario(spec)
+    return metrics_row(spec, run_simulation(spec), spec_scenario(spec))
+
+
+def metrics_row(spec: RunSpec, res: SimResult, scenario: Scenario) -> Row:
+    """The row of :func:`evaluate` from the run's histories ``res`` on ``scenario``."""
     row: Row = {}
     whole = result_metrics(res, spec.corner, scenario.metrics_window())
     row.update(whole)

@@ -233,6 +233,7 @@ def simulate(
     progress: bool = False,
     actuation_delay: int = 0,
     plant_cfg: Config | None = None,
+    true_state_reference: bool = False,
 ) -> SimResult:
     """Run ``cfg.controller`` (or ``controller`` kind) over ``scenario`` on the model.
 
@@ -245,6 +246,11 @@ def simulate(
     before the amplifier gets them (latency between sampling and actuation), and ``plant_cfg``
     builds the plant from another vehicle (e.g. a heavier body) while the controller keeps
     ``cfg``.
+
+    ``true_state_reference`` replaces the control pipeline by the oracle
+    :class:`~semiactive.hil_sim.reference.TrueStateLQR` of each corner, fed the plant's true
+    corner states and the road height under the wheel (the clipped-optimal reference of the
+    ride bound; on the full car one quarter-car LQR per corner; sensors still run, unused).
     """
     if actuation_delay < 0:
         raise ValueError(f"actuation_delay must be >= 0 cycles (got {actuation_delay})")
@@ -276,7 +282,9 @@ def simulate(
     body_rec = array("d")
     log = _SensorRecorder(nc) if record_sensors else None
 
-    if kind == "quarter":
+    if true_state_reference:
+        control = _true_state_control(cfg, corners, dmap, dt, plant, road)
+    elif kind == "quarter":
         pipe = CornerPipeline(
             cfg.vehicle.corner(corner), cfg.controller, dmap, dt, cfg.amplifier.coil_time_constant
         )
@@ -377,6 +385,45 @@ def simulate(
         window=scenario.metrics_window(),
         sensors=log.finish() if log is not None else None,
     )
+
+
+def _true_state_control(
+    cfg: Config,
+    corners: Sequence[str],
+    dmap: DamperMap,
+    dt: float,
+    plant: QuarterCar | FullCar,
+    road: list[list[float]],
+) -> Callable[[float, bool], list[CornerResult]]:
+    """The oracle's control step: each corner's true ``zs, zs', zu, zu'`` (``zs = travel + zu``
+    at the corner) and the road under its wheel (``fresh``, the sensors' flag, is unused: the
+    oracle reads the plant)."""
+    from semiactive.hil_sim.reference import TrueStateLQR
+
+    tau = cfg.amplifier.coil_time_constant
+    refs = [TrueStateLQR(cfg.vehicle.corner(c), cfg.controller, dmap, dt, tau) for c in corners]
+    p = plant
+    acc, ft = p.corner_accel, p.tire_force
+
+    if isinstance(p, QuarterCar):
+        q = p
+
+        def control(tk: float, fresh: bool = True) -> list[CornerResult]:
+            zr = road[round(tk / dt)][0]
+            return [refs[0].step(q.zs, q.vs, q.zu, q.vu, zr, acc[0], ft[0])]
+
+        return control
+
+    travel, rattle, zu, vu = p.travel, p.rattle_velocity, p.zu, p.vu
+
+    def control_full(tk: float, fresh: bool = True) -> list[CornerResult]:
+        zr = road[round(tk / dt)]
+        return [
+            ref.step(travel[k] + zu[k], rattle[k] + vu[k], zu[k], vu[k], zr[k], acc[k], ft[k])
+            for k, ref in enumerate(refs)
+        ]
+
+    return control_full
 
 
 class _SensorRecorder:

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from semiactive.errors import UserError
+from semiactive.fileio import stat_regular
 from semiactive.recording import (
     TOPIC_CAN_RX,
     TOPIC_CAN_TX,
@@ -120,7 +121,9 @@ def register_log(sub: Any) -> None:
         "estimate and wheel loads, alpha, rejections and faults, events. The measured "
         "currents and wheel loads need logging.decoded: [AMPLIFIER_STATUS, WHEEL_LOAD].",
     )
-    lay.add_argument("-o", "--out", metavar="FILE", help="output file (default: standard output)")
+    lay.add_argument(
+        "-o", "--out", metavar="FILE", help="output file (default or -: standard output)"
+    )
     lay.add_argument("--force", action="store_true", help="replace an existing output file")
     lay.set_defaults(handler=_cmd_layout)
 
@@ -243,10 +246,7 @@ def _can_log_info(path: Path) -> dict[str, Any]:
             yield from read_frames(path)
             return
         # candump text: the reader that counts the lines that are no frame (DROPCOUNT)
-        if not path.is_file():
-            raise RecordingError(
-                f"{path}: {'is a directory' if path.is_dir() else 'file not found'}"
-            )
+        stat_regular(path, "a recording", RecordingError)  # a FIFO would block the open
         with open(path, encoding="utf-8", errors="replace") as f:
             reader = CandumpReader(f)
             for msg in reader:
@@ -546,7 +546,7 @@ def _cmd_layout(args: argparse.Namespace) -> int:
     from semiactive.logtools.layout import packaged_layout_path
 
     text = packaged_layout_path().read_text(encoding="utf-8")
-    if args.out is None:
+    if args.out is None or args.out == "-":  # "-": standard output, as documented
         sys.stdout.write(text)
         return 0
     out = Path(args.out)

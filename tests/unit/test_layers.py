@@ -29,31 +29,43 @@ ALLOWED: dict[str, set[str]] = {
     "errors": set(),
     "config": {"errors", "fileio"},
     "cli_args": {"errors"},
-    "cli": BASE | {"atomic"},
-    "atomic": {"errors"},
+    "cli": {"atomic", "errors"},
+    "atomic": {"errors", "fileio"},
     "fileio": {"errors"},
     "standards": {"errors"},
     # control may use standards (docs/architecture.md; e.g. road models in an estimator)
     "control": BASE | {"standards"},
     # its `dbc` subcommands use the shared number types (cli_args)
-    "firmware_interface": CLI | {"candump"},
+    "firmware_interface": CLI | {"candump", "fileio"},
     "candump": set(),
-    "recording": {"candump", "errors"},
+    "recording": {"candump", "errors", "fileio"},
     # the SecOC key from a file or a systemd credential (docs/security.md)
-    "keystore": BASE | {"firmware_interface"},
+    "keystore": BASE | {"fileio", "firmware_interface"},
     "damper_file": {"atomic", "config", "control", "fileio"},
+    # hil_sim: the clipped-optimal reference takes its design weight from analysis.ride_bound
     "hil_sim": CLI
-    | {"atomic", "control", "damper_file", "firmware_interface", "keystore", "standards"},
+    | {
+        "analysis",
+        "atomic",
+        "control",
+        "damper_file",
+        "firmware_interface",
+        "keystore",
+        "standards",
+    },
     "daemon": CLI
-    | {"atomic", "control", "damper_file", "firmware_interface", "keystore", "recording"},
+    | {"atomic", "control", "damper_file", "fileio", "firmware_interface", "keystore", "recording"},
     "calibration": CLI | {"atomic", "control", "damper_file", "firmware_interface", "recording"},
-    "analysis": CLI | {"atomic", "damper_file", "standards"},
+    # the ride bound designs the LQR with control.controllers.lqr_gain (one design for the
+    # bound and the simulator's clipped-optimal reference)
+    "analysis": CLI | {"atomic", "control", "damper_file", "standards"},
     "hil": CLI | {"atomic", "daemon", "firmware_interface", "hil_sim", "recording"},
     # replay and the log tools: the daemon's cycle code on recorded frames
-    "logtools": BASE | {"atomic", "candump", "daemon", "recording"},
+    "logtools": BASE | {"atomic", "candump", "daemon", "fileio", "recording"},
     # the batch layer above the vehicle: Dask, pyarrow (nothing below imports it)
     "campaign": CLI | {"atomic", "control", "hil_sim"},
     "bench": {
+        "analysis",
         "campaign",
         "config",
         "control",
