@@ -366,12 +366,18 @@ def test_status_records_carry_the_counters_at_the_status_period(cfg: Config) -> 
     summary, period = run(main())
     [path] = summary.log_files
     statuses = list(read_status(path))
-    assert len(statuses) == len(range(0, 250, period)) >= 2
-    assert [s["cycles"] for s in statuses] == list(range(0, 250, period))
+    # one per status period, and the final counters written at shutdown (what hil.logread
+    # takes as the run's counts)
+    *periodic, final = statuses
+    assert len(periodic) == len(range(0, 250, period)) >= 2
+    assert [s["cycles"] for s in periodic] == list(range(0, 250, period))
+    assert final["cycles"] == summary.cycles
+    assert final["frames_received"] == summary.frames_received
+    assert final["frames_rejected"] == summary.frames_rejected
     received = [s["frames_received"] for s in statuses]
     assert received == sorted(received) and received[-1] > 0
-    assert statuses[-1]["mode"] == "ACTIVE" and statuses[-1]["rejections"] == {}
-    assert statuses[-1]["frames_sent"] > 0 and statuses[-1]["log_records"] > 0
+    assert periodic[-1]["mode"] == "ACTIVE" and final["rejections"] == {}
+    assert final["frames_sent"] > 0 and final["log_records"] > 0
 
 
 _JSON_TYPES = {
