@@ -713,6 +713,7 @@ class Daemon:
                     alphas,
                     self.summary.missed_deadlines,
                     self.health.corner_failsafe,
+                    log_down=self.runlog is not None and self.runlog.down is not None,
                 )
             )
             if self.runlog is not None or self.live is not None:

@@ -303,6 +303,7 @@ class FrameIO:
         alphas: Sequence[float],
         overruns: int,
         degraded: Sequence[bool],
+        log_down: bool = False,
     ) -> can.Message:
         """One CONTROLLER_STATUS frame; the heartbeat advances by one per frame."""
         a = [min(max(float(x), 0.0), 1.0) if math.isfinite(x) else 0.0 for x in alphas]
@@ -310,7 +311,9 @@ class FrameIO:
         self._heartbeat = (hb + 1) % 256
         flags = (bool(degraded[0]), bool(degraded[1]), bool(degraded[2]), bool(degraded[3]))
         return self.encoder.encode(
-            ControllerStatus(mode, (a[0], a[1], a[2], a[3]), min(overruns, 65535), hb, flags)
+            ControllerStatus(
+                mode, (a[0], a[1], a[2], a[3]), min(overruns, 65535), hb, flags, log_down
+            )
         )
 
 

@@ -237,7 +237,8 @@ def _compile_all(dbc: Any) -> list[MessageSpec]:
                     f"messages {data_ids[data_id]} and {msg.name} share E2EDataId {data_id:#06x}"
                 )
             data_ids[data_id] = msg.name
-        specs.append(MessageSpec(b, compile_message(msg, b.signals, data_id)))
+        bound = b.for_signals({sig.name for sig in msg.signals})
+        specs.append(MessageSpec(bound, compile_message(msg, bound.signals, data_id)))
     return specs
 
 

@@ -127,13 +127,15 @@ class AmplifierStatus:
 @dataclass(frozen=True, slots=True)
 class ControllerStatus:
     """Controller status: mode, per-corner degraded flags, alpha per corner (0..1, section
-    4.4.1), count of overrun cycles (saturates at 65535 on the bus) and a heartbeat (mod 256)."""
+    4.4.1), count of overrun cycles (saturates at 65535 on the bus), a heartbeat (mod 256) and
+    whether the run log is down (control goes on without it)."""
 
     mode: ControllerMode
     alpha: Corners
     overruns: int
     heartbeat: int
     degraded: CornerFlags = NO_FAULTS
+    log_down: bool = False
 
 
 class BusAlarm(IntEnum):

@@ -9,7 +9,7 @@ cycle times are free); :func:`semiactive.firmware_interface.codec.load_database`
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, TypeVar
 
 from semiactive.firmware_interface.frames import (
@@ -77,7 +77,11 @@ _new_amp = slot_builder(AmplifierStatus)
 
 @dataclass(frozen=True, slots=True)
 class Binding:
-    """A sample type bound to its message: ``to_values``/``from_values`` follow ``signals``."""
+    """A sample type bound to its message: ``to_values``/``from_values`` follow ``signals``.
+
+    ``optional`` names signals added to a message after matrix files were in use (recorded
+    drives carry their DBC): a matrix without one still loads, the value is not sent and reads
+    as 0 (:meth:`for_signals`)."""
 
     sample_type: type[Any]
     message: str
@@ -85,6 +89,34 @@ class Binding:
     protected: bool
     to_values: Callable[[Any], Values]
     from_values: Callable[[Values], Any]
+    optional: frozenset[str] = frozenset()
+
+    def for_signals(self, present: set[str]) -> Binding:
+        """This binding on a matrix whose message has the signals ``present``: the optional
+        signals it lacks are left out of the values (and read back as 0)."""
+        absent = [s for s in self.signals if s in self.optional and s not in present]
+        if not absent:
+            return self
+        keep = [i for i, s in enumerate(self.signals) if s not in absent]
+        width = len(self.signals)
+        to_values, from_values = self.to_values, self.from_values
+
+        def to_kept(sample: Any) -> Values:
+            values = to_values(sample)
+            return tuple(values[i] for i in keep)
+
+        def from_kept(values: Values) -> Any:
+            full: list[Any] = [0] * width
+            for i, v in zip(keep, values, strict=True):
+                full[i] = v
+            return from_values(tuple(full))
+
+        return replace(
+            self,
+            signals=tuple(self.signals[i] for i in keep),
+            to_values=to_kept,
+            from_values=from_kept,
+        )
 
 
 def _imu_to(s: ImuSample) -> Values:
@@ -154,7 +186,7 @@ def _amp_from(v: Values) -> AmplifierStatus:
 
 def _status_to(s: ControllerStatus) -> Values:
     dg = tuple(int(bool(x)) for x in s.degraded)
-    return (int(s.mode), *dg, s.heartbeat % 256, *s.alpha, max(0, int(s.overruns)))
+    return (int(s.mode), *dg, s.heartbeat % 256, *s.alpha, max(0, int(s.overruns)), int(s.log_down))
 
 
 def _status_from(v: Values) -> ControllerStatus:
@@ -164,6 +196,7 @@ def _status_from(v: Values) -> ControllerStatus:
         overruns=v[10],
         heartbeat=v[5],
         degraded=(bool(v[1]), bool(v[2]), bool(v[3]), bool(v[4])),
+        log_down=bool(v[11]),
     )
 
 
@@ -221,10 +254,18 @@ BINDINGS: tuple[Binding, ...] = (
     Binding(
         ControllerStatus,
         "CONTROLLER_STATUS",
-        ("CS_Mode", *_corners("CS_Degraded"), "CS_Heartbeat", *_corners("CS_Alpha"), "CS_Overruns"),
+        (
+            "CS_Mode",
+            *_corners("CS_Degraded"),
+            "CS_Heartbeat",
+            *_corners("CS_Alpha"),
+            "CS_Overruns",
+            "CS_LogDown",
+        ),
         False,
         _status_to,
         _status_from,
+        optional=frozenset({"CS_LogDown"}),  # issue 25: after matrix files were recorded
     ),
     Binding(
         BusHealth,

@@ -861,10 +861,25 @@ def test_run_controls_when_the_log_cannot_be_created_simulated_enospc(
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(RunLog, "_reserve", full)
+    import can
+    import cantools
+
+    db = cantools.database.load_file(str(ROOT / "dbc" / "semiactive.dbc"))
+    status_id = db.get_message_by_name("CONTROLLER_STATUS").frame_id
+    listener = can.Bus(interface="virtual", channel="enospc", receive_own_messages=False)
     argv = ["run", "--config", STS, "--bus", "virtual:enospc", "--log-dir", str(tmp_path)]
-    rc = main_within([*argv, "--duration", "0.3"], 30)
+    try:
+        rc = main_within([*argv, "--duration", "0.3"], 30)
+        frames = []
+        while (msg := listener.recv(timeout=0.0)) is not None:
+            if msg.arbitration_id == status_id:
+                frames.append(db.decode_message(status_id, msg.data))
+    finally:
+        listener.shutdown()
     _out, err = capsys.readouterr()
     assert rc == 0, err
+    # the status frame says so on the bus: CS_LogDown set in every CONTROLLER_STATUS
+    assert frames and all(f["CS_LogDown"] == 1 for f in frames)
     assert "Traceback" not in err
     assert "control starts without a log" in caplog.text  # the journal line
     assert " cycles (" in err and "FAILED" in err and "no log was written" in err

@@ -325,3 +325,27 @@ def test_codec_bench_runs_and_reports_json() -> None:
     sec = out["secoc"]
     assert sec["secured"] == ["IMU", "DAMPER_COMMAND"] and sec["cycle_budget_us"] == 1000.0
     assert sec["secoc_cycle_budget_pct"] == pytest.approx(sec["secoc_cycle_cpu_us"] / 10.0)
+
+
+def test_a_matrix_without_the_later_log_down_signal_still_loads_and_codes(
+    tmp_path: Path,
+) -> None:
+    """CS_LogDown (issue 25) came after drives were recorded with their DBC: an older matrix
+    loads, sends the status without it and reads it back as 0; the shipped one carries it."""
+    from semiactive.firmware_interface.codec import FrameEncoder, FrameReceiver
+    from semiactive.firmware_interface.frames import ControllerMode, ControllerStatus
+
+    text = builtin_dbc_path().read_text()
+    old = tmp_path / "old.dbc"
+    old.write_text("\n".join(line for line in text.splitlines() if "CS_LogDown" not in line))
+    status = ControllerStatus(ControllerMode.ACTIVE, (0.5, 0.5, 0.5, 0.5), 3, 7, log_down=True)
+    for path, expect in ((old, False), (builtin_dbc_path(), True)):
+        db = load_database(str(path))
+        msg = FrameEncoder(db).encode(status)
+        back = FrameReceiver(db, accept={ControllerStatus}).receive(msg, 0.0)
+        assert isinstance(back, ControllerStatus)
+        assert back.log_down is expect and back.overruns == 3 and back.heartbeat == 7
+        decoded = cantools.database.load_file(str(path)).decode_message(
+            msg.arbitration_id, msg.data
+        )
+        assert decoded.get("CS_LogDown", 0) == int(expect)
