@@ -603,6 +603,9 @@ MIN_ROTATE_SECONDS = 1.0
 """Smallest ``logging.rotate_seconds``."""
 MAX_CLOSE_TIMEOUT_S = 10.0
 """Largest ``logging.close_timeout``: the shipped unit's TimeoutStopSec (systemd/)."""
+MAX_STOP_RAMP_S = 1.0
+"""Longest stop ramp across the amplifier's range (``max_current / safety.current_ramp_rate``):
+the ramp runs before the log closes, both inside the unit's TimeoutStopSec (docs/daemon.md)."""
 MAX_REOPEN_BACKOFF_S = 60.0
 """Largest ``bus.reopen_backoff_max``: a bus back after a transient is used within a minute
 (and asyncio's timer cannot wait arbitrarily long)."""
@@ -762,6 +765,15 @@ def config_problems(cfg: Config) -> list[FieldProblem]:
                     f"({lo:g}..{hi:g} A: gain, offset, max_current)",
                 )
                 break
+    stop_ramp = amp.max_current / cfg.safety.current_ramp_rate
+    if stop_ramp > MAX_STOP_RAMP_S:
+        bad(
+            "safety.current_ramp_rate",
+            f"{cfg.safety.current_ramp_rate:g} A/s takes {stop_ramp:.3g} s across the amplifier's "
+            f"range (max_current {amp.max_current:g} A); at stop the ramp to the failsafe "
+            f"current must take at most {MAX_STOP_RAMP_S:g} s: at least "
+            f"{amp.max_current / MAX_STOP_RAMP_S:g} A/s",
+        )
     # bus, log, realtime
     if cfg.bus.bitrate > MAX_CLASSIC_BITRATE:
         bad("bus.bitrate", f"at most {MAX_CLASSIC_BITRATE} bit/s nominal (ISO 11898-1)")

@@ -64,6 +64,7 @@ from semiactive.daemon.ratekeeper import (
 )
 from semiactive.daemon.sdnotify import SdNotifier
 from semiactive.errors import UserError
+from semiactive.firmware_interface.amplifier import currents_for_duties
 from semiactive.firmware_interface.codec import Database
 from semiactive.firmware_interface.frames import BusHealth, ControllerMode
 from semiactive.firmware_interface.secoc import SecOCKey
@@ -207,6 +208,11 @@ class RunSummary:
                 else ""
             )
         )
+
+
+def _amps(currents: Sequence[float]) -> str:
+    """``4.2/4.2/2/2`` of four corner currents [A]."""
+    return "/".join(f"{x:.3g}" for x in currents)
 
 
 def _counts(counts: dict[str, int]) -> str:
@@ -448,6 +454,10 @@ class Daemon:
         self._stepped_last = False
         self._cycle_hist = LatenessHistogram()
         self._last_cycle_ns = 0
+        self._commanded_ns: int | None = None
+        """monotonic_ns of the last DAMPER_COMMAND the bus took (None: none yet)."""
+        self._stopping = False
+        """Set by the stop ramp: no more control cycles, the ramp alone commands."""
         self._receive_errors_logged = 0
         self._tasks: list[asyncio.Task[Any]] = []
         self.status_period_cycles = max(1, round(self.io.status_period_s * self.rate_hz))
@@ -629,6 +639,8 @@ class Daemon:
         self._cycle(tick.lateness_ns, tick.missed, None)
 
     def _cycle(self, lateness_ns: int | None, missed: int, sync_cycle: int | None) -> None:
+        if self._stopping:
+            return  # the stop ramp commands from here on (_ramp_to_failsafe)
         start = time.perf_counter_ns()
         t = self.now()
         n = self.summary.cycles
@@ -681,6 +693,8 @@ class Daemon:
             currents = [self.cfg.safety.failsafe_current] * len(CORNERS)
         cmd = self.io.command(duties, self.health.mode, sync_cycle)
         sent = self.link.send(cmd)
+        if sent:
+            self._commanded_ns = time.monotonic_ns()
         if n % self.status_period_cycles == 0:
             alphas = [r.alpha for r in results] if results else [0.0] * len(CORNERS)
             self.link.send(
@@ -881,6 +895,7 @@ class Daemon:
             if ready is not None:
                 ready()
             await self._stop.wait()
+            await self._ramp_to_failsafe()
         finally:
             self.notifier.notify("STOPPING=1")
             for sig in installed:
@@ -1070,6 +1085,74 @@ class Daemon:
                 frames_missed=s.frames_missed,
                 bus_alarms=s.bus_alarms,
                 foreign_frames=s.foreign_frames,
+            )
+
+    async def _ramp_to_failsafe(self) -> None:
+        """At stop (SIGTERM, ``systemctl stop``, can0 gone): take the commanded currents to
+        ``safety.failsafe_current`` at ``safety.current_ramp_rate`` instead of a step.
+
+        The control cycles end here; one DAMPER_COMMAND (mode FAILSAFE) per control period
+        carries the health ramp (:meth:`HealthMonitor.currents` with no corner controlled: the
+        same rate x elapsed rule, capped at the coil time constant, as a mode change), from the
+        currents the amplifier applies now: the last command, or its ``fallback_duty`` when the
+        last accepted one is older than ``amplifier.command_timeout``. 4.2 A -> 2 A at 100 A/s
+        is 22 frames (22 ms at 1 kHz); a config whose ramp would take longer than
+        ``config.MAX_STOP_RAMP_S`` is refused at load. Without a bus nothing can be sent: the
+        amplifier then holds the last command for ``command_timeout`` and applies its fallback
+        duty (its own contract, firmware_interface/amplifier.py), smoothed only by the coil's
+        lag.
+        """
+        self._stopping = True
+        if self._ticker is not None:
+            self._ticker.stop()
+            self._ticker = None
+        amp = self.cfg.amplifier
+        fs = self.cfg.safety.failsafe_current
+        if not self.link.is_open:
+            self._event(
+                "stop",
+                f"CAN bus {self.link.name} down at stop: no failsafe ramp can be sent; the "
+                f"amplifier applies its fallback duty {amp.fallback_duty:g} after "
+                f"amplifier.command_timeout {amp.command_timeout:g} s without a command",
+                logging.WARNING,
+            )
+            return
+        ramp = self.health.ramp
+        now_ns = time.monotonic_ns()
+        prev_ns = self._commanded_ns
+        if prev_ns is None or now_ns - prev_ns > amp.command_timeout * 1e9:
+            # the amplifier is on its timeout fallback: ramp from the current it drives
+            ramp.start_from(currents_for_duties((amp.fallback_duty,) * 4, amp))
+            prev_ns = now_ns - round(self.dt * 1e9)
+        start_currents = list(ramp.output)
+        target = [fs] * len(CORNERS)
+        period_ns = round(self.dt * 1e9)
+        t0_ns, frames = now_ns, 0
+        while ramp.output != target:
+            while (wait_ns := prev_ns + period_ns - time.monotonic_ns()) > 0:
+                await asyncio.sleep(wait_ns * 1e-9)
+            now_ns = time.monotonic_ns()
+            currents = self.health.currents(
+                target, controlled=False, elapsed=(now_ns - prev_ns) * 1e-9
+            )
+            prev_ns = now_ns
+            duties, _ = self.io.safe_duties(currents)
+            if not self.link.send(self.io.command(duties, ControllerMode.FAILSAFE, None)):
+                self._event(
+                    "stop",
+                    f"stop ramp cut short after {frames} frames at "
+                    f"{_amps(currents)} A: the send failed",
+                    logging.WARNING,
+                )
+                return
+            frames += 1
+        if frames:
+            self._event(
+                "stop",
+                f"currents ramped from {_amps(start_currents)} A to the failsafe current "
+                f"{fs:g} A in {frames} frames, {(prev_ns - t0_ns) * 1e-6:.1f} ms "
+                f"(safety.current_ramp_rate {self.cfg.safety.current_ramp_rate:g} A/s)",
+                frames=frames,
             )
 
     def _shutdown(self) -> None:

@@ -133,6 +133,15 @@ class CurrentRamp:
         """Per corner: still on its way between the two sources."""
         return list(self._ramping)
 
+    def start_from(self, currents: Sequence[float]) -> None:
+        """Ramp on from ``currents`` [A] (what the coils are driven with now, e.g. the
+        amplifier's timeout fallback when no command was accepted for a while) instead of
+        from the last output: the next :meth:`step` moves every corner from there."""
+        if len(currents) != len(self.output):
+            raise ValueError(f"need {len(self.output)} currents, got {len(currents)}")
+        self.output = [float(x) if math.isfinite(x) else self.failsafe_current for x in currents]
+        self._ramping = [True] * len(self.output)
+
     def step(
         self,
         demanded: Sequence[float],

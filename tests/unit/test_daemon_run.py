@@ -8,6 +8,7 @@ that echoes k. Timer-mode checks use only bounds that hold on any machine.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import errno
 import itertools
 import math
@@ -75,6 +76,8 @@ class Feeder:
         self.statuses: list[ControllerStatus] = []
         self.bus_health: list[BusHealth] = []
         self.commands: list[DamperCommand] = []
+        self.command_times: list[float] = []
+        """The bus's send timestamp [s] of each of ``commands``."""
         self.sent = 0
         self.frozen: dict[int, float] = {}
 
@@ -106,6 +109,7 @@ class Feeder:
                 self.bus_health.append(sample)
             elif isinstance(sample, DamperCommand):
                 self.commands.append(sample)
+                self.command_times.append(msg.timestamp)
                 return sample
 
     async def step(self, k: int, **kw: Any) -> DamperCommand:
@@ -158,13 +162,18 @@ def test_lockstep_cycles_emit_one_checked_command_per_sync(cfg: Config) -> None:
         async with running(cfg) as (daemon, feeder, finish):
             modes = [(await feeder.step(k)).mode for k in range(n)]
             summary = await finish()
-            # The failsafe command on stop, then nothing more.
-            last = await feeder.next_command()
-            assert last.mode == ControllerMode.FAILSAFE and last.sync_cycle is None
+            # On stop the ramp to the failsafe current (test_daemon_stop.py), the failsafe
+            # command last, then nothing more.
+            stop_cmds = [await feeder.next_command()]
+            with contextlib.suppress(TimeoutError):
+                while True:
+                    stop_cmds.append(await feeder.next_command(timeout=0.2))
+            assert all(c.mode == ControllerMode.FAILSAFE for c in stop_cmds)
+            assert all(c.sync_cycle is None for c in stop_cmds)
         assert summary.cycles == n
         # Every frame passed the feeder's CRC and counter checks (one encoder, +1 each).
         assert feeder.rx.stats.rejected == 0
-        assert len(feeder.commands) == n + 1
+        assert len(feeder.commands) == n + len(stop_cmds)
         assert modes[0] == ControllerMode.WAIT_SENSORS
         assert modes[-1] == ControllerMode.ACTIVE
         # valid_after=3 good frames of IMU, TRAVEL and (every 10th step) AMPLIFIER_STATUS, the
@@ -180,7 +189,10 @@ def test_lockstep_cycles_emit_one_checked_command_per_sync(cfg: Config) -> None:
         assert feeder.commands[0].duty == pytest.approx((fs,) * 4, abs=1e-3)
         # BUS_HEALTH at its DBC period (100 ms): a clean bus, nothing lost or rejected.
         assert feeder.bus_health == [BusHealth(BusAlarm.NONE, 0, 0, 0, 0)] * math.ceil(n / 100)
-        assert summary.frames_sent == n + len(feeder.statuses) + len(feeder.bus_health) + 1
+        assert stop_cmds[-1].duty == pytest.approx((fs,) * 4, abs=1e-3)
+        assert summary.frames_sent == n + len(feeder.statuses) + len(feeder.bus_health) + len(
+            stop_cmds
+        )
         assert summary.frames_received == feeder.sent
         assert summary.frames_rejected == 0
         # The lockstep clock unwrapped the 8-bit SYNC cycle: no stale gap at the wrap.

@@ -50,6 +50,8 @@ BAD_SAFETY = [
     ({"current_ramp_rate": -5.0}, "safety.current_ramp_rate"),
     ({"current_ramp_rate": ".inf"}, "safety.current_ramp_rate"),
     ({"current_ramp_rate": ".nan"}, "safety.current_ramp_rate"),
+    # the stop ramp across the amplifier's 4.2 A would take 4.2 s (config.MAX_STOP_RAMP_S 1 s)
+    ({"current_ramp_rate": 1.0}, "safety.current_ramp_rate: 1 A/s takes 4.2 s"),
     ({"estimator_warmup": -0.001}, "safety.estimator_warmup"),
     ({"estimator_warmup": 1e9}, "safety.estimator_warmup"),
 ]
