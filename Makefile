@@ -69,7 +69,7 @@ test-systemd: $(STAMP)
 	    rm -rf $(SYSTEMD_VENV) && /usr/bin/python3 -m venv $(SYSTEMD_VENV) && \
 	    $(SYSTEMD_VENV)/bin/pip install -q --no-index --find-links $(WHEELHOUSE) semiactive && \
 	    pre="SEMIACTIVE_SYSTEMD_VENV=$(SYSTEMD_VENV)"; fi; \
-	  VCAN_VM_INIT=systemd $(SYSTEMD_RUNNER) "$$pre SEMIACTIVE_WHEELHOUSE=$(WHEELHOUSE) $(PY) -m pytest -m systemd tests/systemd -q -p no:cacheprovider"; \
+	  VCAN_VM_INIT=systemd $(SYSTEMD_RUNNER) "$$pre SEMIACTIVE_WHEELHOUSE=$(WHEELHOUSE) $(PY) -m pytest -m systemd tests/systemd -q -p no:cacheprovider --durations=0 --durations-min=2"; \
 	else \
 	  SEMIACTIVE_WHEELHOUSE=$(WHEELHOUSE) $(PY) -m pytest -m systemd tests/systemd -q; \
 	fi

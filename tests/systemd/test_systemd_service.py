@@ -379,6 +379,9 @@ def tier(systemd_host: None) -> Iterator[Tier]:
         (out / "journal.txt").write_text(
             run(["journalctl", "-b", "--no-pager", "-o", "short-monotonic"], check=False).stdout
         )
+        # the unit's own lines (daemon and PID 1 about it): what .ci/run prints on a failure
+        unit_journal = ["journalctl", "-b", "-u", UNIT, "--no-pager", "-o", "short-monotonic"]
+        (out / "journal-unit.txt").write_text(run(unit_journal, check=False).stdout)
         if not IN_VCAN_VM:  # a real machine: leave it as it was (the guest is thrown away)
             run(["systemctl", "disable", "--now", UNIT], check=False)
             for p in (UNIT_FILE, NETWORK_FILE, BIN, CONFIG, CALIBRATION):
