@@ -130,14 +130,38 @@ def _prebuilt_venv() -> Path | None:
     """``$SEMIACTIVE_SYSTEMD_VENV``: the service's venv, made beforehand by the README's commands
     (``/usr/bin/python3 -m venv``, ``pip install`` of this checkout's wheel) on the host of the
     guest, where pip's byte-compiling does not take minutes. Not usable below /home, /root or
-    /run/user: the unit's ProtectHome=yes hides those (then the venv is made here, at /opt)."""
+    /run/user: the unit's ProtectHome=yes hides those (then the venv is made here, at /opt).
+    Below /tmp or /var/tmp (a clone there) the unit's PrivateTmp=yes hides it too: in the guest
+    :func:`_expose_venv` mounts it at /opt; elsewhere the venv is made at /opt."""
     text = os.environ.get("SEMIACTIVE_SYSTEMD_VENV")
     if not text:
         return None
     venv = Path(text).resolve()
     if any(venv.is_relative_to(p) for p in ("/home", "/root", "/run/user")):
         return None
+    if _under_private_tmp(venv) and not IN_VCAN_VM:
+        return None
     return venv if (venv / "bin" / "semiactive").exists() else None
+
+
+def _under_private_tmp(path: Path) -> bool:
+    return any(path.is_relative_to(p) for p in ("/tmp", "/var/tmp"))
+
+
+def _expose_venv(venv: Path) -> Path:
+    """The prebuilt venv where the service can see it: below /tmp or /var/tmp (PrivateTmp=yes
+    gives the service its own, empty ones) it is bind-mounted at /opt/semiactive (guest only: its
+    root is a throw-away overlay) and its ``semiactive`` script's ``#!`` line pointed there
+    (pip wrote the build path). Copying it instead would be ~700 MB over 9p."""
+    if not _under_private_tmp(venv):
+        return venv
+    run(["mkdir", "-p", str(VENV)])
+    run(["mount", "--bind", str(venv), str(VENV)])
+    script = VENV / "bin" / "semiactive"
+    first, rest = script.read_text().split("\n", 1)
+    assert first.startswith("#!") and first.endswith("/bin/python3"), first
+    script.write_text(f"#!{VENV}/bin/python3\n{rest}")
+    return VENV
 
 
 def _install(out: Path) -> dict[str, float]:
@@ -146,7 +170,7 @@ def _install(out: Path) -> dict[str, float]:
     prebuilt = _prebuilt_venv()
     t = time.monotonic()
     if prebuilt is not None:  # made by `make test-systemd` on the host, the same commands
-        venv = prebuilt
+        venv = _expose_venv(prebuilt)
     else:
         wheelhouse = os.environ.get("SEMIACTIVE_WHEELHOUSE")
         venv = VENV
