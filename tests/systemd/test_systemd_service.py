@@ -13,8 +13,9 @@ One installation, phases in order (each builds on the state the previous one lef
 2. watchdog: ``kill -STOP`` -> killed by the watchdog, restarted (NRestarts 1); the node's
    amplifier reports COMMAND_TIMEOUT and drives the fallback current (candump), and recovers on
    the new daemon's commands;
-3. reload: a calibration fitted by ``semiactive calibrate fit`` as root is picked up by the
-   DynamicUser service; a broken file is refused and the old map kept;
+3. reload: a calibration fitted by ``semiactive calibrate fit`` as root (before the start, while
+   the guest's CPU is free: _fit_calibration) is picked up by the DynamicUser service; a broken
+   file is refused and the old map kept;
 4. crash: from here the config has the shipped trigger (``timer`` at 1 kHz, which the guest
    cannot sustain: the issue's load case). SIGKILL -> restarted by Restart=on-failure, a new
    log file, the old one readable up to its last chunk;
@@ -365,6 +366,9 @@ def tier(systemd_host: None) -> Iterator[Tier]:
         old.unlink()
     t0 = time.monotonic()
     times = _install(out)
+    t_fit = time.monotonic()
+    fitted = _fit_calibration(out)
+    times["calibrate fit (as root)"] = time.monotonic() - t_fit
     for step, s in times.items():
         FIGURES.add(f"install: {step}", round(s, 1), f"{s:.1f} s")
     prebuilt = _prebuilt_venv()
@@ -373,7 +377,7 @@ def tier(systemd_host: None) -> Iterator[Tier]:
     cfg = load_config(CONFIG)
     # the vehicle's CAN interface (a vcan here); systemd-networkd brings it up
     run(["ip", "link", "add", "dev", CAN, "type", "vcan"])
-    tier = Tier(out, cfg, load_database(), Journal(), None)
+    tier = Tier(out, cfg, load_database(), Journal(), None, fitted_text=fitted)
     try:
         # README: systemctl daemon-reload && systemctl enable --now systemd-networkd semiactive,
         # in two steps: the vehicle node needs can0 up (networkd) before the daemon starts
@@ -552,30 +556,31 @@ def _reload(tier: Tier, pattern: str, label: str) -> None:
     )
 
 
-def test_3_reload_a_calibration_fitted_by_root_and_refuse_a_bad_one(tier: Tier) -> None:
-    log = _calibration_log(tier.out)
+def _fit_calibration(out: Path) -> str:
+    """``semiactive calibrate fit`` as root over the installed map: the file it writes keeps
+    the replaced file's mode 0644 (calibration/atomic.py; before, 0600, which the DynamicUser
+    service could not read). Returns the fitted map's text; the installed default goes back in
+    place, so the service starts with it and phase 3's reload has a new map to pick up.
+
+    Run before the service and the node start: in the guest the fit (~1 s of CPU on the host,
+    most of it importing scipy) took ~8 min while the lockstep node and the daemon shared the
+    one emulated CPU with it, and starved the node enough for a watchdog restart."""
+    log = _calibration_log(out)
+    default = CALIBRATION.read_text()
     args = [str(BIN), "calibrate", "fit", str(log), "--config", str(CONFIG)]
-    before_fit = show_int("NRestarts")
-    # nice 3: the lockstep node (SCHED_OTHER too) keeps most of the one emulated CPU, else the
-    # daemon's watchdog, fed only while SYNC frames come, can run out during the fit
-    fit = run(
-        ["nice", "-n", "3", *args, "-o", str(CALIBRATION), "--min-coverage", "0.05", "--json"],
-        timeout=900,
-    )
-    extra = show_int("NRestarts") - before_fit
-    if extra:  # reported, not hidden: a test-environment artefact (node starved), not a bug
-        FIGURES.add(
-            "reload: watchdog restarts during the fit",
-            extra,
-            str(extra),
-            "the lockstep node starved by the CPU-bound fit on the guest's one CPU",
-        )
-        _wait_running(tier, 0, "after a restart during the fit")
-        _wait_mode("ACTIVE")
+    fit = run([*args, "-o", str(CALIBRATION), "--min-coverage", "0.05", "--json"], timeout=900)
     assert json.loads(fit.stdout)["written"] is True
     mode = stat.S_IMODE(CALIBRATION.stat().st_mode)
     assert mode == 0o644, f"{CALIBRATION} is {mode:o}: the service user could not read it"
-    tier.fitted_text = CALIBRATION.read_text()
+    fitted = CALIBRATION.read_text()
+    assert fitted != default
+    CALIBRATION.write_text(default)
+    return fitted
+
+
+def test_3_reload_a_calibration_fitted_by_root_and_refuse_a_bad_one(tier: Tier) -> None:
+    # the map fitted by root before the start (_fit_calibration), written over the running one
+    CALIBRATION.write_text(tier.fitted_text)
     restarts = show("NRestarts")["NRestarts"]
     _reload(
         tier,
