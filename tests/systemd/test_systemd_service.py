@@ -578,7 +578,33 @@ def _fit_calibration(out: Path) -> str:
     return fitted
 
 
+GUEST_WATCHDOG_S = 10
+
+
+def _relax_watchdog() -> None:
+    """In the emulated guest only, once phase 2 has checked the unit's 2 s watchdog: a drop-in
+    with ``WatchdogSec=10s``. QEMU without hardware virtualisation stops the guest's only CPU
+    for over a second when the host is busy (the guest kernel logs ``clocksource: Long readout
+    interval``, 1.2 s in one run): the daemon's pings, every second, then miss the 2 s limit and
+    the watchdog restarts a daemon that was running fine (one run: SIGABRT 5 s after the restart
+    of phase 4, the reload of phase 5 then found the unit inactive). Never on a real machine."""
+    if not IN_VCAN_VM:
+        return
+    dropin = UNIT_FILE.parent / f"{UNIT}.d" / "guest-watchdog.conf"
+    dropin.parent.mkdir(parents=True, exist_ok=True)
+    dropin.write_text(f"[Service]\nWatchdogSec={GUEST_WATCHDOG_S}s\n")
+    run(["systemctl", "daemon-reload"], timeout=300)
+    assert show("WatchdogUSec")["WatchdogUSec"] == f"{GUEST_WATCHDOG_S}s"
+    FIGURES.add(
+        "guest: WatchdogSec",
+        GUEST_WATCHDOG_S,
+        f"{GUEST_WATCHDOG_S} s",
+        "from phase 3 on (unit 2 s): the emulated CPU stalls > 1 s under host load",
+    )
+
+
 def test_3_reload_a_calibration_fitted_by_root_and_refuse_a_bad_one(tier: Tier) -> None:
+    _relax_watchdog()
     # the map fitted by root before the start (_fit_calibration), written over the running one
     CALIBRATION.write_text(tier.fitted_text)
     restarts = show("NRestarts")["NRestarts"]
