@@ -381,6 +381,7 @@ def tier(systemd_host: None) -> Iterator[Tier]:
     try:
         # README: systemctl daemon-reload && systemctl enable --now systemd-networkd semiactive,
         # in two steps: the vehicle node needs can0 up (networkd) before the daemon starts
+        _relax_start_timeout()
         run(["systemctl", "daemon-reload"])
         run(["systemctl", "enable", "--now", "systemd-networkd"], timeout=START_WAIT_S)
         wait_for("networkd bringing can0 up", _can0_up, 120)
@@ -579,6 +580,31 @@ def _fit_calibration(out: Path) -> str:
 
 
 GUEST_WATCHDOG_S = 10
+GUEST_START_TIMEOUT_S = 120
+
+
+def _guest_dropin(name: str, service_lines: str) -> None:
+    """A drop-in for the unit, in the emulated guest only (its root is thrown away after)."""
+    dropin = UNIT_FILE.parent / f"{UNIT}.d" / f"{name}.conf"
+    dropin.parent.mkdir(parents=True, exist_ok=True)
+    dropin.write_text(f"[Service]\n{service_lines}\n")
+
+
+def _relax_start_timeout() -> None:
+    """In the emulated guest only, before the first start: ``TimeoutStartSec=120s``. Exec ->
+    READY is ~0.4 s on the development host, 7-13 s in the guest on an idle host, 27 s at load
+    13 and over the unit's 30 s at load 17 (one run: ``start operation timed out``): the guest's
+    share of a busy host, not the daemon. The figure still shows each start against the limit;
+    on a real machine the unit's 30 s is asserted."""
+    if not IN_VCAN_VM:
+        return
+    _guest_dropin("guest-start-timeout", f"TimeoutStartSec={GUEST_START_TIMEOUT_S}s")
+    FIGURES.add(
+        "guest: TimeoutStartSec",
+        GUEST_START_TIMEOUT_S,
+        f"{GUEST_START_TIMEOUT_S} s",
+        "from the first start (unit 30 s): the guest's share of a loaded host",
+    )
 
 
 def _relax_watchdog() -> None:
@@ -590,9 +616,7 @@ def _relax_watchdog() -> None:
     of phase 4, the reload of phase 5 then found the unit inactive). Never on a real machine."""
     if not IN_VCAN_VM:
         return
-    dropin = UNIT_FILE.parent / f"{UNIT}.d" / "guest-watchdog.conf"
-    dropin.parent.mkdir(parents=True, exist_ok=True)
-    dropin.write_text(f"[Service]\nWatchdogSec={GUEST_WATCHDOG_S}s\n")
+    _guest_dropin("guest-watchdog", f"WatchdogSec={GUEST_WATCHDOG_S}s")
     run(["systemctl", "daemon-reload"], timeout=300)
     assert show("WatchdogUSec")["WatchdogUSec"] == f"{GUEST_WATCHDOG_S}s"
     FIGURES.add(
