@@ -608,27 +608,26 @@ def _relax_start_timeout() -> None:
 
 
 def _relax_watchdog() -> None:
-    """In the emulated guest only, once phase 2 has checked the unit's 2 s watchdog: a drop-in
-    with ``WatchdogSec=10s``. QEMU without hardware virtualisation stops the guest's only CPU
-    for over a second when the host is busy (the guest kernel logs ``clocksource: Long readout
-    interval``, 1.2 s in one run): the daemon's pings, every second, then miss the 2 s limit and
-    the watchdog restarts a daemon that was running fine (one run: SIGABRT 5 s after the restart
-    of phase 4, the reload of phase 5 then found the unit inactive). Never on a real machine."""
+    """In the emulated guest only, from phase 4's restart on (phases 2-3 ran with the unit's 2 s
+    watchdog; phase 2 checked it): a drop-in with ``WatchdogSec=10s``. QEMU without hardware
+    virtualisation stops the guest's only CPU for over a second when the host is busy (the
+    guest kernel logs ``clocksource: Long readout interval``, 1.2 s in one run): the daemon's
+    pings, every second, then miss the 2 s limit and the watchdog restarts a daemon that was
+    running fine (one run: SIGABRT 5 s after the restart of phase 4, the reload of phase 5 then
+    found the unit inactive). Never on a real machine."""
     if not IN_VCAN_VM:
         return
     _guest_dropin("guest-watchdog", f"WatchdogSec={GUEST_WATCHDOG_S}s")
-    run(["systemctl", "daemon-reload"], timeout=300)
-    assert show("WatchdogUSec")["WatchdogUSec"] == f"{GUEST_WATCHDOG_S}s"
+    run(["systemctl", "daemon-reload"], timeout=300)  # in effect from the next start
     FIGURES.add(
         "guest: WatchdogSec",
         GUEST_WATCHDOG_S,
         f"{GUEST_WATCHDOG_S} s",
-        "from phase 3 on (unit 2 s): the emulated CPU stalls > 1 s under host load",
+        "from phase 4's restart on (unit 2 s): the emulated CPU stalls > 1 s under host load",
     )
 
 
 def test_3_reload_a_calibration_fitted_by_root_and_refuse_a_bad_one(tier: Tier) -> None:
-    _relax_watchdog()
     # the map fitted by root before the start (_fit_calibration), written over the running one
     CALIBRATION.write_text(tier.fitted_text)
     restarts = show("NRestarts")["NRestarts"]
@@ -676,6 +675,7 @@ def test_4_sigkill_restarts_with_a_new_log_and_the_old_one_readable(tier: Tier) 
     # from here the shipped trigger: timer at 1 kHz (the restart below reads it)
     CONFIG.write_text(_tier_config_text().replace("trigger: sync", "trigger: timer", 1))
     _relax_rt_throttling(tier)
+    _relax_watchdog()
     path = _log_files()[-1]
     for _ in range(8):  # at least one complete 256 KiB chunk in the file before the crash
         if _readable_frames(path):
@@ -690,6 +690,8 @@ def test_4_sigkill_restarts_with_a_new_log_and_the_old_one_readable(tier: Tier) 
     _stop_node(tier)  # the vehicle node is not needed with the timer trigger
     p = _wait_running(tier, kill_us, "after SIGKILL")
     assert int(p["NRestarts"]) == restarts + 1
+    if IN_VCAN_VM:
+        assert show("WatchdogUSec")["WatchdogUSec"] == f"{GUEST_WATCHDOG_S}s"
     tier.journal.wait(r"status=9/KILL", kill_us, 60)
     tier.journal.wait(r"Failed with result 'signal'", kill_us, 60)
     _record_start("after SIGKILL (timer 1 kHz)", p, kill_us)
