@@ -65,19 +65,32 @@ def currents(cfg: Config, cmd: DamperCommand) -> tuple[float, float, float, floa
 
 
 def assert_ramped(cfg: Config, timed: list[tuple[float, DamperCommand]]) -> int:
-    """No step above the ramp between any two consecutive commands, the last one FAILSAFE at
-    the failsafe current; returns the number of commands after the last controlled one."""
+    """No step above the ramp, the last command FAILSAFE at the failsafe current; returns the
+    number of commands after the last controlled one.
+
+    The ramp moves by rate x the time since the previous frame (at least one period, at most
+    the coil time constant), timed by the daemon just before each send; the bus stamps the
+    frame a little later, by an amount that varies (a GIL switch, a preemption). So: each frame
+    within rate x (its gap + half a period), and over any stretch of frames no faster than the
+    rate with one period of slack (that jitter does not add up)."""
     rate = cfg.safety.current_ramp_rate
     tau = cfg.amplifier.coil_time_constant
     fs = cfg.safety.failsafe_current
-    for (t0, a), (t1, b) in itertools.pairwise(timed):
-        allowed = rate * min(max(t1 - t0, DT), tau) + QUANTUM
-        for ia, ib in zip(currents(cfg, a), currents(cfg, b), strict=True):
+    # from the last controlled command on: the stop path (before it, in lockstep, cycles come
+    # as fast as the feeder sends SYNCs, and the daemon's clock is cycle x period, not wall time)
+    controlled = [k for k, (_, c) in enumerate(timed) if c.mode == ControllerMode.ACTIVE]
+    amps = [(t, currents(cfg, c)) for t, c in timed[controlled[-1] :]]
+    for (t0, a), (t1, b) in itertools.pairwise(amps):
+        allowed = rate * min(max(t1 - t0, DT) + DT / 2, tau) + QUANTUM
+        for ia, ib in zip(a, b, strict=True):
             assert abs(ib - ia) <= allowed, (ia, ib, t1 - t0)
+    for i, (t0, a) in enumerate(amps):
+        for t1, b in amps[i + 1 :]:
+            for ia, ib in zip(a, b, strict=True):
+                assert abs(ib - ia) <= rate * (t1 - t0 + DT) + QUANTUM, (ia, ib, t1 - t0)
     last = timed[-1][1]
     assert last.mode == ControllerMode.FAILSAFE
     assert currents(cfg, last) == pytest.approx((fs,) * 4, abs=QUANTUM)
-    controlled = [k for k, (_, c) in enumerate(timed) if c.mode == ControllerMode.ACTIVE]
     return len(timed) - 1 - controlled[-1]
 
 
@@ -269,7 +282,9 @@ def test_a_stop_at_1khz_on_the_host_drops_no_log_record(cfg: Config, tmp_path: P
     starves behind the SCHED_FIFO cycle: docs/daemon.md, "Under systemd"); here it must not."""
     run = run_virtual(cfg, short_rough(1.0), "adaptive", tmp_path / "host", lockstep=False)
     s = run.daemon
-    assert s["cycles"] > 1000 and s["mode"] == "ACTIVE", s
+    # the node ran (its frames were received and queued); the final mode may be FAILSAFE: two
+    # real-time loops in one process on a busy host miss deadlines (not what is checked here)
+    assert s["cycles"] > 1000 and s["frames_received"] > s["cycles"], s
     assert s["log_dropped"] == 0, s
     assert s["log_dropped_at_close"] == 0
     assert s["log_records"] > 3 * s["cycles"]
