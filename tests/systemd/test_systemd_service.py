@@ -13,8 +13,9 @@ One installation, phases in order (each builds on the state the previous one lef
 2. watchdog: ``kill -STOP`` -> killed by the watchdog, restarted (NRestarts 1); the node's
    amplifier reports COMMAND_TIMEOUT and drives the fallback current (candump), and recovers on
    the new daemon's commands;
-3. reload: a calibration fitted by ``semiactive calibrate fit`` as root is picked up by the
-   DynamicUser service; a broken file is refused and the old map kept;
+3. reload: a calibration fitted by ``semiactive calibrate fit`` as root (before the start, while
+   the guest's CPU is free: _fit_calibration) is picked up by the DynamicUser service; a broken
+   file is refused and the old map kept;
 4. crash: from here the config has the shipped trigger (``timer`` at 1 kHz, which the guest
    cannot sustain: the issue's load case). SIGKILL -> restarted by Restart=on-failure, a new
    log file, the old one readable up to its last chunk;
@@ -130,14 +131,38 @@ def _prebuilt_venv() -> Path | None:
     """``$SEMIACTIVE_SYSTEMD_VENV``: the service's venv, made beforehand by the README's commands
     (``/usr/bin/python3 -m venv``, ``pip install`` of this checkout's wheel) on the host of the
     guest, where pip's byte-compiling does not take minutes. Not usable below /home, /root or
-    /run/user: the unit's ProtectHome=yes hides those (then the venv is made here, at /opt)."""
+    /run/user: the unit's ProtectHome=yes hides those (then the venv is made here, at /opt).
+    Below /tmp or /var/tmp (a clone there) the unit's PrivateTmp=yes hides it too: in the guest
+    :func:`_expose_venv` mounts it at /opt; elsewhere the venv is made at /opt."""
     text = os.environ.get("SEMIACTIVE_SYSTEMD_VENV")
     if not text:
         return None
     venv = Path(text).resolve()
     if any(venv.is_relative_to(p) for p in ("/home", "/root", "/run/user")):
         return None
+    if _under_private_tmp(venv) and not IN_VCAN_VM:
+        return None
     return venv if (venv / "bin" / "semiactive").exists() else None
+
+
+def _under_private_tmp(path: Path) -> bool:
+    return any(path.is_relative_to(p) for p in ("/tmp", "/var/tmp"))
+
+
+def _expose_venv(venv: Path) -> Path:
+    """The prebuilt venv where the service can see it: below /tmp or /var/tmp (PrivateTmp=yes
+    gives the service its own, empty ones) it is bind-mounted at /opt/semiactive (guest only: its
+    root is a throw-away overlay) and its ``semiactive`` script's ``#!`` line pointed there
+    (pip wrote the build path). Copying it instead would be ~700 MB over 9p."""
+    if not _under_private_tmp(venv):
+        return venv
+    run(["mkdir", "-p", str(VENV)])
+    run(["mount", "--bind", str(venv), str(VENV)])
+    script = VENV / "bin" / "semiactive"
+    first, rest = script.read_text().split("\n", 1)
+    assert first.startswith("#!") and first.endswith("/bin/python3"), first
+    script.write_text(f"#!{VENV}/bin/python3\n{rest}")
+    return VENV
 
 
 def _install(out: Path) -> dict[str, float]:
@@ -146,7 +171,7 @@ def _install(out: Path) -> dict[str, float]:
     prebuilt = _prebuilt_venv()
     t = time.monotonic()
     if prebuilt is not None:  # made by `make test-systemd` on the host, the same commands
-        venv = prebuilt
+        venv = _expose_venv(prebuilt)
     else:
         wheelhouse = os.environ.get("SEMIACTIVE_WHEELHOUSE")
         venv = VENV
@@ -341,6 +366,9 @@ def tier(systemd_host: None) -> Iterator[Tier]:
         old.unlink()
     t0 = time.monotonic()
     times = _install(out)
+    t_fit = time.monotonic()
+    fitted = _fit_calibration(out)
+    times["calibrate fit (as root)"] = time.monotonic() - t_fit
     for step, s in times.items():
         FIGURES.add(f"install: {step}", round(s, 1), f"{s:.1f} s")
     prebuilt = _prebuilt_venv()
@@ -349,10 +377,11 @@ def tier(systemd_host: None) -> Iterator[Tier]:
     cfg = load_config(CONFIG)
     # the vehicle's CAN interface (a vcan here); systemd-networkd brings it up
     run(["ip", "link", "add", "dev", CAN, "type", "vcan"])
-    tier = Tier(out, cfg, load_database(), Journal(), None)
+    tier = Tier(out, cfg, load_database(), Journal(), None, fitted_text=fitted)
     try:
         # README: systemctl daemon-reload && systemctl enable --now systemd-networkd semiactive,
         # in two steps: the vehicle node needs can0 up (networkd) before the daemon starts
+        _relax_start_timeout()
         run(["systemctl", "daemon-reload"])
         run(["systemctl", "enable", "--now", "systemd-networkd"], timeout=START_WAIT_S)
         wait_for("networkd bringing can0 up", _can0_up, 120)
@@ -379,6 +408,9 @@ def tier(systemd_host: None) -> Iterator[Tier]:
         (out / "journal.txt").write_text(
             run(["journalctl", "-b", "--no-pager", "-o", "short-monotonic"], check=False).stdout
         )
+        # the unit's own lines (daemon and PID 1 about it): what .ci/run prints on a failure
+        unit_journal = ["journalctl", "-b", "-u", UNIT, "--no-pager", "-o", "short-monotonic"]
+        (out / "journal-unit.txt").write_text(run(unit_journal, check=False).stdout)
         if not IN_VCAN_VM:  # a real machine: leave it as it was (the guest is thrown away)
             run(["systemctl", "disable", "--now", UNIT], check=False)
             for p in (UNIT_FILE, NETWORK_FILE, BIN, CONFIG, CALIBRATION):
@@ -525,30 +557,79 @@ def _reload(tier: Tier, pattern: str, label: str) -> None:
     )
 
 
-def test_3_reload_a_calibration_fitted_by_root_and_refuse_a_bad_one(tier: Tier) -> None:
-    log = _calibration_log(tier.out)
+def _fit_calibration(out: Path) -> str:
+    """``semiactive calibrate fit`` as root over the installed map: the file it writes keeps
+    the replaced file's mode 0644 (calibration/atomic.py; before, 0600, which the DynamicUser
+    service could not read). Returns the fitted map's text; the installed default goes back in
+    place, so the service starts with it and phase 3's reload has a new map to pick up.
+
+    Run before the service and the node start: in the guest the fit (~1 s of CPU on the host,
+    most of it importing scipy) took ~8 min while the lockstep node and the daemon shared the
+    one emulated CPU with it, and starved the node enough for a watchdog restart."""
+    log = _calibration_log(out)
+    default = CALIBRATION.read_text()
     args = [str(BIN), "calibrate", "fit", str(log), "--config", str(CONFIG)]
-    before_fit = show_int("NRestarts")
-    # nice 3: the lockstep node (SCHED_OTHER too) keeps most of the one emulated CPU, else the
-    # daemon's watchdog, fed only while SYNC frames come, can run out during the fit
-    fit = run(
-        ["nice", "-n", "3", *args, "-o", str(CALIBRATION), "--min-coverage", "0.05", "--json"],
-        timeout=900,
-    )
-    extra = show_int("NRestarts") - before_fit
-    if extra:  # reported, not hidden: a test-environment artefact (node starved), not a bug
-        FIGURES.add(
-            "reload: watchdog restarts during the fit",
-            extra,
-            str(extra),
-            "the lockstep node starved by the CPU-bound fit on the guest's one CPU",
-        )
-        _wait_running(tier, 0, "after a restart during the fit")
-        _wait_mode("ACTIVE")
+    fit = run([*args, "-o", str(CALIBRATION), "--min-coverage", "0.05", "--json"], timeout=900)
     assert json.loads(fit.stdout)["written"] is True
     mode = stat.S_IMODE(CALIBRATION.stat().st_mode)
     assert mode == 0o644, f"{CALIBRATION} is {mode:o}: the service user could not read it"
-    tier.fitted_text = CALIBRATION.read_text()
+    fitted = CALIBRATION.read_text()
+    assert fitted != default
+    CALIBRATION.write_text(default)
+    return fitted
+
+
+GUEST_WATCHDOG_S = 10
+GUEST_START_TIMEOUT_S = 120
+
+
+def _guest_dropin(name: str, service_lines: str) -> None:
+    """A drop-in for the unit, in the emulated guest only (its root is thrown away after)."""
+    dropin = UNIT_FILE.parent / f"{UNIT}.d" / f"{name}.conf"
+    dropin.parent.mkdir(parents=True, exist_ok=True)
+    dropin.write_text(f"[Service]\n{service_lines}\n")
+
+
+def _relax_start_timeout() -> None:
+    """In the emulated guest only, before the first start: ``TimeoutStartSec=120s``. Exec ->
+    READY is ~0.4 s on the development host, 7-13 s in the guest on an idle host, 27 s at load
+    13 and over the unit's 30 s at load 17 (one run: ``start operation timed out``): the guest's
+    share of a busy host, not the daemon. The figure still shows each start against the limit;
+    on a real machine the unit's 30 s is asserted."""
+    if not IN_VCAN_VM:
+        return
+    _guest_dropin("guest-start-timeout", f"TimeoutStartSec={GUEST_START_TIMEOUT_S}s")
+    FIGURES.add(
+        "guest: TimeoutStartSec",
+        GUEST_START_TIMEOUT_S,
+        f"{GUEST_START_TIMEOUT_S} s",
+        "from the first start (unit 30 s): the guest's share of a loaded host",
+    )
+
+
+def _relax_watchdog() -> None:
+    """In the emulated guest only, from phase 4's restart on (phases 2-3 ran with the unit's 2 s
+    watchdog; phase 2 checked it): a drop-in with ``WatchdogSec=10s``. QEMU without hardware
+    virtualisation stops the guest's only CPU for over a second when the host is busy (the
+    guest kernel logs ``clocksource: Long readout interval``, 1.2 s in one run): the daemon's
+    pings, every second, then miss the 2 s limit and the watchdog restarts a daemon that was
+    running fine (one run: SIGABRT 5 s after the restart of phase 4, the reload of phase 5 then
+    found the unit inactive). Never on a real machine."""
+    if not IN_VCAN_VM:
+        return
+    _guest_dropin("guest-watchdog", f"WatchdogSec={GUEST_WATCHDOG_S}s")
+    run(["systemctl", "daemon-reload"], timeout=300)  # in effect from the next start
+    FIGURES.add(
+        "guest: WatchdogSec",
+        GUEST_WATCHDOG_S,
+        f"{GUEST_WATCHDOG_S} s",
+        "from phase 4's restart on (unit 2 s): the emulated CPU stalls > 1 s under host load",
+    )
+
+
+def test_3_reload_a_calibration_fitted_by_root_and_refuse_a_bad_one(tier: Tier) -> None:
+    # the map fitted by root before the start (_fit_calibration), written over the running one
+    CALIBRATION.write_text(tier.fitted_text)
     restarts = show("NRestarts")["NRestarts"]
     _reload(
         tier,
@@ -594,6 +675,7 @@ def test_4_sigkill_restarts_with_a_new_log_and_the_old_one_readable(tier: Tier) 
     # from here the shipped trigger: timer at 1 kHz (the restart below reads it)
     CONFIG.write_text(_tier_config_text().replace("trigger: sync", "trigger: timer", 1))
     _relax_rt_throttling(tier)
+    _relax_watchdog()
     path = _log_files()[-1]
     for _ in range(8):  # at least one complete 256 KiB chunk in the file before the crash
         if _readable_frames(path):
@@ -608,6 +690,8 @@ def test_4_sigkill_restarts_with_a_new_log_and_the_old_one_readable(tier: Tier) 
     _stop_node(tier)  # the vehicle node is not needed with the timer trigger
     p = _wait_running(tier, kill_us, "after SIGKILL")
     assert int(p["NRestarts"]) == restarts + 1
+    if IN_VCAN_VM:
+        assert show("WatchdogUSec")["WatchdogUSec"] == f"{GUEST_WATCHDOG_S}s"
     tier.journal.wait(r"status=9/KILL", kill_us, 60)
     tier.journal.wait(r"Failed with result 'signal'", kill_us, 60)
     _record_start("after SIGKILL (timer 1 kHz)", p, kill_us)
