@@ -70,8 +70,9 @@ MAX_BATCH_FLOATS = 16_000_000
 """Recorded numbers of one kernel call at most (128 MB): a campaign's batch of long full-car
 runs goes through the kernel in parts, so a worker's memory stays bounded."""
 
-_ZERO_CHANNELS = ("alpha", "alpha_f", "alpha_s")
-"""Recorded as 0 by the reference for every law the kernel has (no adaptation)."""
+_ZERO_CHANNELS = ("alpha_f",)
+"""Recorded as 0 by the reference for every law the kernel has (no adaptation; ``alpha`` and
+``alpha_s`` are the kernel's: clipped_optimal's gain blend and roughness, else 0)."""
 
 
 def numba_available() -> bool:
@@ -141,7 +142,12 @@ def kernel_reason(run: BatchRun) -> str | None:
     ctl = run.resolved_cfg().controller
     if ctl.kind not in L.CONTROLLER_IDS:
         return f"no kernel law for controller {ctl.kind!r}"
-    if ctl.estimator.kind != "fig45":
+    kind = run.vehicle or run.scenario.vehicle
+    if ctl.kind == "clipped_optimal":
+        # always on its Kalman filter (pipeline.MODEL_BASED), whatever estimator.kind says
+        if ctl.clipped_optimal.preview and kind == "full":
+            return "no kernel wheelbase preview (clipped_optimal preview: true)"
+    elif ctl.estimator.kind != "fig45":
         return f"no kernel estimator {ctl.estimator.kind!r}"
     if run.actuation_delay < 0:
         return "negative actuation delay"  # the reference raises the error
@@ -180,8 +186,87 @@ def _controller_params(rp: FloatArray, kind: str, cfg: Config) -> None:
         "rakheja_sankar": (0.0, 0.0, 0.0),
         "rakheja_sankar_onoff": (0.0, c.onoff_min_damping, c.onoff_max_damping),
         "skyhook_groundhook": (c.hybrid_weight, c.sky_damping, c.ground_damping),
+        "clipped_optimal": (0.0, 0.0, 0.0),  # its numbers: _clipped_optimal_params
     }[kind]  # fmt: skip
     rp[L.RP_CTL_P0], rp[L.RP_CTL_P1], rp[L.RP_CTL_P2] = (float(x) for x in p)
+
+
+_PIPELINES: dict[tuple[Any, ...], Any] = {}
+"""CornerPipelines built for packing clipped_optimal runs (their Kalman and LQR designs take
+milliseconds), by what they are built from; cleared when it grows past 256."""
+
+
+def _pipeline(corner: Any, cfg: Config, dmap: DamperMap, dt: float) -> Any:
+    """The CornerPipeline simulate() builds for ``corner`` (its estimator and law hold the
+    numbers the kernel takes), cached by its inputs."""
+    from semiactive.control.pipeline import CornerPipeline
+
+    tau = cfg.amplifier.coil_time_constant
+    key = (corner.model_dump_json(), cfg.controller.model_dump_json(), dt, tau)
+    pipe = _PIPELINES.get(key)
+    if pipe is None:
+        if len(_PIPELINES) >= 256:
+            _PIPELINES.clear()
+        pipe = _PIPELINES[key] = CornerPipeline(corner, cfg.controller, dmap, dt, tau)
+    return pipe
+
+
+def _kalman_gaps(sensors: SensorConfig, dt: float) -> int:
+    """Correction gains to pack: sample gaps up to one cycle beyond the fastest IMU/travel
+    stream's period (the kernel rejects a run whose gap exceeds them)."""
+    period = min(1.0 / s.rate_hz for s in (sensors.accel, sensors.gyro, sensors.travel))
+    return min(L.KF_MAX_GAP, math.ceil(period / dt) + 2)
+
+
+def _clipped_optimal_params(
+    rp: FloatArray,
+    cp: FloatArray,
+    cfg: Config,
+    corners: Sequence[Any],
+    dmap: DamperMap,
+    dt: float,
+    sensors: SensorConfig,
+) -> FloatArray:
+    """clipped_optimal's numbers into ``rp``/``cp``, read from the pipelines the reference
+    builds (one per corner, in ``corners`` order); returns the Kalman correction gains
+    ``(n_corners, gaps, KF_GAIN)``."""
+    from semiactive.control.clipped_optimal import ClippedOptimal
+    from semiactive.control.kalman import KalmanEstimator
+
+    ngap = _kalman_gaps(sensors, dt)
+    gains = np.zeros((len(corners), ngap, L.KF_GAIN))
+    for j, corner in enumerate(corners):
+        pipe = _pipeline(corner, cfg, dmap, dt)
+        kf, law = pipe.estimator, pipe.controller
+        if not isinstance(kf, KalmanEstimator) or not isinstance(law, ClippedOptimal):
+            raise AssertionError("clipped_optimal runs on its Kalman estimator")
+        if pipe._coil_gain != rp[L.RP_COMP_GAIN]:
+            raise AssertionError("the pipeline's coil inverse differs from the packed one")
+        a, b, k, _ms, _mu, kp, kt = kf._coef
+        if (kp, kt) != (cp[j, L.CP_CTL_KP], float(corner.tire_stiffness)):
+            raise AssertionError("the Kalman model's corner differs from the packed one")
+        cp[j, L.CP_CTL_KT] = kt
+        cp[j, L.CP_CO_INV_FSTAT2] = law._inv_fstat2
+        cp[j, L.CP_KF_A : L.CP_KF_A + 20] = a[:20]
+        cp[j, L.CP_KF_B : L.CP_KF_B + 4] = b[:4]
+        for g, gain in enumerate(law._gains):
+            cp[j, L.CP_CO_GAINS + 5 * g : L.CP_CO_GAINS + 5 * g + 5] = gain
+        for gap in range(1, ngap + 1):
+            gains[j, gap - 1] = kf.gain_for_gap(gap)
+        if j == 0:
+            pts = law._points
+            rp[L.RP_CO_EMA] = law._ema_gain
+            rp[L.RP_CO_LAG] = 1.0 if law._lag else 0.0
+            rp[L.RP_CO_NPTS] = len(pts)
+            rp[L.RP_CO_PT0 : L.RP_CO_PT0 + len(pts)] = pts
+            rp[L.RP_KF_COIL_GAIN] = kf._coil_gain
+            rp[L.RP_KF_I0] = kf.initial_current
+            rp[L.RP_KF_NGAP] = ngap
+        elif (law._ema_gain, law._points, kf._coil_gain, kf.initial_current) != (
+            rp[L.RP_CO_EMA], pts, rp[L.RP_KF_COIL_GAIN], rp[L.RP_KF_I0]
+        ):  # fmt: skip
+            raise AssertionError("the corners' run-wide clipped_optimal numbers differ")
+    return gains
 
 
 @dataclass
@@ -193,6 +278,7 @@ class _Packed:
     run_params: FloatArray
     corner_params: FloatArray
     gap_coefs: FloatArray  # (max gap, GAP_COEFS)
+    kf_gains: FloatArray  # (n_corners, gaps, KF_GAIN): clipped_optimal's Kalman gains
     road: FloatArray  # (n + 1, nc)
     accel: FloatArray  # (n + 1, 2)
     dmap: DamperMap
@@ -305,6 +391,13 @@ def _pack(run: BatchRun, road_cache: dict[tuple[Any, ...], Any]) -> _Packed:
         cp[j, L.CP_CTL_MS], cp[j, L.CP_CTL_MU] = float(cc.sprung_mass), float(cc.unsprung_mass)
         cp[j, L.CP_CTL_X], cp[j, L.CP_CTL_Y] = float(cc.x), float(cc.y)
         cp[j, L.CP_CTL_KP] = float(cc.spring_stiffness)
+    kf_gains = np.zeros((nc, 1, L.KF_GAIN))
+    if cfg.controller.kind == "clipped_optimal":
+        # the corner objects the reference's pipelines are built from
+        ctl_corners = (
+            [cfg.vehicle.corner(corners[0])] if kind == "quarter" else cfg.vehicle.corner_list()
+        )
+        kf_gains = _clipped_optimal_params(rp, cp, cfg, ctl_corners, dmap, dt, sensors)
     if kind == "full":
         # FullCar.__init__: the same sums and reciprocals
         mass = sum(c.sprung_mass for c in pcfg.vehicle.corner_list())
@@ -330,6 +423,7 @@ def _pack(run: BatchRun, road_cache: dict[tuple[Any, ...], Any]) -> _Packed:
         run_params=rp,
         corner_params=cp,
         gap_coefs=gap_coefs,
+        kf_gains=kf_gains,
         road=road,
         accel=accel,
         dmap=dmap,
@@ -357,6 +451,7 @@ def _stack_maps(maps: list[DamperMap]) -> tuple[npt.NDArray[Any], ...]:
     vel = np.zeros((len(maps), nv))
     inv_dv = np.zeros((len(maps), nv))
     cols = np.zeros((len(maps), nv, ncur))
+    fcols = np.zeros((len(maps), nv, ncur))
     cur = np.zeros((len(maps), ncur))
     sizes = np.zeros((len(maps), 2), dtype=np.int64)
     imax = np.zeros(len(maps))
@@ -365,10 +460,11 @@ def _stack_maps(maps: list[DamperMap]) -> tuple[npt.NDArray[Any], ...]:
         vel[k, :a] = m._vel
         inv_dv[k, : a - 1] = m._inv_dv
         cols[k, :a, :b] = m._abs_cols
+        fcols[k, :a, :b] = m._cols
         cur[k, :b] = m._cur
         sizes[k] = (a, b)
         imax[k] = m.i_max
-    return vel, inv_dv, cols, cur, sizes, imax
+    return vel, inv_dv, cols, fcols, cur, sizes, imax
 
 
 def _run_kernel(packed: list[_Packed], channels: Sequence[str], body: bool) -> list[SimResult]:
@@ -390,6 +486,10 @@ def _run_kernel(packed: list[_Packed], channels: Sequence[str], body: bool) -> l
     gap_coefs = np.zeros((nr, ngap, L.GAP_COEFS))
     for r, p in enumerate(packed):
         gap_coefs[r, : p.gap_coefs.shape[0]] = p.gap_coefs
+    nkf = max(p.kf_gains.shape[1] for p in packed)
+    kf_gains = np.zeros((nr, nc, nkf, L.KF_GAIN))
+    for r, p in enumerate(packed):
+        kf_gains[r, :, : p.kf_gains.shape[1]] = p.kf_gains
     road = np.zeros((nr, nmax + 1, nc))
     accel = np.zeros((nr, nmax + 1, 2))
     for r, p in enumerate(packed):
@@ -413,17 +513,19 @@ def _run_kernel(packed: list[_Packed], channels: Sequence[str], body: bool) -> l
     rec = np.zeros((nr, int(np.max(slots)) + 1, nmax, nc))
     body_rec = np.zeros((nr, len(L.BODY_RECORDED) if body else 0, nmax))
     status = np.zeros(nr, dtype=np.int64)
-    mv, minv, mcols, mcur, msizes, mimax = _stack_maps(maps)
+    mv, minv, mcols, mfcols, mcur, msizes, mimax = _stack_maps(maps)
     if kind == "quarter":
         K.run_quarter(
             rp,
             cp,
             gap_coefs,
+            kf_gains,
             road,
             noise,
             mv,
             minv,
             mcols,
+            mfcols,
             mcur,
             msizes,
             mimax,
@@ -437,12 +539,14 @@ def _run_kernel(packed: list[_Packed], channels: Sequence[str], body: bool) -> l
             rp,
             cp,
             gap_coefs,
+            kf_gains,
             road,
             accel,
             noise,
             mv,
             minv,
             mcols,
+            mfcols,
             mcur,
             msizes,
             mimax,
@@ -453,6 +557,8 @@ def _run_kernel(packed: list[_Packed], channels: Sequence[str], body: bool) -> l
         )
     out: list[SimResult] = []
     for r, p in enumerate(packed):
+        if status[r] == 2:
+            raise RuntimeError("a sample gap beyond the packed Kalman gains (batch._kalman_gaps)")
         if status[r]:
             raise ValueError("current is NaN")
         n = p.n

@@ -35,13 +35,18 @@ from numba import njit
 from semiactive.hil_sim.batch_layout import (
     CP_AMP_GAIN,
     CP_AMP_OFFSET,
+    CP_CO_GAINS,
+    CP_CO_INV_FSTAT2,
     CP_CTL_KP,
+    CP_CTL_KT,
     CP_CTL_MS,
     CP_CTL_MU,
     CP_CTL_X,
     CP_CTL_Y,
     CP_FSTAT,
     CP_INV_MU,
+    CP_KF_A,
+    CP_KF_B,
     CP_KP,
     CP_KT,
     CP_MS,
@@ -52,6 +57,7 @@ from semiactive.hil_sim.batch_layout import (
     CP_STOP_STIFF,
     CP_X,
     CP_Y,
+    CTL_CLIPPED_OPTIMAL,
     CTL_CURRENT,
     CTL_GROUNDHOOK,
     CTL_LINEAR,
@@ -61,9 +67,14 @@ from semiactive.hil_sim.batch_layout import (
     CTL_SKYHOOK_ADD,
     CTL_SKYHOOK_GROUNDHOOK,
     CTL_SKYHOOK_ONOFF,
+    KF_MAX_GAP,
     RP_AMP_MAX,
     RP_COIL_GAIN,
     RP_COIL_MAX,
+    RP_CO_EMA,
+    RP_CO_LAG,
+    RP_CO_NPTS,
+    RP_CO_PT0,
     RP_COMP_GAIN,
     RP_CTL,
     RP_CTL_P0,
@@ -96,6 +107,9 @@ from semiactive.hil_sim.batch_layout import (
     RP_INV_MASS,
     RP_INV_PITCH,
     RP_INV_ROLL,
+    RP_KF_COIL_GAIN,
+    RP_KF_I0,
+    RP_KF_NGAP,
     RP_MAP,
     RP_MAX_GAP,
     RP_MH,
@@ -326,6 +340,184 @@ def force_law(
     return NAN
 
 
+@njit(cache=True, inline="always")
+def map_force(
+    vel: np.ndarray,
+    inv_dv: np.ndarray,
+    fcols: np.ndarray,
+    cur: np.ndarray,
+    nv: int,
+    ncur: int,
+    i_max: float,
+    v: float,
+    current: float,
+) -> float:
+    """DamperMap.force: the map's force [N] at velocity ``v`` and ``current`` (bilinear;
+    ``fcols[j, k]`` = signed force of velocity ``j`` and current ``k``)."""
+    if v <= vel[0]:
+        j = 0
+        w = 0.0
+    elif v >= vel[nv - 1]:
+        j = nv - 2
+        w = 1.0
+    else:
+        j = bisect_right(vel, nv, v) - 1
+        w = (v - vel[j]) * inv_dv[j]
+    a = fcols[j]
+    b = fcols[j + 1]
+    if current <= 0.0:
+        k = 0
+        u = 0.0
+    elif current >= i_max:
+        k = ncur - 2
+        u = 1.0
+    else:
+        k = bisect_right(cur, ncur, current) - 1
+        u = (current - cur[k]) / (cur[k + 1] - cur[k])
+    lo = a[k] + w * (b[k] - a[k])
+    hi = a[k + 1] + w * (b[k + 1] - a[k + 1])
+    return lo + u * (hi - lo)
+
+
+@njit(cache=True)
+def clipped_optimal_control(
+    rp: np.ndarray,
+    cp: np.ndarray,
+    est: np.ndarray,
+    kf_gain: np.ndarray,
+    fresh: bool,
+    sprung_accel: float,
+    travel: float,
+    map_vel: np.ndarray,
+    map_inv_dv: np.ndarray,
+    map_cols: np.ndarray,
+    map_fcols: np.ndarray,
+    map_cur: np.ndarray,
+    nv: int,
+    ncur: int,
+    i_max: float,
+    out: np.ndarray,
+) -> bool:
+    """CornerPipeline.step_with_map with ``clipped_optimal`` on its KalmanEstimator (no
+    preview: no feed-forward, no known road rise). ``est`` holds the prediction (0..4), a
+    has-prediction flag (5), the a-posteriori state (6..10), the cycles since the last fresh
+    sample (11), the coil-current estimate (12), the known-input damper force (13), the
+    roughness mean square (14) and the coil-inverse state (15); ``kf_gain[g - 1]`` the
+    correction gain after a g-cycle gap. ``out`` gets (current, force demand, estimated tire
+    force, gain blend, roughness). False: a gap without a packed gain (the run is invalid)."""
+    kp = cp[CP_CTL_KP]
+    kt = cp[CP_CTL_KT]
+    ms = cp[CP_CTL_MS]
+    fd = est[13]
+    # KalmanEstimator.update
+    if est[5] == 0.0:
+        # at rest with this travel: the spring force is balanced by fe and by the tire
+        spring = kp * travel - fd
+        q, vs, d, vu, fe = travel, 0.0, spring / kt, 0.0, spring
+        fresh = True
+    else:
+        q, vs, d, vu, fe = est[0], est[1], est[2], est[3], est[4]
+    if not fresh:
+        est[11] += 1.0
+    else:
+        row = 0
+        if est[11] != 0.0:
+            gap = int(est[11]) + 1
+            row = (gap if gap < KF_MAX_GAP else KF_MAX_GAP) - 1
+            est[11] = 0.0
+        if row >= int(rp[RP_KF_NGAP]):
+            return False
+        k = kf_gain[row]
+        e_acc = sprung_accel - (fd + fe - kp * q) / ms
+        e_tr = travel - q
+        q += k[0] * e_acc + k[1] * e_tr
+        vs += k[2] * e_acc + k[3] * e_tr
+        d += k[4] * e_acc + k[5] * e_tr
+        vu += k[6] * e_acc + k[7] * e_tr
+        fe += k[8] * e_acc + k[9] * e_tr
+    est[6], est[7], est[8], est[9], est[10] = q, vs, d, vu, fe
+    rv = vs - vu
+    ftire = -kt * d
+    # ClippedOptimal.force
+    ms_ = est[14]
+    u2 = ftire * ftire * cp[CP_CO_INV_FSTAT2]
+    ms_ += rp[RP_CO_EMA] * ((u2 if u2 < 1.0 else 1.0) - ms_)
+    est[14] = ms_
+    rho = math.sqrt(ms_)
+    npts = int(rp[RP_CO_NPTS])
+    g = CP_CO_GAINS
+    if rho <= rp[RP_CO_PT0] or npts == 1:
+        blend = 0.0
+        k0, k1, k2, k3, k4 = cp[g], cp[g + 1], cp[g + 2], cp[g + 3], cp[g + 4]
+    elif rho >= rp[RP_CO_PT0 + npts - 1]:
+        blend = 1.0
+        g += 5 * (npts - 1)
+        k0, k1, k2, k3, k4 = cp[g], cp[g + 1], cp[g + 2], cp[g + 3], cp[g + 4]
+    else:
+        i = 1
+        while rho > rp[RP_CO_PT0 + i]:
+            i += 1
+        p_lo = rp[RP_CO_PT0 + i - 1]
+        f = (rho - p_lo) / (rp[RP_CO_PT0 + i] - p_lo)
+        blend = (i - 1 + f) / (npts - 1)
+        a = g + 5 * (i - 1)
+        b = a + 5
+        k0 = cp[a] + f * (cp[b] - cp[a])
+        k1 = cp[a + 1] + f * (cp[b + 1] - cp[a + 1])
+        k2 = cp[a + 2] + f * (cp[b + 2] - cp[a + 2])
+        k3 = cp[a + 3] + f * (cp[b + 3] - cp[a + 3])
+        k4 = cp[a + 4] + f * (cp[b + 4] - cp[a + 4])
+    lag_term = k4 * fd if rp[RP_CO_LAG] != 0.0 else 0.0
+    feedforward = 0.0  # no preview
+    u = -(k0 * q + k1 * vs + k2 * ftire + k3 * vu + lag_term) + feedforward
+    force = 0.0 if u * rv > 0.0 else u
+    # CornerPipeline.step_with_map: the inverse map, the optional coil inverse
+    current = current_for(map_vel, map_inv_dv, map_cols, map_cur, nv, ncur, i_max, rv, force)
+    cg = rp[RP_COMP_GAIN]
+    if cg > 0.0:  # pipeline.coil_inverse
+        coil = est[15]
+        uc = coil + (current - coil) / cg
+        current = 0.0 if not uc > 0.0 else (i_max if uc > i_max else uc)
+        est[15] = coil + cg * (current - coil)
+    # KalmanEstimator.commanded: the coil estimate, the known-input force, the prediction
+    c = est[12]
+    cmd = current
+    if cmd != cmd:
+        cmd = 0.0
+    target = 0.0 if cmd < 0.0 else (i_max if cmd > i_max else cmd)
+    c += rp[RP_KF_COIL_GAIN] * (target - c)
+    est[12] = c
+    fdn = map_force(map_vel, map_inv_dv, map_fcols, map_cur, nv, ncur, i_max, vs - vu, c)
+    est[13] = fdn
+    A = CP_KF_A
+    B = CP_KF_B
+    x0, x1, x2, x3, x4 = q, vs, d, vu, fe
+    est[0] = (
+        cp[A] * x0 + cp[A + 1] * x1 + cp[A + 2] * x2 + cp[A + 3] * x3 + cp[A + 4] * x4
+        + cp[B] * fdn
+    )  # fmt: skip
+    est[1] = (
+        cp[A + 5] * x0 + cp[A + 6] * x1 + cp[A + 7] * x2 + cp[A + 8] * x3 + cp[A + 9] * x4
+        + cp[B + 1] * fdn
+    )  # fmt: skip
+    est[2] = (
+        cp[A + 10] * x0 + cp[A + 11] * x1 + cp[A + 12] * x2 + cp[A + 13] * x3 + cp[A + 14] * x4
+        + cp[B + 2] * fdn
+    )  # fmt: skip
+    est[3] = (
+        cp[A + 15] * x0 + cp[A + 16] * x1 + cp[A + 17] * x2 + cp[A + 18] * x3 + cp[A + 19] * x4
+        + cp[B + 3] * fdn
+    )  # fmt: skip
+    est[4] = x4  # random walk: A row 4 is [0 0 0 0 1], B[4] = 0
+    est[5] = 1.0
+    out[0] = current
+    out[1] = force
+    out[2] = ftire
+    out[3] = blend
+    out[4] = rho
+    return True
+
+
 # --- the control core of one corner ------------------------------------------------------------
 
 
@@ -335,23 +527,45 @@ def corner_control(
     cp: np.ndarray,
     est: np.ndarray,
     gap_coefs: np.ndarray,
+    kf_gain: np.ndarray,
     fresh: bool,
     sprung_accel: float,
     travel: float,
     map_vel: np.ndarray,
     map_inv_dv: np.ndarray,
     map_cols: np.ndarray,
+    map_fcols: np.ndarray,
     map_cur: np.ndarray,
     nv: int,
     ncur: int,
     i_max: float,
     out: np.ndarray,
-) -> None:
-    """CornerPipeline.step_with_map with the Fig 4.5 estimator. ``est`` holds the filter states
+) -> bool:
+    """CornerPipeline.step_with_map (``clipped_optimal``: :func:`clipped_optimal_control`,
+    whose False it returns; else True) with the Fig 4.5 estimator. ``est`` holds the filter states
     (wt1 wt2 wa1 wa2 s1 s2), the primed flag, the coil-inverse state, the cycles since the last
     fresh sample, a has-estimate flag and the last estimate (rattle velocity, sprung velocity,
     tire force, sprung accel, travel); ``gap_coefs[g - 1]`` the filters of a g-cycle interval;
     ``out`` gets (current, force demand, estimated tire force)."""
+    if int(rp[RP_CTL]) == CTL_CLIPPED_OPTIMAL:
+        return clipped_optimal_control(
+            rp,
+            cp,
+            est,
+            kf_gain,
+            fresh,
+            sprung_accel,
+            travel,
+            map_vel,
+            map_inv_dv,
+            map_cols,
+            map_fcols,
+            map_cur,
+            nv,
+            ncur,
+            i_max,
+            out,
+        )
     max_gap = int(rp[RP_MAX_GAP])
     if max_gap > 0 and not fresh and est[9] != 0.0:
         # no new sample: the last estimate is held (CornerEstimator.update, fresh False)
@@ -380,6 +594,7 @@ def corner_control(
         i_max,
         out,
     )
+    return True
 
 
 @njit(cache=True, inline="always")
@@ -490,6 +705,8 @@ def control_law(
     out[0] = current
     out[1] = force
     out[2] = tire_force
+    out[3] = 0.0
+    out[4] = 0.0
 
 
 # --- noise bookkeeping ---------------------------------------------------------------------------
@@ -526,11 +743,13 @@ def run_quarter(
     run_params: np.ndarray,
     corner_params: np.ndarray,
     gap_coefs: np.ndarray,
+    kf_gains: np.ndarray,
     road: np.ndarray,
     noise: np.ndarray,
     map_vel: np.ndarray,
     map_inv_dv: np.ndarray,
     map_cols: np.ndarray,
+    map_fcols: np.ndarray,
     map_cur: np.ndarray,
     map_sizes: np.ndarray,
     map_imax: np.ndarray,
@@ -543,7 +762,7 @@ def run_quarter(
     ``rec[r, slots[ch], k, 0]`` (channels with ``slots[ch] >= 0``) and, if ``body`` has four
     rows, ``body[r, :, k]`` (batch_layout.BODY_RECORDED). ``status[r]`` = 1 when a
     current went NaN (the reference raises there)."""
-    res = np.zeros(3)
+    res = np.zeros(5)
     est = np.zeros(16)
     record_body = body.shape[1] == 4
     for r in range(run_params.shape[0]):
@@ -556,6 +775,7 @@ def run_quarter(
         m = int(rp[RP_MAP])
         nv, ncur = map_sizes[m, 0], map_sizes[m, 1]
         mvel, minv, mcols, mcur = map_vel[m], map_inv_dv[m], map_cols[m], map_cur[m]
+        mfcols = map_fcols[m]
         i_max = map_imax[m]
         ms, mu, kp, kt, fstat = cp[CP_MS], cp[CP_MU], cp[CP_KP], cp[CP_KT], cp[CP_FSTAT]
         stop_c, stop_e = cp[CP_STOP_COMP], cp[CP_STOP_EXT]
@@ -566,6 +786,7 @@ def run_quarter(
         hyst = rp[RP_D_XH] > 0.0
         commands = np.zeros(delay + 1)
         est[:] = 0.0
+        est[12] = rp[RP_KF_I0]  # KalmanEstimator.reset: the coil at initial_current
         pos = int(rp[RP_NOISE_START])
         # plant state and outputs (QuarterCar.__init__)
         zs = vs = zu = vu = 0.0
@@ -616,27 +837,35 @@ def run_quarter(
             hit, nd_current = stream_due(tk, nd_current, rp[RP_S_CURRENT + SF_PERIOD])
             if hit and rp[RP_S_CURRENT + SF_RMS] != 0.0:
                 pos += 1
-            corner_control(
+            ok = corner_control(
                 rp,
                 cp,
                 est,
                 gap_coefs[r],
+                kf_gains[r, 0],
                 fresh,
                 s_heave,
                 s_travel,
                 mvel,
                 minv,
                 mcols,
+                mfcols,
                 mcur,
                 nv,
                 ncur,
                 i_max,
                 res,
             )
+            if not ok:
+                status[r] = 2
+                break
             command = res[0]
             # record (the order of simulate: controller results, then the plant outputs)
-            values = (a_s, ft, travel, rattle, in_contact, fd, coil, fe, command, res[1], res[2])
-            for ch in range(11):
+            values = (
+                a_s, ft, travel, rattle, in_contact, fd, coil, fe, command, res[1], res[2],
+                res[3], res[4],
+            )  # fmt: skip
+            for ch in range(13):
                 sl = slots[ch]
                 if sl >= 0:
                     rec[r, sl, k, 0] = values[ch]
@@ -787,12 +1016,14 @@ def run_full(
     run_params: np.ndarray,
     corner_params: np.ndarray,
     gap_coefs: np.ndarray,
+    kf_gains: np.ndarray,
     road: np.ndarray,
     accel_inputs: np.ndarray,
     noise: np.ndarray,
     map_vel: np.ndarray,
     map_inv_dv: np.ndarray,
     map_cols: np.ndarray,
+    map_fcols: np.ndarray,
     map_cur: np.ndarray,
     map_sizes: np.ndarray,
     map_imax: np.ndarray,
@@ -803,7 +1034,7 @@ def run_full(
 ) -> None:
     """Full-car runs (corners fl fr rl rr): ``road[r, k, c]``, ``accel_inputs[r, k]`` = (long,
     lat) acceleration [m/s^2] at ``k dt``; outputs as :func:`run_quarter`."""
-    res = np.zeros(3)
+    res = np.zeros(5)
     est = np.zeros((4, 16))
     zu = np.zeros(4)
     vu = np.zeros(4)
@@ -836,6 +1067,7 @@ def run_full(
         m = int(rp[RP_MAP])
         nv, ncur = map_sizes[m, 0], map_sizes[m, 1]
         mvel, minv, mcols, mcur = map_vel[m], map_inv_dv[m], map_cols[m], map_cur[m]
+        mfcols = map_fcols[m]
         i_max = map_imax[m]
         amp_max = rp[RP_AMP_MAX]
         coil_g, coil_max = rp[RP_COIL_GAIN], rp[RP_COIL_MAX]
@@ -843,6 +1075,7 @@ def run_full(
         max_gap = int(rp[RP_MAX_GAP])
         commands = np.zeros((delay + 1, 4))
         est[:, :] = 0.0
+        est[:, 12] = rp[RP_KF_I0]  # KalmanEstimator.reset: the coil at initial_current
         pos = int(rp[RP_NOISE_START])
         # FullCar.__init__: bs = z vz theta vtheta phi vphi and the three accelerations
         bs[:] = 0.0
@@ -922,27 +1155,31 @@ def run_full(
                 r1 = wr
                 p2 = p1
                 p1 = wp
+            gap_lost = False
             for c in range(4):
                 cp = cps[c]
                 accels[c] = s_heave + cp[CP_CTL_Y] * roll_accel - cp[CP_CTL_X] * pitch_accel
             for c in range(4):
-                corner_control(
+                if not corner_control(
                     rp,
                     cps[c],
                     est[c],
                     gap_coefs[r],
+                    kf_gains[r, c],
                     fresh,
                     accels[c],
                     s_travel[c],
                     mvel,
                     minv,
                     mcols,
+                    mfcols,
                     mcur,
                     nv,
                     ncur,
                     i_max,
                     res,
-                )
+                ):
+                    gap_lost = True
                 command[c] = res[0]
                 values = (
                     acc[c],
@@ -956,11 +1193,16 @@ def run_full(
                     res[0],
                     res[1],
                     res[2],
+                    res[3],
+                    res[4],
                 )
-                for ch in range(11):
+                for ch in range(13):
                     sl = slots[ch]
                     if sl >= 0:
                         rec[r, sl, k, c] = values[ch]
+            if gap_lost:
+                status[r] = 2
+                break
             if record_body:
                 body[r, 0, k] = bs[6]
                 body[r, 1, k] = bs[5]

@@ -28,6 +28,9 @@ CTL_RAKHEJA_SANKAR_ONOFF = 7
 """``rakheja_sankar_onoff``: ``P1`` = d_min, ``P2`` = d_max [N s/m]."""
 CTL_SKYHOOK_GROUNDHOOK = 8
 """``skyhook_groundhook``: ``P0`` = weight, ``P1`` = d_sky, ``P2`` = d_gnd."""
+CTL_CLIPPED_OPTIMAL = 9
+"""``clipped_optimal`` without preview on the Kalman estimator: ``RP_CO_*``, ``RP_KF_*``,
+``CP_KF_*``, ``CP_CO_*`` and the kernel's ``kf_gains`` (the correction gain per sample gap)."""
 
 CONTROLLER_IDS: dict[str, int] = {
     "passive": CTL_CURRENT,
@@ -40,6 +43,7 @@ CONTROLLER_IDS: dict[str, int] = {
     "rakheja_sankar": CTL_RAKHEJA_SANKAR,
     "rakheja_sankar_onoff": CTL_RAKHEJA_SANKAR_ONOFF,
     "skyhook_groundhook": CTL_SKYHOOK_GROUNDHOOK,
+    "clipped_optimal": CTL_CLIPPED_OPTIMAL,
 }
 """Controller kinds (``ControllerConfig.kind``) the kernel implements."""
 
@@ -104,7 +108,19 @@ RP_INIT_PHI = 68  # ... roll [rad] (full car); wheels at rest, the plant's set_s
 RP_MAX_GAP = 69  # 0: the estimator updates every cycle; > 0: it holds its estimate on cycles
 # without a fresh IMU/travel sample and runs the filters of the actual interval (at most
 # this many cycles) on the next one (CornerEstimator.update(..., fresh))
-RP_SIZE = 70
+# clipped_optimal (ClippedOptimal) and its KalmanEstimator
+RP_CO_EMA = 70  # roughness running-mean gain -expm1(-dt / roughness_window)
+RP_CO_LAG = 71  # 1: the force state Fd is fed back (model_coil_lag and tau > 0)
+RP_CO_NPTS = 72  # number of scheduled gains (roughness points)
+RP_CO_PT0 = 73  # roughness points, CO_MAX_POINTS of them
+CO_MAX_POINTS = 8  # ClippedOptimalConfig.roughness max_length
+RP_KF_COIL_GAIN = RP_CO_PT0 + CO_MAX_POINTS  # estimator's coil lag 1 - exp(-dt/tau) (1: tau 0)
+RP_KF_I0 = RP_KF_COIL_GAIN + 1  # estimator's initial_current [A]
+RP_KF_NGAP = RP_KF_I0 + 1  # correction gains packed (sample gaps 1..this many cycles)
+RP_SIZE = RP_KF_NGAP + 1
+
+KF_MAX_GAP = 50  # kalman.MAX_GAP: longer gaps use this gap's gain
+KF_GAIN = 10  # entries of one Kalman correction gain (5 states x 2 measurements, row-major)
 
 # the filter coefficients of one sample interval (rows of the kernel's ``gap_coefs[r, gap - 1]``):
 # LowpassDerivatives a1 a2 g0 g1 g2, then the HP/s biquad b0 b1 b2 a1 a2
@@ -130,7 +146,12 @@ CP_CTL_MU = 15
 CP_CTL_X = 16  # the controller's corner position (Eq 5.1)
 CP_CTL_Y = 17
 CP_CTL_KP = 18
-CP_SIZE = 19
+CP_CTL_KT = 19  # the controller corner's tire stiffness (Kalman model)
+CP_CO_INV_FSTAT2 = 20  # ClippedOptimal: 1 / Fstat^2 of the controller's corner [1/N^2]
+CP_KF_A = 21  # KalmanEstimator A, rows 0..3 (20 numbers, row-major; row 4 is the random walk)
+CP_KF_B = CP_KF_A + 20  # B[0..3]
+CP_CO_GAINS = CP_KF_B + 4  # ClippedOptimal._gains: CO_MAX_POINTS x 5 state gains
+CP_SIZE = CP_CO_GAINS + 5 * CO_MAX_POINTS
 
 # --- recorded corner channels: the order of simulate.CORNER_CHANNELS[:10] + tire estimate -------
 CH_SPRUNG_ACCEL = 0
@@ -144,7 +165,9 @@ CH_END_STOP_FORCE = 7
 CH_CURRENT_COMMAND = 8
 CH_FORCE_DEMAND = 9
 CH_TIRE_FORCE_ESTIMATE = 10
-N_KERNEL_CHANNELS = 11
+CH_ALPHA = 11  # CornerResult.alpha (clipped_optimal: the gain blend; else 0)
+CH_ALPHA_S = 12  # CornerResult.alpha_s (clipped_optimal: the roughness; else 0)
+N_KERNEL_CHANNELS = 13
 BODY_RECORDED: tuple[str, ...] = ("heave_accel", "roll_rate", "pitch_rate", "heave_velocity")
 """Rows of the kernel's body record; ``heave_velocity`` (body z' [m/s], a quarter car's zs')
 is the kernel's own (energy checks), the others are simulate.BODY_CHANNELS'."""
@@ -160,4 +183,6 @@ KERNEL_CHANNELS: tuple[str, ...] = (
     "current_command",
     "force_demand",
     "tire_force_estimate",
+    "alpha",
+    "alpha_s",
 )
