@@ -64,7 +64,8 @@ METRIC_CHANNELS: tuple[str, ...] = (
     "end_stop_force",
     "current_command",
 )
-"""What :func:`~.evaluate.evaluate` reads of a run (the other channels are not recorded)."""
+"""What :func:`~.evaluate.evaluate` reads of a run (the other channels are not recorded), and
+``alpha`` for the laws whose rows carry ``alpha_mean`` (:data:`.evaluate.ALPHA_CONTROLLERS`)."""
 
 MAX_BATCH_FLOATS = 16_000_000
 """Recorded numbers of one kernel call at most (128 MB): a campaign's batch of long full-car
@@ -705,7 +706,10 @@ def evaluate_many(specs: Sequence[Any]) -> list[tuple[Mapping[str, Any] | BaseEx
     setup = time.process_time() - t0 - alone_cpu  # loading and building the batched runs
     if runs:
         t1 = time.process_time()
-        sims = _simulate_batch([r for _, r in runs], METRIC_CHANNELS, True)
+        channels = METRIC_CHANNELS
+        if any(specs[i].controller.startswith(ev.ALPHA_CONTROLLERS) for i, _ in runs):
+            channels = (*METRIC_CHANNELS, "alpha")
+        sims = _simulate_batch([r for _, r in runs], channels, True)
         share = (time.process_time() - t1 + setup) / len(runs)
         for (i, _), sim in zip(runs, sims, strict=True):
             t2 = time.process_time()

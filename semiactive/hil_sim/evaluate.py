@@ -559,6 +559,11 @@ def evaluate(spec: RunSpec) -> Row:
     return metrics_row(spec, run_simulation(spec), spec_scenario(spec))
 
 
+ALPHA_CONTROLLERS: tuple[str, ...] = ("adaptive", "clipped_optimal")
+"""Controller (preset) prefixes whose row carries ``alpha_mean`` (the adaptation parameter, or
+the default law's gain blend)."""
+
+
 def metrics_row(spec: RunSpec, res: SimResult, scenario: Scenario) -> Row:
     """The row of :func:`evaluate` from the run's histories ``res`` on ``scenario``."""
     row: Row = {}
@@ -576,7 +581,7 @@ def metrics_row(spec: RunSpec, res: SimResult, scenario: Scenario) -> Row:
                 row[f"seg{k}_{name}"] = value
     cmd = res.channels["current_command"]
     row["current_mean"] = float(np.mean(cmd))
-    if spec.controller.startswith(("adaptive", "clipped_optimal")):
+    if spec.controller.startswith(ALPHA_CONTROLLERS):
         row["alpha_mean"] = float(np.mean(res.channels["alpha"]))
     return row
 

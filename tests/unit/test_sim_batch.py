@@ -76,7 +76,8 @@ def _runs(cfg: Config, scenarios: list[Scenario]) -> list[tuple[str, BatchRun]]:
     """Every implemented controller on the thesis damper, every damper variant with the
     passive settings, both vehicles, every scenario."""
     cases: list[tuple[str, str]] = [(k, "thesis") for k in CONTROLLER_IDS]
-    cases += [(k, v) for v in DAMPER_VARIANTS for k in ("constant_current", "linear")]
+    laws = ("constant_current", "linear", "clipped_optimal")
+    cases += [(k, v) for v in DAMPER_VARIANTS for k in laws if v != "thesis"]
     out = []
     for sc in scenarios:
         for vehicle in ("quarter", "full"):
@@ -125,12 +126,55 @@ PERTURBATIONS = [
 def test_the_kernel_equals_the_reference_under_perturbations(cfg: Config, vehicle: str) -> None:
     scenario = load_scenario("bump")
     for p in PERTURBATIONS:
-        for controller, setting in (("linear", 1800.0), ("skyhook_add", None)):
+        for controller, setting in (
+            ("linear", 1800.0),
+            ("skyhook_add", None),
+            ("clipped_optimal", None),
+        ):
             spec = RunSpec("bump", vehicle, "thesis_hysteretic", controller, setting, 4, p)
             args = simulation_args(spec, cfg, scenario)
+            assert batch.kernel_reason(BatchRun(**args)) is None, (controller, p.label())
             got = simulate_batch([BatchRun(**args)], use_kernel=True)[0]
             ref = BatchRun(**simulation_args(spec, cfg, scenario)).reference()
             _assert_same(ref, got, f"{vehicle} {controller} {p.label()}")
+
+
+def _clipped_optimal(cfg: Config, **changes: object) -> Config:
+    ctl = cfg.controller.model_copy(update={"kind": "clipped_optimal"})
+    co = ctl.clipped_optimal.model_copy(update=changes)
+    return cfg.model_copy(update={"controller": ctl.model_copy(update={"clipped_optimal": co})})
+
+
+@needs_numba
+@pytest.mark.parametrize("vehicle", ["quarter", "full"])
+def test_the_kernel_has_the_default_controllers_schedule_and_lag_free_design(
+    cfg: Config, scenarios: list[Scenario], vehicle: str
+) -> None:
+    """clipped_optimal with three gains scheduled at low roughness points (the blend between
+    every pair of gains is reached within the short scenarios), and the lag-free design with
+    the exact coil inverse."""
+    w = cfg.controller.clipped_optimal.tire_weights
+    schedule = _clipped_optimal(
+        cfg, tire_weights=[w[0], 0.5 * (w[0] + w[-1]), w[-1]], roughness=[0.01, 0.03, 0.06],
+        roughness_window=0.5,
+    )  # fmt: skip
+    lag_free = _clipped_optimal(cfg, model_coil_lag=False)
+    lag_free = lag_free.model_copy(
+        update={"controller": lag_free.controller.model_copy(update={"coil_compensation": "inverse"})}
+    )
+    runs = [(c, sc) for c in (schedule, lag_free) for sc in scenarios]
+    batch_runs = [BatchRun(c, sc, vehicle) for c, sc in runs]  # type: ignore[arg-type]
+    assert all(batch.kernel_reason(r) is None for r in batch_runs)
+    got = simulate_batch(batch_runs, use_kernel=True)
+    blends: list[float] = []
+    for (c, sc), run, res in zip(runs, batch_runs, got, strict=True):
+        _assert_same(run.reference(), res, f"{sc.name} {vehicle}")
+        if c is schedule:
+            blends += res.channels["alpha"].ravel().tolist()
+    # every segment of the schedule is used: below, between 1-2, between 2-3, above
+    b = np.array(blends)
+    assert np.any(b == 0.0) and np.any((b > 0.0) & (b < 0.5))
+    assert np.any((b > 0.5) & (b < 1.0)) and np.any(b == 1.0)
 
 
 @needs_numba
@@ -150,7 +194,10 @@ def test_metrics_rows_are_bit_identical_alone_batched_and_by_the_reference() -> 
         RunSpec("bump", "quarter", "default", "linear", 1500.0, 2),
         RunSpec("bump", "quarter", "default", "skyhook", None, 2),
         RunSpec("bump", "full", "thesis_asym", "linear", 3000.0, 5),
+        RunSpec("bump", "quarter", "default", "clipped_optimal", None, 2),
+        RunSpec("bump", "full", "default", "clipped_optimal", None, 3),
         RunSpec("bump", "quarter", "default", "adaptive", None, 2),  # not in the kernel
+        RunSpec("bump", "full", "default", "clipped_optimal_preview", None, 3),  # nor this
     ]
     together = evaluate_many(specs)
     for spec, (row, cpu) in zip(specs, together, strict=True):
@@ -186,6 +233,10 @@ def test_what_the_kernel_does_not_implement_goes_to_the_reference(cfg: Config) -
     assert "kalman" in str(
         batch.kernel_reason(BatchRun(cfg.model_copy(update={"controller": kal}), scenario))
     )
+    preview = _clipped_optimal(cfg, preview=True)
+    assert "preview" in str(batch.kernel_reason(BatchRun(preview, scenario, "full")))
+    # the quarter car has no wheelbase preview: the same run as without it
+    assert batch.kernel_reason(BatchRun(preview, scenario, "quarter")) is None
     runs = [
         BatchRun(cfg, scenario, "quarter", controller="adaptive"),
         BatchRun(cfg, scenario, "quarter", controller="passive"),
