@@ -7,7 +7,8 @@ recording, everything of one control cycle at 1 kHz -- on the rough scenario for
   quarter   the quarter car with one CornerPipeline (targets: >= 100x),
   full      the 7-DOF full car with the VehicleController, four corners (target >= 25x),
 
-for the passive (constant current) and the adaptive controller, with the share of one cycle
+for the passive (constant current), the adaptive, the linear and the default
+(``clipped_optimal``) controller, with the share of one cycle
 spent in the parts (plant, sensors, amplifier, controller) measured separately, ``other`` =
 what the loop spends besides them (recording, glue, and the parts running slower inside the
 full loop than alone: caches), and ``setup`` = the fixed cost of a run (road tracks, arrays;
@@ -20,8 +21,8 @@ wall-clock figures are printed too.
 ``--strict`` exits 1 when a target is missed (default: report only).
 
 Batched simulator (``semiactive.hil_sim.batch``, issue 21; needs the ``sim`` extra): N runs of
-the same road length (different settings of ``linear`` and ``constant_current``, 8 different
-seeds) in one ``simulate_batch`` call recording what a campaign records, everything counted
+the same road length (different settings of ``linear`` and ``constant_current``, and the
+default controller ``clipped_optimal`` with the shipped settings; 8 different seeds) in one ``simulate_batch`` call recording what a campaign records, everything counted
 (roads, noise, packing, the kernel, the result arrays): throughput = runs x simulated seconds
 per CPU second, for N = 1, 64, 256 (``--batch-sizes``). Beside it, in the same process, the
 single-run reference figures above and a ``solve_ivp`` peer: ``scipy.integrate.solve_ivp``
@@ -163,6 +164,8 @@ def _batch_runs(vehicle: str, controller: str, seconds: float, n: int) -> list[A
     for k in range(n):
         if controller == "linear":
             c = with_controller(cfg, "linear", linear_damping=500.0 + 7500.0 * (k % 15) / 14)
+        elif controller == "clipped_optimal":  # the default law as shipped (Kalman estimator)
+            c = with_controller(cfg, "clipped_optimal")
         else:
             c = with_controller(cfg, "constant_current", constant_current=0.1 * (k % 43))
         runs.append(BatchRun(c, roads[k % len(roads)], vehicle))  # type: ignore[arg-type]
@@ -254,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = [
         measure(v, c, args.seconds, args.repeats)
         for v in ("quarter", "full")
-        for c in ("passive", "adaptive", "linear")
+        for c in ("passive", "adaptive", "linear", "clipped_optimal")
     ]
     batch_rows: list[dict[str, Any]] = []
     peer: dict[str, Any] | None = None
@@ -269,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
             batch_rows = [
                 measure_batch(v, c, bsec, n)
                 for v in ("quarter", "full")
-                for c in ("linear", "constant_current")
+                for c in ("linear", "constant_current", "clipped_optimal")
                 for n in args.batch_sizes
             ]
             peer = measure_peer(min(bsec, 10.0))

@@ -560,6 +560,8 @@ def _run_kernel(packed: list[_Packed], channels: Sequence[str], body: bool) -> l
     for r, p in enumerate(packed):
         if status[r] == 2:
             raise RuntimeError("a sample gap beyond the packed Kalman gains (batch._kalman_gaps)")
+        if status[r] == 3:
+            raise ValueError("the Kalman estimate is not finite")
         if status[r]:
             raise ValueError("current is NaN")
         n = p.n

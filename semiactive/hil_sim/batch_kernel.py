@@ -248,16 +248,34 @@ def current_for(
         return 0.0
     if f * v > 0.0 or f == 0.0 or v == 0.0:
         return 0.0
-    demand = -f if f < 0.0 else f
+    j, w = map_cell(vel, inv_dv, nv, v)
+    return current_in_cell(cols, cur, ncur, i_max, f, j, w)
+
+
+@njit(cache=True, inline="always")
+def map_cell(vel: np.ndarray, inv_dv: np.ndarray, nv: int, v: float) -> tuple[int, float]:
+    """DamperMap._cell: the velocity cell ``j`` of ``v`` and its weight ``w`` (edge-clamped)."""
     if v <= vel[0]:
-        j = 0
-        w = 0.0
-    elif v >= vel[nv - 1]:
-        j = nv - 2
-        w = 1.0
-    else:
-        j = bisect_right(vel, nv, v) - 1
-        w = (v - vel[j]) * inv_dv[j]
+        return 0, 0.0
+    if v >= vel[nv - 1]:
+        return nv - 2, 1.0
+    j = bisect_right(vel, nv, v) - 1
+    return j, (v - vel[j]) * inv_dv[j]
+
+
+@njit(cache=True, inline="always")
+def current_in_cell(
+    cols: np.ndarray,
+    cur: np.ndarray,
+    ncur: int,
+    i_max: float,
+    f: float,
+    j: int,
+    w: float,
+) -> float:
+    """The rest of :func:`current_for` once the demand ``f`` is known to be dissipative and
+    non-zero at a non-zero velocity whose cell is ``(j, w)`` (:func:`map_cell`)."""
+    demand = -f if f < 0.0 else f
     a = cols[j]
     b = cols[j + 1]
     f_lo = a[0] + w * (b[0] - a[0])
@@ -341,28 +359,18 @@ def force_law(
 
 
 @njit(cache=True, inline="always")
-def map_force(
-    vel: np.ndarray,
-    inv_dv: np.ndarray,
+def force_in_cell(
     fcols: np.ndarray,
     cur: np.ndarray,
-    nv: int,
     ncur: int,
     i_max: float,
-    v: float,
     current: float,
+    j: int,
+    w: float,
 ) -> float:
-    """DamperMap.force: the map's force [N] at velocity ``v`` and ``current`` (bilinear;
-    ``fcols[j, k]`` = signed force of velocity ``j`` and current ``k``)."""
-    if v <= vel[0]:
-        j = 0
-        w = 0.0
-    elif v >= vel[nv - 1]:
-        j = nv - 2
-        w = 1.0
-    else:
-        j = bisect_right(vel, nv, v) - 1
-        w = (v - vel[j]) * inv_dv[j]
+    """DamperMap.force: the map's force [N] at ``current`` in the velocity cell ``(j, w)``
+    (:func:`map_cell`; bilinear, ``fcols[j, k]`` = signed force of velocity ``j``, current
+    ``k``)."""
     a = fcols[j]
     b = fcols[j + 1]
     if current <= 0.0:
@@ -397,14 +405,15 @@ def clipped_optimal_control(
     ncur: int,
     i_max: float,
     out: np.ndarray,
-) -> bool:
+) -> int:
     """CornerPipeline.step_with_map with ``clipped_optimal`` on its KalmanEstimator (no
     preview: no feed-forward, no known road rise). ``est`` holds the prediction (0..4), a
     has-prediction flag (5), the a-posteriori state (6..10), the cycles since the last fresh
     sample (11), the coil-current estimate (12), the known-input damper force (13), the
     roughness mean square (14) and the coil-inverse state (15); ``kf_gain[g - 1]`` the
     correction gain after a g-cycle gap. ``out`` gets (current, force demand, estimated tire
-    force, gain blend, roughness). False: a gap without a packed gain (the run is invalid)."""
+    force, gain blend, roughness). Returns 0, or the run's failure (its ``status``): 2 a
+    sample gap without a packed gain, 3 a NaN estimate (the reference fails there too)."""
     kp = cp[CP_CTL_KP]
     kt = cp[CP_CTL_KT]
     ms = cp[CP_CTL_MS]
@@ -426,7 +435,7 @@ def clipped_optimal_control(
             row = (gap if gap < KF_MAX_GAP else KF_MAX_GAP) - 1
             est[11] = 0.0
         if row >= int(rp[RP_KF_NGAP]):
-            return False
+            return 2
         k = kf_gain[row]
         e_acc = sprung_accel - (fd + fe - kp * q) / ms
         e_tr = travel - q
@@ -437,6 +446,8 @@ def clipped_optimal_control(
         fe += k[8] * e_acc + k[9] * e_tr
     est[6], est[7], est[8], est[9], est[10] = q, vs, d, vu, fe
     rv = vs - vu
+    if rv != rv:
+        return 3  # the reference's map lookup fails on a NaN velocity
     ftire = -kt * d
     # ClippedOptimal.force
     ms_ = est[14]
@@ -472,7 +483,11 @@ def clipped_optimal_control(
     u = -(k0 * q + k1 * vs + k2 * ftire + k3 * vu + lag_term) + feedforward
     force = 0.0 if u * rv > 0.0 else u
     # CornerPipeline.step_with_map: the inverse map, the optional coil inverse
-    current = current_for(map_vel, map_inv_dv, map_cols, map_cur, nv, ncur, i_max, rv, force)
+    # the map's velocity cell of rv: the inverse map and the known-input force share it
+    j, w = map_cell(map_vel, map_inv_dv, nv, rv)
+    current = 0.0
+    if force == force and not (force * rv > 0.0 or force == 0.0 or rv == 0.0):
+        current = current_in_cell(map_cols, map_cur, ncur, i_max, force, j, w)
     cg = rp[RP_COMP_GAIN]
     if cg > 0.0:  # pipeline.coil_inverse
         coil = est[15]
@@ -487,7 +502,7 @@ def clipped_optimal_control(
     target = 0.0 if cmd < 0.0 else (i_max if cmd > i_max else cmd)
     c += rp[RP_KF_COIL_GAIN] * (target - c)
     est[12] = c
-    fdn = map_force(map_vel, map_inv_dv, map_fcols, map_cur, nv, ncur, i_max, vs - vu, c)
+    fdn = force_in_cell(map_fcols, map_cur, ncur, i_max, c, j, w)  # at x[1] - x[3] = rv
     est[13] = fdn
     A = CP_KF_A
     B = CP_KF_B
@@ -515,7 +530,7 @@ def clipped_optimal_control(
     out[2] = ftire
     out[3] = blend
     out[4] = rho
-    return True
+    return 0
 
 
 # --- the control core of one corner ------------------------------------------------------------
@@ -540,9 +555,9 @@ def corner_control(
     ncur: int,
     i_max: float,
     out: np.ndarray,
-) -> bool:
+) -> int:
     """CornerPipeline.step_with_map (``clipped_optimal``: :func:`clipped_optimal_control`,
-    whose False it returns; else True) with the Fig 4.5 estimator. ``est`` holds the filter states
+    whose failure code it returns; else 0) with the Fig 4.5 estimator. ``est`` holds the filter states
     (wt1 wt2 wa1 wa2 s1 s2), the primed flag, the coil-inverse state, the cycles since the last
     fresh sample, a has-estimate flag and the last estimate (rattle velocity, sprung velocity,
     tire force, sprung accel, travel); ``gap_coefs[g - 1]`` the filters of a g-cycle interval;
@@ -594,7 +609,7 @@ def corner_control(
         i_max,
         out,
     )
-    return True
+    return 0
 
 
 @njit(cache=True, inline="always")
@@ -760,8 +775,8 @@ def run_quarter(
 ) -> None:
     """Quarter-car runs: ``road[r, k, 0]`` the road height at ``k dt`` [m]; the histories go to
     ``rec[r, slots[ch], k, 0]`` (channels with ``slots[ch] >= 0``) and, if ``body`` has four
-    rows, ``body[r, :, k]`` (batch_layout.BODY_RECORDED). ``status[r]`` = 1 when a
-    current went NaN (the reference raises there)."""
+    rows, ``body[r, :, k]`` (batch_layout.BODY_RECORDED). ``status[r]``: 1 when a
+    current went NaN (the reference raises there), else clipped_optimal_control's code."""
     res = np.zeros(5)
     est = np.zeros(16)
     record_body = body.shape[1] == 4
@@ -837,7 +852,7 @@ def run_quarter(
             hit, nd_current = stream_due(tk, nd_current, rp[RP_S_CURRENT + SF_PERIOD])
             if hit and rp[RP_S_CURRENT + SF_RMS] != 0.0:
                 pos += 1
-            ok = corner_control(
+            failed = corner_control(
                 rp,
                 cp,
                 est,
@@ -856,8 +871,8 @@ def run_quarter(
                 i_max,
                 res,
             )
-            if not ok:
-                status[r] = 2
+            if failed:
+                status[r] = failed
                 break
             command = res[0]
             # record (the order of simulate: controller results, then the plant outputs)
@@ -1155,12 +1170,12 @@ def run_full(
                 r1 = wr
                 p2 = p1
                 p1 = wp
-            gap_lost = False
+            lost = 0
             for c in range(4):
                 cp = cps[c]
                 accels[c] = s_heave + cp[CP_CTL_Y] * roll_accel - cp[CP_CTL_X] * pitch_accel
             for c in range(4):
-                if not corner_control(
+                failed = corner_control(
                     rp,
                     cps[c],
                     est[c],
@@ -1178,8 +1193,9 @@ def run_full(
                     ncur,
                     i_max,
                     res,
-                ):
-                    gap_lost = True
+                )
+                if failed:
+                    lost = failed
                 command[c] = res[0]
                 values = (
                     acc[c],
@@ -1200,8 +1216,8 @@ def run_full(
                     sl = slots[ch]
                     if sl >= 0:
                         rec[r, sl, k, c] = values[ch]
-            if gap_lost:
-                status[r] = 2
+            if lost:
+                status[r] = lost
                 break
             if record_body:
                 body[r, 0, k] = bs[6]
