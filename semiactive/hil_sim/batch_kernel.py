@@ -387,7 +387,7 @@ def force_in_cell(
     return lo + u * (hi - lo)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def clipped_optimal_control(
     rp: np.ndarray,
     cp: np.ndarray,
