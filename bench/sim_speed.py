@@ -22,8 +22,9 @@ wall-clock figures are printed too.
 
 Batched simulator (``semiactive.hil_sim.batch``, issue 21; needs the ``sim`` extra): N runs of
 the same road length (different settings of ``linear`` and ``constant_current``, and the
-default controller ``clipped_optimal`` with the shipped settings; 8 different seeds) in one ``simulate_batch`` call recording what a campaign records, everything counted
-(roads, noise, packing, the kernel, the result arrays): throughput = runs x simulated seconds
+default controller ``clipped_optimal`` with the shipped settings; 8 different seeds) in one
+``simulate_batch`` call recording what a campaign records, everything counted (roads, noise,
+packing, the kernel, the result arrays): throughput = runs x simulated seconds
 per CPU second, for N = 1, 64, 256 (``--batch-sizes``). Beside it, in the same process, the
 single-run reference figures above and a ``solve_ivp`` peer: ``scipy.integrate.solve_ivp``
 (RK45, rtol 1e-6, atol 1e-9, max_step 1 ms so that it follows the road samples) on the Table

@@ -3,7 +3,8 @@
 :func:`simulate_batch` takes the arguments of ``simulate()`` for N runs (:class:`BatchRun`:
 any mix of settings, seeds, roads, vehicles, dampers) and returns the same :class:`SimResult`
 per run, computed by :mod:`.batch_kernel` where it implements the run (:func:`kernel_reason`
-says why not: a controller it has no law for, the Kalman estimator, an unknown damper type) and
+says why not: a controller it has no law for, the Kalman estimator under a law other than
+``clipped_optimal``, the wheelbase preview, an unknown damper type) and
 by the reference ``simulate()`` otherwise -- and for every run when numba is not installed
 (``pip install semiactive`` without the ``sim`` extra still works, only slower).
 :func:`evaluate_many` is the campaign's form: :class:`~.evaluate.RunSpec` in, metrics rows out,
@@ -243,7 +244,7 @@ def _clipped_optimal_params(
             raise AssertionError("clipped_optimal runs on its Kalman estimator")
         if pipe._coil_gain != rp[L.RP_COMP_GAIN]:
             raise AssertionError("the pipeline's coil inverse differs from the packed one")
-        a, b, k, _ms, _mu, kp, kt = kf._coef
+        a, b, _k, _ms, _mu, kp, kt = kf._coef
         if (kp, kt) != (cp[j, L.CP_CTL_KP], float(corner.tire_stiffness)):
             raise AssertionError("the Kalman model's corner differs from the packed one")
         cp[j, L.CP_CTL_KT] = kt

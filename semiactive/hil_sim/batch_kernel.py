@@ -16,7 +16,9 @@ gives the same floats (tests/unit/test_sim_batch.py compares every recorded chan
 * controller: :class:`~semiactive.control.pipeline.CornerPipeline` /
   :class:`~semiactive.control.pipeline.VehicleController` with the Fig 4.5
   :class:`~semiactive.control.estimator.CornerEstimator`, the laws of
-  :mod:`semiactive.control.controllers` named in :data:`.batch_layout.CONTROLLER_IDS`, the
+  :mod:`semiactive.control.controllers` named in :data:`.batch_layout.CONTROLLER_IDS`, and the
+  default :class:`~semiactive.control.clipped_optimal.ClippedOptimal` on its
+  :class:`~semiactive.control.kalman.KalmanEstimator` (no preview), the
   inverse map :meth:`~semiactive.control.damper_map.DamperMap.current_for` and the optional
   exact coil inverse (:func:`~semiactive.control.pipeline.coil_inverse`).
 
@@ -69,12 +71,12 @@ from semiactive.hil_sim.batch_layout import (
     CTL_SKYHOOK_ONOFF,
     KF_MAX_GAP,
     RP_AMP_MAX,
-    RP_COIL_GAIN,
-    RP_COIL_MAX,
     RP_CO_EMA,
     RP_CO_LAG,
     RP_CO_NPTS,
     RP_CO_PT0,
+    RP_COIL_GAIN,
+    RP_COIL_MAX,
     RP_COMP_GAIN,
     RP_CTL,
     RP_CTL_P0,
@@ -557,11 +559,12 @@ def corner_control(
     out: np.ndarray,
 ) -> int:
     """CornerPipeline.step_with_map (``clipped_optimal``: :func:`clipped_optimal_control`,
-    whose failure code it returns; else 0) with the Fig 4.5 estimator. ``est`` holds the filter states
-    (wt1 wt2 wa1 wa2 s1 s2), the primed flag, the coil-inverse state, the cycles since the last
-    fresh sample, a has-estimate flag and the last estimate (rattle velocity, sprung velocity,
-    tire force, sprung accel, travel); ``gap_coefs[g - 1]`` the filters of a g-cycle interval;
-    ``out`` gets (current, force demand, estimated tire force)."""
+    whose failure code it returns; else 0) with the Fig 4.5 estimator. ``est`` holds the
+    filter states (wt1 wt2 wa1 wa2 s1 s2), the primed flag, the coil-inverse state, the
+    cycles since the last fresh sample, a has-estimate flag and the last estimate (rattle
+    velocity, sprung velocity, tire force, sprung accel, travel); ``gap_coefs[g - 1]`` the
+    filters of a g-cycle interval; ``out`` gets (current, force demand, estimated tire force,
+    0, 0)."""
     if int(rp[RP_CTL]) == CTL_CLIPPED_OPTIMAL:
         return clipped_optimal_control(
             rp,

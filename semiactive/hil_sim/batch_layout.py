@@ -153,7 +153,7 @@ CP_KF_B = CP_KF_A + 20  # B[0..3]
 CP_CO_GAINS = CP_KF_B + 4  # ClippedOptimal._gains: CO_MAX_POINTS x 5 state gains
 CP_SIZE = CP_CO_GAINS + 5 * CO_MAX_POINTS
 
-# --- recorded corner channels: the order of simulate.CORNER_CHANNELS[:10] + tire estimate -------
+# --- recorded corner channels: simulate.CORNER_CHANNELS[:10], the tire estimate, alpha, alpha_s -
 CH_SPRUNG_ACCEL = 0
 CH_TIRE_FORCE = 1
 CH_TRAVEL = 2

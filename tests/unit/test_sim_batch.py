@@ -160,7 +160,9 @@ def test_the_kernel_has_the_default_controllers_schedule_and_lag_free_design(
     )  # fmt: skip
     lag_free = _clipped_optimal(cfg, model_coil_lag=False)
     lag_free = lag_free.model_copy(
-        update={"controller": lag_free.controller.model_copy(update={"coil_compensation": "inverse"})}
+        update={
+            "controller": lag_free.controller.model_copy(update={"coil_compensation": "inverse"})
+        }
     )
     runs = [(c, sc) for c in (schedule, lag_free) for sc in scenarios]
     batch_runs = [BatchRun(c, sc, vehicle) for c, sc in runs]  # type: ignore[arg-type]
