@@ -118,9 +118,10 @@ def register(sub: Any) -> None:
     )
     demo.add_argument(
         "--controllers",
-        default="passive,adaptive",
+        default="passive,clipped_optimal",
         metavar="LIST",
-        help="default passive,adaptive; passive,skyhook,groundhook,adaptive for the thesis set",
+        help="default passive,clipped_optimal (2 A and the shipped default law); "
+        "passive,skyhook,groundhook,adaptive for the thesis set",
     )
     demo.add_argument("--config", default=None, metavar="FILE", help="default config/sts.yaml")
     demo.add_argument(
